@@ -1,0 +1,46 @@
+# companiond: set-up and the two everyday jobs.
+#   make sitl   set up, then fly the default SITL scenario (the project's main job)
+#   make test   set up, then lint, type-check and run the test suite
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+
+.PHONY: setup sysdeps sitl test lint typecheck pytest clean
+
+# open3d's wheel links against libusb and libgomp (Debian packages); install them when missing.
+sysdeps:
+	@if ! ldconfig -p | grep -q 'libusb-1.0.so.0' || ! ldconfig -p | grep -q 'libgomp.so.1'; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 libgomp1; \
+	  else \
+	    echo "missing libusb-1.0-0/libgomp1: run 'sudo apt-get install libusb-1.0-0 libgomp1'" >&2; exit 1; \
+	  fi; \
+	fi
+
+$(STAMP): pyproject.toml
+	$(MAKE) sysdeps
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+sitl: setup
+	$(BIN)/companiond sitl
+
+lint: setup
+	$(BIN)/ruff check companiond tests
+	$(BIN)/ruff format --check companiond tests
+
+typecheck: setup
+	$(BIN)/mypy
+
+pytest: setup
+	$(BIN)/pytest -q
+
+test: lint typecheck pytest
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

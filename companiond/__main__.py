@@ -1,0 +1,5 @@
+"""Allow ``python -m companiond``."""
+
+from companiond.cli import main
+
+raise SystemExit(main())

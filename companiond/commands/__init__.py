@@ -1,0 +1,1 @@
+"""CLI subcommands; see :mod:`companiond.cli` for the module contract."""

@@ -1,0 +1,10 @@
+"""The one typed, frozen configuration object, and its YAML loader.
+
+Each section lives in its own module; :class:`Config` composes them. Load with
+:func:`load_config`; every error names the file, the key path and the allowed range.
+"""
+
+from companiond.config.load import ConfigError, config_from_dict, load_config
+from companiond.config.schema import Config
+
+__all__ = ["Config", "ConfigError", "config_from_dict", "load_config"]

@@ -1,0 +1,81 @@
+"""``control:`` and ``rc:`` sections: the assisted-control law, yaw assistance, stick mapping."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from companiond.config.base import Section
+
+
+class YawConfig(Section):
+    """Yaw assistance in States 2-4 (paper: uw = Kp psi + Kd dpsi/dt outside the deadband)."""
+
+    kp: float = Field(3.0, ge=0.0, le=20.0, description="proportional gain, 1/s")
+    kd: float = Field(4.0, ge=0.0, le=20.0, description="derivative gain, dimensionless")
+    deadband_deg: float = Field(3.0, ge=0.0, le=45.0, description="tau: |psi| below it = pilot yaw")
+    rate_max_deg_s: float = Field(30.0, gt=0.0, le=180.0, description="saturation of uw")
+
+
+class ControlConfig(Section):
+    """The inspect-mode control law (paper Section V; docs/control.md)."""
+
+    law: Literal["paper", "barrier"] = "barrier"
+    protection_radius_m: float = Field(ge=0.3, le=50.0, description="r_z, about the centreline")
+    attenuation_length_m: float = Field(1.0, gt=0.0, le=20.0, description="lambda of law paper")
+    brake_decel_m_s2: float = Field(1.5, gt=0.05, le=20.0, description="a_brake, barrier law")
+    delay_s: float = Field(0.3, ge=0.0, le=3.0, description="end-to-end delay, sensor to motion")
+    approach_gain_1_s: float = Field(
+        1.0, gt=0.0, le=10.0, description="linear cap v_max <= gain * d near the boundary"
+    )
+    pushout_gain_1_s: float = Field(1.0, ge=0.0, le=10.0, description="push-out speed per metre")
+    pushout_max_m_s: float = Field(0.8, ge=0.0, le=5.0, description="push-out speed cap")
+    max_horizontal_speed_m_s: float = Field(2.0, gt=0.0, le=20.0)
+    max_vertical_speed_m_s: float = Field(1.0, gt=0.0, le=10.0)
+    max_pilot_yaw_rate_deg_s: float = Field(30.0, gt=0.0, le=360.0)
+    detection_hold_s: float = Field(
+        1.0, ge=0.0, le=10.0, description="keep a close pole 'present' this long without detection"
+    )
+    detection_hold_range_m: float = Field(
+        6.0, ge=0.0, le=50.0, description="only hold a pole last seen closer than this"
+    )
+    yaw: YawConfig = YawConfig()
+
+
+class ChannelConfig(Section):
+    """One RC channel: 1-based index into RC_CHANNELS and its PWM calibration (microseconds)."""
+
+    channel: int = Field(ge=1, le=18)
+    pwm_min: int = Field(1000, ge=800, le=2200)
+    pwm_trim: int = Field(1500, ge=800, le=2200)
+    pwm_max: int = Field(2000, ge=800, le=2200)
+    reversed: bool = False
+
+    @model_validator(mode="after")
+    def _ordered(self) -> ChannelConfig:
+        if not self.pwm_min < self.pwm_trim < self.pwm_max:
+            raise ValueError(
+                f"need pwm_min < pwm_trim < pwm_max, got {self.pwm_min}/{self.pwm_trim}/"
+                f"{self.pwm_max}"
+            )
+        return self
+
+
+class SwitchConfig(Section):
+    """The inspect switch: on while the channel's PWM is at or above ``on_above_us``."""
+
+    channel: int = Field(ge=1, le=18)
+    on_above_us: int = Field(1700, ge=800, le=2200)
+
+
+class RcConfig(Section):
+    """Secondary transmitter mapping (RC_CHANNELS -> StickRequest)."""
+
+    roll: ChannelConfig = ChannelConfig(channel=1)
+    pitch: ChannelConfig = ChannelConfig(channel=2, reversed=True)
+    throttle: ChannelConfig = ChannelConfig(channel=3)
+    yaw: ChannelConfig = ChannelConfig(channel=4)
+    inspect_switch: SwitchConfig | None = SwitchConfig(channel=7)
+    stick_deadband: float = Field(0.05, ge=0.0, le=0.5, description="fraction of half-travel")
+    stale_timeout_s: float = Field(0.5, gt=0.0, le=5.0)

@@ -1,0 +1,134 @@
+# companiond SITL configuration: the flight config with a loopback link, the paper-sim
+# protection radius, scene-rendered cameras and logs under ./logs. Validate with check-config.
+# _us microseconds). Unknown keys and out-of-range values are errors. See docs/configuration.md.
+
+control:
+  law: barrier                   # barrier (default: direction-preserving, delay- and braking-aware
+                                 # stopping bound, push-out in State 4) | paper (the paper's law, faithful)
+  protection_radius_m: 2.0       # r_z: protection cylinder radius about the pole centreline, m [0.3, 50]
+  attenuation_length_m: 1.0      # lambda of the paper law: k = 1 - exp(-|r_q - r_z| / lambda), m (0, 20]
+  brake_decel_m_s2: 1.5          # a_brake the vehicle can surely achieve, barrier law, m/s^2 (0.05, 20]
+  delay_s: 0.3                   # end-to-end delay sensor -> motion the barrier allows for, s [0, 3]
+  approach_gain_1_s: 1.0         # linear cap near the boundary: v_max <= gain * (r_q - r_z), 1/s (0, 10]
+  pushout_gain_1_s: 1.0          # State 4 push-out speed per metre of breach depth, 1/s [0, 10]
+  pushout_max_m_s: 0.8           # cap on the push-out speed, m/s [0, 5]
+  max_horizontal_speed_m_s: 2.0  # full stick horizontal request, m/s (0, 20]
+  max_vertical_speed_m_s: 1.0    # full stick vertical request, m/s (0, 10]
+  max_pilot_yaw_rate_deg_s: 30.0 # full stick yaw-rate request, deg/s (0, 360]
+  detection_hold_s: 1.0          # keep a close pole "present" this long after the last detection, s [0, 10]
+  detection_hold_range_m: 6.0    # ... only if it was last seen closer than this, m [0, 50]
+  yaw:
+    kp: 3.0                      # yaw PD proportional gain (paper Table I), 1/s [0, 20]
+    kd: 4.0                      # yaw PD derivative gain (paper Table I) [0, 20]
+    deadband_deg: 3.0            # tau: |bearing| at or below it leaves yaw to the pilot, deg [0, 45]
+    rate_max_deg_s: 30.0         # yaw-rate saturation of the assisted command, deg/s (0, 180]
+
+rc:                              # the secondary (pilot's inspect) transmitter, read from RC_CHANNELS
+  roll:                          # lateral stick -> body y velocity
+    channel: 1                   # 1-based RC_CHANNELS channel [1, 18]
+    pwm_min: 1000                # PWM at full left/down, us [800, 2200]
+    pwm_trim: 1500               # PWM at centre, us
+    pwm_max: 2000                # PWM at full right/up, us
+    reversed: false              # flip the direction
+  pitch:                         # fore/aft stick -> body x velocity (stick forward = low PWM)
+    channel: 2
+    pwm_min: 1000
+    pwm_trim: 1500
+    pwm_max: 2000
+    reversed: true
+  throttle:                      # throttle stick -> vertical velocity (centre = hold altitude)
+    channel: 3
+    pwm_min: 1000
+    pwm_trim: 1500
+    pwm_max: 2000
+    reversed: false
+  yaw:                           # yaw stick -> yaw rate
+    channel: 4
+    pwm_min: 1000
+    pwm_trim: 1500
+    pwm_max: 2000
+    reversed: false
+  inspect_switch:                # Inspect is allowed while this channel reads >= on_above_us; null: no switch
+    channel: 7                   # [1, 18]
+    on_above_us: 1700            # us [800, 2200]
+  stick_deadband: 0.05           # fraction of half-travel around trim that reads as centred [0, 0.5]
+  stale_timeout_s: 0.5           # RC_CHANNELS older than this -> hold failsafe, s (0, 5]
+
+perception:
+  camera_stale_timeout_s: 0.3    # a camera's newest frame older than this counts as no data, s (0, 5]
+  level_with_attitude: true      # level the merged cloud with ATTITUDE roll/pitch before the histogram
+  cameras:                       # the paper's rig (Remark 1): two cameras pitched +30 / -30 deg
+    - name: up                   # label used in logs
+      width: 640                 # px
+      height: 480                # px
+      fx: 554.256                # focal length, px (+-30 deg horizontal at 640 px)
+      fy: 565.437                # px (+-23 deg vertical at 480 px)
+      cx: 319.5                  # principal point, px
+      cy: 239.5                  # px
+      depth_scale_m: 0.001       # metres per depth unit (RealSense default)
+      min_range_m: 0.2           # nearer depth is invalid, m
+      max_range_m: 4.0           # farther depth is invalid, m
+      mount_roll_deg: 0.0        # mount rotation camera -> body (FRD), deg
+      mount_pitch_deg: 30.0      # optical axis pitched up 30 deg
+      mount_yaw_deg: 0.0
+      position_body_m: [0.1, 0.0, -0.05]  # camera origin in the body frame (FRD), m
+    - name: down
+      width: 640
+      height: 480
+      fx: 554.256
+      fy: 565.437
+      cx: 319.5
+      cy: 239.5
+      depth_scale_m: 0.001
+      min_range_m: 0.2
+      max_range_m: 4.0
+      mount_roll_deg: 0.0
+      mount_pitch_deg: -30.0     # optical axis pitched down 30 deg
+      mount_yaw_deg: 0.0
+      position_body_m: [0.1, 0.0, 0.05]
+  detector:
+    pixel_stride: 2              # deproject every n-th pixel in x and y [1, 16]
+    voxel_m: 0.05                # voxel-grid filter size, m
+    outlier_radius_m: 0.15       # radius outlier removal: neighbourhood radius, m
+    outlier_min_neighbours: 4    # ... fewer neighbours than this = outlier
+    bin_m: 0.25                  # x-y histogram bin (the paper's 25 cm), m
+    min_points: 30               # fewer supporting points = no pole
+    min_confidence: 0.5          # lower confidence = no pole [0, 1]
+    pole_radius_m: 0.3           # prior pole radius for the visible-half correction, m
+    ground_clearance_m: 0.3      # ignore points this close above the lowest level structure, m
+
+mavlink:
+  connection: "udpin:127.0.0.1:14560"  # pymavlink-style: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT,
+                                     # /dev/ttyACM0,921600 (serial device and baud)
+  autopilot: ardupilot           # ardupilot | px4 (how modes are read, docs/autopilots.md)
+  target_system: 1               # the vehicle's MAVLink system id [1, 255]
+  target_component: 1            # the autopilot's component id [1, 255]
+  own_component: 191             # our component id (MAV_COMP_ID_ONBOARD_COMPUTER) [1, 255]
+  offboard_modes: [4]            # custom_mode values in which Inspect may run (ArduCopter GUIDED = 4;
+                                 # PX4 OFFBOARD = 393216, main mode 6 << 16)
+  setpoint_rate_hz: 20.0         # SET_POSITION_TARGET_LOCAL_NED rate while in Inspect, Hz [2, 100]
+  heartbeat_timeout_s: 2.0       # autopilot HEARTBEAT silence -> stop streaming, s (0, 30]
+  clock: autopilot               # autopilot: pace timeouts on time_boot_ms (sped-up SITL); wall: wall clock
+  streams:                       # requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz (0 = do not request)
+    rc_channels_hz: 50.0
+    attitude_hz: 50.0
+    local_position_ned_hz: 50.0
+  signing:
+    key_file: null               # path to a 32-byte MAVLink 2 signing key; null = no signing
+    link_id: 0                   # signing link id [0, 255]
+  obstacle_distance: true        # also send OBSTACLE_DISTANCE so ArduPilot AC_Avoid is a second layer
+  named_value_rate_hz: 5.0       # NAMED_VALUE_FLOAT pole range/bearing for the GCS, Hz [0, 50]
+
+service:
+  control_rate_hz: 50.0          # control step rate (also stepped on every fresh input), Hz [5, 400]
+  systemd_notify: true           # sd_notify READY/WATCHDOG when run by systemd (NOTIFY_SOCKET set)
+  camera_source:
+    kind: scene                  # realsense | synthetic | replay | scene (docs/configuration.md)
+    path: sitl_fixtures/scenes/paper-sim.yaml  # recording (replay) or scene file (scene)
+    rate_hz: 30.0                # frame rate of synthetic/scene sources, Hz
+    latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
+    seed: 0                      # noise seed of synthetic/scene sources
+  log:
+    directory: logs             # one JSON-lines log (+ .tlog) per run, never overwritten
+    tlog: true                   # also write a MAVLink .tlog of all traffic
+    level: info                  # debug | info | warning | error
