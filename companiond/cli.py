@@ -1,6 +1,7 @@
 """The ``companiond`` command line: one subcommand per module in :mod:`companiond.commands`.
 
-Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``main(args) -> int``.
+Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
+``main(args) -> int``.
 Command modules keep heavy imports (open3d, numba, matplotlib) inside ``main`` so that
 ``companiond --help`` stays fast.
 """

@@ -28,13 +28,18 @@ class SigningConfig(Section):
 class MavlinkConfig(Section):
     """The autopilot link (connection strings as pymavlink/MAVProxy: udpin:, udpout:, tcp:, dev)."""
 
-    connection: str = Field(min_length=3, description="e.g. udpin:0.0.0.0:14550, /dev/ttyACM0,921600")
+    connection: str = Field(
+        min_length=3, description="e.g. udpin:0.0.0.0:14550, tcp:HOST:PORT, /dev/ttyACM0,921600"
+    )
     autopilot: Literal["ardupilot", "px4"] = "ardupilot"
     target_system: int = Field(1, ge=1, le=255, description="the vehicle's sysid")
     target_component: int = Field(1, ge=1, le=255, description="the autopilot's compid")
     own_component: int = Field(191, ge=1, le=255, description="MAV_COMP_ID_ONBOARD_COMPUTER")
     offboard_modes: tuple[int, ...] = Field(
-        (4,), min_length=1, strict=False, description="custom_mode values that allow Inspect (Copter GUIDED = 4)"
+        (4,),
+        min_length=1,
+        strict=False,
+        description="custom_mode values that allow Inspect (Copter GUIDED = 4)",
     )
     setpoint_rate_hz: float = Field(20.0, ge=2.0, le=100.0)
     heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=30.0)

@@ -15,6 +15,9 @@ import enum
 import math
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 
 class InspectState(enum.IntEnum):
     """The paper's modes and states (Section V): Manual, then States 1-4 of Inspect mode."""
@@ -104,3 +107,17 @@ class Command:
     def hold() -> Command:
         """Zero velocity, zero yaw rate."""
         return Command(0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class DepthFrame:
+    """One depth image from camera ``camera`` (index into ``perception.cameras``).
+
+    ``depth`` is a (height, width) uint16 array in the camera's depth units (0 = invalid);
+    ``time_s`` the capture time on the service clock; ``frame_number`` as the camera counts.
+    """
+
+    camera: int
+    time_s: float
+    depth: npt.NDArray[np.uint16]
+    frame_number: int = 0
