@@ -12,6 +12,8 @@ control:
   approach_gain_1_s: 1.0         # linear cap near the boundary: v_max <= gain * (r_q - r_z), 1/s (0, 10]
   pushout_gain_1_s: 1.0          # State 4 push-out speed per metre of breach depth, 1/s [0, 10]
   pushout_max_m_s: 0.8           # cap on the push-out speed, m/s [0, 5]
+  pushout_min_m_s: 0.1           # State 4 push-out floor (zero stick at r_z still pushes out), m/s [0, 1]
+  state_hysteresis_m: 0.1        # leave State 4 only once r_q > r_z + this (enter at r_q <= r_z), m [0, 1]
   max_horizontal_speed_m_s: 2.0  # full stick horizontal request, m/s (0, 20]
   max_vertical_speed_m_s: 1.0    # full stick vertical request, m/s (0, 10]
   max_pilot_yaw_rate_deg_s: 30.0 # full stick yaw-rate request, deg/s (0, 360]
@@ -22,6 +24,8 @@ control:
     kd: 4.0                      # yaw PD derivative gain (paper Table I) [0, 20]
     deadband_deg: 3.0            # tau: |bearing| at or below it leaves yaw to the pilot, deg [0, 45]
     rate_max_deg_s: 30.0         # yaw-rate saturation of the assisted command, deg/s (0, 180]
+    orbit_feedforward: true      # add the yaw rate the commanded velocity causes (beyond the paper;
+                                 # false = the paper's PD only), bool
 
 rc:                              # the secondary (pilot's inspect) transmitter, read from RC_CHANNELS
   roll:                          # lateral stick -> body y velocity

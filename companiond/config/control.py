@@ -16,6 +16,9 @@ class YawConfig(Section):
     kd: float = Field(4.0, ge=0.0, le=20.0, description="derivative gain, dimensionless")
     deadband_deg: float = Field(3.0, ge=0.0, le=45.0, description="tau: |psi| below it = pilot yaw")
     rate_max_deg_s: float = Field(30.0, gt=0.0, le=180.0, description="saturation of uw")
+    orbit_feedforward: bool = Field(
+        True, description="add the bearing rate the commanded velocity causes (beyond the paper)"
+    )
 
 
 class ControlConfig(Section):
@@ -31,6 +34,12 @@ class ControlConfig(Section):
     )
     pushout_gain_1_s: float = Field(1.0, ge=0.0, le=10.0, description="push-out speed per metre")
     pushout_max_m_s: float = Field(0.8, ge=0.0, le=5.0, description="push-out speed cap")
+    pushout_min_m_s: float = Field(
+        0.1, ge=0.0, le=1.0, description="push-out floor in State 4 (zero stick at r_z still moves)"
+    )
+    state_hysteresis_m: float = Field(
+        0.1, ge=0.0, le=1.0, description="leave State 4 only beyond r_z + this (no S3/S4 chatter)"
+    )
     max_horizontal_speed_m_s: float = Field(2.0, gt=0.0, le=20.0)
     max_vertical_speed_m_s: float = Field(1.0, gt=0.0, le=10.0)
     max_pilot_yaw_rate_deg_s: float = Field(30.0, gt=0.0, le=360.0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import Field
 
@@ -54,6 +55,25 @@ class DetectorConfig(Section):
     min_confidence: float = Field(0.5, ge=0.0, le=1.0)
     pole_radius_m: float = Field(0.3, gt=0.0, le=2.0, description="prior for the visible-half push")
     ground_clearance_m: float = Field(0.3, ge=0.0, le=5.0)
+    # Beyond the paper (docs/perception.md): vertical-structure scoring and centreline refinement.
+    refine: Literal["cylinder", "centroid", "none"] = Field(
+        "cylinder",
+        description="cylinder: tilted-cylinder fit; centroid: 3x3-bin centroid + (2/pi) r push; "
+        "none: the paper's raw peak bin",
+    )
+    slice_m: float = Field(0.1, gt=0.01, le=1.0, description="height slice for vertical scoring")
+    min_extent_m: float = Field(0.5, gt=0.0, le=10.0, description="min vertical extent of a pole")
+    column_cell_m: float = Field(0.05, gt=0.005, le=0.5, description="x-y cell of the column test")
+    column_min_height_m: float = Field(
+        0.4, gt=0.0, le=5.0, description="a cell with less vertical presence is not pole surface"
+    )
+    gather_radius_m: float = Field(0.75, gt=0.1, le=3.0, description="candidate neighbourhood")
+    min_radius_m: float = Field(0.08, gt=0.0, le=2.0, description="smallest credible pole radius")
+    max_radius_m: float = Field(0.7, gt=0.0, le=3.0, description="largest credible pole radius")
+    max_rms_m: float = Field(0.03, gt=0.0, le=0.5, description="max RMS of the cylinder fit")
+    trim_m: float = Field(0.03, gt=0.0, le=0.5, description="fit residual beyond which a point is out")
+    max_tilt_deg: float = Field(10.0, ge=0.0, le=45.0, description="max credible pole lean")
+    max_candidates: int = Field(4, ge=1, le=32, description="columns examined per frame pair")
 
 
 class PerceptionConfig(Section):

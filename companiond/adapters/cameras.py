@@ -1,0 +1,324 @@
+"""Depth camera sources: the :class:`CameraSource` protocol and the synthetic and replay sources.
+
+A source delivers :class:`~companiond.core.types.DepthFrame` values for every camera of the rig
+(``camera`` = index into ``perception.cameras``), stamped with the capture time on the service
+clock (the ``clock`` callable the service passes in). Sources never raise out of ``frames()`` for
+bad data: a frame that cannot be produced is skipped and counted in ``errors``.
+
+- :class:`SyntheticCameraSource`: frames from a render callable, paced at ``rate_hz``; the
+  factory pre-renders a few noisy variants of a static scene at a fixed pose (bench, tests).
+- :class:`SceneCameraSource`: renders every frame from the pose the autopilot reports (the
+  ``pose_provider`` callable), in an executor thread (SITL against any autopilot).
+- :class:`ReplayCameraSource`: frames from a ``.npz`` recording (:func:`write_recording`), at the
+  recorded pacing, re-stamped on the service clock.
+
+:func:`make_camera_source` builds the configured one; it is the only place that imports the
+simulator's renderer (lazily), so the flight path never loads it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib
+import math
+from collections.abc import AsyncIterator, Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+from companiond.core.types import DepthFrame, VehicleState
+
+if TYPE_CHECKING:
+    from companiond.config import Config
+
+Clock = Callable[[], float]
+PoseProvider = Callable[[], VehicleState | None]
+# frame_number -> one depth image per camera (config order)
+RenderFn = Callable[[int], Sequence[npt.NDArray[np.uint16]]]
+# (vehicle state, frame_number) -> one depth image per camera
+PoseRenderFn = Callable[[VehicleState, int], Sequence[npt.NDArray[np.uint16]]]
+
+# the synthetic source's fixed pose: 4 m south of the default scene's pole, facing it, 3 m up
+SYNTHETIC_POSE = VehicleState(0.0, -4.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@runtime_checkable
+class CameraSource(Protocol):
+    """An asynchronous source of depth frames for every camera of the rig."""
+
+    async def start(self) -> None:
+        """Open the device or recording; raise a clear error if it cannot."""
+        ...
+
+    def frames(self) -> AsyncIterator[DepthFrame]:
+        """Frames as they are captured (an async iterator; ends when the source ends)."""
+        ...
+
+    async def close(self) -> None:
+        """Release the device; idempotent."""
+        ...
+
+
+class _PacedSource:
+    """Shared pacing: a frame set per 1/rate_hz of loop time, stamped ``clock() - latency_s``."""
+
+    def __init__(self, n_cameras: int, rate_hz: float, latency_s: float, clock: Clock) -> None:
+        if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+            raise ValueError(f"camera rate must be > 0 Hz, got {rate_hz}")
+        self.n_cameras = n_cameras
+        self.period_s = 1.0 / rate_hz
+        self.latency_s = latency_s
+        self.clock = clock
+        self.frame_number = 0
+        self.errors = 0
+        self.enabled = [True] * n_cameras  # tests: switch a camera off to make it stale
+        self._closed = asyncio.Event()
+
+    async def _tick(self, next_t: float) -> float:
+        loop = asyncio.get_running_loop()
+        delay = next_t - loop.time()
+        if delay > 0:
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._closed.wait(), delay)
+        next_t += self.period_s
+        if next_t < loop.time():
+            next_t = loop.time() + self.period_s  # fell behind: do not burst
+        return next_t
+
+    async def close(self) -> None:
+        self._closed.set()
+
+
+class SyntheticCameraSource(_PacedSource):
+    """Frames from ``render(frame_number)`` at ``rate_hz`` (see the module docstring)."""
+
+    def __init__(
+        self,
+        n_cameras: int,
+        render: RenderFn,
+        clock: Clock,
+        rate_hz: float = 30.0,
+        latency_s: float = 0.0,
+    ) -> None:
+        super().__init__(n_cameras, rate_hz, latency_s, clock)
+        self.render = render
+
+    async def start(self) -> None:
+        self._closed.clear()
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        loop = asyncio.get_running_loop()
+        next_t = loop.time()
+        while not self._closed.is_set():
+            next_t = await self._tick(next_t)
+            if self._closed.is_set():
+                return
+            try:
+                images = self.render(self.frame_number)
+            except Exception:
+                self.errors += 1
+                continue
+            t_cap = self.clock() - self.latency_s
+            n = self.frame_number
+            self.frame_number += 1
+            for i, img in enumerate(images[: self.n_cameras]):
+                if self.enabled[i]:
+                    yield DepthFrame(camera=i, time_s=t_cap, depth=img, frame_number=n)
+
+
+class SceneCameraSource(_PacedSource):
+    """Frames rendered from the newest reported pose, in an executor thread."""
+
+    def __init__(
+        self,
+        n_cameras: int,
+        render: PoseRenderFn,
+        pose_provider: PoseProvider,
+        clock: Clock,
+        rate_hz: float = 30.0,
+        latency_s: float = 0.0,
+    ) -> None:
+        super().__init__(n_cameras, rate_hz, latency_s, clock)
+        self.render = render
+        self.pose_provider = pose_provider
+
+    async def start(self) -> None:
+        self._closed.clear()
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        loop = asyncio.get_running_loop()
+        next_t = loop.time()
+        while not self._closed.is_set():
+            next_t = await self._tick(next_t)
+            if self._closed.is_set():
+                return
+            pose = self.pose_provider()
+            if pose is None:
+                continue  # no pose yet: no frame (the cameras go stale, as they should)
+            t_cap = self.clock()
+            n = self.frame_number
+            try:
+                images = await loop.run_in_executor(None, self.render, pose, n)
+            except Exception:
+                self.errors += 1
+                continue
+            self.frame_number += 1
+            t_cap -= self.latency_s
+            for i, img in enumerate(images[: self.n_cameras]):
+                if self.enabled[i]:
+                    yield DepthFrame(camera=i, time_s=t_cap, depth=img, frame_number=n)
+
+
+def write_recording(path: str | Path, frames: Sequence[DepthFrame]) -> None:
+    """Save frames as a replay recording (``.npz``: camera, time_s, frame_number, depth)."""
+    if not frames:
+        raise ValueError("a recording needs at least one frame")
+    shapes = {f.depth.shape for f in frames}
+    if len(shapes) != 1:
+        raise ValueError(f"all frames of a recording must have one shape, got {sorted(shapes)}")
+    with open(path, "xb") as fh:
+        np.savez_compressed(
+            fh,
+            camera=np.array([f.camera for f in frames], dtype=np.int32),
+            time_s=np.array([f.time_s for f in frames], dtype=np.float64),
+            frame_number=np.array([f.frame_number for f in frames], dtype=np.int64),
+            depth=np.stack([f.depth for f in frames]).astype(np.uint16),
+        )
+
+
+class ReplayCameraSource:
+    """Frames from a recording, at the recorded pacing (``speed`` x), re-stamped on ``clock``."""
+
+    def __init__(
+        self, path: str | Path, n_cameras: int, clock: Clock, speed: float = 1.0, loop: bool = False
+    ) -> None:
+        self.path = Path(path)
+        self.n_cameras = n_cameras
+        self.clock = clock
+        self.speed = speed
+        self.loop = loop
+        self.errors = 0
+        self._data: dict[str, npt.NDArray[np.generic]] | None = None
+        self._closed = asyncio.Event()
+
+    async def start(self) -> None:
+        try:
+            with np.load(self.path) as z:
+                data = {k: z[k] for k in ("camera", "time_s", "frame_number", "depth")}
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"replay recording {self.path}: cannot read ({exc})") from None
+        n = len(data["camera"])
+        if n == 0 or data["depth"].ndim != 3 or data["depth"].shape[0] != n:
+            raise ValueError(f"replay recording {self.path}: inconsistent arrays")
+        if data["depth"].dtype != np.uint16:
+            raise ValueError(f"replay recording {self.path}: depth must be uint16")
+        bad = (data["camera"] < 0) | (data["camera"] >= self.n_cameras)
+        if bad.any():
+            raise ValueError(
+                f"replay recording {self.path}: camera index outside 0..{self.n_cameras - 1}"
+            )
+        self._data = data
+        self._closed.clear()
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        if self._data is None:
+            raise RuntimeError("ReplayCameraSource.frames() before start()")
+        d = self._data
+        loop = asyncio.get_running_loop()
+        times = d["time_s"].astype(np.float64)
+        while True:
+            t0_rec = float(times[0])
+            t0_loop = loop.time()
+            for k in range(len(times)):
+                due = t0_loop + (float(times[k]) - t0_rec) / self.speed
+                delay = due - loop.time()
+                if delay > 0:
+                    with contextlib.suppress(asyncio.TimeoutError):
+                        await asyncio.wait_for(self._closed.wait(), delay)
+                if self._closed.is_set():
+                    return
+                yield DepthFrame(
+                    camera=int(d["camera"][k]),
+                    time_s=self.clock(),
+                    depth=np.ascontiguousarray(d["depth"][k]),
+                    frame_number=int(d["frame_number"][k]),
+                )
+            if not self.loop:
+                return
+
+    async def close(self) -> None:
+        self._closed.set()
+
+
+def make_camera_source(
+    cfg: Config, clock: Clock, pose_provider: PoseProvider | None = None
+) -> CameraSource:
+    """The camera source ``service.camera_source`` names (imports the renderer only when needed)."""
+    src = cfg.service.camera_source
+    n = len(cfg.perception.cameras)
+    if src.kind == "replay":
+        if src.path is None:
+            raise ValueError("service.camera_source.path: a replay source needs a recording")
+        return ReplayCameraSource(src.path, n, clock)
+    if src.kind == "realsense":
+        # the RealSense source is its own adapter module (optional: needs pyrealsense2)
+        try:
+            mod = importlib.import_module("companiond.adapters.realsense")
+        except ImportError as exc:
+            raise ValueError(
+                f"service.camera_source.kind: realsense is not available here ({exc}); "
+                "use synthetic, replay or scene"
+            ) from None
+        factory = getattr(mod, "make_source", None)
+        if factory is None:
+            raise ValueError("companiond.adapters.realsense has no make_source(cfg, clock)")
+        source: CameraSource = factory(cfg, clock)
+        return source
+
+    from companiond.sim import render as simrender  # the simulator only behind this factory
+    from companiond.sim.scene import Scene
+
+    scene = Scene()
+    if src.path is not None:
+        from companiond.sim import scene as simscene
+
+        loader = getattr(simscene, "load_scene", None)
+        if loader is None:
+            raise ValueError("service.camera_source.path: scene files are not supported yet")
+        scene = loader(src.path)
+    renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
+    noise = simrender.DepthNoise()
+    rng = np.random.default_rng(src.seed)
+
+    def render_pose(v: VehicleState, frame_number: int) -> list[npt.NDArray[np.uint16]]:
+        frames = simrender.render_rig(
+            scene,
+            cfg.perception,
+            v.north_m,
+            v.east_m,
+            v.down_m,
+            v.roll_rad,
+            v.pitch_rad,
+            v.yaw_rad,
+            0.0,
+            rng,
+            noise,
+            renderers,
+            frame_number,
+        )
+        return [f.depth for f in frames]
+
+    if src.kind == "scene":
+        if pose_provider is None:
+            raise ValueError("service.camera_source.kind scene needs the autopilot's pose")
+        return SceneCameraSource(n, render_pose, pose_provider, clock, src.rate_hz, src.latency_s)
+    variants = [render_pose(SYNTHETIC_POSE, k) for k in range(SYNTHETIC_VARIANTS)]
+    return SyntheticCameraSource(
+        n, lambda k: variants[k % len(variants)], clock, src.rate_hz, src.latency_s
+    )
+
+
+SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cycles through

@@ -1,0 +1,44 @@
+"""``companiond run --config FILE``: the flight daemon."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "run the flight daemon (MAVLink link, cameras, perception, assisted control)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of run."""
+    p.add_argument("--config", required=True, help="YAML config file (see config/companiond.yaml)")
+    p.add_argument(
+        "--log-dir", default=None, help="override service.log.directory (one log per run)"
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    """Load the config and run the daemon until SIGTERM/SIGINT."""
+    import asyncio
+    from pathlib import Path
+
+    from companiond.adapters.mavlink import parse_connection
+    from companiond.config import ConfigError, load_config
+    from companiond.service.daemon import Daemon
+
+    try:
+        cfg = load_config(args.config)
+        parse_connection(cfg.mavlink.connection)
+    except ConfigError as exc:
+        for line in exc.errors:
+            print(f"{exc.source}: {line}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"{args.config}: mavlink.connection: {exc}", file=sys.stderr)
+        return 2
+    log_dir = Path(args.log_dir) if args.log_dir else None
+    try:
+        daemon = Daemon(cfg, config_path=str(args.config), log_directory=log_dir)
+        return asyncio.run(daemon.run())
+    except OSError as exc:
+        print(f"companiond: cannot start: {exc}", file=sys.stderr)
+        return 1

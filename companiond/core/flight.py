@@ -1,0 +1,170 @@
+"""The control core's one entry point: ``step`` (state machine + law + yaw assist).
+
+Pure: the caller passes the time, the pilot's request, the newest vehicle state and any new
+detector result; ``step`` returns the new opaque state and the command (docs/control.md).
+
+Failsafe and bad-input semantics:
+- ``stick`` None (RC failsafe) or any non-finite stick value: a zero request goes through the
+  law, so in State 4 the barrier law still pushes out; yaw assist still runs in States 2-4.
+- A non-finite observation counts as a missed detection; a non-finite vehicle state as none.
+- The request is limited before the law: horizontal magnitude to ``max_horizontal_speed_m_s``
+  (direction kept), vertical to ``max_vertical_speed_m_s``, yaw to ``max_pilot_yaw_rate_deg_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from companiond.config.control import ControlConfig
+from companiond.core.control.laws import apply_law
+from companiond.core.control.state_machine import next_state
+from companiond.core.control.threat import threat_geometry
+from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
+from companiond.core.geometry import ned_to_heading_xy
+from companiond.core.tracker import (
+    PoleEstimate,
+    TrackerState,
+    initial_tracker_state,
+    observation_is_fresh_detection,
+    update_tracker,
+)
+from companiond.core.types import (
+    Command,
+    InspectState,
+    PoleObservation,
+    StickRequest,
+    VehicleState,
+)
+
+__all__ = [
+    "CoreInputs",
+    "CoreOutput",
+    "CoreState",
+    "PoleEstimate",
+    "initial_core_state",
+    "sanitize_stick",
+    "step",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class CoreInputs:
+    """Everything one control step needs; the service builds it, the core never reads a clock."""
+
+    time_s: float  # service clock
+    inspect_enabled: bool  # autopilot in an offboard mode AND inspect switch on
+    stick: StickRequest | None  # None = RC failsafe: treated as a zero request (hold)
+    vehicle: VehicleState | None  # newest ATTITUDE/LOCAL_POSITION_NED, None if unknown
+    observation: PoleObservation | None  # a NEW detector result since the last step, else None
+
+
+@dataclass(frozen=True, slots=True)
+class CoreOutput:
+    """What one step decided."""
+
+    state: InspectState
+    command: Command | None  # None exactly when state is MANUAL (send nothing)
+    pole: PoleEstimate | None
+    threat: bool  # the request was inside the threat cone
+    scale: float  # magnitude factor the law applied (1.0 = untouched)
+
+
+@dataclass(frozen=True, slots=True)
+class CoreState:
+    """Opaque memory of the core between steps."""
+
+    state: InspectState
+    tracker: TrackerState
+    fresh_bearing_rad: float | None  # bearing of the newest fresh detection (for dpsi/dt)
+    fresh_time_s: float | None
+    bearing_rate_rad_s: float
+    time_s: float  # last finite step time (stands in for a non-finite input time)
+
+
+def initial_core_state() -> CoreState:
+    """Manual, no pole known."""
+    return CoreState(InspectState.MANUAL, initial_tracker_state(), None, None, 0.0, 0.0)
+
+
+def sanitize_stick(cfg: ControlConfig, stick: StickRequest | None) -> StickRequest:
+    """The request the law sees: None or non-finite -> zero; magnitudes limited per config."""
+    if stick is None:
+        return StickRequest.zero()
+    vals = (stick.vx_m_s, stick.vy_m_s, stick.vz_m_s, stick.yaw_rate_rad_s)
+    if not all(math.isfinite(v) for v in vals):
+        return StickRequest(0.0, 0.0, 0.0, 0.0, stick.inspect_switch)
+    vx, vy, vz, w = vals
+    h_max = cfg.max_horizontal_speed_m_s
+    speed = math.hypot(vx, vy)
+    if speed > h_max:
+        vx, vy = vx * h_max / speed, vy * h_max / speed
+    v_max = cfg.max_vertical_speed_m_s
+    w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
+    return StickRequest(
+        vx, vy, max(-v_max, min(v_max, vz)), max(-w_max, min(w_max, w)), stick.inspect_switch
+    )
+
+
+def measured_approach_m_s(vehicle: VehicleState | None, bearing_rad: float) -> float:
+    """The vehicle's measured horizontal speed toward the pole (0 when unknown or non-finite).
+
+    From LOCAL_POSITION_NED vx/vy rotated into the heading frame; the barrier law subtracts the
+    distance it covers over the delay from r_q - r_z.
+    """
+    if vehicle is None:
+        return 0.0
+    vals = (vehicle.vn_m_s, vehicle.ve_m_s, vehicle.yaw_rad, bearing_rad)
+    if not all(math.isfinite(x) for x in vals):
+        return 0.0
+    hx, hy = ned_to_heading_xy(vehicle.vn_m_s, vehicle.ve_m_s, vehicle.yaw_rad)
+    return hx * math.cos(bearing_rad) + hy * math.sin(bearing_rad)
+
+
+def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
+    """Advance the core by one control step.
+
+    Order: tracker (fresh detection or hold/propagation), bearing rate from consecutive fresh
+    detections, state transition, horizontal law (the barrier also uses the vehicle's measured
+    approach speed), yaw assist (PD plus the orbit feedforward of the commanded velocity). The
+    vertical request always passes. In Manual the command is None (the autopilot flies from the master transmitter)
+    but the tracker keeps running so Inspect starts warm.
+    """
+    req = sanitize_stick(cfg, inp.stick)
+    time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s
+    tracker, pole = update_tracker(cfg, st.tracker, time_s, inp.observation, inp.vehicle)
+
+    fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s
+    if pole is None:
+        fresh_b, fresh_t, rate = None, None, 0.0
+    elif observation_is_fresh_detection(inp.observation):
+        rate = bearing_rate_rad_s(fresh_b, fresh_t, pole.bearing_rad, pole.last_seen_s, rate)
+        fresh_b, fresh_t = pole.bearing_rad, pole.last_seen_s
+    elif pole.held:
+        rate = 0.0  # no measured bearing rate during a hold: P term only
+
+    threat = False
+    if pole is not None:
+        geo = threat_geometry(
+            req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, cfg.protection_radius_m
+        )
+        threat = geo.threat
+    state = next_state(
+        cfg, st.state, inp.inspect_enabled, None if pole is None else pole.range_m, threat
+    )
+    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s)
+    if state is InspectState.MANUAL:
+        return new_st, CoreOutput(state, None, pole, threat, 1.0)
+    if state is InspectState.S1_NO_DETECTION or pole is None:
+        cmd = Command(req.vx_m_s, req.vy_m_s, req.vz_m_s, req.yaw_rate_rad_s)
+        return new_st, CoreOutput(state, cmd, pole, False, 1.0)
+
+    approach = measured_approach_m_s(inp.vehicle, pole.bearing_rad)
+    law = apply_law(cfg, state, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
+    ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)
+    w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
+    uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)
+    cmd = Command(law.vx_m_s, law.vy_m_s, req.vz_m_s, uw)
+    if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
+        cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
+    return new_st, CoreOutput(state, cmd, pole, law.threat, law.scale)

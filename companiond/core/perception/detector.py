@@ -1,0 +1,467 @@
+"""The two-camera pole detector: depth frames -> :class:`PoleObservation` (heading frame).
+
+The paper's pipeline (Section IV.B; paper-notes "Perception"): deproject both depth images
+(every ``pixel_stride``-th pixel), move them to the body frame with the static extrinsics, level
+them with ATTITUDE roll/pitch, merge, voxel-grid filter, radius outlier removal, x-y histogram with
+``bin_m`` bins, the peak bin is the pole. The first steps run as one fused compiled pass per
+camera (:mod:`companiond.core.perception.kernels`).
+
+Beyond the paper (docs/perception.md):
+- Scoring: a bin's score is the vertical extent of what stands in its 3x3 block (the number of
+  distinct ``slice_m`` height slices occupied), not its point count, so flat ground, a crossarm
+  or speckle cannot outvote a pole. Candidates are examined best first.
+- Column test: within ``gather_radius_m`` of a candidate only points in ``column_cell_m`` x-y
+  cells occupied over at least ``column_min_height_m`` of height are kept (pole surface, not the
+  ground around it, the crossarm or the wires).
+- Refinement (``refine``): ``cylinder`` fits a slightly tilted cylinder (centre, lean, radius) by
+  Gauss-Newton with trimming and reads the centreline at the vehicle's height; ``centroid`` takes
+  the column points' centroid and pushes it back by (2/pi) r along the bearing (the centroid of a
+  visible half-circle's arc); ``none`` reports the paper's raw peak bin.
+- Credibility: the fit must give a radius in [min_radius_m, max_radius_m], an RMS residual under
+  ``max_rms_m``, a lean under ``max_tilt_deg``, a surface that faces the vehicle, at least
+  ``min_points`` supporting voxels and ``min_extent_m`` of height; a wall (no curvature), a blob
+  (radius changing with height) or ground fail. Of the credible candidates the nearest wins (it is
+  the one the vehicle can hit).
+
+Bad input never raises: a None frame, an unknown camera index, a wrong shape or dtype, NaN, 0
+or out-of-range depth are skipped (``DetectionDetail.rejected`` says why) and the answer is
+``PoleObservation.none`` when nothing credible is left. Pure: no I/O, no clock; not thread-safe
+(the detector owns preallocated scratch memory).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companiond.config.perception import PerceptionConfig
+from companiond.core.perception import kernels as k
+from companiond.core.perception.camera import body_to_level, camera_to_body
+from companiond.core.types import DepthFrame, PoleObservation
+
+_TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
+
+
+@dataclass(frozen=True, slots=True)
+class _Camera:
+    cfg_index: int
+    shape: tuple[int, int]
+    r_cb: NDArray[np.float64]
+    t_cb: NDArray[np.float64]
+    ray_x: NDArray[np.float64]  # optical x / z of the strided columns
+    ray_y: NDArray[np.float64]  # optical y / z of the strided rows
+    top_rays_body: NDArray[np.float64]  # (w, 3) directions of the image's top row, body frame
+    depth_scale_m: float
+    min_range_m: float
+    max_range_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Candidate:
+    """One examined column (diagnostics): centre in the heading frame and why it passed or not."""
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    rms_m: float
+    n_points: int
+    extent_m: float
+    credible: bool
+    reason: str
+
+
+@dataclass(frozen=True, slots=True)
+class DetectionDetail:
+    """Everything one detection computed: our observation, the paper's raw peak-bin output on
+    the same cloud, cloud sizes and the examined candidates."""
+
+    observation: PoleObservation
+    paper: PoleObservation
+    n_points: int  # valid deprojected points
+    n_voxels: int
+    n_kept: int  # voxels after radius outlier removal
+    radius_m: float  # fitted pole radius (nan when none)
+    candidates: tuple[Candidate, ...]
+    rejected: tuple[str, ...]  # frames that could not be used, and why
+
+
+class Detector:
+    """The pole detector for one camera rig and parameter set (precomputes ray tables)."""
+
+    def __init__(self, cfg: PerceptionConfig) -> None:
+        self.cfg = cfg
+        self.det = cfg.detector
+        s = self.det.pixel_stride
+        cams = []
+        for i, c in enumerate(cfg.cameras):
+            r, t = camera_to_body(c)
+            u = np.arange(0, c.width, s, dtype=np.float64)
+            v = np.arange(0, c.height, s, dtype=np.float64)
+            top_u = np.arange(c.width, dtype=np.float64)
+            top = np.stack(
+                [(top_u - c.cx) / c.fx, np.full(c.width, (0.0 - c.cy) / c.fy), np.ones(c.width)],
+                axis=1,
+            )
+            cams.append(
+                _Camera(
+                    cfg_index=i,
+                    shape=(c.height, c.width),
+                    r_cb=r,
+                    t_cb=t,
+                    ray_x=(u - c.cx) / c.fx,
+                    ray_y=(v - c.cy) / c.fy,
+                    top_rays_body=top @ r.T,
+                    depth_scale_m=c.depth_scale_m,
+                    min_range_m=c.min_range_m,
+                    max_range_m=c.max_range_m,
+                )
+            )
+        self._cams = tuple(cams)
+        # Histogram extent: every camera's farthest point plus its offset, rounded up to bins.
+        reach = max(c.max_range_m / math.cos(math.radians(60.0)) for c in cfg.cameras)
+        reach = min(reach, 12.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
+        self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
+        self._scratch = k.VoxelScratch()
+
+    # -- public API ---------------------------------------------------------------------------
+
+    def detect(
+        self,
+        frames: Sequence[DepthFrame | None],
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        time_s: float | None = None,
+    ) -> PoleObservation:
+        """The pole in this frame pair, or ``PoleObservation.none``. Never raises on bad data.
+
+        ``frames[i]`` is a camera's newest frame or None; each frame's ``camera`` index selects its
+        extrinsic. ``roll_rad``/``pitch_rad`` (ATTITUDE) level the cloud when
+        ``perception.level_with_attitude``. ``time_s`` defaults to the newest frame's time.
+        """
+        return self.detect_detail(frames, roll_rad, pitch_rad, time_s).observation
+
+    def detect_detail(
+        self,
+        frames: Sequence[DepthFrame | None],
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        time_s: float | None = None,
+    ) -> DetectionDetail:
+        """As :meth:`detect`, with the paper's raw output and the diagnostics beside it."""
+        det = self.det
+        rejected: list[str] = []
+        level = self._level(roll_rad, pitch_rad, rejected)
+        usable, newest = self._usable(frames, rejected)
+        t_obs = float(time_s) if time_s is not None else newest
+        sc = self._scratch
+        stamp = sc.next_stamp()
+        n_slots = 0
+        n_points = 0
+        inv_voxel = 1.0 / det.voxel_m
+        for cam, depth in usable:
+            m = level @ cam.r_cb
+            t = level @ cam.t_cb
+            n_slots, n_pts = k.accumulate_voxels(
+                depth,
+                det.pixel_stride,
+                cam.depth_scale_m,
+                cam.min_range_m,
+                cam.max_range_m,
+                cam.ray_x,
+                cam.ray_y,
+                m,
+                t,
+                inv_voxel,
+                sc.keys,
+                sc.stamps,
+                sc.sums,
+                sc.counts,
+                sc.slots,
+                n_slots,
+                stamp,
+                sc.mask,
+            )
+            n_points += n_pts
+        if n_slots >= sc.max_voxels:
+            rejected.append("voxel table full: cloud truncated")
+        pts, _ = k.voxel_centroids(sc.sums, sc.counts, sc.slots, n_slots)
+        keep = k.radius_filter(
+            pts,
+            det.outlier_radius_m,
+            det.outlier_min_neighbours,
+            sc.c_keys,
+            sc.c_stamps,
+            sc.c_head,
+            sc.c_next,
+            stamp,
+            sc.mask,
+        )
+        n_kept = int(keep.sum())
+        none = PoleObservation.none(t_obs, n_kept)
+        if n_kept < det.min_points:
+            return DetectionDetail(
+                none, none, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
+            )
+        z0 = -0.5 * k.N_SLICES * det.slice_m
+        counts, occ = k.column_histogram(pts, keep, det.bin_m, self._half_m, det.slice_m, z0)
+        paper = self._paper(counts, t_obs)
+        if det.refine == "none":
+            obs = paper
+            return DetectionDetail(
+                obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
+            )
+        extent = k.block_extent(occ, counts)
+        best, cands = self._examine(pts, keep, counts, extent, level)
+        if best is None:
+            return DetectionDetail(
+                none, paper, n_points, n_slots, n_kept, math.nan, cands, tuple(rejected)
+            )
+        cx, cy, r, n_sup, conf, top = best
+        obs = PoleObservation(
+            time_s=t_obs,
+            detected=True,
+            range_m=math.hypot(cx, cy),
+            bearing_rad=math.atan2(cy, cx),
+            top_above_vehicle_m=top,
+            n_points=n_sup,
+            confidence=conf,
+        )
+        return DetectionDetail(obs, paper, n_points, n_slots, n_kept, r, cands, tuple(rejected))
+
+    # -- steps ------------------------------------------------------------------------------
+
+    def _level(self, roll: float, pitch: float, rejected: list[str]) -> NDArray[np.float64]:
+        if not self.cfg.level_with_attitude:
+            return np.eye(3)
+        if not (math.isfinite(roll) and math.isfinite(pitch)):
+            rejected.append("attitude not finite: cloud not levelled")
+            return np.eye(3)
+        return body_to_level(roll, pitch)
+
+    def _usable(
+        self, frames: Sequence[DepthFrame | None], rejected: list[str]
+    ) -> tuple[list[tuple[_Camera, NDArray]], float]:
+        """The frames that can be used, and the newest capture time among them (nan if none)."""
+        out: list[tuple[_Camera, NDArray]] = []
+        seen: set[int] = set()
+        newest = math.nan
+        try:
+            items = list(frames)
+        except TypeError:
+            rejected.append("frames is not a sequence")
+            return out, newest
+        for f in items:
+            if f is None:
+                continue
+            cam_i = getattr(f, "camera", None)
+            if not isinstance(cam_i, int) or not (0 <= cam_i < len(self._cams)):
+                rejected.append(f"unknown camera index {cam_i!r}")
+                continue
+            if cam_i in seen:
+                rejected.append(f"camera {cam_i}: second frame in one pair ignored")
+                continue
+            cam = self._cams[cam_i]
+            depth = k.as_depth_array(getattr(f, "depth", None), cam.shape)
+            if depth is None:
+                d = getattr(f, "depth", None)
+                what = f"shape {d.shape} dtype {d.dtype}" if isinstance(d, np.ndarray) else type(d)
+                rejected.append(f"camera {cam_i}: unusable depth ({what}), expected {cam.shape}")
+                continue
+            seen.add(cam_i)
+            out.append((cam, depth))
+            t = getattr(f, "time_s", math.nan)
+            if isinstance(t, int | float) and math.isfinite(t) and not (t <= newest):
+                newest = float(t)
+        return out, newest
+
+    def _bin_centre(self, bx: int, by: int) -> tuple[float, float]:
+        b = self.det.bin_m
+        return -self._half_m + (bx + 0.5) * b, -self._half_m + (by + 0.5) * b
+
+    def _paper(self, counts: NDArray[np.int64], t_obs: float) -> PoleObservation:
+        """The paper's output: the centre of the bin with the most points."""
+        flat = int(np.argmax(counts))
+        bx, by = divmod(flat, counts.shape[1])
+        n = int(counts[bx, by])
+        if n < self.det.min_points:
+            return PoleObservation.none(t_obs, n)
+        x, y = self._bin_centre(bx, by)
+        return PoleObservation(
+            time_s=t_obs,
+            detected=True,
+            range_m=math.hypot(x, y),
+            bearing_rad=math.atan2(y, x),
+            n_points=n,
+            confidence=1.0,
+        )
+
+    def _examine(
+        self,
+        pts: NDArray[np.float64],
+        keep: NDArray[np.bool_],
+        counts: NDArray[np.int64],
+        extent: NDArray[np.int64],
+        level: NDArray[np.float64],
+    ) -> tuple[tuple[float, float, float, int, float, float | None] | None, tuple[Candidate, ...]]:
+        det = self.det
+        min_slices = max(1, math.ceil(det.min_extent_m / det.slice_m))
+        col_slices = max(1, math.ceil(det.column_min_height_m / det.slice_m))
+        score = extent.astype(np.float64)
+        cands: list[Candidate] = []
+        best: tuple[float, float, float, int, float, float | None] | None = None
+        best_range = math.inf
+        for _ in range(det.max_candidates):
+            flat = int(np.argmax(score))
+            bx, by = divmod(flat, score.shape[1])
+            if score[bx, by] < min_slices:
+                break
+            # Centre of mass of the 3x3 block's points as the gathering centre.
+            x0, y0 = self._block_centroid(counts, bx, by)
+            idx = k.column_points(
+                pts, keep, x0, y0, det.gather_radius_m, det.column_cell_m, det.slice_m, col_slices
+            )
+            cand, result = self._refine(pts, idx, keep, level)
+            cands.append(cand)
+            # Suppress every bin within the gathering radius of this candidate.
+            self._suppress(score, cand.x_m if cand.credible else x0, cand.y_m if cand.credible
+                           else y0, det.gather_radius_m + det.bin_m)
+            score[bx, by] = -1.0
+            if result is not None:
+                rng = math.hypot(result[0], result[1])
+                if rng < best_range:
+                    best, best_range = result, rng
+        return best, tuple(cands)
+
+    def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
+        nb = counts.shape[0]
+        sx = sy = sw = 0.0
+        for ax in range(max(0, bx - 1), min(nb, bx + 2)):
+            for ay in range(max(0, by - 1), min(nb, by + 2)):
+                w = float(counts[ax, ay])
+                x, y = self._bin_centre(ax, ay)
+                sx, sy, sw = sx + w * x, sy + w * y, sw + w
+        if sw <= 0.0:
+            return self._bin_centre(bx, by)
+        return sx / sw, sy / sw
+
+    def _suppress(self, score: NDArray[np.float64], x: float, y: float, radius: float) -> None:
+        b = self.det.bin_m
+        nb = score.shape[0]
+        lo_x = max(0, int((x - radius + self._half_m) / b))
+        hi_x = min(nb - 1, int((x + radius + self._half_m) / b))
+        lo_y = max(0, int((y - radius + self._half_m) / b))
+        hi_y = min(nb - 1, int((y + radius + self._half_m) / b))
+        score[lo_x : hi_x + 1, lo_y : hi_y + 1] = -1.0
+
+    def _refine(
+        self,
+        pts: NDArray[np.float64],
+        idx: NDArray[np.int64],
+        keep: NDArray[np.bool_],
+        level: NDArray[np.float64],
+    ) -> tuple[Candidate, tuple[float, float, float, int, float, float | None] | None]:
+        det = self.det
+        n = int(idx.size)
+        if n < det.min_points:
+            c = pts[idx, :2].mean(axis=0) if n else np.array([math.nan, math.nan])
+            return Candidate(float(c[0]), float(c[1]), math.nan, math.nan, n, 0.0, False,
+                             "too few column points"), None
+        sel = pts[idx]
+        cxy = sel[:, :2].mean(axis=0)
+        dist0 = float(np.hypot(cxy[0], cxy[1]))
+        ux, uy = (cxy / dist0) if dist0 > 1e-6 else (1.0, 0.0)
+        push = (2.0 / math.pi) * det.pole_radius_m
+        cx0, cy0 = cxy[0] + push * ux, cxy[1] + push * uy
+        z_extent = float(sel[:, 2].max() - sel[:, 2].min())
+        if det.refine == "centroid":
+            extent = z_extent
+            ok = extent >= det.min_extent_m
+            top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
+            conf = min(1.0, extent / (3.0 * det.min_extent_m)) if ok else 0.0
+            cand = Candidate(float(cx0), float(cy0), det.pole_radius_m, math.nan, n, extent, ok,
+                             "ok" if ok else "too little height")
+            return cand, ((cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
+        fit_tilt = z_extent >= 1.0
+        cx, cy, ax, ay, r, rms, nin, ok = k.fit_tilted_cylinder(
+            pts, idx, cx0, cy0, det.pole_radius_m, fit_tilt, 10, det.trim_m
+        )
+        reason = "ok"
+        extent = 0.0
+        if ok:
+            # Inlier height extent.
+            e = sel[:, :2] - np.array([cx, cy]) - np.outer(sel[:, 2], [ax, ay])
+            res = np.abs(np.hypot(e[:, 0], e[:, 1]) - r)
+            inl = res <= max(det.trim_m, 3.0 * rms)
+            extent = float(np.ptp(sel[inl, 2])) if inl.any() else 0.0
+            # The visible surface faces the vehicle: its centre is beyond the points.
+            d_pts = float(np.mean(np.hypot(sel[inl, 0], sel[inl, 1]))) if inl.any() else math.inf
+        if not ok:
+            reason = "fit failed"
+        elif not (det.min_radius_m <= r <= det.max_radius_m):
+            reason = f"radius {r:.2f} m"
+        elif rms > det.max_rms_m:
+            reason = f"rms {rms:.3f} m"
+        elif math.degrees(math.atan(math.hypot(ax, ay))) > det.max_tilt_deg:
+            reason = "lean"
+        elif nin < det.min_points:
+            reason = "too few inliers"
+        elif extent < det.min_extent_m:
+            reason = "too little height"
+        elif math.hypot(cx, cy) <= d_pts:
+            reason = "surface faces away"
+        credible = reason == "ok"
+        conf = 0.0
+        if credible:
+            conf = (
+                min(1.0, extent / (3.0 * det.min_extent_m))
+                * max(0.0, 1.0 - (rms / det.max_rms_m) ** 2)
+                * min(1.0, nin / (3.0 * det.min_points))
+            ) ** (1.0 / 3.0)
+            if conf < det.min_confidence:
+                credible, reason = False, f"confidence {conf:.2f}"
+        cand = Candidate(float(cx), float(cy), float(r), float(rms), int(nin), extent, credible,
+                         reason)
+        if not credible:
+            return cand, None
+        top = self._top(pts, keep, cx, cy, ax, ay, r, level)
+        return cand, (float(cx), float(cy), float(r), int(nin), float(conf), top)
+
+    def _top(
+        self,
+        pts: NDArray[np.float64],
+        keep: NDArray[np.bool_],
+        cx: float,
+        cy: float,
+        ax: float,
+        ay: float,
+        r: float,
+        level: NDArray[np.float64],
+    ) -> float | None:
+        """Height of the pole top above the vehicle when the cameras could see above it."""
+        z = pts[:, 2]
+        ex = pts[:, 0] - cx - ax * z
+        ey = pts[:, 1] - cy - ay * z
+        near = keep & (np.hypot(ex, ey) <= r + 0.1)
+        if not near.any():
+            return None
+        top_h = float(-z[near].min())
+        rng = math.hypot(cx, cy)
+        bearing = math.atan2(cy, cx)
+        # Highest elevation any camera's top image row reaches near this bearing.
+        best = -math.inf
+        for cam in self._cams:
+            d = cam.top_rays_body @ level.T
+            az = np.arctan2(d[:, 1], d[:, 0])
+            el = np.arctan2(-d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+            near_b = np.abs(np.angle(np.exp(1j * (az - bearing)))) < math.radians(3.0)
+            if near_b.any():
+                best = max(best, float(el[near_b].max()))
+        if not math.isfinite(best):
+            return None
+        if math.atan2(top_h, max(rng - r, 1e-3)) < best - _TOP_MARGIN_RAD:
+            return top_h
+        return None

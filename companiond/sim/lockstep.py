@@ -1,0 +1,333 @@
+"""In-process lockstep SITL on simulated time: no sockets, no wall clock, the daemon's own code.
+
+One flight drives the SAME :class:`companiond.service.controller.Controller` (the daemon's sans-I/O
+heart), :class:`companiond.core.perception.detector.Detector` and renderer
+(:func:`companiond.sim.render.render_rig`) as ``companiond run`` / ``companiond sitl``, against the
+:class:`~companiond.sim.autopilot.AutopilotCore` (the simulated autopilot's logic without its
+MAVLink endpoint). Time advances in 5 ms steps; inside each the autopilot and vehicle run at
+400 Hz. Delays modelled: camera capture-to-detection latency (``sensor.latency_s``, frames
+delivered then) and the MAVLink link delay both ways (``link_delay_s``).
+
+Per step: the pilot's sticks -> the receiver channels; due setpoints -> the autopilot; the
+autopilot's telemetry -> ``Controller.on_*`` (after the link delay); camera captures at
+``sensor.rate_hz`` rendered from the true pose, delivered after the latency to the detector and
+``Controller.on_observation``; ``Controller.tick`` at ``service.control_rate_hz`` and on every fresh
+detection; truth (range, clearance, contacts) sampled at 100 Hz, logged at 20 Hz.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companiond.config import Config
+from companiond.core.types import DepthFrame, PoleObservation
+from companiond.sim.autopilot import (
+    Attitude,
+    AutopilotCore,
+    AutopilotParams,
+    Heartbeat,
+    LocalPositionNed,
+    RcChannels,
+    StatusText,
+)
+from companiond.sim.metrics import summarize
+from companiond.sim.pilots import RcEncoder
+from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
+from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
+
+STEP_S = 0.005
+TRUTH_RATE_HZ = 100.0
+SIM_LOG_RATE_HZ = 20.0
+
+DetectFn = Callable[[Sequence[DepthFrame | None], float, float, float], PoleObservation]
+
+
+@dataclass
+class FlightLog:
+    """What a lockstep flight recorded (kept in memory; :meth:`write` puts it on disk)."""
+
+    daemon: list[dict[str, Any]] = field(default_factory=list)
+    sim: list[dict[str, Any]] = field(default_factory=list)
+
+    def write(self, stem: Path) -> tuple[Path, Path]:
+        """``<stem>.jsonl`` (daemon-format records) and ``<stem>.sim.jsonl`` (truth)."""
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        a, b = stem.with_suffix(".jsonl"), stem.with_suffix(".sim.jsonl")
+        for path, recs in ((a, self.daemon), (b, self.sim)):
+            with open(path, "w", encoding="utf-8") as fh:
+                for r in recs:
+                    fh.write(json.dumps(r, separators=(",", ":")) + "\n")
+        return a, b
+
+
+def scene_record(scn: Scenario) -> dict[str, Any]:
+    """The scene as JSON (``sim_start.scene``, ``run_start.scene``)."""
+    return json.loads(json.dumps(asdict(scn.scene)))
+
+
+def _noise(scn: Scenario) -> Any:
+    from companiond.sim.render import DepthNoise
+
+    s = scn.sensor
+    if not s.noise:
+        return DepthNoise.off()
+    return DepthNoise(hole_fraction=s.hole_fraction, speckle_fraction=s.speckle_fraction)
+
+
+def fly(
+    scn: Scenario,
+    cfg: Config,
+    seed: int = 0,
+    record: bool = True,
+    detect: DetectFn | None = None,
+    ap_params: AutopilotParams | None = None,
+) -> tuple[dict[str, Any], FlightLog]:
+    """Fly one scenario in lockstep with the daemon config ``cfg`` (already the scenario's, see
+    :meth:`Scenario.config`); return the summary and the logs (``record`` False keeps only what
+    the summary needs)."""
+    from companiond.service.controller import Controller
+    from companiond.sim.render import DepthRenderer, render_rig
+
+    if detect is None:
+        from companiond.core.perception.detector import Detector
+
+        det = Detector(cfg.perception)
+
+        def detect(frames: Sequence[DepthFrame | None], r: float, p: float, t: float) -> Any:
+            return det.detect(frames, r, p, time_s=t)
+
+    law = cfg.control.law
+    r_z = cfg.control.protection_radius_m
+    rng = np.random.default_rng(seed)
+    wind = Wind(scn.wind, np.random.default_rng(seed + 1))
+    for t_g, vec, dur in scn.gusts:
+        wind.add_gust(t_g, vec, dur)
+    vehicle = Vehicle(scn.vehicle, scn.start_ned_m, scn.start_yaw_rad, wind)
+    ap = ap_params or AutopilotParams()
+    core = AutopilotCore(vehicle, ap)
+    # the daemon asks for its streams with SET_MESSAGE_INTERVAL (mavlink.streams)
+    st = cfg.mavlink.streams
+    for msg, hz in ((65, st.rc_channels_hz), (30, st.attitude_hz), (32, st.local_position_ned_hz)):
+        if hz > 0:
+            core.set_message_interval(msg, 1e6 / hz)
+    ctl = Controller(cfg)
+    enc = RcEncoder(cfg.rc, ap)
+    pilot = scn.make_pilot(r_z)
+    renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
+    noise = _noise(scn)
+    bursts = dropout_schedule(scn.sensor, scn.duration_s, seed + 2)
+    contacts = ContactMonitor(scn.scene, scn.vehicle.radius_m)
+    pole_r = scn.scene.pole.radius_m if scn.scene.pole is not None else None
+    max_range = max(c.max_range_m for c in cfg.perception.cameras)
+    n_cams = len(cfg.perception.cameras)
+    log = FlightLog()
+    link = scn.link_delay_s
+    to_daemon: deque[tuple[float, Any]] = deque()
+    to_ap: deque[tuple[float, tuple[float, float, float, float]]] = deque()
+    frames_due: deque[tuple[float, float, list[DepthFrame] | None]] = deque()
+    cam_period = 1.0 / scn.sensor.rate_hz
+    latency = scn.sensor.latency_s
+    next_cap = 0.0
+    ctl_period = 1.0 / cfg.service.control_rate_hz
+    next_tick = 0.0
+    truth_period = 1.0 / TRUTH_RATE_HZ
+    next_truth = 0.0
+    log_every = round(TRUTH_RATE_HZ / SIM_LOG_RATE_HZ)
+    n_truth = 0
+    sim_t: list[float] = []
+    sim_r: list[float] = []
+    tick_t: list[float] = []
+    tick_s: list[int] = []
+    det_t: list[float] = []
+    det_hit: list[bool] = []
+    det_in: list[bool] = []
+    cap_range: dict[float, float] = {}
+    setpoints = 0
+    frame_no = 0
+    last_att = (0.0, 0.0)
+
+    if record:
+        log.sim.append(
+            {
+                "event": "sim_start",
+                "t": 0.0,
+                "scenario": scn.name,
+                "law": law,
+                "seed": seed,
+                "scene": scene_record(scn),
+                "vehicle_radius_m": scn.vehicle.radius_m,
+                "protection_radius_m": r_z,
+                "mode": "lockstep",
+            }
+        )
+        log.daemon.append(
+            {
+                "event": "run_start",
+                "t": 0.0,
+                "schema": 1,
+                "law": law,
+                "protection_radius_m": r_z,
+                "connection": "lockstep",
+                "cameras": n_cams,
+                "scene": scene_record(scn),
+            }
+        )
+
+    def do_tick(t: float) -> None:
+        nonlocal setpoints
+        out = ctl.tick(t)
+        tick_t.append(t)
+        tick_s.append(int(out.state))
+        if out.setpoint_ned is not None:
+            to_ap.append((t + link, out.setpoint_ned))
+            setpoints += 1
+        if record:
+            for ev in out.events:
+                log.daemon.append({"t": t, **ev})
+            log.daemon.append(out.record)
+
+    t = 0.0
+    end = scn.duration_s
+    while t < end - 1e-9:
+        # pilot -> receiver
+        core.set_radio(enc.channels(pilot(t, vehicle.state())))
+        # setpoints arriving at the autopilot
+        while to_ap and to_ap[0][0] <= t + 1e-9:
+            vn, ve, vd, yr = to_ap.popleft()[1]
+            core.on_set_position_target_local_ned(1, 0x05C7, vn, ve, vd, yr)
+        t_next = min(end, t + STEP_S)
+        for tel in core.advance(t_next):
+            to_daemon.append((core.time_s + link, tel))
+        # telemetry arriving at the daemon (service clock = autopilot clock)
+        while to_daemon and to_daemon[0][0] <= t_next + 1e-9:
+            ta, tel = to_daemon.popleft()
+            if isinstance(tel, Heartbeat):
+                ctl.on_heartbeat(ta, tel.custom_mode, tel.base_mode, tel.system_status)
+            elif isinstance(tel, RcChannels):
+                ctl.on_rc_channels(ta, tel.chancount, tel.channels_us, tel.rssi)
+            elif isinstance(tel, Attitude):
+                ctl.on_attitude(ta, tel.roll_rad, tel.pitch_rad, tel.yaw_rad, tel.yawspeed)
+                last_att = (tel.roll_rad, tel.pitch_rad)
+            elif isinstance(tel, LocalPositionNed):
+                ctl.on_local_position(ta, tel.x, tel.y, tel.z, tel.vx, tel.vy, tel.vz)
+            elif isinstance(tel, StatusText) and "Radio Failsafe" in tel.text:
+                ctl.on_rc_failsafe(ta, "Cleared" not in tel.text)
+        t = t_next
+        pos = tuple(vehicle.truth.pos)
+        # camera capture from the true pose
+        while next_cap <= t + 1e-9:
+            tc = next_cap
+            next_cap += cam_period
+            truth_range = horizontal_range_m(scn.scene, pos)  # type: ignore[arg-type]
+            cap_range[tc] = truth_range
+            if in_dropout(bursts, tc):
+                if scn.sensor.dropout_mode == "drop":
+                    continue
+                empty = [np.zeros((c.height, c.width), np.uint16) for c in cfg.perception.cameras]
+                frames = [DepthFrame(i, tc, d, frame_no) for i, d in enumerate(empty)]
+            else:
+                s = vehicle.truth
+                frames = render_rig(
+                    scn.scene,
+                    cfg.perception,
+                    s.pos[0],
+                    s.pos[1],
+                    s.pos[2],
+                    s.roll_rad,
+                    s.pitch_rad,
+                    s.yaw_rad,
+                    tc,
+                    rng,
+                    noise,
+                    renderers,
+                    frame_no,
+                )
+            frame_no += 1
+            frames_due.append((tc + latency, tc, frames))
+        # frames arriving at the detector
+        fresh_obs = False
+        while frames_due and frames_due[0][0] <= t + 1e-9:
+            _, tc, frames = frames_due.popleft()
+            assert frames is not None
+            for f in frames:
+                ctl.on_camera_frame(tc, f.camera)
+            ok = ctl.cameras_ok(t)
+            use = [f if ok[f.camera] else None for f in frames]
+            obs = detect(use, last_att[0], last_att[1], tc)
+            ctl.on_observation(t, obs, (t - tc) * 1000.0)
+            det_t.append(tc)
+            det_hit.append(bool(obs.detected))
+            det_in.append(bool(cap_range.pop(tc, math.inf) <= max_range))
+            fresh_obs = True
+        # control
+        if t + 1e-9 >= next_tick or fresh_obs:
+            do_tick(t)
+            if t + 1e-9 >= next_tick:
+                next_tick += ctl_period
+        # truth
+        if t + 1e-9 >= next_truth:
+            next_truth += truth_period
+            rq = horizontal_range_m(scn.scene, pos)  # type: ignore[arg-type]
+            sim_t.append(t)
+            sim_r.append(rq)
+            for c in contacts.check(t, pos):  # type: ignore[arg-type]
+                if record:
+                    log.sim.append(
+                        {"event": "contact", "t": t, "object": c.object, "depth_m": c.depth_m}
+                    )
+            if record and n_truth % log_every == 0:
+                s = vehicle.truth
+                log.sim.append(
+                    {
+                        "event": "sim_state",
+                        "t": round(t, 4),
+                        "pos_ned": [round(x, 4) for x in s.pos],
+                        "vel_ned": [round(x, 4) for x in s.vel],
+                        "yaw_rad": round(s.yaw_rad, 5),
+                        "range_true_m": round(rq, 4),
+                        "clearance_m": None
+                        if pole_r is None
+                        else round(rq - pole_r - scn.vehicle.radius_m, 4),
+                        "wind_ned": [round(x, 3) for x in vehicle.wind_ned],
+                        "mode": core.mode,
+                    }
+                )
+            n_truth += 1
+
+    # contacts: deepest overlap known only at their end
+    contact_recs = [
+        {"t": c.time_s, "object": c.object, "depth_m": round(c.depth_m, 4)}
+        for c in contacts.contacts
+    ]
+    if record:
+        # rewrite contact records with their final depth
+        log.sim = [r for r in log.sim if r.get("event") != "contact"]
+        log.sim.extend({"event": "contact", **c} for c in contact_recs)
+    summary = summarize(
+        scenario=scn.name,
+        law=law,
+        protection_radius_m=r_z,
+        pole_radius_m=pole_r,
+        vehicle_radius_m=scn.vehicle.radius_m,
+        sim_t=sim_t,
+        range_true_m=sim_r,
+        contacts=contact_recs,
+        tick_t=tick_t,
+        tick_state=tick_s,
+        det_t=det_t,
+        det_detected=det_hit,
+        det_in_range=det_in,
+        extra={"seed": seed, "setpoints": setpoints, "dropout_bursts": len(bursts)},
+    )
+    if record:
+        log.sim.append({"event": "sim_end", "t": t, **summary})
+        log.daemon.append({"event": "run_end", "t": t, "reason": "scenario end", "ticks": len(tick_t), "duration_s": t})
+    return summary, log

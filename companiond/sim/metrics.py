@@ -1,0 +1,212 @@
+"""The flight summary of a SITL or campaign flight, from the simulator's truth and the daemon's log.
+
+Definitions come from :mod:`companiond.core.flight_metrics` (shared with ``companiond review``):
+breaches of ``r_z`` are measured on the TRUE horizontal range to the pole centreline; clearance is
+the true range minus the pole radius minus the vehicle radius; a contact is the vehicle's sphere
+touching any scene object (pole, crossarm, wires, ...). Time in each state comes from the daemon's
+``tick`` records. The *detection rate* is the fraction of detector results that saw the pole among
+those captured while the pole was within the cameras' range (``max_range_m``) of the vehicle:
+out-of-range results are not misses.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companiond.core import flight_metrics as fm
+from companiond.core.types import InspectState
+
+STATE_KEYS = {int(s): s.short for s in InspectState}
+
+
+def summarize(
+    *,
+    scenario: str,
+    law: str,
+    protection_radius_m: float,
+    pole_radius_m: float | None,
+    vehicle_radius_m: float,
+    sim_t: Sequence[float],
+    range_true_m: Sequence[float],
+    contacts: Sequence[Mapping[str, Any]],
+    tick_t: Sequence[float],
+    tick_state: Sequence[int],
+    det_t: Sequence[float],
+    det_detected: Sequence[bool],
+    det_in_range: Sequence[bool],
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """One flight's summary as a plain JSON-able dict (the ``sim_end`` record and CSV row)."""
+    t = np.asarray(sim_t, dtype=np.float64)
+    r = np.asarray(range_true_m, dtype=np.float64)
+    br = fm.breaches(t, r, protection_radius_m) if t.size else []
+    bs = fm.breach_stats(br)
+    clr = fm.clearance_m(r, pole_radius_m, vehicle_radius_m)
+    tis = fm.time_in_states_s(tick_t, tick_state) if len(tick_t) else {}
+    det = np.asarray(det_detected, dtype=bool)
+    inr = np.asarray(det_in_range, dtype=bool)
+    rate = fm.detection_rate(det[inr]) if det.size else None
+    out: dict[str, Any] = {
+        "scenario": scenario,
+        "law": law,
+        "duration_s": round(float(t[-1] - t[0]), 3) if t.size > 1 else 0.0,
+        "time_in_state_s": {STATE_KEYS[k]: round(v, 3) for k, v in sorted(tis.items())},
+        "min_range_m": _r(fm.nanmin_or_none(r)),
+        "min_clearance_m": None if clr is None else _r(fm.nanmin_or_none(clr)),
+        "protection_radius_m": protection_radius_m,
+        "breaches": {
+            "count": bs.count,
+            "deepest_m": round(bs.deepest_m, 4),
+            "longest_s": round(bs.longest_s, 3),
+        },
+        "contacts": len(contacts),
+        "contact_objects": sorted({str(c["object"]) for c in contacts}),
+        "deepest_contact_m": round(max((float(c["depth_m"]) for c in contacts), default=0.0), 4),
+        "detection_rate": None if rate is None else round(rate, 4),
+        "detections": int(det.size),
+        "detections_in_range": int(inr.sum()),
+    }
+    if extra:
+        out.update(extra)
+    return out
+
+
+def _r(x: float | None, nd: int = 4) -> float | None:
+    return None if x is None else round(x, nd)
+
+
+def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
+    """Every JSON object of a JSON-lines file (blank or broken lines are skipped)."""
+    out = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(obj, dict):
+                out.append(obj)
+    return out
+
+
+def summarize_logs(
+    daemon_log: str | Path, sim_log: str | Path, max_range_m: float = 4.0
+) -> dict[str, Any]:
+    """Recompute a flight's summary from its daemon log and its ``.sim.jsonl`` truth.
+
+    Detector results are matched to the truth at their capture time (``frame_t``) to decide
+    whether the pole was within range.
+    """
+    sim = read_jsonl(sim_log)
+    dae = read_jsonl(daemon_log)
+    start = next((r for r in sim if r.get("event") == "sim_start"), None)
+    if start is None:
+        raise ValueError(f"{sim_log}: no sim_start record")
+    states = [r for r in sim if r.get("event") == "sim_state"]
+    st_t = [float(r["t"]) for r in states]
+    st_r = [float(r["range_true_m"]) if r.get("range_true_m") is not None else math.nan for r in states]
+    contacts = [r for r in sim if r.get("event") == "contact"]
+    ticks = [r for r in dae if r.get("event") == "tick"]
+    dets = [r for r in dae if r.get("event") == "detection"]
+    det_t = [float(d.get("frame_t") or d.get("t") or 0.0) for d in dets]
+    rr = np.interp(det_t, st_t, st_r) if st_t and det_t else np.zeros(len(det_t))
+    scene = start.get("scene") or {}
+    pole = scene.get("pole") or {}
+    return summarize(
+        scenario=str(start.get("scenario")),
+        law=str(start.get("law")),
+        protection_radius_m=float(start["protection_radius_m"]),
+        pole_radius_m=pole.get("radius_m"),
+        vehicle_radius_m=float(start["vehicle_radius_m"]),
+        sim_t=st_t,
+        range_true_m=st_r,
+        contacts=contacts,
+        tick_t=[float(r["t"]) for r in ticks],
+        tick_state=[int(r["state"]) for r in ticks],
+        det_t=det_t,
+        det_detected=[bool(d.get("detected")) for d in dets],
+        det_in_range=[bool(x <= max_range_m) for x in rr],
+    )
+
+
+def format_summary(s: Mapping[str, Any]) -> str:
+    """The human-readable summary ``companiond sitl`` prints."""
+    b = s["breaches"]
+    tis = ", ".join(f"{k} {v:.1f} s" for k, v in s["time_in_state_s"].items()) or "-"
+    rate = s.get("detection_rate")
+    mc = s.get("min_clearance_m")
+    lines = [
+        f"scenario          {s['scenario']}  (law {s['law']}, r_z {s['protection_radius_m']} m)",
+        f"duration          {s['duration_s']:.1f} s",
+        f"time in state     {tis}",
+        f"min range         {_fmt(s.get('min_range_m'))} m (to the pole centreline)",
+        f"min clearance     {_fmt(mc)} m (to the pole surface, vehicle radius included)",
+        f"breaches of r_z   {b['count']} (deepest {b['deepest_m']:.3f} m, "
+        f"longest {b['longest_s']:.2f} s)",
+        f"contacts          {s['contacts']}"
+        + (f" ({', '.join(s['contact_objects'])})" if s.get("contact_objects") else ""),
+        f"detection rate    {'-' if rate is None else f'{100 * rate:.1f} %'} "
+        f"({s.get('detections_in_range', 0)} results with the pole in range, "
+        f"{s.get('detections', 0)} in all)",
+    ]
+    return "\n".join(lines)
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def flatten(s: Mapping[str, Any]) -> dict[str, Any]:
+    """One CSV row from a summary (nested keys joined with ``_``)."""
+    row: dict[str, Any] = {}
+    for k, v in s.items():
+        if isinstance(v, Mapping):
+            for k2, v2 in v.items():
+                row[f"{k}_{k2}"] = v2
+        elif isinstance(v, list | tuple):
+            row[k] = ";".join(str(x) for x in v)
+        else:
+            row[k] = v
+    for key in STATE_KEYS.values():
+        row.setdefault(f"time_in_state_s_{key}", 0.0)
+    return row
+
+
+def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """The campaign table for one law: breach rate, deepest breach, clearance percentiles,
+    contacts, detection rate."""
+    rows = list(rows)
+    n = len(rows)
+    if n == 0:
+        return {"flights": 0}
+    deep = np.array([float(r["breaches_deepest_m"]) for r in rows])
+    cnt = np.array([int(r["breaches_count"]) for r in rows])
+    clr = np.array([math.nan if r["min_clearance_m"] in (None, "") else float(r["min_clearance_m"]) for r in rows])
+    con = np.array([int(r["contacts"]) for r in rows])
+    det = np.array(
+        [math.nan if r["detection_rate"] in (None, "") else float(r["detection_rate"]) for r in rows]
+    )
+    pct = fm.percentiles(clr, (1.0, 5.0, 50.0)) or {}
+    return {
+        "flights": n,
+        "breach_rate": round(float(np.mean(cnt > 0)), 4),
+        "breaches_over_0.1m": int(np.sum(deep > 0.1)),
+        "deepest_breach_m": round(float(np.max(deep)), 4),
+        "breach_depth_p95_m": round(float(np.percentile(deep, 95)), 4),
+        "min_clearance_m": round(float(np.nanmin(clr)), 4) if np.isfinite(clr).any() else None,
+        "min_clearance_p1_m": _r(pct.get("p1")),
+        "min_clearance_p5_m": _r(pct.get("p5")),
+        "min_clearance_p50_m": _r(pct.get("p50")),
+        "contacts": int(con.sum()),
+        "flights_with_contact": int(np.sum(con > 0)),
+        "detection_rate_mean": round(float(np.nanmean(det)), 4) if np.isfinite(det).any() else None,
+    }

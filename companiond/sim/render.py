@@ -1,0 +1,679 @@
+"""Synthetic depth camera: exact ray casting of a :class:`~companiond.sim.scene.Scene` plus
+RealSense-like noise, output uint16 depth in the camera's depth units (0 = invalid).
+
+How it works (docs/perception.md, "Synthetic depth"):
+1. The scene is expanded into solids (:func:`scene_solids`, NED): the pole (finite cylinder,
+   tilt allowed, closed caps), the crossarm (oriented box), the wires (thin cylinders perpendicular
+   to the crossarm, resting on it), extra poles, walls (rectangles), blobs (spheres) and the ground
+   plane (down = 0).
+2. Per frame each solid is moved into the optical frame and given a conservative pixel rectangle
+   (its bounding box clipped to the depth window, projected); cylinders and spheres are further cut
+   per row to the columns where the ray can meet them. A compiled kernel intersects only those
+   rays, keeping the nearest hit (a z-buffer). Rays are ``(x, y, 1)`` per pixel, so the ray
+   parameter is the depth z itself; the ray table is precomputed per camera.
+3. Noise (:class:`DepthNoise`): Gaussian depth noise ``sigma_z = z^2 * subpixel / (f_px * B)``
+   (Intel's D4xx tuning guide), the stereo occlusion shadow at depth edges (an invalid band left
+   of a near object, ``f * B * (1/z_near - 1/z_far)`` px wide, as a left-imager-referenced D4xx
+   shows), random holes, speckle (random pixels at a random depth), then the range cut
+   ``[min_range_m, max_range_m]``. All randomness comes from the ``np.random.Generator`` passed.
+
+The kernels are numba ``@njit(cache=True)``; the first call in a fresh checkout compiles them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from companiond.config.perception import CameraConfig, PerceptionConfig
+from companiond.core.geometry import body_to_ned
+from companiond.core.perception.camera import camera_to_body
+from companiond.core.types import DepthFrame
+from companiond.sim.scene import Pole, Scene
+
+# Solid kinds in the parameter table (one row of _NPARAM floats each, optical frame).
+PLANE = 0  # n(0:3), c(3): points p with n . p = c
+RECT = 1  # centre(0:3), e1(3:6), e2(6:9), half_w(9), half_h(10), normal(11:14)
+CYLINDER = 2  # base(0:3), unit axis(3:6), radius(6), length(7); closed at both ends
+BOX = 3  # centre(0:3), e1(3:6), e2(6:9), e3(9:12), half sizes(12:15)
+SPHERE = 4  # centre(0:3), radius(3)
+_NPARAM = 16
+
+Z_NEAR_M = 0.02  # surfaces nearer than this to the optical centre are not rendered
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """RealSense-like depth noise; every random draw comes from the rng given to ``render``.
+
+    ``subpixel_px`` and ``baseline_m`` set ``sigma_z = z^2 * subpixel / (fx * baseline)``; D435:
+    baseline 50 mm, subpixel about 0.08 px. ``hole_fraction`` of pixels are dropped at random,
+    ``edge_holes`` adds the stereo occlusion band at depth edges, ``speckle_fraction`` of pixels get
+    a uniformly random depth in the camera's valid range.
+    """
+
+    enabled: bool = True
+    subpixel_px: float = 0.08
+    baseline_m: float = 0.05
+    hole_fraction: float = 0.01
+    edge_holes: bool = True
+    speckle_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.subpixel_px >= 0.0 and self.baseline_m > 0.0):
+            raise ValueError("subpixel_px must be >= 0 and baseline_m > 0")
+        for name in ("hole_fraction", "speckle_fraction"):
+            v = getattr(self, name)
+            if not (0.0 <= v < 1.0):
+                raise ValueError(f"{name} must be in [0, 1), got {v}")
+
+    @staticmethod
+    def off() -> DepthNoise:
+        """Exact depth: only quantisation to depth units and the range cut."""
+        return DepthNoise(enabled=False)
+
+    def sigma_m(self, z_m: float, fx_px: float) -> float:
+        """Standard deviation of the depth noise at depth ``z_m`` (m)."""
+        return z_m * z_m * self.subpixel_px / (fx_px * self.baseline_m)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene -> solids (NED)
+
+
+@dataclass(frozen=True, slots=True)
+class Solid:
+    """One renderable primitive in NED, as :func:`scene_solids` expands a scene.
+
+    ``kind`` is one of PLANE, RECT, CYLINDER, BOX, SPHERE; ``params`` holds NED vectors in the
+    layout of the kind (see the module constants); ``label`` names what it is ("pole", "wire", ...).
+    """
+
+    kind: int
+    params: tuple[float, ...]
+    label: str
+
+
+def _cyl(p: Pole, label: str) -> Solid:
+    ax = p.axis_ned()
+    return Solid(CYLINDER, (*p.base_ned_m, *ax, p.radius_m, p.height_m), label)
+
+
+def wire_offsets_m(count: int, half_length_m: float) -> NDArray[np.float64]:
+    """Where the wires sit along the crossarm, from its centre (m): spread over 90% of each half."""
+    if count <= 0:
+        return np.zeros(0)
+    if count == 1:
+        return np.array([0.9 * half_length_m])
+    return np.linspace(-0.9 * half_length_m, 0.9 * half_length_m, count)
+
+
+def scene_solids(scene: Scene) -> list[Solid]:
+    """Expand a scene into solids, NED. Shared geometry: the renderer, collision checks, plots.
+
+    The crossarm is level, centred under the pole top by ``below_top_m`` (its centre), along
+    ``yaw_deg``; wires (at most four) run perpendicular to it, resting on its top face.
+    """
+    out: list[Solid] = []
+    if scene.ground:
+        out.append(Solid(PLANE, (0.0, 0.0, 1.0, 0.0), "ground"))
+    if scene.pole is not None:
+        pole = scene.pole
+        out.append(_cyl(pole, "pole"))
+        if scene.crossarm is not None:
+            ca = scene.crossarm
+            top = pole.top_ned_m()
+            c = (top[0], top[1], top[2] + ca.below_top_m)
+            y = math.radians(ca.yaw_deg)
+            e1 = (math.cos(y), math.sin(y), 0.0)
+            e2 = (-math.sin(y), math.cos(y), 0.0)
+            e3 = (0.0, 0.0, 1.0)
+            half = (ca.half_length_m, 0.5 * ca.width_m, 0.5 * ca.thickness_m)
+            out.append(Solid(BOX, (*c, *e1, *e2, *e3, *half), "crossarm"))
+            if scene.wires is not None and scene.wires.count > 0:
+                w = scene.wires
+                n = min(int(w.count), 4)
+                down = c[2] - 0.5 * ca.thickness_m - w.radius_m
+                for off in wire_offsets_m(n, ca.half_length_m):
+                    mid = (c[0] + off * e1[0], c[1] + off * e1[1], down)
+                    base = tuple(m - 0.5 * w.length_m * e for m, e in zip(mid, e2, strict=True))
+                    out.append(Solid(CYLINDER, (*base, *e2, w.radius_m, w.length_m), "wire"))
+    for ep in scene.extra_poles:
+        out.append(_cyl(ep, "extra_pole"))
+    for wall in scene.walls:
+        yw = math.radians(wall.yaw_deg)
+        n_ = (math.cos(yw), math.sin(yw), 0.0)
+        e1 = (-math.sin(yw), math.cos(yw), 0.0)
+        e2 = (0.0, 0.0, 1.0)
+        out.append(
+            Solid(
+                RECT,
+                (*wall.centre_ned_m, *e1, *e2, 0.5 * wall.width_m, 0.5 * wall.height_m, *n_),
+                "wall",
+            )
+        )
+    for b in scene.blobs:
+        out.append(Solid(SPHERE, (*b.centre_ned_m, b.radius_m), "blob"))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Solids -> optical frame, pixel rectangles
+
+
+def _to_cam(
+    solid: Solid, r_ned_to_cam: NDArray[np.float64], t_cam_ned: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The solid's parameter row in the optical frame."""
+    p = np.asarray(solid.params, dtype=np.float64)
+    row = np.zeros(_NPARAM)
+
+    def pt(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(r_ned_to_cam @ (v - t_cam_ned), dtype=np.float64)
+
+    def vec(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.asarray(r_ned_to_cam @ v, dtype=np.float64)
+
+    k = solid.kind
+    if k == PLANE:
+        n = vec(p[0:3])
+        row[0:3] = n
+        # n . p_ned = c  ->  n_cam . p_cam = c - n_ned . t
+        row[3] = p[3] - float(p[0:3] @ t_cam_ned)
+    elif k == RECT:
+        row[0:3] = pt(p[0:3])
+        row[3:6] = vec(p[3:6])
+        row[6:9] = vec(p[6:9])
+        row[9:11] = p[9:11]
+        row[11:14] = vec(p[11:14])
+    elif k == CYLINDER:
+        row[0:3] = pt(p[0:3])
+        row[3:6] = vec(p[3:6])
+        row[6:8] = p[6:8]
+    elif k == BOX:
+        row[0:3] = pt(p[0:3])
+        row[3:6] = vec(p[3:6])
+        row[6:9] = vec(p[6:9])
+        row[9:12] = vec(p[9:12])
+        row[12:15] = p[12:15]
+    elif k == SPHERE:
+        row[0:3] = pt(p[0:3])
+        row[3] = p[3]
+    return row
+
+
+def _aabb_cam(kind: int, row: NDArray[np.float64], z_lo: float, z_hi: float) -> NDArray | None:
+    """Conservative optical-frame box (2, 3) of the solid's part with z in [z_lo, z_hi]."""
+    if kind == CYLINDER:
+        b, a, r, h = row[0:3], row[3:6], row[6], row[7]
+        # Clip the axis segment to the slab widened by r, then take the capsule's box.
+        s0, s1 = 0.0, h
+        lo, hi = z_lo - r, z_hi + r
+        if abs(a[2]) < 1e-12:
+            if not (lo <= b[2] <= hi):
+                return None
+        else:
+            sa, sb = (lo - b[2]) / a[2], (hi - b[2]) / a[2]
+            s0, s1 = max(s0, min(sa, sb)), min(s1, max(sa, sb))
+            if s0 > s1:
+                return None
+        q0, q1 = b + s0 * a, b + s1 * a
+        box = np.stack([np.minimum(q0, q1) - r, np.maximum(q0, q1) + r])
+    elif kind == BOX:
+        c, e, hs = row[0:3], (row[3:6], row[6:9], row[9:12]), row[12:15]
+        ext = sum(abs(e[i]) * hs[i] for i in range(3))
+        box = np.stack([c - ext, c + ext])
+    elif kind == SPHERE:
+        c, r = row[0:3], row[3]
+        box = np.stack([c - r, c + r])
+    elif kind == RECT:
+        c, e1, e2, hw, hh = row[0:3], row[3:6], row[6:9], row[9], row[10]
+        ext = abs(e1) * hw + abs(e2) * hh
+        box = np.stack([c - ext, c + ext])
+    else:
+        return None
+    box[0, 2] = max(box[0, 2], z_lo)
+    box[1, 2] = min(box[1, 2], z_hi)
+    if box[0, 2] > box[1, 2]:
+        return None
+    return box
+
+
+class DepthRenderer:
+    """Ray-casting depth renderer for one camera (its ray table is precomputed here)."""
+
+    def __init__(self, cam: CameraConfig) -> None:
+        self.cam = cam
+        u = np.arange(cam.width, dtype=np.float64)
+        v = np.arange(cam.height, dtype=np.float64)
+        self.ray_x = (u - cam.cx) / cam.fx  # optical x / z per column
+        self.ray_y = (v - cam.cy) / cam.fy  # optical y / z per row
+        # Render a little beyond the range cut: noise may pull a surface back inside it.
+        self.z_far_m = cam.max_range_m * 1.25 + 0.1
+        self._full = np.array([0, cam.width - 1, 0, cam.height - 1], dtype=np.int64)
+
+    def _rect(self, kind: int, row: NDArray[np.float64]) -> NDArray[np.int64] | None:
+        if kind == PLANE:
+            return self._full
+        box = _aabb_cam(kind, row, Z_NEAR_M, self.z_far_m)
+        if box is None:
+            return None
+        xs = box[:, 0][[0, 1, 0, 1, 0, 1, 0, 1]]
+        ys = box[:, 1][[0, 0, 1, 1, 0, 0, 1, 1]]
+        zs = box[:, 2][[0, 0, 0, 0, 1, 1, 1, 1]]
+        cam = self.cam
+        us = cam.fx * xs / zs + cam.cx
+        vs = cam.fy * ys / zs + cam.cy
+        u0 = max(0, math.floor(us.min()) - 1)
+        u1 = min(cam.width - 1, math.ceil(us.max()) + 1)
+        v0 = max(0, math.floor(vs.min()) - 1)
+        v1 = min(cam.height - 1, math.ceil(vs.max()) + 1)
+        if u0 > u1 or v0 > v1:
+            return None
+        return np.array([u0, u1, v0, v1], dtype=np.int64)
+
+    def solids_in_view(
+        self, solids: Sequence[Solid], r_cam_to_ned: NDArray, t_cam_ned: NDArray
+    ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+        """Kinds (p,), optical-frame parameter rows (p, 16) and pixel rectangles (p, 4)."""
+        r_nc = np.asarray(r_cam_to_ned, dtype=np.float64).T
+        t = np.asarray(t_cam_ned, dtype=np.float64).reshape(3)
+        kinds, rows, rects = [], [], []
+        for s in solids:
+            row = _to_cam(s, r_nc, t)
+            rect = self._rect(s.kind, row)
+            if rect is None:
+                continue
+            kinds.append(s.kind)
+            rows.append(row)
+            rects.append(rect)
+        if not kinds:
+            return np.zeros(0, np.int64), np.zeros((0, _NPARAM)), np.zeros((0, 4), np.int64)
+        return np.array(kinds, np.int64), np.stack(rows), np.stack(rects)
+
+    def render_z(
+        self,
+        scene: Scene | Sequence[Solid],
+        r_cam_to_ned: NDArray,
+        t_cam_ned: NDArray,
+    ) -> NDArray[np.float32]:
+        """Exact optical-frame depth z per pixel (m), ``inf`` where no surface within range."""
+        solids = scene_solids(scene) if isinstance(scene, Scene) else list(scene)
+        kinds, rows, rects = self.solids_in_view(solids, r_cam_to_ned, t_cam_ned)
+        z = np.full((self.cam.height, self.cam.width), np.inf, dtype=np.float32)
+        _cast(self.ray_x, self.ray_y, kinds, rows, rects, Z_NEAR_M, self.z_far_m, z)
+        return z
+
+    def render(
+        self,
+        scene: Scene | Sequence[Solid],
+        r_cam_to_ned: NDArray,
+        t_cam_ned: NDArray,
+        rng: np.random.Generator | None,
+        noise: DepthNoise,
+    ) -> NDArray[np.uint16]:
+        """One depth image (height, width) uint16 in depth units, 0 = invalid.
+
+        ``r_cam_to_ned`` maps optical-frame vectors to NED; ``t_cam_ned`` is the optical centre in
+        NED. With ``rng`` None or ``noise.enabled`` False the image is exact (quantised, range-cut).
+        ``scene`` may also be a precomputed :func:`scene_solids` list (saves work per frame).
+        """
+        z = self.render_z(scene, r_cam_to_ned, t_cam_ned)
+        cam = self.cam
+        out = np.empty(z.shape, dtype=np.uint16)
+        if rng is None or not noise.enabled:
+            _quantise(z, cam.min_range_m, cam.max_range_m, cam.depth_scale_m, out)
+        else:
+            _noisy_quantise(
+                z,
+                rng,
+                noise.subpixel_px / (cam.fx * noise.baseline_m),
+                cam.fx * noise.baseline_m if noise.edge_holes else 0.0,
+                noise.hole_fraction,
+                noise.speckle_fraction,
+                cam.min_range_m,
+                cam.max_range_m,
+                cam.depth_scale_m,
+                out,
+            )
+        return out
+
+
+def camera_pose_ned(
+    cam: CameraConfig,
+    north_m: float,
+    east_m: float,
+    down_m: float,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(R_cam_to_ned, t_cam_ned)`` of a rig camera for a vehicle pose (ZYX Euler, NED)."""
+    r_cb, t_cb = camera_to_body(cam)
+    r_bn = body_to_ned(roll_rad, pitch_rad, yaw_rad)
+    return r_bn @ r_cb, np.array([north_m, east_m, down_m]) + r_bn @ t_cb
+
+
+def render_rig(
+    scene: Scene,
+    cfg: PerceptionConfig,
+    north_m: float,
+    east_m: float,
+    down_m: float,
+    roll_rad: float,
+    pitch_rad: float,
+    yaw_rad: float,
+    time_s: float,
+    rng: np.random.Generator | None,
+    noise: DepthNoise,
+    renderers: Sequence[DepthRenderer] | None = None,
+    frame_number: int = 0,
+) -> list[DepthFrame]:
+    """A frame from every camera of the rig for one vehicle pose (cameras in config order).
+
+    Pass ``renderers`` (one per camera, e.g. built once per flight) to skip rebuilding ray tables.
+    """
+    if renderers is None:
+        renderers = [DepthRenderer(c) for c in cfg.cameras]
+    if len(renderers) != len(cfg.cameras):
+        raise ValueError(f"{len(renderers)} renderers for {len(cfg.cameras)} cameras")
+    solids = scene_solids(scene)
+    frames = []
+    for i, (cam, rend) in enumerate(zip(cfg.cameras, renderers, strict=True)):
+        r, t = camera_pose_ned(cam, north_m, east_m, down_m, roll_rad, pitch_rad, yaw_rad)
+        depth = rend.render(solids, r, t, rng, noise)
+        frames.append(DepthFrame(camera=i, time_s=time_s, depth=depth, frame_number=frame_number))
+    return frames
+
+
+# ---------------------------------------------------------------------------------------------
+# Kernels. Ray d = (x, y, 1) from the origin: the ray parameter t is the depth z.
+
+
+@numba.njit(cache=True, fastmath=False)
+def _hit_cylinder(x, y, row, z_near):
+    bx, by, bz = row[0], row[1], row[2]
+    ax, ay, az = row[3], row[4], row[5]
+    r, h = row[6], row[7]
+    dd = x * ax + y * ay + az  # d . a
+    wa = -(bx * ax + by * ay + bz * az)  # w . a, w = origin - base
+    dpx, dpy, dpz = x - dd * ax, y - dd * ay, 1.0 - dd * az  # d perpendicular to the axis
+    wpx, wpy, wpz = -bx - wa * ax, -by - wa * ay, -bz - wa * az  # w perpendicular to the axis
+    a2 = dpx * dpx + dpy * dpy + dpz * dpz
+    b2 = wpx * dpx + wpy * dpy + wpz * dpz
+    c2 = wpx * wpx + wpy * wpy + wpz * wpz - r * r
+    best = np.inf
+    if a2 > 1e-18:
+        disc = b2 * b2 - a2 * c2
+        if disc < 0.0:
+            return np.inf  # misses the infinite cylinder, so the caps too (the common case)
+        s = math.sqrt(disc)
+        t1 = (-b2 - s) / a2
+        t2 = (-b2 + s) / a2
+        if t1 >= z_near:
+            ax1 = wa + t1 * dd
+            if 0.0 <= ax1 <= h:
+                return t1  # nearest side hit: a cap can only be farther
+        if t2 >= z_near:
+            ax2 = wa + t2 * dd
+            if 0.0 <= ax2 <= h:
+                best = t2
+    elif c2 > 0.0:
+        return np.inf  # ray parallel to the axis, outside the cylinder
+    if abs(dd) > 1e-15:
+        rr = r * r
+        t = -wa / dd  # cap at the base
+        if z_near <= t < best:
+            px, py, pz = wpx + t * dpx, wpy + t * dpy, wpz + t * dpz
+            if px * px + py * py + pz * pz <= rr:
+                best = t
+        t = (h - wa) / dd  # cap at the far end
+        if z_near <= t < best:
+            px, py, pz = wpx + t * dpx, wpy + t * dpy, wpz + t * dpz
+            if px * px + py * py + pz * pz <= rr:
+                best = t
+    return best
+
+
+@numba.njit(cache=True)
+def _hit_box(x, y, row, z_near):
+    tmin = -np.inf
+    tmax = np.inf
+    for i in range(3):
+        ex, ey, ez = row[3 + 3 * i], row[4 + 3 * i], row[5 + 3 * i]
+        q = row[0] * ex + row[1] * ey + row[2] * ez
+        hs = row[12 + i]
+        dd = x * ex + y * ey + ez
+        if abs(dd) < 1e-15:
+            if abs(q) > hs:
+                return np.inf
+            continue
+        t1 = (q - hs) / dd
+        t2 = (q + hs) / dd
+        if t1 > t2:
+            t1, t2 = t2, t1
+        tmin = max(tmin, t1)
+        tmax = min(tmax, t2)
+        if tmin > tmax:
+            return np.inf
+    if tmin >= z_near:
+        return tmin
+    if tmax >= z_near:
+        return tmax
+    return np.inf
+
+
+@numba.njit(cache=True)
+def _hit_sphere(x, y, row, z_near):
+    cx, cy, cz, r = row[0], row[1], row[2], row[3]
+    a2 = x * x + y * y + 1.0
+    bh = x * cx + y * cy + cz
+    c2 = cx * cx + cy * cy + cz * cz - r * r
+    disc = bh * bh - a2 * c2
+    if disc < 0.0:
+        return np.inf
+    s = math.sqrt(disc)
+    t = (bh - s) / a2
+    if t >= z_near:
+        return t
+    t = (bh + s) / a2
+    if t >= z_near:
+        return t
+    return np.inf
+
+
+@numba.njit(cache=True)
+def _hit_rect(x, y, row, z_near):
+    nx, ny, nz = row[11], row[12], row[13]
+    den = x * nx + y * ny + nz
+    if abs(den) < 1e-15:
+        return np.inf
+    t = (row[0] * nx + row[1] * ny + row[2] * nz) / den
+    if t < z_near:
+        return np.inf
+    px, py, pz = t * x - row[0], t * y - row[1], t - row[2]
+    if abs(px * row[3] + py * row[4] + pz * row[5]) > row[9]:
+        return np.inf
+    if abs(px * row[6] + py * row[7] + pz * row[8]) > row[10]:
+        return np.inf
+    return t
+
+
+@numba.njit(cache=True)
+def _span(k, row, ray_x, y, v, ua, ub, z_near, z_far, z):
+    """Intersect solid ``row`` with the rays of row ``v``, columns ua..ub, into the z-buffer."""
+    for u in range(ua, ub + 1):
+        x = ray_x[u]
+        if k == 0:
+            den = row[0] * x + row[1] * y + row[2]
+            t = row[3] / den if den != 0.0 else np.inf
+            if t < z_near:
+                t = np.inf
+        elif k == 1:
+            t = _hit_rect(x, y, row, z_near)
+        elif k == 2:
+            t = _hit_cylinder(x, y, row, z_near)
+        elif k == 3:
+            t = _hit_box(x, y, row, z_near)
+        else:
+            t = _hit_sphere(x, y, row, z_near)
+        if t < z[v, u] and t <= z_far:
+            z[v, u] = t
+
+
+@numba.njit(cache=True)
+def _row_quadratic(k, row, y):
+    """Coefficients (a, b, c) of the discriminant along row y as a quadratic in ray x.
+
+    The ray (x, y, 1) meets the infinite cylinder (k = 2) or the sphere (k = 4) only where
+    ``a x^2 + b x + c >= 0``, so a row needs only the columns of that set.
+    """
+    if k == 2:
+        bx, by, bz = row[0], row[1], row[2]
+        ax, ay, az = row[3], row[4], row[5]
+        r = row[6]
+        wa = -(bx * ax + by * ay + bz * az)
+        wpx, wpy, wpz = -bx - wa * ax, -by - wa * ay, -bz - wa * az
+        c2 = wpx * wpx + wpy * wpy + wpz * wpz - r * r
+        aq = ay * y + az
+        al2 = 1.0 - ax * ax
+        al1 = -2.0 * ax * aq
+        al0 = y * y + 1.0 - aq * aq
+        be1 = wpx
+        be0 = wpy * y + wpz
+        return be1 * be1 - c2 * al2, 2.0 * be1 * be0 - c2 * al1, be0 * be0 - c2 * al0
+    cx, cy, cz, r = row[0], row[1], row[2], row[3]
+    c2 = cx * cx + cy * cy + cz * cz - r * r
+    q = y * cy + cz
+    return cx * cx - c2, 2.0 * cx * q, q * q - c2 * (y * y + 1.0)
+
+
+@numba.njit(cache=True)
+def _cast(ray_x, ray_y, kinds, rows, rects, z_near, z_far, z):
+    """Nearest hit per pixel into the z-buffer ``z`` (inf = nothing nearer than z_far)."""
+    nx = ray_x.shape[0]
+    x0 = ray_x[0]
+    dx = (ray_x[nx - 1] - ray_x[0]) / (nx - 1)  # 1 / fx
+    for p in range(kinds.shape[0]):
+        k = kinds[p]
+        row = rows[p]
+        u0, u1, v0, v1 = rects[p, 0], rects[p, 1], rects[p, 2], rects[p, 3]
+        for v in range(v0, v1 + 1):
+            y = ray_y[v]
+            if k == 0:
+                # The plane's denominator is linear along a row: skip rows facing away from it.
+                d0 = row[0] * ray_x[u0] + row[1] * y + row[2]
+                d1 = row[0] * ray_x[u1] + row[1] * y + row[2]
+                if row[3] * d0 <= 0.0 and row[3] * d1 <= 0.0:
+                    continue
+                _span(k, row, ray_x, y, v, u0, u1, z_near, z_far, z)
+            elif k == 2 or k == 4:
+                qa, qb, qc = _row_quadratic(k, row, y)
+                # Up to two column intervals where the discriminant may be >= 0 (1 px margin).
+                lo1, hi1, lo2, hi2 = u0, u1, 1, 0
+                if abs(qa) < 1e-12:
+                    if abs(qb) < 1e-12:
+                        if qc < 0.0:
+                            continue
+                    else:
+                        xr = -qc / qb
+                        ur = min(max((xr - x0) / dx, -1e9), 1e9)
+                        if qb > 0.0:
+                            lo1 = max(u0, math.floor(ur) - 1)
+                        else:
+                            hi1 = min(u1, math.ceil(ur) + 1)
+                else:
+                    disc = qb * qb - 4.0 * qa * qc
+                    if disc < 0.0:
+                        if qa < 0.0:
+                            continue
+                    else:
+                        sq = math.sqrt(disc)
+                        xa = (-qb - sq) / (2.0 * qa)
+                        xb = (-qb + sq) / (2.0 * qa)
+                        if xa > xb:
+                            xa, xb = xb, xa
+                        ua = (xa - x0) / dx
+                        ub = (xb - x0) / dx
+                        if qa < 0.0:  # inside [xa, xb]
+                            lo1 = max(u0, math.floor(max(ua, -1e9)) - 1)
+                            hi1 = min(u1, math.ceil(min(ub, 1e9)) + 1)
+                        else:  # outside (xa, xb)
+                            hi1 = min(u1, math.ceil(min(ua, 1e9)) + 1)
+                            lo2 = max(u0, math.floor(max(ub, -1e9)) - 1)
+                            hi2 = u1
+                if lo1 <= hi1:
+                    _span(k, row, ray_x, y, v, lo1, hi1, z_near, z_far, z)
+                if lo2 <= hi2:
+                    _span(k, row, ray_x, y, v, max(lo2, hi1 + 1), hi2, z_near, z_far, z)
+            else:
+                _span(k, row, ray_x, y, v, u0, u1, z_near, z_far, z)
+
+
+@numba.njit(cache=True)
+def _quantise(z, min_r, max_r, scale, out):
+    h, w = z.shape
+    for v in range(h):
+        for u in range(w):
+            zz = z[v, u]
+            if min_r <= zz <= max_r:
+                out[v, u] = min(65535, int(zz / scale + 0.5))
+            else:
+                out[v, u] = 0
+
+
+@numba.njit(cache=True)
+def _noisy_quantise(z, rng, sigma_k, fb_px, hole_p, speckle_p, min_r, max_r, scale, out):
+    """Noise, occlusion bands, holes, speckle and range cut; ``fb_px`` = f * B (0: no bands)."""
+    h, w = z.shape
+    zn = np.empty((h, w), dtype=np.float64)
+    for v in range(h):
+        for u in range(w):
+            zz = np.float64(z[v, u])
+            if zz < np.inf:
+                zz += sigma_k * zz * zz * rng.standard_normal()
+            zn[v, u] = zz
+    if fb_px > 0.0:
+        # Stereo occlusion: background left of a near edge is seen by one imager only.
+        for v in range(h):
+            for u in range(w - 1):
+                zb = np.float64(z[v, u])
+                zf = np.float64(z[v, u + 1])
+                if zf < np.inf and zb > zf * 1.05 + 0.02:
+                    inv_b = 0.0 if zb == np.inf else 1.0 / zb
+                    band = int(fb_px * (1.0 / zf - inv_b) + 0.5)
+                    band = min(band, 64)
+                    for k in range(band):
+                        uu = u - k
+                        if uu < 0:
+                            break
+                        if z[v, uu] > zf * 1.05 + 0.02:
+                            zn[v, uu] = np.inf
+                    # The silhouette pixel itself is unreliable half the time.
+                    if rng.random() < 0.5:
+                        zn[v, u + 1] = np.inf
+    n = h * w
+    if hole_p > 0.0:
+        lq = math.log1p(-hole_p)
+        i = int(math.log(1.0 - rng.random()) / lq)
+        while i < n:
+            zn[i // w, i % w] = np.inf
+            i += 1 + int(math.log(1.0 - rng.random()) / lq)
+    if speckle_p > 0.0:
+        lq = math.log1p(-speckle_p)
+        i = int(math.log(1.0 - rng.random()) / lq)
+        while i < n:
+            zn[i // w, i % w] = min_r + (max_r - min_r) * rng.random()
+            i += 1 + int(math.log(1.0 - rng.random()) / lq)
+    for v in range(h):
+        for u in range(w):
+            zz = zn[v, u]
+            if min_r <= zz <= max_r:
+                out[v, u] = min(65535, int(zz / scale + 0.5))
+            else:
+                out[v, u] = 0

@@ -1,0 +1,440 @@
+"""Multirotor translational dynamics at 400 Hz, wind with gusts, and contact with the scene.
+
+The model is what the autopilot's low-level loops make of a velocity request (paper Section VI:
+high level at f_H, low level at f_L = 400 Hz):
+
+1. *Velocity shaping* (ArduPilot's ``input_vel_accel`` / PSC kinematic shaping): the velocity target
+   moves toward the request with an acceleration limit and a jerk limit, so a stop takes the
+   braking distance of a jerk-limited ramp, not zero.
+2. *Velocity PI controller* (PSC_VELXY_P/I) plus the shaped acceleration as feed-forward gives an
+   acceleration command; its horizontal part is capped by the tilt limit (g tan(angle_max)).
+3. *Attitude lag*: the thrust's horizontal acceleration follows the command through a first-order
+   lag (the attitude loop), also jerk limited. Roll and pitch are the tilt that produces it.
+4. *Drag* against the air: quadratic plus linear (rotor) drag on the velocity relative to the wind,
+   divided by the mass, so a heavier vehicle is pushed less by the same gust but brakes no harder.
+5. *Yaw*: the yaw rate follows its request through a first-order lag, capped in rate.
+
+Positions and velocities are NED, metres and m/s; yaw is positive clockwise seen from above.
+Pure: no clock reads, no I/O; the caller advances time with :meth:`Vehicle.advance`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from companiond.core.geometry import wrap_pi
+from companiond.core.types import VehicleState
+from companiond.sim.scene import Scene
+
+GRAVITY_M_S2 = 9.80665
+PHYSICS_RATE_HZ = 400.0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """Physical and low-level-controller parameters of the simulated multirotor."""
+
+    mass_kg: float = 1.0
+    radius_m: float = 0.5  # bounding sphere for contacts (an S800 is ~0.5 m from hub to prop tip)
+    tilt_max_deg: float = 30.0  # ANGLE_MAX
+    accel_max_m_s2: float = 2.5  # horizontal shaping acceleration (WPNAV_ACCEL / PSC_ACC_XY)
+    jerk_max_m_s3: float = 5.0  # shaping and attitude jerk limit (PSC_JERK_XY)
+    accel_z_max_m_s2: float = 2.5  # vertical shaping acceleration (PILOT_ACCEL_Z)
+    vel_p_1_s: float = 2.0  # PSC_VELXY_P
+    vel_i_1_s2: float = 1.0  # PSC_VELXY_I
+    vel_i_max_m_s2: float = 3.0  # integrator clamp (PSC_VELXY_IMAX)
+    pos_p_1_s: float = 1.0  # PSC_POSXY_P: position target integrated from the velocity target
+    pos_leash_m: float = 1.0  # position error the position loop may use (ArduPilot's leash)
+    attitude_tau_s: float = 0.12  # first-order lag of the tilt (attitude loop + motors)
+    drag_quadratic_kg_m: float = 0.03  # 0.5 rho Cd A
+    drag_linear_kg_s: float = 0.1  # rotor drag
+    yaw_rate_max_deg_s: float = 90.0
+    yaw_tau_s: float = 0.15
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass_kg",
+            "radius_m",
+            "tilt_max_deg",
+            "accel_max_m_s2",
+            "jerk_max_m_s3",
+            "accel_z_max_m_s2",
+            "attitude_tau_s",
+            "yaw_rate_max_deg_s",
+            "yaw_tau_s",
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"vehicle.{name} must be a finite number > 0, got {v!r}")
+        if self.tilt_max_deg >= 80.0:
+            raise ValueError(f"vehicle.tilt_max_deg must be < 80, got {self.tilt_max_deg}")
+
+    @staticmethod
+    def paper_sim() -> VehicleParams:
+        """The paper's simulated quadrotor: 1 kg, quick."""
+        return VehicleParams()
+
+    @staticmethod
+    def s800() -> VehicleParams:
+        """The paper's flight vehicle (DJI S800, 4.62 kg): bigger, draggier, slower attitude."""
+        return VehicleParams(
+            mass_kg=4.62,
+            radius_m=0.5,
+            attitude_tau_s=0.2,
+            drag_quadratic_kg_m=0.12,
+            drag_linear_kg_s=0.3,
+            yaw_rate_max_deg_s=60.0,
+            yaw_tau_s=0.25,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class WindParams:
+    """Mean wind, turbulence (Gauss-Markov, per axis) and discrete 1-cosine gusts."""
+
+    mean_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence_sigma_m_s: float = 0.0
+    turbulence_tau_s: float = 2.0
+    gust_max_m_s: float = 0.0  # amplitude of the strongest discrete gust
+    gust_rate_per_min: float = 0.0  # mean number of gusts per minute (Poisson)
+    gust_duration_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.turbulence_sigma_m_s < 0 or self.gust_max_m_s < 0 or self.gust_rate_per_min < 0:
+            raise ValueError("wind: sigma, gust amplitude and rate must be >= 0")
+        if not (self.turbulence_tau_s > 0 and self.gust_duration_s > 0):
+            raise ValueError("wind: turbulence_tau_s and gust_duration_s must be > 0")
+
+
+@dataclass
+class _Gust:
+    start_s: float
+    duration_s: float
+    vec: tuple[float, float, float]
+
+
+class Wind:
+    """Wind velocity (NED, m/s) as a function of simulated time; deterministic for a seed."""
+
+    def __init__(self, params: WindParams, rng: np.random.Generator) -> None:
+        self.params = params
+        self._rng = rng
+        self._turb = [0.0, 0.0, 0.0]
+        self._gusts: list[_Gust] = []
+        self._next_gust_s = self._draw_next(0.0)
+
+    def _draw_next(self, t: float) -> float:
+        rate = self.params.gust_rate_per_min / 60.0
+        if rate <= 0.0 or self.params.gust_max_m_s <= 0.0:
+            return math.inf
+        return t + float(self._rng.exponential(1.0 / rate))
+
+    def step(self, t: float, dt: float) -> tuple[float, float, float]:
+        """Advance the turbulence by ``dt`` and return the wind at time ``t``."""
+        p = self.params
+        if p.turbulence_sigma_m_s > 0.0:
+            a = math.exp(-dt / p.turbulence_tau_s)
+            b = p.turbulence_sigma_m_s * math.sqrt(1.0 - a * a)
+            n = self._rng.standard_normal(3)
+            self._turb = [a * self._turb[i] + b * float(n[i]) for i in range(3)]
+        while t >= self._next_gust_s:
+            amp = float(self._rng.uniform(0.5, 1.0)) * p.gust_max_m_s
+            az = float(self._rng.uniform(-math.pi, math.pi))
+            vec = (amp * math.cos(az), amp * math.sin(az), 0.0)
+            self._gusts.append(_Gust(self._next_gust_s, p.gust_duration_s, vec))
+            self._next_gust_s = self._draw_next(self._next_gust_s)
+        w = [p.mean_ned_m_s[i] + self._turb[i] for i in range(3)]
+        alive = []
+        for g in self._gusts:
+            x = (t - g.start_s) / g.duration_s
+            if x >= 1.0:
+                continue
+            alive.append(g)
+            f = 0.5 * (1.0 - math.cos(2.0 * math.pi * x))  # 1-cosine gust shape
+            for i in range(3):
+                w[i] += f * g.vec[i]
+        self._gusts = alive
+        return (w[0], w[1], w[2])
+
+    def add_gust(self, start_s: float, vec_ned_m_s: tuple[float, float, float], dur: float) -> None:
+        """Schedule a scripted gust (scenarios use it for a gust toward the pole)."""
+        self._gusts.append(_Gust(start_s, dur, vec_ned_m_s))
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """The vehicle's sphere touching a scene object: ``depth_m`` how far it overlaps."""
+
+    time_s: float
+    object: str
+    depth_m: float
+
+
+@dataclass
+class VehicleTruth:
+    """The simulator's true state (mutable, owned by :class:`Vehicle`)."""
+
+    pos: list[float] = field(default_factory=lambda: [0.0, 0.0, -5.0])
+    vel: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    acc_thrust: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class Vehicle:
+    """The simulated multirotor. Call :meth:`set_velocity_request` then :meth:`advance`.
+
+    ``hold_position`` requests (zero velocity with a position hold, as LOITER at centred sticks)
+    use the position target the velocity integration leaves behind, so the vehicle neither drifts
+    in wind nor snaps back to an old point.
+    """
+
+    def __init__(
+        self,
+        params: VehicleParams,
+        start_ned_m: tuple[float, float, float],
+        start_yaw_rad: float,
+        wind: Wind | None = None,
+        time_s: float = 0.0,
+    ) -> None:
+        self.p = params
+        self.truth = VehicleTruth(pos=list(start_ned_m), yaw_rad=wrap_pi(start_yaw_rad))
+        self.wind = wind
+        self.time_s = time_s
+        self._dt = 1.0 / PHYSICS_RATE_HZ
+        self._req = (0.0, 0.0, 0.0)
+        self._req_yaw_rate = 0.0
+        # shaped velocity target and its acceleration (per axis)
+        self._vt = [0.0, 0.0, 0.0]
+        self._at = [0.0, 0.0, 0.0]
+        self._pt = list(start_ned_m)  # position target integrated from the velocity target
+        self._vi = [0.0, 0.0]  # velocity PI integrator (horizontal)
+        self.wind_ned = (0.0, 0.0, 0.0)
+
+    def set_velocity_request(
+        self, vn_m_s: float, ve_m_s: float, vd_m_s: float, yaw_rate_rad_s: float
+    ) -> None:
+        """The velocity (NED) and yaw rate the autopilot's mode asks for; non-finite -> zero."""
+        vals = (vn_m_s, ve_m_s, vd_m_s, yaw_rate_rad_s)
+        if not all(math.isfinite(v) for v in vals):
+            vals = (0.0, 0.0, 0.0, 0.0)
+        self._req = (vals[0], vals[1], vals[2])
+        self._req_yaw_rate = vals[3]
+
+    def _shape_axis(self, i: int, target: float, a_max: float, j_max: float, dt: float) -> None:
+        """Jerk- and acceleration-limited tracking of a velocity target (square-root shaper)."""
+        err = target - self._vt[i]
+        # the acceleration that would just reach the target at zero acceleration: sqrt(2 j |e|)
+        a_des = math.copysign(min(a_max, math.sqrt(2.0 * j_max * abs(err)), 8.0 * abs(err)), err)
+        da = _clamp(a_des - self._at[i], -j_max * dt, j_max * dt)
+        self._at[i] += da
+        self._vt[i] += self._at[i] * dt
+
+    def _substep(self) -> None:
+        p, s, dt = self.p, self.truth, self._dt
+        t = self.time_s
+        w = self.wind.step(t, dt) if self.wind is not None else (0.0, 0.0, 0.0)
+        self.wind_ned = w
+        for i in (0, 1):
+            self._shape_axis(i, self._req[i], p.accel_max_m_s2, p.jerk_max_m_s3, dt)
+        self._shape_axis(2, self._req[2], p.accel_z_max_m_s2, p.jerk_max_m_s3 * 2.0, dt)
+        # position target follows the shaped velocity; the leash keeps the catch-up bounded
+        for i in range(3):
+            self._pt[i] += self._vt[i] * dt
+            e = self._pt[i] - s.pos[i]
+            if abs(e) > p.pos_leash_m:
+                self._pt[i] = s.pos[i] + math.copysign(p.pos_leash_m, e)
+        g = GRAVITY_M_S2
+        a_h_max = g * math.tan(math.radians(p.tilt_max_deg))
+        a_cmd = [0.0, 0.0, 0.0]
+        for i in (0, 1):
+            v_ref = self._vt[i] + p.pos_p_1_s * (self._pt[i] - s.pos[i])
+            ev = v_ref - s.vel[i]
+            self._vi[i] = _clamp(
+                self._vi[i] + p.vel_i_1_s2 * ev * dt, -p.vel_i_max_m_s2, p.vel_i_max_m_s2
+            )
+            a_cmd[i] = self._at[i] + p.vel_p_1_s * ev + self._vi[i]
+        ah = math.hypot(a_cmd[0], a_cmd[1])
+        if ah > a_h_max:
+            a_cmd[0] *= a_h_max / ah
+            a_cmd[1] *= a_h_max / ah
+        v_ref_z = self._vt[2] + p.pos_p_1_s * (self._pt[2] - s.pos[2])
+        a_cmd[2] = _clamp(self._at[2] + 4.0 * (v_ref_z - s.vel[2]), -0.8 * g, 0.8 * g)
+        # attitude (thrust direction) lag, jerk limited
+        k = dt / p.attitude_tau_s
+        jmax = p.jerk_max_m_s3 * 4.0 * dt  # attitude jerk: the motors are faster than the shaper
+        for i in range(3):
+            da = _clamp(k * (a_cmd[i] - s.acc_thrust[i]), -jmax, jmax)
+            s.acc_thrust[i] += da
+        # drag on the air-relative velocity
+        rel = [s.vel[i] - w[i] for i in range(3)]
+        speed = math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2)
+        drag = (p.drag_quadratic_kg_m * speed + p.drag_linear_kg_s) / p.mass_kg
+        for i in range(3):
+            acc = s.acc_thrust[i] - drag * rel[i]
+            s.vel[i] += acc * dt
+            s.pos[i] += s.vel[i] * dt
+        # tilt that produces the thrust's horizontal acceleration (heading frame)
+        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        ax = c * s.acc_thrust[0] + sn * s.acc_thrust[1]
+        ay = -sn * s.acc_thrust[0] + c * s.acc_thrust[1]
+        s.pitch_rad = -math.atan2(ax, g)
+        s.roll_rad = math.atan2(ay * math.cos(s.pitch_rad), g)
+        # yaw
+        r_max = math.radians(p.yaw_rate_max_deg_s)
+        r_req = _clamp(self._req_yaw_rate, -r_max, r_max)
+        s.yaw_rate_rad_s += (r_req - s.yaw_rate_rad_s) * (dt / p.yaw_tau_s)
+        s.yaw_rad = wrap_pi(s.yaw_rad + s.yaw_rate_rad_s * dt)
+        self.time_s = t + dt
+
+    def advance(self, until_s: float) -> None:
+        """Integrate at 400 Hz up to ``until_s`` (whole substeps; the remainder carries over)."""
+        while self.time_s + 0.5 * self._dt <= until_s:
+            self._substep()
+
+    def state(self) -> VehicleState:
+        """The true state as a :class:`VehicleState` (what a perfect autopilot would report)."""
+        s = self.truth
+        return VehicleState(
+            time_s=self.time_s,
+            north_m=s.pos[0],
+            east_m=s.pos[1],
+            down_m=s.pos[2],
+            vn_m_s=s.vel[0],
+            ve_m_s=s.vel[1],
+            vd_m_s=s.vel[2],
+            roll_rad=s.roll_rad,
+            pitch_rad=s.pitch_rad,
+            yaw_rad=s.yaw_rad,
+            yaw_rate_rad_s=s.yaw_rate_rad_s,
+        )
+
+    def teleport(self, pos_ned_m: tuple[float, float, float], yaw_rad: float) -> None:
+        """Place the vehicle at rest (scenario start)."""
+        self.truth = replace(self.truth, pos=list(pos_ned_m), vel=[0.0, 0.0, 0.0])
+        self.truth.yaw_rad = wrap_pi(yaw_rad)
+        self._pt = list(pos_ned_m)
+        self._vt = [0.0, 0.0, 0.0]
+        self._at = [0.0, 0.0, 0.0]
+        self._vi = [0.0, 0.0]
+
+
+# --- scene geometry: distances from a point to the objects the vehicle can hit --------------------
+# The solids come from the renderer's scene expansion so what the cameras see is what the vehicle
+# hits (companiond.sim.render.scene_solids).
+
+
+def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    den = float(ab @ ab)
+    u = 0.0 if den <= 0.0 else _clamp(float((p - a) @ ab) / den, 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + u * ab)))
+
+
+def _box_dist(p: np.ndarray, centre: np.ndarray, axes: list[np.ndarray], half: list[float]) -> float:
+    d = p - centre
+    q = [abs(float(d @ ax)) - h for ax, h in zip(axes, half, strict=True)]
+    outside = math.sqrt(sum(max(x, 0.0) ** 2 for x in q))
+    inside = min(max(q), 0.0)
+    return outside + inside
+
+
+class SceneGeometry:
+    """Point-to-surface distances for every solid of a scene (precomputed once per scene)."""
+
+    def __init__(self, scene: Scene) -> None:
+        from companiond.sim import render
+
+        self.scene = scene
+        self._items: list[tuple[str, int, np.ndarray]] = []
+        counts: dict[str, int] = {}
+        for s in render.scene_solids(scene):
+            n = counts.get(s.label, 0)
+            counts[s.label] = n + 1
+            name = s.label if n == 0 else f"{s.label}{n}"
+            self._items.append((name, s.kind, np.asarray(s.params, dtype=np.float64)))
+        self._kinds = render
+
+    def distances(self, pos_ned_m: tuple[float, float, float]) -> dict[str, float]:
+        """Distance (m) from a point to each solid's surface (negative inside), keyed by name."""
+        r = self._kinds
+        p = np.asarray(pos_ned_m, dtype=np.float64)
+        out: dict[str, float] = {}
+        for name, kind, q in self._items:
+            if kind == r.PLANE:
+                out[name] = float(q[3] - q[0:3] @ p)  # ground: n . p = c with n down
+            elif kind == r.CYLINDER:
+                a = q[0:3]
+                out[name] = _seg_dist(p, a, a + q[7] * q[3:6]) - float(q[6])
+            elif kind == r.BOX:
+                out[name] = _box_dist(
+                    p, q[0:3], [q[3:6], q[6:9], q[9:12]], [float(x) for x in q[12:15]]
+                )
+            elif kind == r.SPHERE:
+                out[name] = float(np.linalg.norm(p - q[0:3])) - float(q[3])
+            elif kind == r.RECT:
+                out[name] = _box_dist(
+                    p, q[0:3], [q[3:6], q[6:9], q[11:14]], [float(q[9]), float(q[10]), 0.0]
+                )
+        return out
+
+
+def object_distances(scene: Scene, pos_ned_m: tuple[float, float, float]) -> dict[str, float]:
+    """Distance (m) from a point to each object's surface (negative inside), keyed by name."""
+    return SceneGeometry(scene).distances(pos_ned_m)
+
+
+def horizontal_range_m(scene: Scene, pos_ned_m: tuple[float, float, float]) -> float:
+    """True horizontal distance from the vehicle to the main pole's centreline at its height."""
+    if scene.pole is None:
+        return math.nan
+    pole = scene.pole
+    ax = pole.axis_ned()
+    base = pole.base_ned_m
+    # the centreline point at the vehicle's height (down coordinate)
+    u = 0.0 if abs(ax[2]) < 1e-9 else (pos_ned_m[2] - base[2]) / ax[2]
+    cn, ce = base[0] + u * ax[0], base[1] + u * ax[1]
+    return math.hypot(pos_ned_m[0] - cn, pos_ned_m[1] - ce)
+
+
+class ContactMonitor:
+    """Turns distances into contact events: one event when a contact with an object starts, and
+    the deepest overlap per contact kept up to date. Ground contact is ignored (takeoff/landing)."""
+
+    def __init__(self, scene: Scene, radius_m: float) -> None:
+        self.scene = scene
+        self.geometry = SceneGeometry(scene)
+        self.radius_m = radius_m
+        self._touching: dict[str, Contact] = {}
+        self.contacts: list[Contact] = []
+
+    def check(self, t: float, pos_ned_m: tuple[float, float, float]) -> list[Contact]:
+        """New contacts started at this sample."""
+        new: list[Contact] = []
+        for name, d in self.geometry.distances(pos_ned_m).items():
+            if name == "ground":
+                continue
+            depth = self.radius_m - d
+            if depth > 0.0:
+                cur = self._touching.get(name)
+                if cur is None:
+                    c = Contact(t, name, depth)
+                    self._touching[name] = c
+                    self.contacts.append(c)
+                    new.append(c)
+                elif depth > cur.depth_m:
+                    upd = Contact(cur.time_s, name, depth)
+                    self._touching[name] = upd
+                    self.contacts[self.contacts.index(cur)] = upd
+            else:
+                self._touching.pop(name, None)
+        return new

@@ -1,0 +1,1 @@
+"""``companiond review``: post-flight review of a companiond log (docs/review.md)."""

@@ -1,0 +1,415 @@
+"""The paper's four review panels (its Figs. 8-9) as matplotlib figures (Agg backend, PNG).
+
+1. state over time, with failsafes and breaches; 2. horizontal control, requested (the pilot's
+stick, u~) vs applied (the command sent, u), heading-frame x and y; 3. the flight path seen from
+above with the pole and the protection circle; 4. range to the pole over time, no-detection marked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from companiond.core import flight_metrics as fm
+from companiond.core.geometry import ned_to_heading_xy
+from companiond.tools.review.reader import FlightLog
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+STATE_NAMES = {
+    0: "Manual",
+    1: "S1 no pole",
+    2: "S2 pole seen",
+    3: "S3 threat",
+    4: "S4 inside $r_z$",
+}
+STATE_COLORS = {0: "#9e9e9e", 1: "#4c78a8", 2: "#54a24b", 3: "#f58518", 4: "#e45756"}
+BREACH_COLOR = "#d62728"
+DPI = 120
+
+
+def _figure(w: float, h: float, rows: int = 1, sharex: bool = True) -> tuple[Figure, Any]:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
+    axes = fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0]
+    return fig, axes
+
+
+def _runs(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(start, end) of each run of True samples; a sample holds until the next one."""
+    if t.size == 0:
+        return []
+    d = fm.sample_durations_s(t)
+    out: list[tuple[float, float]] = []
+    i = 0
+    while i < t.size:
+        if not mask[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < t.size and mask[j + 1]:
+            j += 1
+        out.append((float(t[i]), float(t[j] + d[j])))
+        i = j + 1
+    return out
+
+
+def _shade(
+    ax: Axes, spans: Iterable[tuple[float, float]], color: str, alpha: float, label: str | None
+) -> None:
+    for k, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color=color, alpha=alpha, lw=0, label=label if k == 0 else None)
+
+
+def _state_spans(flight: FlightLog, states: Iterable[int]) -> list[tuple[float, float]]:
+    tk = flight.ticks
+    return _runs(tk.t_s, np.isin(tk.state, list(states)))
+
+
+def _primary_range(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, str]:
+    sim = flight.sim
+    if sim is not None and bool(np.any(np.isfinite(sim.range_true_m))):
+        return sim.t_s, sim.range_true_m, "true range (SITL)"
+    return flight.ticks.t_s, flight.ticks.range_m, "range used by the law"
+
+
+def _breach_spans(flight: FlightLog, r_z: float | None) -> list[tuple[float, float]]:
+    if r_z is None:
+        return []
+    t, r, _ = _primary_range(flight)
+    return [(b.start_s, b.end_s) for b in fm.breaches(t, r, r_z)]
+
+
+def _legend_right(ax: Axes) -> None:
+    """A legend outside the plot on the right, so it never hides a curve."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+
+
+def _finish_time_axis(ax: Axes, flight: FlightLog) -> None:
+    ax.set_xlim(flight.t_first_s, max(flight.t_last_s, flight.t_first_s + 1e-3))
+    ax.set_xlabel("time t [s]")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_state(flight: FlightLog, r_z: float | None) -> Figure:
+    """Panel 1: the inspect state machine over time (a lane per state), failsafes above it."""
+    fig, (ax,) = _figure(11.0, 3.4)
+    tk = flight.ticks
+    lanes: list[str] = []
+    for s in range(5):
+        spans = _runs(tk.t_s, tk.state == s)
+        ax.broken_barh([(a, b - a) for a, b in spans], (s - 0.38, 0.76), color=STATE_COLORS[s])
+        lanes.append(STATE_NAMES[s])
+    if len(tk):
+        ax.step(tk.t_s, tk.state, where="post", color="black", lw=0.8, alpha=0.6)
+    kinds = sorted({str(r.get("kind", "unknown")) for r in flight.failsafes})
+    for k, kind in enumerate(kinds):
+        row = 5 + k
+        spans, since = [], None
+        for rec in flight.failsafes:
+            if str(rec.get("kind", "unknown")) != kind:
+                continue
+            if rec.get("active") is True and since is None:
+                since = float(rec["t"])
+            elif rec.get("active") is not True and since is not None:
+                spans.append((since, float(rec["t"]) - since))
+                since = None
+        if since is not None:
+            spans.append((since, flight.t_last_s - since))
+        ax.broken_barh(spans, (row - 0.38, 0.76), color="#7f3b08", hatch="//", alpha=0.8)
+        lanes.append(f"failsafe\n{kind}")
+    _shade(ax, _breach_spans(flight, r_z), BREACH_COLOR, 0.12, "breach of $r_z$")
+    ax.set_yticks(range(len(lanes)), lanes)
+    ax.set_ylim(-0.6, len(lanes) - 0.4)
+    ax.set_title("System state")
+    _finish_time_axis(ax, flight)
+    ax.grid(True, axis="y", alpha=0.0)
+    _legend_right(ax)
+    return fig
+
+
+def _measured_heading_vel(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The vehicle's velocity from the tlog (LOCAL_POSITION_NED), rotated into the heading frame
+    by the yaw from ATTITUDE (else the ticks' yaw) at each sample."""
+    tl = flight.tlog
+    if tl is None or tl.pos_t_s.size == 0:
+        return None
+    if tl.att_t_s.size:
+        yaw_t, yaw = tl.att_t_s, np.unwrap(tl.yaw_rad)
+    elif len(flight.ticks) and bool(np.any(np.isfinite(flight.ticks.yaw_rad))):
+        ok = np.isfinite(flight.ticks.yaw_rad)
+        yaw_t, yaw = flight.ticks.t_s[ok], np.unwrap(flight.ticks.yaw_rad[ok])
+    else:
+        return None
+    y = np.interp(tl.pos_t_s, yaw_t, yaw)
+    vx = np.empty_like(y)
+    vy = np.empty_like(y)
+    for i in range(y.size):
+        vx[i], vy[i] = ned_to_heading_xy(tl.vel_ned_m_s[i, 0], tl.vel_ned_m_s[i, 1], float(y[i]))
+    return tl.pos_t_s, vx, vy
+
+
+def plot_control(flight: FlightLog) -> Figure:
+    """Panel 2: requested vs applied horizontal velocity, heading-frame x and y."""
+    fig, axes = _figure(11.0, 4.6, rows=2)
+    tk = flight.ticks
+    meas = _measured_heading_vel(flight)
+    s3 = _state_spans(flight, [3])
+    s4 = _state_spans(flight, [4])
+    for k, (ax, name) in enumerate(zip(axes, ("x (forward)", "y (right)"), strict=True)):
+        _shade(ax, s3, STATE_COLORS[3], 0.12, "S3 threat")
+        _shade(ax, s4, STATE_COLORS[4], 0.15, "S4 inside $r_z$")
+        if meas is not None:
+            ax.plot(
+                meas[0], meas[1 + k], color="#54a24b", lw=0.9, alpha=0.8, label="vehicle (tlog)"
+            )
+        if len(tk):
+            ax.step(
+                tk.t_s,
+                tk.stick[:, k],
+                where="post",
+                color="black",
+                lw=1.1,
+                ls="--",
+                label="requested $\\tilde{u}$ (stick)",
+            )
+            ax.step(
+                tk.t_s,
+                tk.cmd[:, k],
+                where="post",
+                color="#1f77b4",
+                lw=1.6,
+                label="applied $u$ (sent)",
+            )
+        ax.axhline(0.0, color="grey", lw=0.6)
+        ax.set_ylabel(f"$v_{'xy'[k]}$ {name}\n[m/s]")
+        _finish_time_axis(ax, flight)
+    axes[0].set_xlabel("")
+    axes[0].set_title("Horizontal control, heading frame: requested vs applied")
+    _legend_right(axes[0])
+    return fig
+
+
+def _path(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] | None:
+    """(t, north, east, source) of the flight path: ticks, else tlog, else SITL truth."""
+    tk = flight.ticks
+    if len(tk):
+        ok = np.all(np.isfinite(tk.pos_ned_m[:, :2]), axis=1)
+        if bool(np.any(ok)):
+            return tk.t_s[ok], tk.pos_ned_m[ok, 0], tk.pos_ned_m[ok, 1], "log (pos_ned)"
+    tl = flight.tlog
+    if tl is not None and tl.pos_t_s.size:
+        return tl.pos_t_s, tl.pos_ned_m[:, 0], tl.pos_ned_m[:, 1], "tlog (LOCAL_POSITION_NED)"
+    sim = flight.sim
+    if sim is not None and sim.t_s.size:
+        return sim.t_s, sim.pos_ned_m[:, 0], sim.pos_ned_m[:, 1], "SITL truth"
+    return None
+
+
+def plot_path(
+    flight: FlightLog,
+    r_z: float | None,
+    pole: dict[str, Any] | None,
+    vehicle_radius_m: float | None,
+) -> Figure:
+    """Panel 3: the path seen from above (east right, north up), coloured by state."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    fig, (ax,) = _figure(9.0, 6.4, sharex=False)
+    path = _path(flight)
+    handles: list[Any] = []
+    if path is not None:
+        t, n, e, src = path
+        tk = flight.ticks
+        st = (
+            np.interp(t, tk.t_s, tk.state, left=tk.state[0], right=tk.state[-1]).round()
+            if len(tk)
+            else np.ones_like(t)
+        )
+        pts = np.column_stack([e, n])
+        if pts.shape[0] >= 2:
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            colors = [STATE_COLORS.get(int(s), "black") for s in st[:-1]]
+            ax.add_collection(LineCollection(list(segs), colors=colors, linewidths=2.0))
+        ax.plot(e[0], n[0], "o", color="black", ms=7, mfc="white", zorder=5)
+        ax.plot(e[-1], n[-1], "s", color="black", ms=7, zorder=5)
+        handles += [
+            Line2D([], [], marker="o", color="black", mfc="white", ls="", label="start"),
+            Line2D([], [], marker="s", color="black", ls="", label="end"),
+        ]
+        present = sorted({int(s) for s in st})
+        handles += [
+            Line2D([], [], color=STATE_COLORS[s], lw=2.5, label=STATE_NAMES[s])
+            for s in present
+            if s in STATE_COLORS
+        ]
+        sim = flight.sim
+        if sim is not None and sim.t_s.size and src != "SITL truth":
+            ok = np.all(np.isfinite(sim.pos_ned_m[:, :2]), axis=1)
+            (h,) = ax.plot(
+                sim.pos_ned_m[ok, 1],
+                sim.pos_ned_m[ok, 0],
+                color="black",
+                lw=0.7,
+                ls=":",
+                label="true path (SITL)",
+            )
+            handles.append(h)
+        ax.update_datalim(pts)
+    if pole is not None:
+        pe, pn = pole["east_m"], pole["north_m"]
+        rp = pole.get("radius_m")
+        if rp:
+            ax.add_patch(Circle((pe, pn), rp, color="#5b3a1e", zorder=4))
+        ax.plot(pe, pn, "+", color="#5b3a1e", ms=10, mew=2, zorder=5)
+        handles.append(
+            Line2D([], [], marker="o", color="#5b3a1e", ls="", label=f"pole ({pole['source']})")
+        )
+        if r_z is not None:
+            ax.add_patch(
+                Circle((pe, pn), r_z, fill=False, ec=BREACH_COLOR, lw=1.6, ls="--", zorder=3)
+            )
+            ax.add_patch(Circle((pe, pn), r_z, color=BREACH_COLOR, alpha=0.07, lw=0, zorder=2))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=BREACH_COLOR,
+                    ls="--",
+                    label=f"protection circle $r_z$ = {r_z:g} m",
+                )
+            )
+            ax.update_datalim([(pe - r_z, pn - r_z), (pe + r_z, pn + r_z)])
+        if rp and vehicle_radius_m:
+            ax.add_patch(
+                Circle((pe, pn), rp + vehicle_radius_m, fill=False, ec="#5b3a1e", lw=0.8, ls=":")
+            )
+            handles.append(
+                Line2D([], [], color="#5b3a1e", ls=":", label="contact (pole + vehicle radius)")
+            )
+        if pole["source"] != "detections":
+            est = _detection_estimate(flight)
+            if est is not None:
+                (h,) = ax.plot(
+                    est[1],
+                    est[0],
+                    "x",
+                    color="#1f77b4",
+                    ms=8,
+                    mew=2,
+                    zorder=6,
+                    label="pole from detections",
+                )
+                handles.append(h)
+    ax.autoscale_view()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.08)
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title(
+        "Flight path seen from above"
+        + (f" (positions: {path[3]})" if path else ": no positions logged")
+    )
+    ax.grid(True, alpha=0.3)
+    if handles:
+        ax.legend(
+            handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False
+        )
+    return fig
+
+
+def _detection_estimate(flight: FlightLog) -> tuple[float, float] | None:
+    from companiond.tools.review.summary import pole_from_detections
+
+    est = pole_from_detections(flight.ticks)
+    return None if est is None else (est["north_m"], est["east_m"])
+
+
+def plot_range(
+    flight: FlightLog,
+    r_z: float | None,
+    contact_range_m: float | None,
+) -> Figure:
+    """Panel 4: range to the pole over time; missed detections marked along the bottom."""
+    fig, (ax,) = _figure(11.0, 3.8)
+    tk, det = flight.ticks, flight.detections
+    gaps = fm.missed_detection_gaps(det.t_s, det.detected) if len(det) else []
+    _shade(ax, [(g.start_s, g.end_s) for g in gaps], "#bdbdbd", 0.35, "missed-detection gap")
+    _shade(ax, _breach_spans(flight, r_z), BREACH_COLOR, 0.12, "breach of $r_z$")
+    sim = flight.sim
+    if sim is not None and bool(np.any(np.isfinite(sim.range_true_m))):
+        ax.plot(sim.t_s, sim.range_true_m, color="black", lw=1.0, label="true range (SITL)")
+    if len(tk):
+        ax.plot(tk.t_s, tk.range_m, color="#1f77b4", lw=1.4, label="range used by the law")
+        held = tk.pole_held & np.isfinite(tk.range_m)
+        if bool(np.any(held)):
+            ax.plot(
+                tk.t_s[held],
+                tk.range_m[held],
+                ".",
+                color="#ff7f0e",
+                ms=3.5,
+                label="held (propagated)",
+            )
+    if len(det):
+        hit = det.detected & np.isfinite(det.range_m)
+        ax.plot(
+            det.t_s[hit],
+            det.range_m[hit],
+            ".",
+            color="#1f77b4",
+            ms=2.5,
+            alpha=0.5,
+            label="detections",
+        )
+    if r_z is not None:
+        ax.axhline(r_z, color=BREACH_COLOR, ls="--", lw=1.4, label=f"$r_z$ = {r_z:g} m")
+    if contact_range_m is not None:
+        ax.axhline(
+            contact_range_m,
+            color="#5b3a1e",
+            ls=":",
+            lw=1.2,
+            label=f"contact {contact_range_m:.2f} m",
+        )
+    top = ax.get_ylim()[1]
+    miss_t = det.t_s[~det.detected] if len(det) else tk.t_s[~tk.detected]
+    if miss_t.size:
+        # a rug in a strip along the bottom (axes coordinates), clear of the curves
+        ax.vlines(
+            miss_t,
+            0.0,
+            0.045,
+            transform=ax.get_xaxis_transform(),
+            color=BREACH_COLOR,
+            lw=0.8,
+            label="no detection",
+        )
+    ax.set_ylim(0.0, max(top, (r_z or 0.0) * 1.3, 1.0))
+    ax.set_ylabel("horizontal range to the pole\ncentreline [m]")
+    ax.set_title("Range to the pole")
+    _finish_time_axis(ax, flight)
+    _legend_right(ax)
+    return fig
+
+
+def save_png(fig: Figure, path: Any) -> None:
+    """Write a figure as PNG (the Agg canvas; no GUI backend is ever touched)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    fig.savefig(path, format="png", dpi=DPI)
+
+
+def finite_or_none(x: float | None) -> float | None:
+    """x when it is a finite number, else None."""
+    return x if x is not None and math.isfinite(x) else None

@@ -1,0 +1,352 @@
+"""The review's summary of one flight: a JSON-ready dict and its text table.
+
+The figures themselves are defined in :mod:`companiond.core.flight_metrics` (shared with the SITL
+and campaign summaries); this module only chooses the series they are computed from:
+
+- range, clearance and breaches from the SITL truth (``range_true_m``) when the run has one, else
+  from the range the control law used (``tick.range_m``, which includes held, propagated ranges);
+  the law's own view is always reported too, under ``perceived``;
+- detection rate and gaps from the ``detection`` records (else the ticks' ``detected`` flag);
+- latencies from ``tick.loop_ms`` and ``detection.latency_ms`` (else ``tick.perception_ms``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from companiond.core import flight_metrics as fm
+from companiond.core.types import InspectState
+from companiond.tools.review.reader import FlightLog, Ticks, scene_pole
+
+STATE_LABELS = {s.short: s for s in InspectState}
+
+
+def _num(x: Any) -> float | None:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else None
+
+
+def protection_radius_m(flight: FlightLog, override: float | None = None) -> float | None:
+    """r_z: the override, else run_start's, else the SITL truth's."""
+    if override is not None:
+        return override
+    for rec in (flight.run_start, flight.sim.start if flight.sim else None):
+        if rec and (r := _num(rec.get("protection_radius_m"))) is not None and r > 0.0:
+            return r
+    return None
+
+
+def vehicle_radius_m(flight: FlightLog, override: float | None = None) -> float | None:
+    """The vehicle's radius: the override, else the SITL truth's, else run_start's."""
+    if override is not None:
+        return override
+    for rec in (flight.sim.start if flight.sim else None, flight.run_start):
+        if rec and (r := _num(rec.get("vehicle_radius_m"))) is not None:
+            return r
+    return None
+
+
+def pole_estimate(flight: FlightLog) -> dict[str, Any] | None:
+    """Where the pole is: the logged scene (SITL) when present, else the median of detections.
+
+    A fresh detection (``detected`` and not ``pole_held``) places the pole at the vehicle position
+    plus the range along heading ``yaw + bearing`` (the heading frame rotated into NED).
+    """
+    for source, rec in (
+        ("sim truth", flight.sim.start if flight.sim else None),
+        ("run_start scene", flight.run_start),
+    ):
+        if rec and (p := scene_pole(rec.get("scene"))) is not None:
+            return {"source": source, "north_m": p[0], "east_m": p[1], "radius_m": p[2]}
+    return pole_from_detections(flight.ticks)
+
+
+def pole_from_detections(tk: Ticks) -> dict[str, Any] | None:
+    """The pole's position as the median over the ticks' fresh detections (None without any)."""
+    if len(tk) == 0:
+        return None
+    ok = tk.detected & ~tk.pole_held & np.isfinite(tk.range_m) & np.isfinite(tk.bearing_rad)
+    ok &= np.isfinite(tk.yaw_rad) & np.all(np.isfinite(tk.pos_ned_m[:, :2]), axis=1)
+    if not bool(np.any(ok)):
+        return None
+    heading = tk.yaw_rad[ok] + tk.bearing_rad[ok]
+    north = tk.pos_ned_m[ok, 0] + tk.range_m[ok] * np.cos(heading)
+    east = tk.pos_ned_m[ok, 1] + tk.range_m[ok] * np.sin(heading)
+    return {
+        "source": "detections",
+        "north_m": float(np.median(north)),
+        "east_m": float(np.median(east)),
+        "radius_m": None,
+        "n_detections": int(np.count_nonzero(ok)),
+        # spread of the estimates: a large one means the pole moved (or several poles)
+        "spread_m": float(np.median(np.hypot(north - np.median(north), east - np.median(east)))),
+    }
+
+
+def _windowed_rate(hit: Any) -> float | None:
+    """Detection rate from the first detection to the last; 0 when nothing was ever detected."""
+    if len(hit) == 0:
+        return None
+    window = fm.detection_window(hit)
+    return 0.0 if window is None else fm.detection_rate(hit[window])
+
+
+def _breach_block(t: Any, r: Any, r_z: float | None) -> dict[str, Any] | None:
+    if r_z is None:
+        return None
+    found = fm.breaches(t, r, r_z)
+    st = fm.breach_stats(found)
+    return {
+        "count": st.count,
+        "deepest_m": st.deepest_m,
+        "longest_s": st.longest_s,
+        "total_s": st.total_s,
+        "intervals": [
+            {"start_s": b.start_s, "end_s": b.end_s, "depth_m": b.depth_m} for b in found
+        ],
+    }
+
+
+def _failsafes(flight: FlightLog) -> dict[str, Any]:
+    """Activations per kind and how long each kind was active (open at the end: until the end)."""
+    by_kind: dict[str, dict[str, float]] = defaultdict(lambda: {"count": 0, "active_s": 0.0})
+    since: dict[str, float] = {}
+    events: list[dict[str, Any]] = []
+    for rec in flight.failsafes:
+        kind = str(rec.get("kind", "unknown"))
+        t = float(rec["t"])
+        active = rec.get("active") is True
+        events.append({"t_s": t, "kind": kind, "active": active, "detail": rec.get("detail")})
+        if active and kind not in since:
+            since[kind] = t
+            by_kind[kind]["count"] += 1
+        elif not active and kind in since:
+            by_kind[kind]["active_s"] += t - since.pop(kind)
+    for kind, t0 in since.items():
+        by_kind[kind]["active_s"] += flight.t_last_s - t0
+    return {
+        "activations": int(sum(v["count"] for v in by_kind.values())),
+        "by_kind": {
+            k: {"count": int(v["count"]), "active_s": v["active_s"]}
+            for k, v in sorted(by_kind.items())
+        },
+        "events": events,
+    }
+
+
+def summarize(
+    flight: FlightLog,
+    *,
+    protection_radius_override_m: float | None = None,
+    vehicle_radius_override_m: float | None = None,
+    pole_radius_override_m: float | None = None,
+) -> dict[str, Any]:
+    """The review's summary (JSON-ready; floats unrounded, None where a figure is unknown)."""
+    tk, sim = flight.ticks, flight.sim
+    r_z = protection_radius_m(flight, protection_radius_override_m)
+    r_v = vehicle_radius_m(flight, vehicle_radius_override_m)
+    pole = pole_estimate(flight)
+    r_p = pole_radius_override_m
+    if r_p is None and pole is not None:
+        r_p = pole["radius_m"]
+    start = flight.run_start or {}
+
+    # Primary range: truth when present.
+    if sim is not None and bool(np.any(np.isfinite(sim.range_true_m))):
+        src, t_r, r = "sim truth", sim.t_s, sim.range_true_m
+        clr = sim.clearance_m if bool(np.any(np.isfinite(sim.clearance_m))) else None
+        if clr is None:
+            clr = fm.clearance_m(r, r_p, r_v)
+    else:
+        src, t_r, r = "log", tk.t_s, tk.range_m
+        clr = fm.clearance_m(r, r_p, r_v)
+
+    in_state = fm.time_in_states_s(tk.t_s, tk.state) if len(tk) else {}
+    if len(flight.detections):
+        det_t, det_hit = flight.detections.t_s, flight.detections.detected
+        det_src = "detection records"
+    else:
+        det_t, det_hit, det_src = tk.t_s, tk.detected, "tick records"
+    gaps = fm.missed_detection_gaps(det_t, det_hit)
+    longest = max(gaps, key=lambda g: g.duration_s, default=None)
+    perception_ms = (
+        flight.detections.latency_ms
+        if bool(np.any(np.isfinite(flight.detections.latency_ms)))
+        else tk.perception_ms
+    )
+
+    contacts: dict[str, Any] | None = None
+    if sim is not None:
+        depths = [d for c in sim.contacts if (d := _num(c.get("depth_m"))) is not None]
+        objects: dict[str, int] = defaultdict(int)
+        for c in sim.contacts:
+            objects[str(c.get("object", "unknown"))] += 1
+        contacts = {
+            "count": len(sim.contacts),
+            "deepest_m": max(depths) if depths else None,
+            "by_object": dict(sorted(objects.items())),
+            "first_t_s": float(sim.contacts[0]["t"]) if sim.contacts else None,
+        }
+
+    tl = flight.tlog
+    return {
+        "log": flight.path.name,
+        "kind": "sitl" if sim is not None or start.get("scene") else "flight",
+        "version": start.get("version"),
+        "law": start.get("law") or (sim.start.get("law") if sim else None),
+        "scenario": sim.start.get("scenario") if sim else None,
+        "clean_shutdown": flight.run_end is not None,
+        "duration_s": flight.t_last_s - flight.t_first_s,
+        "ticks": len(tk),
+        "protection_radius_m": r_z,
+        "vehicle_radius_m": r_v,
+        "pole": pole,
+        "time_in_state_s": {s.short: in_state.get(int(s), 0.0) for s in InspectState},
+        "time_in_inspect_s": float(np.sum(fm.sample_durations_s(tk.t_s)[tk.inspect]))
+        if len(tk)
+        else 0.0,
+        "range": {
+            "source": src,
+            "min_range_m": fm.nanmin_or_none(r),
+            "min_clearance_m": fm.nanmin_or_none(clr) if clr is not None else None,
+        },
+        "breaches": _breach_block(t_r, r, r_z),
+        "perceived": {
+            "min_range_m": fm.nanmin_or_none(tk.range_m),
+            "breaches": _breach_block(tk.t_s, tk.range_m, r_z),
+        },
+        "contacts": contacts,
+        "detection": {
+            "source": det_src,
+            "results": int(det_hit.size),
+            "rate": _windowed_rate(det_hit),
+            "longest_gap_s": longest.duration_s if longest else 0.0,
+            "longest_gap_start_s": longest.start_s if longest else None,
+            "gaps": len(gaps),
+        },
+        "failsafes": _failsafes(flight),
+        "errors": len(flight.errors),
+        "latency_ms": {
+            "control_loop": fm.percentiles(tk.loop_ms),
+            "perception": fm.percentiles(perception_ms),
+        },
+        "tlog": None
+        if tl is None
+        else {
+            "file": tl.path.name,
+            "packets": tl.packets,
+            "bad_packets": tl.bad_packets,
+            "setpoints": int(tl.setpoint_t_s.size),
+            "statustext": [{"t_s": t, "severity": s, "text": x} for t, s, x in tl.statustext],
+        },
+        "sim_summary": sim.end if sim is not None else None,
+        "warnings": list(flight.warnings),
+    }
+
+
+def rounded(obj: Any, digits: int = 4) -> Any:
+    """A copy of a summary with floats rounded (stable, diff-friendly JSON); NaN becomes None."""
+    if isinstance(obj, float):
+        return None if not math.isfinite(obj) else round(obj, digits)
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [rounded(v, digits) for v in obj]
+    return obj
+
+
+def _f(x: Any, fmt: str = "{:.2f}", unit: str = "") -> str:
+    return "n/a" if x is None else fmt.format(x) + unit
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The summary as the aligned text table ``companiond review`` prints."""
+    rows: list[tuple[str, str]] = []
+    head = f"{s['log']} ({s['kind']}"
+    head += f", law {s['law']}" if s.get("law") else ""
+    head += f", scenario {s['scenario']}" if s.get("scenario") else ""
+    head += ")"
+    shutdown = "clean shutdown" if s["clean_shutdown"] else "NO clean shutdown"
+    rows.append(("duration", f"{s['duration_s']:.1f} s ({s['ticks']} ticks, {shutdown})"))
+    tis = s["time_in_state_s"]
+    rows.append(("time in state", "  ".join(f"{k} {v:.1f} s" for k, v in tis.items())))
+    rz = s["protection_radius_m"]
+    rng = s["range"]
+    rows.append(("min range", f"{_f(rng['min_range_m'], unit=' m')} ({rng['source']})"))
+    rows.append(("min clearance", _f(rng["min_clearance_m"], unit=" m")))
+    b = s["breaches"]
+    label = f"breaches of r_z {_f(rz, '{:.2f}', ' m')}"
+    if b is None:
+        rows.append((label, "n/a (protection radius unknown: --protection-radius-m)"))
+    else:
+        txt = f"{b['count']}"
+        if b["count"]:
+            txt += f": deepest {b['deepest_m']:.2f} m, longest {b['longest_s']:.2f} s"
+        rows.append((label, txt + f" ({rng['source']})"))
+    p = s["perceived"]
+    if rng["source"] != "log":
+        pb = p["breaches"]
+        rows.append(
+            (
+                "as the law saw it",
+                f"min range {_f(p['min_range_m'], unit=' m')}, "
+                f"{'n/a' if pb is None else pb['count']} breach(es)",
+            )
+        )
+    c = s["contacts"]
+    rows.append(
+        (
+            "contacts",
+            "n/a (no SITL truth)"
+            if c is None
+            else f"{c['count']}"
+            + (
+                f" (deepest {_f(c['deepest_m'], unit=' m')}, {c['by_object']})"
+                if c["count"]
+                else ""
+            ),
+        )
+    )
+    d = s["detection"]
+    rate = "n/a" if d["rate"] is None else f"{100.0 * d['rate']:.1f} %"
+    gap = f"longest gap {d['longest_gap_s']:.2f} s"
+    if d["longest_gap_start_s"] is not None:
+        gap += f" from t {d['longest_gap_start_s']:.1f} s"
+    rows.append(("detection", f"{rate} of {d['results']} results; {gap}"))
+    fs = s["failsafes"]
+    kinds = ", ".join(
+        f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
+    )
+    rows.append(("failsafes", f"{fs['activations']}" + (f": {kinds}" if kinds else "")))
+    if s["errors"]:
+        rows.append(("contained errors", str(s["errors"])))
+    for name, key in (("control loop", "control_loop"), ("perception", "perception")):
+        pc = s["latency_ms"][key]
+        rows.append(
+            (
+                f"{name} latency",
+                "n/a"
+                if pc is None
+                else f"p50 {pc['p50']:.2f}  p90 {pc['p90']:.2f}  p99 {pc['p99']:.2f}  "
+                f"max {pc['max']:.2f} ms",
+            )
+        )
+    if s["tlog"] is not None:
+        t = s["tlog"]
+        rows.append(
+            ("tlog", f"{t['packets']} packets ({t['bad_packets']} bad), {t['setpoints']} setpoints")
+        )
+    pole = s["pole"]
+    if pole is not None:
+        rows.append(
+            (
+                "pole",
+                f"N {pole['north_m']:.2f} E {pole['east_m']:.2f} m ({pole['source']})",
+            )
+        )
+    rows.append(("warnings", str(len(s["warnings"])) if s["warnings"] else "none"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])

@@ -1,0 +1,207 @@
+"""The control core's step API: state sequence, failsafe semantics, bad input, yaw assist."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companiond.config.control import ControlConfig
+from companiond.core.flight import CoreInputs, CoreOutput, CoreState, initial_core_state, step
+from companiond.core.types import InspectState as S
+from companiond.core.types import PoleObservation, StickRequest, VehicleState
+
+C = ControlConfig(protection_radius_m=2.0, law="barrier")
+
+
+def veh(n: float = 0.0, yaw: float = 0.0) -> VehicleState:
+    return VehicleState(0.0, n, 0.0, -5.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw)
+
+
+def pole(t: float, r: float, b: float = 0.0) -> PoleObservation:
+    return PoleObservation(time_s=t, detected=True, range_m=r, bearing_rad=b)
+
+
+def run(
+    cfg: ControlConfig,
+    inputs: list[CoreInputs],
+    st: CoreState | None = None,
+) -> tuple[CoreState, list[CoreOutput]]:
+    st = st or initial_core_state()
+    outs: list[CoreOutput] = []
+    for inp in inputs:
+        st, out = step(cfg, st, inp)
+        outs.append(out)
+    return st, outs
+
+
+def test_manual_sends_nothing_then_s1_first() -> None:
+    """Manual -> command None; enabling Inspect goes through State 1 before S4."""
+    stick = StickRequest(1.0, 0.0, 0.0, 0.0)
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, False, stick, veh(), pole(0.0, 1.5)),
+            CoreInputs(0.02, True, stick, veh(), pole(0.02, 1.5)),
+            CoreInputs(0.04, True, stick, veh(), pole(0.04, 1.5)),
+            CoreInputs(0.06, False, stick, veh(), pole(0.06, 1.5)),
+        ],
+    )
+    assert [o.state for o in outs] == [S.MANUAL, S.S1_NO_DETECTION, S.S4_INSIDE, S.MANUAL]
+    assert outs[0].command is None and outs[3].command is None
+    assert outs[0].pole is not None  # the tracker runs in Manual
+    assert outs[2].command is not None and outs[2].command.vx_m_s < 0.0
+
+
+def test_s1_s2_pass_through_exactly() -> None:
+    """S1 (no pole) and S2 (pole, no threat) pass vx, vy, vz exactly; S1 passes yaw too."""
+    stick = StickRequest(0.0, 1.3, -0.4, 0.1)
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, veh(), None),
+            CoreInputs(0.04, True, stick, veh(), pole(0.04, 5.0, 0.0)),
+        ],
+    )
+    assert outs[1].state is S.S1_NO_DETECTION
+    c1 = outs[1].command
+    assert c1 is not None and (c1.vx_m_s, c1.vy_m_s, c1.vz_m_s, c1.yaw_rate_rad_s) == (
+        0.0,
+        1.3,
+        -0.4,
+        0.1,
+    )
+    assert outs[2].state is S.S2_DETECTED
+    c2 = outs[2].command
+    assert c2 is not None and (c2.vx_m_s, c2.vy_m_s, c2.vz_m_s) == (0.0, 1.3, -0.4)
+
+
+def test_failsafe_none_stick_pushes_out_in_s4() -> None:
+    """stick None is a zero request through the law: barrier S4 still pushes out."""
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, None, veh(), pole(0.0, 1.5)),
+            CoreInputs(0.02, True, None, veh(), pole(0.02, 1.5)),
+        ],
+    )
+    cmd = outs[1].command
+    assert outs[1].state is S.S4_INSIDE and cmd is not None
+    assert cmd.vx_m_s < -0.1 and cmd.vz_m_s == 0.0
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        StickRequest(math.nan, 0.0, 0.0, 0.0),
+        StickRequest(0.0, math.inf, 0.0, 0.0),
+        StickRequest(0.0, 0.0, -math.inf, 0.0),
+        StickRequest(0.0, 0.0, 0.0, math.nan),
+    ],
+)
+def test_nonfinite_stick_is_zero_request(bad: StickRequest) -> None:
+    """A non-finite stick value makes the whole request zero, never a NaN command."""
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, bad, veh(), None),
+            CoreInputs(0.02, True, bad, veh(), None),
+            CoreInputs(0.04, True, bad, veh(), pole(0.04, 1.5)),
+        ],
+    )
+    for o in outs[1:]:
+        cmd = o.command
+        assert cmd is not None
+        vals = (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)
+        assert all(math.isfinite(v) for v in vals)
+    c1 = outs[1].command
+    assert c1 is not None and (c1.vx_m_s, c1.vy_m_s, c1.vz_m_s, c1.yaw_rate_rad_s) == (0, 0, 0, 0)
+
+
+@pytest.mark.parametrize(
+    "obs",
+    [
+        PoleObservation(0.02, True, math.nan, 0.0),
+        PoleObservation(0.02, True, 3.0, math.nan),
+        PoleObservation(0.02, True, math.inf, 0.0),
+        PoleObservation(math.nan, True, 3.0, 0.1),
+    ],
+)
+def test_nonfinite_observation_or_vehicle_never_nan(obs: PoleObservation) -> None:
+    """NaN/inf in the observation or vehicle never yields a NaN command."""
+    stick = StickRequest(2.0, 0.0, 0.0, 0.0)
+    bad_v = VehicleState(0.0, math.nan, 0.0, math.inf, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan)
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, bad_v, obs),
+            CoreInputs(0.04, True, stick, bad_v, pole(0.04, 2.5, 0.2)),
+            CoreInputs(math.nan, True, stick, bad_v, obs),
+        ],
+    )
+    for o in outs:
+        assert o.command is not None
+        c = o.command
+        assert all(math.isfinite(v) for v in (c.vx_m_s, c.vy_m_s, c.vz_m_s, c.yaw_rate_rad_s))
+    fresh = all(math.isfinite(x) for x in (obs.range_m, obs.bearing_rad))
+    assert (outs[1].state is not S.S1_NO_DETECTION) is fresh
+
+
+def test_request_limited_before_law() -> None:
+    """Stick beyond the configured maxima is limited (direction kept) before the law."""
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, StickRequest(30.0, 40.0, 9.0, 9.0), veh(), None),
+            CoreInputs(0.02, True, StickRequest(30.0, 40.0, 9.0, 9.0), veh(), None),
+        ],
+    )
+    c = outs[1].command
+    assert c is not None
+    assert (c.vx_m_s, c.vy_m_s) == pytest.approx((1.2, 1.6))
+    assert c.vz_m_s == pytest.approx(1.0)
+    assert c.yaw_rate_rad_s == pytest.approx(math.radians(30.0))
+
+
+def test_yaw_assist_turns_toward_pole() -> None:
+    """In S2 a pole 20 deg right commands a positive (clockwise) saturated yaw rate."""
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, StickRequest.zero(), veh(), None),
+            CoreInputs(0.02, True, StickRequest.zero(), veh(), pole(0.02, 5.0, math.radians(20))),
+        ],
+    )
+    c = outs[1].command
+    assert outs[1].state is S.S2_DETECTED and c is not None
+    assert c.yaw_rate_rad_s == pytest.approx(math.radians(30.0))
+
+
+def test_threat_and_scale_reported() -> None:
+    """S3 output reports threat and the barrier's scale < 1."""
+    stick = StickRequest(2.0, 0.0, 0.0, 0.0)
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, veh(), pole(0.02, 2.3)),
+        ],
+    )
+    assert outs[1].state is S.S3_THREAT and outs[1].threat and 0.0 < outs[1].scale < 1.0
+
+
+def test_missed_detection_holds_close_pole_in_s4() -> None:
+    """A missed detection right after S4 keeps S4 (held pole), not S1 pass-through."""
+    stick = StickRequest(2.0, 0.0, 0.0, 0.0)
+    _, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, veh(), pole(0.02, 1.9)),
+            CoreInputs(0.04, True, stick, veh(), PoleObservation.none(0.04)),
+        ],
+    )
+    assert outs[2].state is S.S4_INSIDE and outs[2].pole is not None and outs[2].pole.held
+    assert outs[2].command is not None and outs[2].command.vx_m_s < 0.0

@@ -1,0 +1,111 @@
+"""Pole tracker: fresh detections, holds after misses, propagation with vehicle motion."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from companiond.config.control import ControlConfig
+from companiond.core.tracker import initial_tracker_state, update_tracker
+from companiond.core.types import PoleObservation, VehicleState
+
+C = ControlConfig(protection_radius_m=2.0, detection_hold_s=1.0, detection_hold_range_m=6.0)
+
+
+def veh(n: float = 0.0, e: float = 0.0, yaw: float = 0.0) -> VehicleState:
+    return VehicleState(0.0, n, e, -5.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw)
+
+
+def seen(t: float, r: float, b: float = 0.0) -> PoleObservation:
+    return PoleObservation(time_s=t, detected=True, range_m=r, bearing_rad=b)
+
+
+def test_fresh_detection_passes_through() -> None:
+    """A fresh detection becomes the estimate, not held."""
+    _st, est = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 4.0, 0.3), veh())
+    assert est is not None and not est.held
+    assert (est.range_m, est.bearing_rad, est.last_seen_s) == pytest.approx(
+        (4.0, 0.3, 1.0), abs=1e-12
+    )
+
+
+def test_close_pole_held_within_hold_time_then_dropped() -> None:
+    """A miss holds a pole last seen closer than the hold range for detection_hold_s only."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 4.0), veh())
+    st, est = update_tracker(C, st, 1.5, PoleObservation.none(1.5), veh())
+    assert est is not None and est.held and est.last_seen_s == 1.0
+    st, est = update_tracker(C, st, 1.99, None, veh())
+    assert est is not None and est.held
+    st, est = update_tracker(C, st, 2.01, PoleObservation.none(2.01), veh())
+    assert est is None
+
+
+def test_held_expires_without_results() -> None:
+    """A held pole with no further detector results still expires after detection_hold_s."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 4.0), veh())
+    st, _ = update_tracker(C, st, 1.1, PoleObservation.none(1.1), veh())
+    st, est = update_tracker(C, st, 2.05, None, veh())
+    assert est is None
+
+
+def test_far_pole_dropped_at_first_miss() -> None:
+    """A pole last seen at or beyond detection_hold_range_m is not held."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 6.0), veh())
+    st, est = update_tracker(C, st, 1.05, PoleObservation.none(1.05), veh())
+    assert est is None
+
+
+def test_hold_disabled() -> None:
+    """detection_hold_s = 0 drops the pole at the first miss."""
+    c = C.model_copy(update={"detection_hold_s": 0.0})
+    st, _ = update_tracker(c, initial_tracker_state(), 1.0, seen(1.0, 3.0), veh())
+    st, est = update_tracker(c, st, 1.02, None, veh())
+    assert est is not None  # between detector results the estimate stays
+    st, est = update_tracker(c, st, 1.03, PoleObservation.none(1.03), veh())
+    assert est is None
+
+
+def test_held_estimate_follows_vehicle_motion() -> None:
+    """While held, range and bearing follow the vehicle's NED displacement and yaw change."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 4.0, 0.0), veh())
+    # move 1 m north (toward the pole) and 1 m east, yaw 10 deg right
+    st, est = update_tracker(
+        C, st, 1.5, PoleObservation.none(1.5), veh(1.0, 1.0, math.radians(10.0))
+    )
+    assert est is not None and est.held
+    assert est.range_m == pytest.approx(math.hypot(3.0, 1.0), abs=1e-9)
+    assert est.bearing_rad == pytest.approx(math.atan2(-1.0, 3.0) - math.radians(10.0), abs=1e-9)
+
+
+def test_nonfinite_observation_is_a_miss() -> None:
+    """NaN range or bearing counts as a miss, never as a pole at NaN."""
+    st, est = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, math.nan), veh())
+    assert est is None
+    st, _ = update_tracker(C, st, 1.0, seen(1.0, 3.0), veh())
+    st, est = update_tracker(C, st, 1.1, seen(1.1, 3.0, math.inf), veh())
+    assert est is not None and est.held and est.range_m == pytest.approx(3.0)
+
+
+def test_negative_range_is_no_detection() -> None:
+    """A negative range (the paper's 'no detection' marker) is not a pole."""
+    _, est = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, -1.0), veh())
+    assert est is None
+
+
+def test_no_vehicle_keeps_last_values() -> None:
+    """Without a (finite) pose a held estimate keeps its last range and bearing."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 3.0, 0.2), None)
+    bad = veh(math.nan)
+    st, est = update_tracker(C, st, 1.2, PoleObservation.none(1.2), bad)
+    assert est is not None
+    assert (est.range_m, est.bearing_rad) == pytest.approx((3.0, 0.2), abs=1e-12)
+
+
+def test_clock_backwards_is_bounded() -> None:
+    """A clock jump backwards re-dates the sighting: the hold still ends after hold_s."""
+    st, _ = update_tracker(C, initial_tracker_state(), 100.0, seen(100.0, 3.0), veh())
+    st, est = update_tracker(C, st, 10.0, PoleObservation.none(10.0), veh())
+    assert est is not None and est.last_seen_s == 10.0
+    st, est = update_tracker(C, st, 11.5, PoleObservation.none(11.5), veh())
+    assert est is None

@@ -1,0 +1,33 @@
+"""Shared builders for the daemon tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from companiond.config import Config, config_from_dict
+
+
+def make_config(tmp_path: Path | None = None, **overrides: Any) -> Config:
+    """A valid config for tests: r_z 3 m, a loopback link, logs under tmp_path."""
+    d: dict[str, Any] = {
+        "control": {"protection_radius_m": 3.0},
+        "mavlink": {"connection": "udpin:127.0.0.1:0", "clock": "wall"},
+        "service": {
+            "camera_source": {"kind": "synthetic"},
+            "log": {"directory": str(tmp_path or "/tmp"), "tlog": True},
+            "systemd_notify": False,
+        },
+    }
+    for key, value in overrides.items():
+        section, _, name = key.partition("__")
+        if name:
+            d.setdefault(section, {})
+            sub = d[section]
+            parts = name.split("__")
+            for p in parts[:-1]:
+                sub = sub.setdefault(p, {})
+            sub[parts[-1]] = value
+        else:
+            d[section] = value
+    return config_from_dict(d)

@@ -1,0 +1,333 @@
+"""The real asyncio service against the fake autopilot on loopback (ephemeral ports)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+from collections.abc import AsyncIterator, Awaitable, Callable
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+from companiond.config import Config
+from companiond.service.clock import ServiceClock
+from companiond.service.daemon import Daemon
+from companiond.testing import FakeAutopilot
+from companiond.testing.detectors import FailingDetector, FixedDetector, blank_source
+from tests.service.conftest import make_config
+
+GUIDED = 4
+TIMEOUT = 10.0
+
+
+def run(coro: Awaitable[Any]) -> Any:
+    return asyncio.run(asyncio.wait_for(coro, 60.0))  # type: ignore[arg-type]
+
+
+@asynccontextmanager
+async def service(
+    tmp_path: Path,
+    detector: Any = None,
+    peer_kwargs: dict[str, Any] | None = None,
+    signing_key: bytes | None = None,
+    **cfg_overrides: Any,
+) -> AsyncIterator[tuple[Daemon, FakeAutopilot]]:
+    """A started FakeAutopilot (GUIDED, switch on, 10 Hz heartbeat) and a started Daemon."""
+    peer = FakeAutopilot(heartbeat_hz=10.0, signing_key=signing_key, **(peer_kwargs or {}))
+    peer.state.custom_mode = GUIDED
+    peer.state.set_channel(7, 2000)
+    await peer.start()
+    overrides: dict[str, Any] = {"mavlink__connection": peer.connection_for_daemon}
+    if signing_key is not None:
+        key_file = tmp_path / "key.bin"
+        key_file.write_bytes(signing_key)
+        overrides["mavlink__signing__key_file"] = str(key_file)
+    overrides.update(cfg_overrides)
+    cfg: Config = make_config(tmp_path, **overrides)
+    clock = ServiceClock(cfg.mavlink.clock)
+    det = detector if detector is not None else FixedDetector()
+    source = blank_source(len(cfg.perception.cameras), clock)
+    daemon = Daemon(cfg, detector=det, camera_source=source, clock=clock)
+    task = asyncio.create_task(daemon.run())
+    try:
+        await asyncio.wait_for(daemon.ready.wait(), TIMEOUT)
+        yield daemon, peer
+    finally:
+        daemon.request_stop("test end")
+        code = await asyncio.wait_for(task, TIMEOUT)
+        await peer.close()
+        assert code == 0
+
+
+def sp(_peer: FakeAutopilot) -> str:
+    return "SET_POSITION_TARGET_LOCAL_NED"
+
+
+async def wait_condition(cond: Callable[[], bool], timeout: float = TIMEOUT) -> None:
+    """Wait for a condition, yielding to the loop (event-driven peers update it)."""
+
+    async def _w() -> None:
+        while not cond():
+            await asyncio.sleep(0.005)
+
+    await asyncio.wait_for(_w(), timeout)
+
+
+def test_companion_heartbeat_and_stream_requests(tmp_path: Path) -> None:
+    """The daemon sends the companion HEARTBEAT and asks for the three streams."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (_d, peer):
+            hb = await peer.wait_for(
+                "HEARTBEAT", lambda m: m.get_srcComponent() == 191, timeout=TIMEOUT
+            )
+            assert (hb.type, hb.autopilot, hb.base_mode) == (18, 8, 0)
+            assert hb.get_srcSystem() == 1
+            await wait_condition(lambda: len(peer.interval_requests) >= 3)
+            ids = {mid for mid, _ in peer.interval_requests}
+            assert {65, 30, 32} <= ids
+
+    run(body())
+
+
+def test_mode_switch_streams_setpoints(tmp_path: Path) -> None:
+    """GUIDED + switch on: zero-stick setpoints stream in LOCAL_NED with type_mask 0x05C7."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (_d, peer):
+            for _ in range(10):
+                m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+                assert m.coordinate_frame == 1 and m.type_mask == 0x05C7
+                assert (m.target_system, m.target_component) == (1, 1)
+                assert (m.vx, m.vy, m.vz, m.yaw_rate) == (0.0, 0.0, 0.0, 0.0)
+            peer.state.custom_mode = 5  # LOITER: Manual, silence
+            await peer.wait_for(
+                "STATUSTEXT", lambda m: m.text.startswith("INSPECT off"), timeout=TIMEOUT
+            )
+            n = len(peer.messages(sp(peer)))
+            for _ in range(3):  # three more heartbeats of ours (~3 s): still no setpoint
+                await peer.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 191, TIMEOUT)
+            assert len(peer.messages(sp(peer))) == n
+
+    run(body())
+
+
+def test_full_stick_at_pole_in_threat_cone_is_attenuated(tmp_path: Path) -> None:
+    """A pole 4 m ahead (r_z 3) and full forward stick: the setpoint is attenuated, not full."""
+
+    async def body() -> None:
+        async with service(tmp_path, detector=FixedDetector(4.0, 0.0)) as (d, peer):
+            peer.state.set_channel(2, 1000)  # full forward (pitch reversed)
+            await peer.wait_for("STATUSTEXT", lambda m: m.text.startswith("INSPECT S3"), TIMEOUT)
+            m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            vmax = d.cfg.control.max_horizontal_speed_m_s
+            assert 0.0 <= m.vx < 0.99 * vmax
+            assert math.hypot(m.vx, m.vy) < 0.99 * vmax
+
+    run(body())
+
+
+def test_rc_stale_gives_zero_setpoints_and_warning(tmp_path: Path) -> None:
+    """RC_CHANNELS stop: setpoints go to zero velocity and a STATUSTEXT warning is sent."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (_d, peer):
+            peer.state.set_channel(2, 1000)
+            await peer.wait_for(sp(peer), lambda m: m.vx > 1.5, TIMEOUT)
+            peer.muted.add("RC_CHANNELS")
+            await peer.wait_for("STATUSTEXT", lambda m: "RC stale" in m.text, TIMEOUT)
+            for _ in range(5):
+                m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+                assert (m.vx, m.vy, m.vz) == (0.0, 0.0, 0.0)
+            peer.muted.discard("RC_CHANNELS")
+            await peer.wait_for(sp(peer), lambda m: m.vx > 1.5, TIMEOUT)
+
+    run(body())
+
+
+def test_rc_failsafe_statustext_holds(tmp_path: Path) -> None:
+    """ArduPilot's "Radio Failsafe" STATUSTEXT turns full stick into zero setpoints."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (_d, peer):
+            peer.state.set_channel(2, 1000)
+            await peer.wait_for(sp(peer), lambda m: m.vx > 1.5, TIMEOUT)
+            peer.send_statustext("Radio Failsafe")
+            await peer.wait_for("STATUSTEXT", lambda m: "RC failsafe" in m.text, TIMEOUT)
+            m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            assert m.vx == 0.0
+            peer.send_statustext("Radio Failsafe Cleared")
+            await peer.wait_for(sp(peer), lambda m: m.vx > 1.5, TIMEOUT)
+
+    run(body())
+
+
+def test_heartbeat_loss_silences_and_resumes(tmp_path: Path) -> None:
+    """No autopilot HEARTBEAT: streaming stops; when it returns, Inspect resumes in State 1."""
+
+    async def body() -> None:
+        async with service(tmp_path, mavlink__heartbeat_timeout_s=0.5) as (d, peer):
+            await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            peer.heartbeat_enabled = False
+            await wait_condition(lambda: "heartbeat_lost" in d.controller.active_failsafes)
+            n = len(peer.messages(sp(peer)))
+            for _ in range(2):  # two more of our 1 Hz heartbeats: no setpoint in between
+                await peer.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 191, TIMEOUT)
+            assert len(peer.messages(sp(peer))) == n
+            peer.heartbeat_enabled = True
+            await peer.wait_for("STATUSTEXT", lambda m: m.text.startswith("INSPECT S1"), TIMEOUT)
+            await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())
+
+
+def test_garbage_bytes_counted_and_service_keeps_running(tmp_path: Path) -> None:
+    """Garbage, truncated and bad-CRC packets are counted as bad; setpoints keep flowing."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (d, peer):
+            await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            good = peer.encode_rc_channels()
+            bad_crc = good[:-2] + bytes([good[-2] ^ 0xFF, good[-1]])
+            for blob in (b"\x00\xff garbage \x13\x37" * 20, good[: len(good) // 2], bad_crc):
+                peer.send_raw(blob)
+            await wait_condition(lambda: d.endpoint is not None and d.endpoint.stats.rx_bad >= 2)
+            for _ in range(5):
+                await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())
+
+
+def test_perception_exception_contained(tmp_path: Path) -> None:
+    """A detector that raises is logged and counted; setpoints keep flowing."""
+
+    async def body() -> None:
+        async with service(tmp_path, detector=FailingDetector()) as (d, peer):
+            await wait_condition(lambda: d.errors.get("perception", 0) >= 3)
+            for _ in range(5):
+                await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())
+    lines = [json.loads(x) for x in next(tmp_path.glob("*.jsonl")).read_text().splitlines()]
+    errs = [r for r in lines if r["event"] == "error"]
+    assert errs and errs[0]["where"] == "perception" and "exploded" in errs[0]["error"]
+
+
+def test_stale_camera_passed_as_none(tmp_path: Path) -> None:
+    """A camera that stops delivering is handed to the detector as None and logged stale."""
+    det = FixedDetector()
+
+    async def body() -> None:
+        async with service(tmp_path, detector=det) as (d, _peer):
+            assert d._camera_source is not None
+            d._camera_source.enabled[1] = False  # type: ignore[attr-defined]
+            await wait_condition(lambda: "camera_stale:down" in d.controller.active_failsafes)
+            k = len(det.calls)
+            await wait_condition(lambda: len(det.calls) > k + 3)
+            assert det.calls[-1] == (True, False)
+
+    run(body())
+
+
+def test_feedback_named_values_and_obstacle_distance(tmp_path: Path) -> None:
+    """NAMED_VALUE_FLOAT range/bearing and OBSTACLE_DISTANCE (72 bins) reach the autopilot."""
+
+    async def body() -> None:
+        async with service(tmp_path, detector=FixedDetector(2.5, 0.0)) as (_d, peer):
+            nv = await peer.wait_for(
+                "NAMED_VALUE_FLOAT", lambda m: m.name == "pole_rng" and m.value > 0, TIMEOUT
+            )
+            assert nv.value == pytest.approx(2.5, abs=0.01)
+            od = await peer.wait_for(
+                "OBSTACLE_DISTANCE", lambda m: m.distances[0] < m.max_distance, TIMEOUT
+            )
+            assert len(od.distances) == 72 and od.increment_f == 5.0 and od.frame == 12
+            assert od.distances[36] == od.max_distance + 1
+
+    run(body())
+
+
+def test_signing_signs_and_rejects_unsigned(tmp_path: Path) -> None:
+    """With a key: our packets are signed, the signed peer is heard, unsigned input is refused."""
+    key = bytes(range(32))
+
+    async def body() -> None:
+        async with service(tmp_path, signing_key=key) as (d, peer):
+            m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            assert m.get_signed()
+            peer.endpoint.mav.signing.sign_outgoing = False
+            peer.send_heartbeat()
+            await wait_condition(
+                lambda: d.endpoint is not None and d.endpoint.stats.rx_rejected > 0
+            )
+
+    run(body())
+
+
+def test_streams_rerequested_when_missing(tmp_path: Path) -> None:
+    """If the autopilot ignores the first SET_MESSAGE_INTERVAL, the daemon asks again."""
+
+    async def body3() -> None:
+        peer = FakeAutopilot(heartbeat_hz=10.0)
+        peer.ignore_interval_requests = 3
+        await peer.start()
+        cfg = make_config(tmp_path, mavlink__connection=peer.connection_for_daemon)
+        clock = ServiceClock("wall")
+        daemon = Daemon(cfg, detector=FixedDetector(), camera_source=blank_source(2, clock))
+        task = asyncio.create_task(daemon.run())
+        try:
+            await asyncio.wait_for(daemon.ready.wait(), TIMEOUT)
+            # the first round (one request per stream) is ignored; the second one is answered
+            await wait_condition(lambda: "RC_CHANNELS" in peer.rates_hz)
+            assert peer.ignore_interval_requests == 0
+            await peer.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 191, TIMEOUT)
+        finally:
+            daemon.request_stop()
+            assert await asyncio.wait_for(task, TIMEOUT) == 0
+            await peer.close()
+
+    run(body3())
+
+
+def test_logs_and_tlog_written(tmp_path: Path) -> None:
+    """One JSON-lines log per run (run_start ... ticks ... run_end) and a pymavlink-readable tlog."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (_d, peer):
+            for _ in range(5):
+                await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())
+    logs = list(tmp_path.glob("companiond-*.jsonl"))
+    assert len(logs) == 1
+    lines = [json.loads(x) for x in logs[0].read_text().splitlines()]
+    assert lines[0]["event"] == "run_start" and lines[-1]["event"] == "run_end"
+    assert all({"event", "t", "wall", "level"} <= set(r) for r in lines)
+    ticks = [r for r in lines if r["event"] == "tick"]
+    assert ticks and any(r["mode"] == "inspect" for r in ticks)
+    assert any(r["event"] == "mode_change" for r in lines)
+    tlog = logs[0].with_suffix(".tlog")
+    conn = mavutil.mavlink_connection(str(tlog))
+    types = set()
+    while (m := conn.recv_match()) is not None:
+        types.add(m.get_type())
+    conn.close()
+    assert {"HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED", "RC_CHANNELS"} <= types
+
+    run(body())  # a second run: a second file, the first is not overwritten
+    assert len(list(tmp_path.glob("companiond-*.jsonl"))) == 2
+
+
+def test_second_signal_forces_exit(tmp_path: Path) -> None:
+    """The first signal asks for a clean stop; the second calls the force-exit hook."""
+    forced: list[int] = []
+    cfg = make_config(tmp_path)
+    d = Daemon(cfg, detector=FixedDetector(), force_exit=forced.append)
+    d._on_signal(15)
+    assert d._stop.is_set() and not forced
+    d._on_signal(15)
+    assert forced == [128 + 15]

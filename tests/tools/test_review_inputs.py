@@ -1,0 +1,232 @@
+"""``companiond review`` on damaged, foreign and odd inputs, through the CLI ``main``."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from companiond.cli import main
+
+LOGS = Path(__file__).resolve().parents[2] / "sitl_fixtures" / "logs"
+
+
+def _review(capsys: pytest.CaptureFixture[str], *argv: str | Path) -> tuple[int, str, str]:
+    rc = main(["review", *(str(a) for a in argv)])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return rc, out, err
+
+
+def _lines(path: Path) -> list[bytes]:
+    return path.read_bytes().splitlines(keepends=True)
+
+
+@pytest.fixture
+def breach_copy(tmp_path: Path) -> Path:
+    """The clean sample run, alone (no tlog, no SITL truth) in a temporary directory."""
+    p = tmp_path / "run.jsonl"
+    shutil.copy(LOGS / "sample-breach.jsonl", p)
+    return p
+
+
+def test_empty_file_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An empty log exits 2 with one error line naming the file."""
+    p = tmp_path / "empty.jsonl"
+    p.write_bytes(b"")
+    rc, out, err = _review(capsys, p, "--no-plots")
+    assert rc == 2
+    assert "empty" in err and "empty.jsonl" in err
+    assert out == ""
+
+
+def test_whitespace_and_nul_only_file_is_empty(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file of NUL padding and newlines (power loss before the first write) is empty."""
+    p = tmp_path / "nul.jsonl"
+    p.write_bytes(b"\x00" * 512 + b"\n\n")
+    rc, _, err = _review(capsys, p, "--no-plots")
+    assert rc == 2 and "empty" in err
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"[tool.ruff]\nline-length = 100\n",  # a text file of another format
+        b'{"a": 1}\n{"b": 2}\n',  # JSON lines, but not companiond records
+        bytes(range(256)) * 8,  # binary
+        b'{"event": "tick", "t": "soon"}\n',  # the right keys with the wrong types
+    ],
+    ids=["toml", "other-jsonl", "binary", "bad-types"],
+)
+def test_foreign_file_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes
+) -> None:
+    """A file that is not a companiond log exits 2 and says so."""
+    p = tmp_path / "foreign.jsonl"
+    p.write_bytes(content)
+    rc, out, err = _review(capsys, p, "--no-plots")
+    assert rc == 2
+    assert "not a companiond log" in err
+    assert out == ""
+
+
+def test_missing_file_and_lonely_tlog_are_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A path that does not exist, or a .tlog without its .jsonl, exits 2."""
+    rc, _, err = _review(capsys, tmp_path / "nope.jsonl", "--no-plots")
+    assert rc == 2 and "no such file" in err
+    shutil.copy(LOGS / "sample-breach.tlog", tmp_path / "x.tlog")
+    rc, _, err = _review(capsys, tmp_path / "x.tlog", "--no-plots")
+    assert rc == 2 and "x.jsonl" in err
+    rc, _, err = _review(capsys, tmp_path, "--no-plots")
+    assert rc == 2 and "no companiond" in err
+
+
+def test_cut_mid_line_reads_up_to_the_damage(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log cut mid-line is read up to the cut, with warnings on stderr and in the summary."""
+    lines = _lines(breach_copy)
+    keep = lines[:200]
+    breach_copy.write_bytes(b"".join(keep) + lines[200][:37])
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    s = json.loads(out)
+    assert "cut off mid-line at line 201" in err
+    assert "no run_end" in err
+    assert any("cut off mid-line at line 201" in w for w in s["warnings"])
+    assert s["clean_shutdown"] is False
+    n_ticks = sum(1 for ln in keep if b'"event": "tick"' in ln)
+    assert s["ticks"] == n_ticks
+
+
+def test_single_partial_line_is_an_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log whose only line was cut (power loss during the first write) cannot be reviewed."""
+    p = tmp_path / "cut.jsonl"
+    p.write_bytes(_lines(LOGS / "sample-breach.jsonl")[0][:40])
+    rc, _, err = _review(capsys, p, "--no-plots")
+    assert rc == 2 and "cut.jsonl" in err
+
+
+def test_damaged_lines_in_the_middle_are_skipped_and_listed(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Corrupt lines mid-file (a bad SD block) are skipped, counted and named by line number."""
+    lines = _lines(breach_copy)
+    lines[10] = b"\x00\xff garbage \xfe\n"
+    lines[11] = lines[11][: len(lines[11]) // 2] + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "skipped 2 damaged line(s): 11, 12" in err
+    s = json.loads(out)
+    assert s["clean_shutdown"] is True
+
+
+def test_unknown_records_and_keys_are_ignored_with_a_warning(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Unknown events are counted in one warning; unknown keys change nothing."""
+    base_rc, base_out, _ = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert base_rc == 0
+    recs = [json.loads(ln) for ln in _lines(breach_copy)]
+    mixed: list[bytes] = []
+    for r in recs:
+        r2 = dict(r, future_key={"nested": [1, 2]})
+        mixed.append(json.dumps(r2).encode() + b"\n")
+        if r["event"] == "state_change":
+            mixed.append(json.dumps({"event": "ai_opinion", "t": r["t"]}).encode() + b"\n")
+    breach_copy.write_bytes(b"".join(mixed))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "ignored" in err and "ai_opinion x" in err
+    base, got = json.loads(base_out), json.loads(out)
+    for key in ("range", "breaches", "time_in_state_s", "detection", "failsafes", "latency_ms"):
+        assert got[key] == base[key], key
+
+
+def test_wrong_value_types_are_read_as_null_with_a_warning(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tick with a string range or a bad state is not a crash: null, or skipped, and warned."""
+    lines = _lines(breach_copy)
+    idx = [i for i, ln in enumerate(lines) if b'"event": "tick"' in ln]
+    r = json.loads(lines[idx[5]])
+    r["range_m"] = "far"
+    lines[idx[5]] = json.dumps(r).encode() + b"\n"
+    r = json.loads(lines[idx[6]])
+    r["state"] = 9
+    lines[idx[6]] = json.dumps(r).encode() + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "range_m x1" in err and "state x1" in err
+    assert json.loads(out)["ticks"] == len(idx) - 1
+
+
+def test_newer_schema_is_read_with_a_warning(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run_start with a newer schema number is read by the keys this reader knows."""
+    lines = _lines(breach_copy)
+    r = json.loads(lines[0])
+    r["schema"] = 2
+    lines[0] = json.dumps(r).encode() + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, _, err = _review(capsys, breach_copy, "--no-plots")
+    assert rc == 0 and "schema 2" in err
+
+
+def test_garbage_tlog_is_ignored_not_fatal(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A .tlog beside the log that is not a tlog is a warning; the review still runs."""
+    breach_copy.with_suffix(".tlog").write_bytes(b"hello, this is not a tlog\n" * 10)
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "not a MAVLink telemetry log" in err
+    assert json.loads(out)["tlog"] is None
+
+
+def test_bad_packet_in_tlog_is_counted(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A packet with a broken CRC is counted as bad; the rest of the tlog is still read."""
+    data = bytearray((LOGS / "sample-breach.tlog").read_bytes())
+    data[8 + 20] ^= 0xFF  # the first packet (a 21-byte HEARTBEAT): its CRC's last byte
+    breach_copy.with_suffix(".tlog").write_bytes(bytes(data))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    t = json.loads(out)["tlog"]
+    assert t["bad_packets"] == 1
+    assert t["packets"] > 900
+    assert "failed to decode" in err
+
+
+def test_bad_option_values_are_rejected(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A non-positive radius option exits 2 before reading anything."""
+    rc, _, err = _review(capsys, breach_copy, "--protection-radius-m", "-1", "--no-plots")
+    assert rc == 2 and "--protection-radius-m" in err
+
+
+def test_directory_and_sibling_paths_find_the_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A directory reviews its newest log; a .sim.jsonl or .tlog path reviews its .jsonl."""
+    for suffix in (".jsonl", ".tlog", ".sim.jsonl"):
+        shutil.copy(LOGS / f"sample-breach{suffix}", tmp_path / f"run{suffix}")
+    for arg in (tmp_path, tmp_path / "run.tlog", tmp_path / "run.sim.jsonl"):
+        rc, out, _ = _review(capsys, arg, "--no-plots", "--json")
+        assert rc == 0
+        s = json.loads(out)
+        assert s["log"] == "run.jsonl"
+        assert s["range"]["source"] == "sim truth"
