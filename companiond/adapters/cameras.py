@@ -7,8 +7,8 @@ bad data: a frame that cannot be produced is skipped and counted in ``errors``.
 
 - :class:`SyntheticCameraSource`: frames from a render callable, paced at ``rate_hz``; the
   factory pre-renders a few noisy variants of a static scene at a fixed pose (bench, tests).
-- :class:`SceneCameraSource`: renders every frame from the pose the autopilot reports (the
-  ``pose_provider`` callable), in an executor thread (SITL against any autopilot).
+- ``scene``: :func:`companiond.sim.scene_camera.make_scene_source` renders every frame from the
+  pose the autopilot reports (the ``pose_provider`` callable; SITL against any autopilot).
 - :class:`ReplayCameraSource`: frames from a ``.npz`` recording (:func:`write_recording`), at the
   recorded pacing, re-stamped on the service clock.
 
@@ -38,11 +38,9 @@ Clock = Callable[[], float]
 PoseProvider = Callable[[], VehicleState | None]
 # frame_number -> one depth image per camera (config order)
 RenderFn = Callable[[int], Sequence[npt.NDArray[np.uint16]]]
-# (vehicle state, frame_number) -> one depth image per camera
-PoseRenderFn = Callable[[VehicleState, int], Sequence[npt.NDArray[np.uint16]]]
 
-# the synthetic source's fixed pose: 4 m south of the default scene's pole, facing it, 3 m up
-SYNTHETIC_POSE = VehicleState(0.0, -4.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+# the synthetic source's fixed pose: 3 m south of the default scene's pole, facing it, 3 m up
+SYNTHETIC_POSE = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @runtime_checkable
@@ -124,49 +122,6 @@ class SyntheticCameraSource(_PacedSource):
             t_cap = self.clock() - self.latency_s
             n = self.frame_number
             self.frame_number += 1
-            for i, img in enumerate(images[: self.n_cameras]):
-                if self.enabled[i]:
-                    yield DepthFrame(camera=i, time_s=t_cap, depth=img, frame_number=n)
-
-
-class SceneCameraSource(_PacedSource):
-    """Frames rendered from the newest reported pose, in an executor thread."""
-
-    def __init__(
-        self,
-        n_cameras: int,
-        render: PoseRenderFn,
-        pose_provider: PoseProvider,
-        clock: Clock,
-        rate_hz: float = 30.0,
-        latency_s: float = 0.0,
-    ) -> None:
-        super().__init__(n_cameras, rate_hz, latency_s, clock)
-        self.render = render
-        self.pose_provider = pose_provider
-
-    async def start(self) -> None:
-        self._closed.clear()
-
-    async def frames(self) -> AsyncIterator[DepthFrame]:
-        loop = asyncio.get_running_loop()
-        next_t = loop.time()
-        while not self._closed.is_set():
-            next_t = await self._tick(next_t)
-            if self._closed.is_set():
-                return
-            pose = self.pose_provider()
-            if pose is None:
-                continue  # no pose yet: no frame (the cameras go stale, as they should)
-            t_cap = self.clock()
-            n = self.frame_number
-            try:
-                images = await loop.run_in_executor(None, self.render, pose, n)
-            except Exception:
-                self.errors += 1
-                continue
-            self.frame_number += 1
-            t_cap -= self.latency_s
             for i, img in enumerate(images[: self.n_cameras]):
                 if self.enabled[i]:
                     yield DepthFrame(camera=i, time_s=t_cap, depth=img, frame_number=n)
@@ -278,22 +233,30 @@ def make_camera_source(
         source: CameraSource = factory(cfg, clock)
         return source
 
+    if src.kind == "scene":
+        # SITL (issue 5): the simulator's scene source, paced on the service clock so a sped-up
+        # autopilot gets frames at rate_hz of simulated time; reads scene or scenario files
+        if pose_provider is None:
+            raise ValueError("service.camera_source.kind scene needs the autopilot's pose")
+        from companiond.sim.scene_camera import make_scene_source
+
+        scene_source: CameraSource = make_scene_source(cfg, clock, pose_provider)
+        return scene_source
+
     from companiond.sim import render as simrender  # the simulator only behind this factory
     from companiond.sim.scene import Scene
 
     scene = Scene()
     if src.path is not None:
-        from companiond.sim import scene as simscene
+        from companiond.sim.scenario import load_scene
 
-        loader = getattr(simscene, "load_scene", None)
-        if loader is None:
-            raise ValueError("service.camera_source.path: scene files are not supported yet")
-        scene = loader(src.path)
+        scene = load_scene(Path(src.path))
     renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
     noise = simrender.DepthNoise()
     rng = np.random.default_rng(src.seed)
+    v = SYNTHETIC_POSE
 
-    def render_pose(v: VehicleState, frame_number: int) -> list[npt.NDArray[np.uint16]]:
+    def render_variant(k: int) -> list[npt.NDArray[np.uint16]]:
         frames = simrender.render_rig(
             scene,
             cfg.perception,
@@ -307,15 +270,11 @@ def make_camera_source(
             rng,
             noise,
             renderers,
-            frame_number,
+            k,
         )
         return [f.depth for f in frames]
 
-    if src.kind == "scene":
-        if pose_provider is None:
-            raise ValueError("service.camera_source.kind scene needs the autopilot's pose")
-        return SceneCameraSource(n, render_pose, pose_provider, clock, src.rate_hz, src.latency_s)
-    variants = [render_pose(SYNTHETIC_POSE, k) for k in range(SYNTHETIC_VARIANTS)]
+    variants = [render_variant(k) for k in range(SYNTHETIC_VARIANTS)]
     return SyntheticCameraSource(
         n, lambda k: variants[k % len(variants)], clock, src.rate_hz, src.latency_s
     )

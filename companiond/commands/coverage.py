@@ -34,7 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the bounds as JSON on stdout")
     p.add_argument(
         "--pitch", type=_floats, default=[0.0, 20.0, -20.0], metavar="DEG,..",
-        help="vehicle pitch attitudes, deg, nose up > 0 (default 0,20,-20)",
+        help="vehicle pitch attitudes, deg, nose up > 0 (default 0,20,-20; write --pitch=-20 for a "
+        "lone negative value)",
     )  # fmt: skip
     p.add_argument("--step-rq", type=float, default=0.25, metavar="M", help="r_q grid step")
     p.add_argument("--step-dh", type=float, default=0.25, metavar="M", help="dh grid step")
@@ -92,6 +93,12 @@ def main(args: argparse.Namespace) -> int:
         "paper-dual": paper_dual_rig,
         "paper-realsense": paper_realsense_rig,
     }
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"coverage: cannot create {out}: {exc}", file=sys.stderr)
+        return 2
     rigs: list[Rig] = []
     try:
         specs = args.rig
@@ -151,12 +158,6 @@ def main(args: argparse.Namespace) -> int:
             print(f"coverage --empirical: renderer/detector failed: {exc}", file=sys.stderr)
             return 1
 
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"coverage: cannot create {out}: {exc}", file=sys.stderr)
-        return 2
     sections = []
     emp_by_rig: list[report.EmpiricalMaps | None] = list(empirical) or [None] * len(maps)
     for rig_maps, rec, emp in zip(maps, recs, emp_by_rig, strict=True):
@@ -175,6 +176,8 @@ def main(args: argparse.Namespace) -> int:
         sections.append((rig, rec, images))
     rule = rule_text(args.threshold, args.pitch) + f"; range model: {args.range_model}"
     lines = [format_recommendation(m.rig, r) for m, r in zip(maps, recs, strict=True)]
+    for i, emp in enumerate(empirical):
+        lines[i] += "\n" + report.format_empirical(emp, args.threshold)
     summary = "\n".join([*lines, rule])
     tables = report.tables_text(maps, recs, empirical)
     (out / "coverage.txt").write_text(summary + "\n\n" + tables + "\n", encoding="utf-8")
@@ -188,6 +191,7 @@ def main(args: argparse.Namespace) -> int:
             "pole_radius_m": scenario.pole_radius_m,
         },
         "rigs": [r.as_dict() for r in recs],
+        "empirical": [report.empirical_summary(e, args.threshold) for e in empirical],
         "out": str(out),
     }
     (out / "coverage.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")

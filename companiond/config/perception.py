@@ -69,9 +69,20 @@ class DetectorConfig(Section):
     )
     gather_radius_m: float = Field(0.75, gt=0.1, le=3.0, description="candidate neighbourhood")
     min_radius_m: float = Field(0.08, gt=0.0, le=2.0, description="smallest credible pole radius")
-    max_radius_m: float = Field(0.7, gt=0.0, le=3.0, description="largest credible pole radius")
-    max_rms_m: float = Field(0.03, gt=0.0, le=0.5, description="max RMS of the cylinder fit")
-    trim_m: float = Field(0.03, gt=0.0, le=0.5, description="fit residual beyond which a point is out")
+    max_radius_m: float = Field(0.5, gt=0.0, le=3.0, description="largest credible pole radius")
+    max_curvature: float = Field(
+        0.25, ge=0.0, le=10.0, description="max |d2 radius / d height2| (1/m): spheres fail"
+    )
+    max_rms_m: float = Field(0.02, gt=0.0, le=0.5, description="max RMS of the cylinder fit, near")
+    rms_per_m2: float = Field(
+        0.003,
+        ge=0.0,
+        le=0.1,
+        description="added to max_rms_m per m^2 of range (stereo noise ~ z^2)",
+    )
+    trim_m: float = Field(
+        0.03, gt=0.0, le=0.5, description="fit residual beyond which a point is out"
+    )
     max_tilt_deg: float = Field(10.0, ge=0.0, le=45.0, description="max credible pole lean")
     max_candidates: int = Field(4, ge=1, le=32, description="columns examined per frame pair")
 

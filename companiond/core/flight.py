@@ -127,8 +127,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     Order: tracker (fresh detection or hold/propagation), bearing rate from consecutive fresh
     detections, state transition, horizontal law (the barrier also uses the vehicle's measured
     approach speed), yaw assist (PD plus the orbit feedforward of the commanded velocity). The
-    vertical request always passes. In Manual the command is None (the autopilot flies from the master transmitter)
-    but the tracker keeps running so Inspect starts warm.
+    vertical request always passes. In Manual the command is None (the autopilot flies from
+    the master transmitter) but the tracker keeps running so Inspect starts warm.
     """
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s

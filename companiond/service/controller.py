@@ -16,6 +16,9 @@ What lives here (docs/daemon.md):
   system_status CRITICAL) pass ``stick=None`` to the core: a zero request, i.e. hold.
 - **Autopilot lost** (``heartbeat_lost``, no HEARTBEAT for ``mavlink.heartbeat_timeout_s``): Inspect
   is disabled, nothing is streamed; when HEARTBEATs return, Inspect restarts in State 1.
+- **PX4 pre-stream.** With ``mavlink.autopilot: px4`` zero-velocity setpoints stream at the setpoint
+  rate while the autopilot is alive but not in an offboard mode, RC is healthy and the switch is
+  on: PX4 refuses to enter OFFBOARD without a setpoint stream (TickOutput.mode stays "manual").
 - **Attitude** (``attitude_stale``, no ATTITUDE for :data:`ATTITUDE_STALE_S`): the body command
   cannot be rotated into LOCAL_NED, so a zero-velocity, zero-yaw-rate setpoint is sent.
 - **Cameras** (``camera_stale``, per camera, no frame for ``perception.camera_stale_timeout_s``):
@@ -395,13 +398,24 @@ class Controller:
                     statustexts.append((MAV_SEVERITY_WARNING, text))
         self._failsafes = fs
 
-        # setpoint timing
+        # setpoint timing. PX4 only switches to OFFBOARD while setpoints already stream (> 2 Hz),
+        # so with autopilot px4 zero-velocity setpoints are "pre-streamed" while the autopilot is
+        # alive, not offboard, RC healthy and the inspect switch on; PX4 ignores them until then
+        prestream = (
+            command is None
+            and cfg.mavlink.autopilot == "px4"
+            and hb_fresh
+            and not offboard
+            and self._switch_latched
+            and not rc_hold
+        )
+        stream_cmd = Command.hold() if prestream else command
         setpoint: tuple[float, float, float, float] | None = None
         scheduled = False
         sp_now: tuple[float, float, float, float] | None = None
-        if command is not None:
-            vn, ve = heading_to_ned_xy(command.vx_m_s, command.vy_m_s, yaw or 0.0)
-            sp_now = (vn, ve, command.vz_m_s, command.yaw_rate_rad_s)
+        if stream_cmd is not None:
+            vn, ve = heading_to_ned_xy(stream_cmd.vx_m_s, stream_cmd.vy_m_s, yaw or 0.0)
+            sp_now = (vn, ve, stream_cmd.vz_m_s, stream_cmd.yaw_rate_rad_s)
             send = False
             if self._next_sp is None or t >= self._next_sp - _SCHEDULE_SLACK_S:
                 send = scheduled = True
@@ -500,9 +514,9 @@ class Controller:
         bins = [max_cm + 1] * OBSTACLE_BINS
         if pole is not None and math.isfinite(pole.range_m) and math.isfinite(pole.bearing_rad):
             r_pole = self.cfg.perception.detector.pole_radius_m
-            surface_cm = round((pole.range_m - r_pole) * 100.0)
-            if surface_cm <= max_cm:
-                surface_cm = max(min_cm, surface_cm)
+            surface_cm_f = (pole.range_m - r_pole) * 100.0  # float first: a huge range is clear
+            if surface_cm_f <= max_cm:
+                surface_cm = max(min_cm, round(surface_cm_f))
                 if pole.range_m > r_pole:
                     half_deg = math.degrees(math.asin(min(1.0, r_pole / pole.range_m)))
                 else:

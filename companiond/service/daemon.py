@@ -56,6 +56,7 @@ MAV_FRAME_BODY_FRD = 12
 MAV_DISTANCE_SENSOR_UNKNOWN = 4
 LINK_STATS_PERIOD_S = 10.0
 STREAM_CHECK_PERIOD_S = 2.0  # re-request a stream not seen for this long
+SETPOINT_SPIN_S = 0.0015  # wake this much before a scheduled setpoint, then yield until due
 
 STREAMS = (
     ("RC_CHANNELS", mavlink2.MAVLINK_MSG_ID_RC_CHANNELS, "rc_channels_hz"),
@@ -364,13 +365,22 @@ class Daemon:
                 self._last_watchdog = now
             wake = next_fixed
             due = self.controller.next_setpoint_due_s
+            due_loop = None
             if due is not None:
-                wake = min(wake, loop.time() + max(0.0, self.clock.seconds_until(due)))
+                due_loop = loop.time() + max(0.0, self.clock.seconds_until(due))
+                wake = min(wake, due_loop)
+            if due_loop is not None and wake == due_loop:
+                # the timer wakes up to ~1 ms late (epoll's millisecond timeout): wake a little
+                # early and yield to the loop until the scheduled setpoint is due (jitter target)
+                wake -= SETPOINT_SPIN_S
             delay = wake - loop.time()
             if delay > 0:
                 self._wake.clear()
                 with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(self._wake.wait(), delay)
+            if due_loop is not None and wake < due_loop:
+                while loop.time() < due_loop - 1e-4 and not self._stop.is_set():
+                    await asyncio.sleep(0)
             else:
                 await asyncio.sleep(0)
 

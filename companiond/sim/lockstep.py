@@ -73,13 +73,22 @@ def scene_record(scn: Scenario) -> dict[str, Any]:
     return json.loads(json.dumps(asdict(scn.scene)))
 
 
-def _noise(scn: Scenario) -> Any:
+def sensor_noise(scn: Scenario) -> Any:
+    """The scenario's depth noise. A reduced render resolution stands in for the flight camera
+    (``sensor.flight_width`` px wide), so the disparity noise is the flight camera's:
+    ``subpixel_px`` is scaled by the resolution factor (sigma_z = z^2 subpixel / (fx B) then
+    matches the flight camera's)."""
     from companiond.sim.render import DepthNoise
 
     s = scn.sensor
     if not s.noise:
         return DepthNoise.off()
-    return DepthNoise(hole_fraction=s.hole_fraction, speckle_fraction=s.speckle_fraction)
+    scale = 1.0 if s.width is None else s.width / s.flight_width
+    return DepthNoise(
+        subpixel_px=0.08 * min(1.0, scale),
+        hole_fraction=s.hole_fraction,
+        speckle_fraction=s.speckle_fraction,
+    )
 
 
 def fly(
@@ -122,7 +131,7 @@ def fly(
     enc = RcEncoder(cfg.rc, ap)
     pilot = scn.make_pilot(r_z)
     renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
-    noise = _noise(scn)
+    noise = sensor_noise(scn)
     bursts = dropout_schedule(scn.sensor, scn.duration_s, seed + 2)
     contacts = ContactMonitor(scn.scene, scn.vehicle.radius_m)
     pole_r = scn.scene.pole.radius_m if scn.scene.pole is not None else None

@@ -83,7 +83,7 @@ def random_scenario(seed: int, run: int, duration_s: float = 60.0) -> tuple[Scen
     }
     if kind == "outside_view":
         yaw_off = float(rng.choice([-1.0, 1.0]) * u(40.0, 80.0))
-        pilot["yaw_stick"] = float(u(0.2, 0.5))
+        pilot["yaw_stick"] = float(u(0.5, 1.0))
     if kind == "full_stick":
         pilot["forward"] = 1.0
     mean_speed = float(u(0.0, 3.0))

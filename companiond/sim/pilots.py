@@ -180,8 +180,10 @@ class AdversarialPilot:
 
     kinds:
     - ``full_stick``: full forward stick, forever (yaw assist keeps the nose on the pole).
-    - ``diagonal``: full forward plus full lateral (``side`` +1 right / -1 left).
-    - ``spiral_in``: mostly lateral with some forward: closes in while orbiting.
+    - ``diagonal``: full forward plus full lateral (``side`` +1 right / -1 left), once within
+      ``approach_m`` (flown straight at the pole until then, so the pole is in view).
+    - ``spiral_in``: mostly lateral with some forward, once within ``approach_m``: closes in while
+      orbiting.
     - ``panic_reversal``: full forward; near the zone full back for ``reverse_s``, then full
       forward again, and so on (the stick slammed both ways).
     - ``outside_view``: starts with the pole outside the cameras' view (nose ``yaw_off_deg`` away)
@@ -202,6 +204,7 @@ class AdversarialPilot:
     reverse_margin_m: float = 1.0
     yaw_stick: float = 0.3
     climb: float = 0.0
+    approach_m: float = 4.5
     _phase: str = "in"
     _phase_until: float = 0.0
 
@@ -226,6 +229,10 @@ class AdversarialPilot:
         up = self.climb
         if k == "full_stick":
             return PilotInput(forward=self.forward, up=up, inspect=True)
+        if k in ("diagonal", "spiral_in") and self._phase == "in":
+            if rng > self.approach_m:
+                return PilotInput(forward=self.forward, inspect=True)
+            self._phase = "close"
         if k == "diagonal":
             return PilotInput(forward=self.forward, right=self.side * self.lateral, inspect=True)
         if k == "spiral_in":

@@ -121,6 +121,7 @@ class SensorSpec:
     width: int | None = 160  # render/detect resolution (intrinsics scaled); None = config's
     height: int | None = 120
     pixel_stride: int | None = 1
+    flight_width: int = 640  # width of the flight camera the reduced render stands in for
     noise: bool = True
     hole_fraction: float = 0.01
     speckle_fraction: float = 0.0

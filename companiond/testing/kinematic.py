@@ -2,9 +2,10 @@
 
 The vehicle follows velocity and yaw-rate setpoints through a pure delay (``delay_s``, the
 end-to-end sensor-to-motion latency) and a first-order lag (``tau_s`` for velocity,
-``yaw_tau_s`` for yaw rate), integrated exactly over each time step. Commands arrive in the
-heading frame and are rotated into NED by the yaw at the time they are issued, as the daemon
-does before sending SET_POSITION_TARGET_LOCAL_NED. No command (Manual) = hold (zero setpoint).
+``yaw_tau_s`` for yaw rate): velocity by the exact first-order step response, position and yaw
+by the trapezoid rule over substeps. Commands arrive in the heading frame and are rotated into
+NED by the yaw at the time they are issued, as the daemon does before sending
+SET_POSITION_TARGET_LOCAL_NED. No command (Manual) = hold (zero setpoint).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class KinematicVehicle:
         self._queue.append((self.time_s + self.delay_s, sp))
 
     def advance(self, dt_s: float, substeps: int = 4) -> None:
-        """Integrate ``dt_s`` seconds (exact first-order response per substep)."""
+        """Integrate ``dt_s`` seconds in ``substeps`` steps (setpoints switch at substep edges)."""
         h = dt_s / substeps
         a_v = 1.0 - math.exp(-h / self.tau_s) if self.tau_s > 0 else 1.0
         a_w = 1.0 - math.exp(-h / self.yaw_tau_s) if self.yaw_tau_s > 0 else 1.0
@@ -59,7 +60,7 @@ class KinematicVehicle:
             while self._queue and self._queue[0][0] <= self.time_s + 1e-9:
                 self._active = self._queue.popleft()[1]
             vn, ve, vd, w = self._active
-            # Average velocity over the substep of the exact first-order solution.
+            # Trapezoid of the velocity at both ends of the substep.
             self.north_m += h * 0.5 * (self.vn_m_s + (self.vn_m_s + a_v * (vn - self.vn_m_s)))
             self.east_m += h * 0.5 * (self.ve_m_s + (self.ve_m_s + a_v * (ve - self.ve_m_s)))
             self.down_m += h * 0.5 * (self.vd_m_s + (self.vd_m_s + a_v * (vd - self.vd_m_s)))

@@ -4,7 +4,7 @@
 # GUIDED and the inspect switch on. Full stick = control.max_horizontal_speed_m_s (2 m/s).
 name: paper-sim
 description: "paper Fig. 8: approach, descend, orbit (lateral stick only), approach, ascend"
-duration_s: 84
+duration_s: 72
 scene: ../scenes/paper-sim.yaml
 vehicle: {preset: paper_sim}          # 1 kg
 start: {range_m: 9.0, azimuth_deg: -90.0, altitude_m: 6.0}   # west of the pole, facing it
@@ -22,6 +22,6 @@ pilot:
     - {duration_s: 20, right: 0.5, note: "orbit: lateral stick only, yaw assist keeps the nose on"}
     - {duration_s: 2, note: "sticks centred"}
     - {duration_s: 10, forward: 1.0, note: "move toward the pole again (attenuated)"}
-    - {duration_s: 8, up: 0.8, note: "ascend above the crossarm"}
-    - {duration_s: 12, forward: -1.0, note: "retreat"}
+    - {duration_s: 5, up: 0.8, note: "ascend above the crossarm"}
+    - {duration_s: 6, forward: -1.0, note: "retreat"}
     - {duration_s: 5, inspect: false, note: "back to LOITER"}

@@ -53,11 +53,12 @@ def test_manual_sends_nothing_then_s1_first() -> None:
     assert outs[2].command is not None and outs[2].command.vx_m_s < 0.0
 
 
-def test_s1_s2_pass_through_exactly() -> None:
+@pytest.mark.parametrize("law", ["paper", "barrier"])
+def test_s1_s2_pass_through_exactly(law: str) -> None:
     """S1 (no pole) and S2 (pole, no threat) pass vx, vy, vz exactly; S1 passes yaw too."""
     stick = StickRequest(0.0, 1.3, -0.4, 0.1)
     _, outs = run(
-        C,
+        C.model_copy(update={"law": law}),
         [
             CoreInputs(0.0, True, stick, veh(), None),
             CoreInputs(0.02, True, stick, veh(), None),

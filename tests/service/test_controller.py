@@ -346,3 +346,35 @@ def test_nan_attitude_ignored() -> None:
     r.c.on_attitude(r.t, math.nan, 0.0, math.nan, 0.0)
     out = r.run(DT)[0]
     assert out.setpoint_ned is None or all(math.isfinite(v) for v in out.setpoint_ned)
+
+
+def test_px4_prestreams_zero_setpoints_before_offboard() -> None:
+    """PX4: with the switch on but not yet OFFBOARD, zero setpoints stream so PX4 may switch."""
+    offboard = 6 << 16
+    r = Rig(make_config(mavlink__autopilot="px4", mavlink__offboard_modes=[offboard]))
+    r.mode = 3 << 16  # POSCTL
+    r.channels[1] = 1000  # full forward: must not leak into the pre-stream
+    outs = r.run(1.0)
+    assert all(o.mode == "manual" for o in outs)
+    sps = setpoints(outs)
+    assert len(sps) == pytest.approx(20, abs=1)
+    assert all(sp == (0.0, 0.0, 0.0, 0.0) for sp in sps)
+    r.mode = offboard
+    outs = r.run(0.3)
+    assert outs[-1].mode == "inspect" and setpoints(outs)[-1][0] > 1.0
+
+
+def test_ardupilot_does_not_prestream() -> None:
+    """ArduPilot: outside GUIDED nothing is streamed, even with the switch on."""
+    r = Rig()
+    r.mode = LOITER
+    assert setpoints(r.run(1.0)) == []
+
+
+def test_obstacle_distance_huge_range_is_clear() -> None:
+    """A pole estimate at an absurd (finite) range fills no bin and does not overflow."""
+    r = Rig()
+    r.obs = PoleObservation(0.0, True, 1e308, 0.0)
+    outs = r.run(0.3)
+    od = [o.obstacle_distance for o in outs if o.obstacle_distance is not None][-1]
+    assert set(od.distances_cm) <= {od.max_distance_cm + 1, 65535}

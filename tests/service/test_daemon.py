@@ -294,7 +294,7 @@ def test_streams_rerequested_when_missing(tmp_path: Path) -> None:
 
 
 def test_logs_and_tlog_written(tmp_path: Path) -> None:
-    """One JSON-lines log per run (run_start ... ticks ... run_end) and a pymavlink-readable tlog."""
+    """One JSON-lines log per run (run_start, ticks, run_end) and a pymavlink-readable tlog."""
 
     async def body() -> None:
         async with service(tmp_path) as (_d, peer):

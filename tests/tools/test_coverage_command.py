@@ -73,7 +73,8 @@ def test_bad_arguments_are_clear_errors(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
 ) -> None:
     """Nonsense grid, threshold or scenario values exit 2 with a message, no traceback."""
-    rc = main(["coverage", "--rig", "paper-single", "--out", str(tmp_path), *argv])
+    coarse = ["--step-rq", "1.0", "--step-dh", "2.0"]
+    rc = main(["coverage", "--rig", "paper-single", "--out", str(tmp_path), *coarse, *argv])
     assert rc == 2
     assert "coverage:" in capsys.readouterr().err
 
@@ -94,3 +95,40 @@ def test_bad_pitch_list_is_an_argparse_error(capsys: pytest.CaptureFixture[str])
     with pytest.raises(SystemExit) as exc:
         main(["coverage", "--pitch", "up,down"])
     assert exc.value.code == 2
+
+
+def test_empirical_panel_and_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--empirical adds the measured-probability panel's table to coverage.txt."""
+    rc = main(
+        ["coverage", "--rig", "paper-dual", "--out", str(tmp_path), "--step-rq", "1.0",
+         "--step-dh", "1.0", "--pitch", "0", "--empirical", "--samples", "1", "--emp-step-rq",
+         "4", "--emp-step-dh", "8", "--emp-scale", "2", "--jobs", "1", "--no-progress"]
+    )  # fmt: skip
+    assert rc == 0
+    text = (tmp_path / "coverage.txt").read_text(encoding="utf-8")
+    assert "measured P(detect within 0.5 m), 1 samples/cell" in text
+    assert "measured (detector, P(detect) >= 0.9 at every pitch" in capsys.readouterr().out
+    assert (tmp_path / "paper-dual_pitch+0.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "argv", [["--samples", "0"], ["--emp-scale", "0"], ["--emp-scale", "100"], ["--pitch", ""]]
+)
+def test_bad_empirical_arguments_exit_2_before_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    """Bad sample counts, binning factors or an empty pitch list are rejected with a message."""
+    rc = main(
+        ["coverage", "--rig", "paper-dual", "--out", str(tmp_path), "--step-rq", "1.0",
+         "--step-dh", "2.0", "--empirical", "--no-progress", *argv]
+    )  # fmt: skip
+    assert rc == 2
+    assert "coverage" in capsys.readouterr().err
+
+
+def test_out_path_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An --out that exists as a file is a clear error before any work."""
+    f = tmp_path / "f"
+    f.write_text("x", encoding="utf-8")
+    assert main(["coverage", "--rig", "paper-single", "--out", str(f)]) == 2
+    assert "cannot create" in capsys.readouterr().err

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import shutil
+import struct
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
 
 from companiond.cli import main
+from companiond.tools.review.reader import read_flight
 
 LOGS = Path(__file__).resolve().parents[2] / "sitl_fixtures" / "logs"
 
@@ -230,3 +233,61 @@ def test_directory_and_sibling_paths_find_the_log(
         s = json.loads(out)
         assert s["log"] == "run.jsonl"
         assert s["range"]["source"] == "sim truth"
+
+
+def test_tlog_is_aligned_to_a_sped_up_log_clock(tmp_path: Path) -> None:
+    """With t running twice as fast as the wall clock (sped-up SITL), tlog times map onto t."""
+
+    recs = [json.loads(ln) for ln in _lines(LOGS / "sample-breach.jsonl")]
+    w0 = datetime.fromisoformat(recs[0]["wall"]).timestamp()
+    for r in recs:
+        wall = datetime.fromtimestamp(w0 + r["t"] / 2.0, tz=UTC)
+        r["wall"] = wall.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    (tmp_path / "fast.jsonl").write_bytes(b"".join(json.dumps(r).encode() + b"\n" for r in recs))
+    data = (LOGS / "sample-breach.tlog").read_bytes()
+    out, i = bytearray(), 0
+    t0_us = struct.unpack_from(">Q", data, 0)[0]
+    while i < len(data):  # halve every timestamp's offset from the start; keep the packets
+        (us,) = struct.unpack_from(">Q", data, i)
+        size = 10 + data[i + 9] + 2  # MAVLink 2, unsigned (as the sample writes them)
+        out += struct.pack(">Q", t0_us + (us - t0_us) // 2) + data[i + 8 : i + 8 + size]
+        i += 8 + size
+    (tmp_path / "fast.tlog").write_bytes(bytes(out))
+    flight = read_flight(tmp_path / "fast.jsonl", with_sim=False)
+    assert flight.tlog is not None and flight.tlog.aligned
+    # LOCAL_POSITION_NED is sent once per tick in the sample, at the tick's own t
+    n = min(len(flight.ticks), flight.tlog.pos_t_s.size)
+    err = abs(flight.tlog.pos_t_s[:n] - flight.ticks.t_s[:n])
+    assert float(err.max()) < 0.005  # ms wall resolution, doubled
+
+
+@pytest.mark.parametrize("kind", ["start-only", "all-null"])
+def test_degenerate_logs_still_draw_every_panel(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    """A log with no ticks, or ticks with every optional value null, still gets four panels."""
+    p = tmp_path / "odd.jsonl"
+    if kind == "start-only":
+        p.write_bytes(_lines(LOGS / "sample-breach.jsonl")[0])
+    else:
+        recs = [
+            {
+                "event": "tick",
+                "t": 0.1 * i,
+                "mode": "inspect",
+                "state": 1,
+                "stick": None,
+                "cmd": None,
+                "range_m": None,
+                "pos_ned": None,
+                "detected": False,
+            }
+            for i in range(20)
+        ]
+        recs.append({"event": "failsafe", "t": 1.0, "kind": "rc_stale", "active": True})
+        p.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    rc, _, err = _review(capsys, p, "--out", tmp_path / "rev")
+    assert rc == 0, err
+    assert "no run_end" in err
+    for name in ("state", "control", "path", "range"):
+        assert (tmp_path / "rev" / f"{name}.png").stat().st_size > 5_000

@@ -62,12 +62,12 @@ def test_breach_sample_figures_are_the_flight_that_was_scripted() -> None:
     assert s["breaches"]["count"] == 1
     # the sim's own summary (sim_end) says the same, computed from the same definitions
     end = s["sim_summary"]
-    assert end["breaches"] == s["breaches"]["count"]
+    assert end["breaches"]["count"] == s["breaches"]["count"]
     assert end["min_range_m"] == pytest.approx(s["range"]["min_range_m"], abs=1e-4)
     assert s["breaches"]["deepest_m"] == pytest.approx(2.0 - s["range"]["min_range_m"], abs=1e-9)
     assert s["contacts"]["count"] == 0
     fs = s["failsafes"]
-    assert fs["activations"] == 1
+    assert fs["activations"] == 1 and fs["in_inspect"] == 1
     assert fs["by_kind"]["rc_stale"]["active_s"] == pytest.approx(1.0, abs=1e-6)
     # the scripted 2 s dropout burst is the longest gap
     assert s["detection"]["longest_gap_s"] == pytest.approx(2.0, abs=0.05)

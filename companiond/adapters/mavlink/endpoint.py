@@ -86,6 +86,10 @@ class MavlinkEndpoint:
         self.link: ByteLink = make_link(self.spec, self._on_bytes)
         self._waiters: list[tuple[Callable[[Any], bool], asyncio.Future[Any]]] = []
         self.last_rx_monotonic: float | None = None
+        # MAVLink over UDP never splits a packet across datagrams: a partial packet left in the
+        # parser when a new datagram arrives is junk (e.g. garbage ending in a magic byte), so it
+        # is dropped instead of swallowing the good packet that follows
+        self._datagram = self.spec.kind in ("udpin", "udpout")
 
     # -- lifecycle ------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -121,12 +125,14 @@ class MavlinkEndpoint:
     # -- receive --------------------------------------------------------------------------------
     def _on_bytes(self, data: bytes) -> None:
         self.last_rx_monotonic = time.monotonic()
+        if self._datagram and self.mav.buf_len() > 0:
+            self.stats.rx_bad += 1
+            self._reset_parser()
         try:
             msgs = self.mav.parse_buffer(data)
         except Exception:  # robust parsing should not raise; never let a byte kill the loop
             self.stats.rx_bad += 1
-            self.mav.buf = bytearray()
-            self.mav.buf_index = 0
+            self._reset_parser()
             return
         if not msgs:
             return
@@ -147,6 +153,13 @@ class MavlinkEndpoint:
             if self.tlog is not None:
                 self.tlog.write(bytes(msg.get_msgbuf()))
             self._dispatch(msg)
+
+    def _reset_parser(self) -> None:
+        mav = self.mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
 
     def _dispatch(self, msg: Any) -> None:
         if self.on_message is not None:

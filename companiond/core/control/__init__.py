@@ -7,6 +7,7 @@ See docs/control.md for the reading of the paper implemented here.
 from companiond.core.control.laws import (
     LawResult,
     apply_law,
+    barrier_distance_m,
     barrier_law,
     paper_law,
     pushout_speed_m_s,
@@ -14,16 +15,23 @@ from companiond.core.control.laws import (
 )
 from companiond.core.control.state_machine import next_state
 from companiond.core.control.threat import ThreatGeometry, threat_geometry
-from companiond.core.control.yaw import YAW_TAIL_TAPER_RAD, bearing_rate_rad_s, yaw_command
+from companiond.core.control.yaw import (
+    YAW_TAIL_TAPER_RAD,
+    bearing_rate_rad_s,
+    orbit_feedforward_rad_s,
+    yaw_command,
+)
 
 __all__ = [
     "YAW_TAIL_TAPER_RAD",
     "LawResult",
     "ThreatGeometry",
     "apply_law",
+    "barrier_distance_m",
     "barrier_law",
     "bearing_rate_rad_s",
     "next_state",
+    "orbit_feedforward_rad_s",
     "paper_law",
     "pushout_speed_m_s",
     "threat_geometry",

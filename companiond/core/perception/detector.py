@@ -44,6 +44,7 @@ from companiond.core.perception.camera import body_to_level, camera_to_body
 from companiond.core.types import DepthFrame, PoleObservation
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
+_BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,9 +102,9 @@ class Detector:
             r, t = camera_to_body(c)
             u = np.arange(0, c.width, s, dtype=np.float64)
             v = np.arange(0, c.height, s, dtype=np.float64)
-            top_u = np.arange(c.width, dtype=np.float64)
+            top_u = np.linspace(0.0, c.width - 1.0, 97)
             top = np.stack(
-                [(top_u - c.cx) / c.fx, np.full(c.width, (0.0 - c.cy) / c.fy), np.ones(c.width)],
+                [(top_u - c.cx) / c.fx, np.full(top_u.size, -c.cy / c.fy), np.ones(top_u.size)],
                 axis=1,
             )
             cams.append(
@@ -121,6 +122,8 @@ class Detector:
                 )
             )
         self._cams = tuple(cams)
+        # Where the camera rays start, on average (the fit measures residuals along them).
+        self._cam_mean_body = np.mean([c.t_cb for c in cams], axis=0)
         # Histogram extent: every camera's farthest point plus its offset, rounded up to bins.
         reach = max(c.max_range_m / math.cos(math.radians(60.0)) for c in cfg.cameras)
         reach = min(reach, 12.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
@@ -176,10 +179,8 @@ class Detector:
                 m,
                 t,
                 inv_voxel,
-                sc.keys,
-                sc.stamps,
-                sc.sums,
-                sc.counts,
+                sc.vtag,
+                sc.vacc,
                 sc.slots,
                 n_slots,
                 stamp,
@@ -188,14 +189,12 @@ class Detector:
             n_points += n_pts
         if n_slots >= sc.max_voxels:
             rejected.append("voxel table full: cloud truncated")
-        pts, _ = k.voxel_centroids(sc.sums, sc.counts, sc.slots, n_slots)
+        pts, wts = k.voxel_centroids(sc.vacc, sc.slots, n_slots)
         keep = k.radius_filter(
             pts,
             det.outlier_radius_m,
             det.outlier_min_neighbours,
-            sc.c_keys,
-            sc.c_stamps,
-            sc.c_head,
+            sc.ctab,
             sc.c_next,
             stamp,
             sc.mask,
@@ -215,7 +214,7 @@ class Detector:
                 obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
         extent = k.block_extent(occ, counts)
-        best, cands = self._examine(pts, keep, counts, extent, level)
+        best, cands = self._examine(pts, wts, keep, counts, extent, level)
         if best is None:
             return DetectionDetail(
                 none, paper, n_points, n_slots, n_kept, math.nan, cands, tuple(rejected)
@@ -302,6 +301,7 @@ class Detector:
     def _examine(
         self,
         pts: NDArray[np.float64],
+        wts: NDArray[np.float64],
         keep: NDArray[np.bool_],
         counts: NDArray[np.int64],
         extent: NDArray[np.int64],
@@ -313,7 +313,7 @@ class Detector:
         score = extent.astype(np.float64)
         cands: list[Candidate] = []
         best: tuple[float, float, float, int, float, float | None] | None = None
-        best_range = math.inf
+        found: list[tuple[float, float, float, int, float, float | None]] = []
         for _ in range(det.max_candidates):
             flat = int(np.argmax(score))
             bx, by = divmod(flat, score.shape[1])
@@ -324,16 +324,27 @@ class Detector:
             idx = k.column_points(
                 pts, keep, x0, y0, det.gather_radius_m, det.column_cell_m, det.slice_m, col_slices
             )
-            cand, result = self._refine(pts, idx, keep, level)
+            cand, result = self._refine(pts, wts, idx, keep, level)
             cands.append(cand)
             # Suppress every bin within the gathering radius of this candidate.
-            self._suppress(score, cand.x_m if cand.credible else x0, cand.y_m if cand.credible
-                           else y0, det.gather_radius_m + det.bin_m)
+            self._suppress(
+                score,
+                cand.x_m if cand.credible else x0,
+                cand.y_m if cand.credible else y0,
+                det.gather_radius_m + det.bin_m,
+            )
             score[bx, by] = -1.0
             if result is not None:
-                rng = math.hypot(result[0], result[1])
-                if rng < best_range:
-                    best, best_range = result, rng
+                found.append(result)
+        # Of the credible columns the nearest wins; a weaker fit within a gathering radius of a
+        # better-supported one is the same pole seen in pieces.
+        found.sort(key=lambda c: -c[3])
+        distinct: list[tuple[float, float, float, int, float, float | None]] = []
+        for c in found:
+            if all(math.hypot(c[0] - o[0], c[1] - o[1]) > det.gather_radius_m for o in distinct):
+                distinct.append(c)
+        if distinct:
+            best = min(distinct, key=lambda c: math.hypot(c[0], c[1]))
         return best, tuple(cands)
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
@@ -360,6 +371,7 @@ class Detector:
     def _refine(
         self,
         pts: NDArray[np.float64],
+        wts: NDArray[np.float64],
         idx: NDArray[np.int64],
         keep: NDArray[np.bool_],
         level: NDArray[np.float64],
@@ -368,8 +380,9 @@ class Detector:
         n = int(idx.size)
         if n < det.min_points:
             c = pts[idx, :2].mean(axis=0) if n else np.array([math.nan, math.nan])
-            return Candidate(float(c[0]), float(c[1]), math.nan, math.nan, n, 0.0, False,
-                             "too few column points"), None
+            return Candidate(
+                float(c[0]), float(c[1]), math.nan, math.nan, n, 0.0, False, "too few column points"
+            ), None
         sel = pts[idx]
         cxy = sel[:, :2].mean(axis=0)
         dist0 = float(np.hypot(cxy[0], cxy[1]))
@@ -382,31 +395,43 @@ class Detector:
             ok = extent >= det.min_extent_m
             top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
             conf = min(1.0, extent / (3.0 * det.min_extent_m)) if ok else 0.0
-            cand = Candidate(float(cx0), float(cy0), det.pole_radius_m, math.nan, n, extent, ok,
-                             "ok" if ok else "too little height")
+            cand = Candidate(
+                float(cx0),
+                float(cy0),
+                det.pole_radius_m,
+                math.nan,
+                n,
+                extent,
+                ok,
+                "ok" if ok else "too little height",
+            )
             return cand, ((cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
-        fit_tilt = z_extent >= 1.0
-        cx, cy, ax, ay, r, rms, nin, ok = k.fit_tilted_cylinder(
-            pts, idx, cx0, cy0, det.pole_radius_m, fit_tilt, 10, det.trim_m
+        fit_tilt = z_extent >= 0.5
+        o = level @ self._cam_mean_body
+        cx, cy, ax, ay, r, rms, nin, extent, d_pts, ok = k.fit_tilted_cylinder(
+            pts,
+            wts,
+            idx,
+            cx0,
+            cy0,
+            det.pole_radius_m,
+            fit_tilt,
+            14,
+            det.trim_m,
+            float(o[0]),
+            float(o[1]),
         )
         reason = "ok"
-        extent = 0.0
-        if ok:
-            # Inlier height extent.
-            e = sel[:, :2] - np.array([cx, cy]) - np.outer(sel[:, 2], [ax, ay])
-            res = np.abs(np.hypot(e[:, 0], e[:, 1]) - r)
-            inl = res <= max(det.trim_m, 3.0 * rms)
-            extent = float(np.ptp(sel[inl, 2])) if inl.any() else 0.0
-            # The visible surface faces the vehicle: its centre is beyond the points.
-            d_pts = float(np.mean(np.hypot(sel[inl, 0], sel[inl, 1]))) if inl.any() else math.inf
         if not ok:
             reason = "fit failed"
         elif not (det.min_radius_m <= r <= det.max_radius_m):
             reason = f"radius {r:.2f} m"
-        elif rms > det.max_rms_m:
+        elif rms > det.max_rms_m + det.rms_per_m2 * (cx * cx + cy * cy):
             reason = f"rms {rms:.3f} m"
         elif math.degrees(math.atan(math.hypot(ax, ay))) > det.max_tilt_deg:
             reason = "lean"
+        elif abs(k.radius_curvature(pts, idx, cx, cy, ax, ay, 1.5 * r + 0.05)) > det.max_curvature:
+            reason = "radius changes with height (a blob)"
         elif nin < det.min_points:
             reason = "too few inliers"
         elif extent < det.min_extent_m:
@@ -416,18 +441,24 @@ class Detector:
         credible = reason == "ok"
         conf = 0.0
         if credible:
+            rms_lim = det.max_rms_m + det.rms_per_m2 * (cx * cx + cy * cy)
             conf = (
                 min(1.0, extent / (3.0 * det.min_extent_m))
-                * max(0.0, 1.0 - (rms / det.max_rms_m) ** 2)
+                * (1.0 - 0.5 * (rms / rms_lim) ** 2)
                 * min(1.0, nin / (3.0 * det.min_points))
             ) ** (1.0 / 3.0)
             if conf < det.min_confidence:
                 credible, reason = False, f"confidence {conf:.2f}"
-        cand = Candidate(float(cx), float(cy), float(r), float(rms), int(nin), extent, credible,
-                         reason)
+        if credible:
+            top = self._top(pts, keep, cx, cy, ax, ay, r, level)
+            if top is not None and top < 0.0:
+                # The vehicle is above the top: the nearest part of the pole is its top.
+                cx, cy = cx - ax * top, cy - ay * top
+        cand = Candidate(
+            float(cx), float(cy), float(r), float(rms), int(nin), extent, credible, reason
+        )
         if not credible:
             return cand, None
-        top = self._top(pts, keep, cx, cy, ax, ay, r, level)
         return cand, (float(cx), float(cy), float(r), int(nin), float(conf), top)
 
     def _top(
@@ -442,24 +473,16 @@ class Detector:
         level: NDArray[np.float64],
     ) -> float | None:
         """Height of the pole top above the vehicle when the cameras could see above it."""
-        z = pts[:, 2]
-        ex = pts[:, 0] - cx - ax * z
-        ey = pts[:, 1] - cy - ay * z
-        near = keep & (np.hypot(ex, ey) <= r + 0.1)
-        if not near.any():
+        z_top = k.column_top(pts, keep, cx, cy, ax, ay, r + 0.1)
+        if not math.isfinite(z_top):
             return None
-        top_h = float(-z[near].min())
+        top_h = -float(z_top)
         rng = math.hypot(cx, cy)
         bearing = math.atan2(cy, cx)
         # Highest elevation any camera's top image row reaches near this bearing.
         best = -math.inf
         for cam in self._cams:
-            d = cam.top_rays_body @ level.T
-            az = np.arctan2(d[:, 1], d[:, 0])
-            el = np.arctan2(-d[:, 2], np.hypot(d[:, 0], d[:, 1]))
-            near_b = np.abs(np.angle(np.exp(1j * (az - bearing)))) < math.radians(3.0)
-            if near_b.any():
-                best = max(best, float(el[near_b].max()))
+            best = max(best, k.max_elevation_near(cam.top_rays_body, level, bearing, _BEARING_TOL))
         if not math.isfinite(best):
             return None
         if math.atan2(top_h, max(rng - r, 1e-3)) < best - _TOP_MARGIN_RAD:

@@ -32,22 +32,23 @@ N_SLICES = 128  # height slices per histogram bin
 
 
 class VoxelScratch:
-    """Preallocated hash table and work arrays for one detector (not thread-safe)."""
+    """Preallocated hash tables for one detector (not thread-safe).
 
-    def __init__(self, capacity_log2: int = 18) -> None:
+    Each slot of the voxel table is one int64 tag ``(stamp << STAMP_SHIFT) | key`` plus one row
+    ``(sum x, sum y, sum z, count)``: two cache lines per new voxel at most, the table small enough
+    (about 1.3 MB) to stay in cache. A slot whose stamp is not the current frame's is empty.
+    """
+
+    def __init__(self, capacity_log2: int = 15) -> None:
         cap = 1 << capacity_log2
         self.mask = cap - 1
         self.max_voxels = cap // 2  # keep the load factor <= 0.5
-        self.keys = np.zeros(cap, dtype=np.int64)
-        self.stamps = np.zeros(cap, dtype=np.int64)
-        self.sums = np.zeros((cap, 3), dtype=np.float64)
-        self.counts = np.zeros(cap, dtype=np.int64)
+        self.vtag = np.zeros(cap, dtype=np.int64)
+        self.vacc = np.zeros((cap, 4), dtype=np.float64)
         self.slots = np.zeros(self.max_voxels, dtype=np.int64)
         self.stamp = 0
-        # Coarse grid for the radius filter.
-        self.c_keys = np.zeros(cap, dtype=np.int64)
-        self.c_stamps = np.zeros(cap, dtype=np.int64)
-        self.c_head = np.zeros(cap, dtype=np.int64)
+        # Coarse grid of the radius filter: (tag, head of the cell's linked list).
+        self.ctab = np.zeros((cap, 2), dtype=np.int64)
         self.c_next = np.zeros(self.max_voxels, dtype=np.int64)
 
     def next_stamp(self) -> int:
@@ -56,13 +57,21 @@ class VoxelScratch:
         return self.stamp
 
 
-@numba.njit(cache=True, inline="always")
-def _hash(key: int, mask: int) -> int:
-    return ((key * 0x9E3779B1) ^ (key >> 15)) & mask
+STAMP_SHIFT = 3 * KEY_BITS + 1
 
 
 @numba.njit(cache=True, inline="always")
-def _voxel_key(ix: int, iy: int, iz: int) -> int:
+def _hash(key, mask):
+    # xor-shift-multiply mixer: every key bit reaches the low (masked) bits, so neighbouring
+    # voxels spread over the table instead of forming long probe chains.
+    x = np.uint64(key)
+    x = (x ^ (x >> np.uint64(31))) * np.uint64(0x7FB5D329728EA185)
+    x = x ^ (x >> np.uint64(27))
+    return np.int64(x & np.uint64(mask))
+
+
+@numba.njit(cache=True, inline="always")
+def _voxel_key(ix, iy, iz):
     return (
         ((ix + KEY_OFFSET) << (2 * KEY_BITS)) | ((iy + KEY_OFFSET) << KEY_BITS) | (iz + KEY_OFFSET)
     )
@@ -80,10 +89,8 @@ def accumulate_voxels(
     m,
     t,
     inv_voxel,
-    keys,
-    stamps,
-    sums,
-    counts,
+    vtag,
+    vacc,
     slots,
     n_slots,
     stamp,
@@ -102,7 +109,10 @@ def accumulate_voxels(
     limit = max_range / depth_scale
     lower = min_range / depth_scale
     lim = 1 << (KEY_BITS - 1)
+    stamp_bits = stamp << STAMP_SHIFT
     n_points = 0
+    last_key = -1
+    last_slot = 0
     for j in range(h):
         row = depth[j * stride]
         yv = ray_y[j]
@@ -119,57 +129,63 @@ def accumulate_voxels(
             px = z * (xu * m[0, 0] + b0) + t[0]
             py = z * (xu * m[1, 0] + b1) + t[1]
             pz = z * (xu * m[2, 0] + b2) + t[2]
-            ix = int(math.floor(px * inv_voxel))
-            iy = int(math.floor(py * inv_voxel))
-            iz = int(math.floor(pz * inv_voxel))
+            ix = math.floor(px * inv_voxel)
+            iy = math.floor(py * inv_voxel)
+            iz = math.floor(pz * inv_voxel)
             if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
                 continue
             key = _voxel_key(ix, iy, iz)
-            s = _hash(key, mask)
-            while True:
-                if stamps[s] != stamp:
-                    if n_slots >= max_slots:
-                        s = -1
+            if key == last_key:
+                s = last_slot  # neighbouring pixels mostly share a voxel
+            else:
+                tag = stamp_bits | key
+                s = _hash(key, mask)
+                while True:
+                    v = vtag[s]
+                    if v == tag:
                         break
-                    stamps[s] = stamp
-                    keys[s] = key
-                    sums[s, 0] = 0.0
-                    sums[s, 1] = 0.0
-                    sums[s, 2] = 0.0
-                    counts[s] = 0
-                    slots[n_slots] = s
-                    n_slots += 1
-                    break
-                if keys[s] == key:
-                    break
-                s = (s + 1) & mask
-            if s < 0:
-                continue
-            sums[s, 0] += px
-            sums[s, 1] += py
-            sums[s, 2] += pz
-            counts[s] += 1
+                    if (v >> STAMP_SHIFT) != stamp:
+                        if n_slots >= max_slots:
+                            s = -1
+                            break
+                        vtag[s] = tag
+                        vacc[s, 0] = 0.0
+                        vacc[s, 1] = 0.0
+                        vacc[s, 2] = 0.0
+                        vacc[s, 3] = 0.0
+                        slots[n_slots] = s
+                        n_slots += 1
+                        break
+                    s = (s + 1) & mask
+                if s < 0:
+                    continue
+                last_key = key
+                last_slot = s
+            vacc[s, 0] += px
+            vacc[s, 1] += py
+            vacc[s, 2] += pz
+            vacc[s, 3] += 1.0
             n_points += 1
     return n_slots, n_points
 
 
 @numba.njit(cache=True)
-def voxel_centroids(sums, counts, slots, n_slots):
+def voxel_centroids(vacc, slots, n_slots):
     """Centroids (n, 3) and point counts (n,) of the voxels in insertion order."""
     pts = np.empty((n_slots, 3), dtype=np.float64)
-    cnt = np.empty(n_slots, dtype=np.int64)
+    cnt = np.empty(n_slots, dtype=np.float64)
     for k in range(n_slots):
         s = slots[k]
-        c = counts[s]
-        pts[k, 0] = sums[s, 0] / c
-        pts[k, 1] = sums[s, 1] / c
-        pts[k, 2] = sums[s, 2] / c
+        c = vacc[s, 3]
+        pts[k, 0] = vacc[s, 0] / c
+        pts[k, 1] = vacc[s, 1] / c
+        pts[k, 2] = vacc[s, 2] / c
         cnt[k] = c
     return pts, cnt
 
 
 @numba.njit(cache=True)
-def radius_filter(pts, radius, min_neighbours, c_keys, c_stamps, c_head, c_next, stamp, mask):
+def radius_filter(pts, radius, min_neighbours, ctab, c_next, stamp, mask):
     """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
@@ -179,11 +195,12 @@ def radius_filter(pts, radius, min_neighbours, c_keys, c_stamps, c_head, c_next,
     inv = 1.0 / radius
     r2 = radius * radius
     lim = 1 << (KEY_BITS - 1)
+    stamp_bits = stamp << STAMP_SHIFT
     cell = np.empty((n, 3), dtype=np.int64)
     for k in range(n):
-        ix = int(math.floor(pts[k, 0] * inv))
-        iy = int(math.floor(pts[k, 1] * inv))
-        iz = int(math.floor(pts[k, 2] * inv))
+        ix = math.floor(pts[k, 0] * inv)
+        iy = math.floor(pts[k, 1] * inv)
+        iz = math.floor(pts[k, 2] * inv)
         cell[k, 0] = ix
         cell[k, 1] = iy
         cell[k, 2] = iz
@@ -191,16 +208,17 @@ def radius_filter(pts, radius, min_neighbours, c_keys, c_stamps, c_head, c_next,
         if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
             continue
         key = _voxel_key(ix, iy, iz)
+        tag = stamp_bits | key
         s = _hash(key, mask)
         while True:
-            if c_stamps[s] != stamp:
-                c_stamps[s] = stamp
-                c_keys[s] = key
-                c_head[s] = k
+            v = ctab[s, 0]
+            if v == tag:
+                c_next[k] = ctab[s, 1]
+                ctab[s, 1] = k
                 break
-            if c_keys[s] == key:
-                c_next[k] = c_head[s]
-                c_head[s] = k
+            if (v >> STAMP_SHIFT) != stamp:
+                ctab[s, 0] = tag
+                ctab[s, 1] = k
                 break
             s = (s + 1) & mask
     for k in range(n):
@@ -208,18 +226,22 @@ def radius_filter(pts, radius, min_neighbours, c_keys, c_stamps, c_head, c_next,
         x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
         # Own cell first: on a surface it nearly always holds enough neighbours.
         for o in range(27):
-            dx = (o + 13) % 27 % 3 - 1
-            dy = (o + 13) % 27 // 3 % 3 - 1
-            dz = (o + 13) % 27 // 9 - 1
-            ix, iy, iz = cell[k, 0] + dx, cell[k, 1] + dy, cell[k, 2] + dz
+            oo = (o + 13) % 27
+            ix = cell[k, 0] + oo % 3 - 1
+            iy = cell[k, 1] + oo // 3 % 3 - 1
+            iz = cell[k, 2] + oo // 9 - 1
             if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
                 continue
             key = _voxel_key(ix, iy, iz)
+            tag = stamp_bits | key
             s = _hash(key, mask)
             head = -1
-            while c_stamps[s] == stamp:
-                if c_keys[s] == key:
-                    head = c_head[s]
+            while True:
+                v = ctab[s, 0]
+                if v == tag:
+                    head = ctab[s, 1]
+                    break
+                if (v >> STAMP_SHIFT) != stamp:
                     break
                 s = (s + 1) & mask
             q = head
@@ -243,19 +265,19 @@ def radius_filter(pts, radius, min_neighbours, c_keys, c_stamps, c_head, c_next,
 def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
     """The x-y histogram over [-half, half)^2 with ``bin_m`` bins: counts (nb, nb) and per-bin
     height-slice occupancy (nb, nb, N_SLICES) for slices of ``slice_m`` from ``z0_m`` (z down)."""
-    nb = int(math.ceil(2.0 * half_extent_m / bin_m))
+    nb = math.ceil(2.0 * half_extent_m / bin_m)
     counts = np.zeros((nb, nb), dtype=np.int64)
     occ = np.zeros((nb, nb, N_SLICES), dtype=np.bool_)
     inv = 1.0 / bin_m
     for k in range(pts.shape[0]):
         if not keep[k]:
             continue
-        bx = int(math.floor((pts[k, 0] + half_extent_m) * inv))
-        by = int(math.floor((pts[k, 1] + half_extent_m) * inv))
+        bx = math.floor((pts[k, 0] + half_extent_m) * inv)
+        by = math.floor((pts[k, 1] + half_extent_m) * inv)
         if bx < 0 or by < 0 or bx >= nb or by >= nb:
             continue
         counts[bx, by] += 1
-        sz = int(math.floor((pts[k, 2] - z0_m) / slice_m))
+        sz = math.floor((pts[k, 2] - z0_m) / slice_m)
         if 0 <= sz < N_SLICES:
             occ[bx, by, sz] = True
     return counts, occ
@@ -294,7 +316,7 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
     cell occupied at ``min_slices`` or more height slices (vertical structure, not ground,
     crossarm or wires)."""
     n = pts.shape[0]
-    nc = int(math.ceil(2.0 * gather_m / cell_m)) + 1
+    nc = math.ceil(2.0 * gather_m / cell_m) + 1
     occ = np.zeros((nc, nc, N_SLICES), dtype=np.bool_)
     cand = np.empty(n, dtype=np.int64)
     ccell = np.empty((n, 2), dtype=np.int64)
@@ -314,9 +336,9 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
         dy = pts[k, 1] - cy
         if dx * dx + dy * dy > g2:
             continue
-        i = int(math.floor((dx + gather_m) / cell_m))
-        j = int(math.floor((dy + gather_m) / cell_m))
-        s = int(math.floor((pts[k, 2] - zmin) / slice_m))
+        i = math.floor((dx + gather_m) / cell_m)
+        j = math.floor((dy + gather_m) / cell_m)
+        s = math.floor((pts[k, 2] - zmin) / slice_m)
         if i < 0 or j < 0 or i >= nc or j >= nc:
             continue
         if 0 <= s < N_SLICES:
@@ -368,25 +390,32 @@ def _solve_spd(a, b):
 
 
 @numba.njit(cache=True)
-def fit_tilted_cylinder(pts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m):
+def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox, oy):
     """Gauss-Newton fit of ``(x - cx - ax z)^2 + (y - cy - ay z)^2 = r^2`` to ``pts[idx]``.
 
-    Returns ``(cx, cy, ax, ay, r, rms, n_inliers, ok)``: the centreline at z = 0 (the vehicle's
-    height), its lean per metre of z, the radius, the inlier RMS residual. Points farther than
+    Returns ``(cx, cy, ax, ay, r, rms, n_inliers, extent, mean_dist, ok)``: the centreline at
+    z = 0 (the vehicle's height), its lean per metre of z, the radius, the inlier RMS residual, the
+    inliers' height extent and mean horizontal distance from the origin. Points farther than
     ``max(trim_m, 3 rms)`` from the surface are dropped after the first iterations.
-    ``fit_tilt`` False holds ax = ay = 0 (too little height to see a lean).
+    ``fit_tilt`` False holds ax = ay = 0 (too little height to see a lean). ``wts`` weighs each
+    point (the voxel's point count: sparse voxels in the tails of the depth noise would otherwise
+    count as much as the dense ones on the surface). ``(ox, oy)`` is where the camera rays
+    start in the x-y plane (the cameras' mean position).
     """
     n = idx.shape[0]
     cx, cy, ax, ay, r = cx0, cy0, 0.0, 0.0, r0
     w = np.ones(n, dtype=np.bool_)
     npar = 5 if fit_tilt else 3
+    jtj = np.zeros((npar, npar))
+    jtr = np.zeros(npar)
+    jac = np.zeros(5)
     rms = np.inf
-    nin = n
-    ok = False
+    nin = 0
     for it in range(iters):
-        jtj = np.zeros((npar, npar))
-        jtr = np.zeros(npar)
+        jtj[:, :] = 0.0
+        jtr[:] = 0.0
         ss = 0.0
+        sw = 0.0
         nin = 0
         for q in range(n):
             if not w[q]:
@@ -398,26 +427,57 @@ def fit_tilted_cylinder(pts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m):
             dist = math.sqrt(ex * ex + ey * ey)
             if dist < 1e-9:
                 continue
-            res = dist - r
-            ux, uy = ex / dist, ey / dist
-            # d res / d (cx, cy, r, ax, ay)
-            jac = np.empty(npar)
-            jac[0] = -ux
-            jac[1] = -uy
-            jac[2] = -1.0
-            if fit_tilt:
+            wq = wts[k]
+            # Depth noise runs along the camera ray, so where the ray meets the circle squarely
+            # the residual is measured along it (the radial residual of a noisy arc biases the
+            # radius and the range low); near the silhouette the ray grazes, so radial there.
+            px = pts[k, 0] - ax * z - ox
+            py = pts[k, 1] - ay * z - oy
+            s_obs = math.sqrt(px * px + py * py)
+            ray_ok = False
+            # Radial residuals first (robust from a rough start), then along the rays.
+            if s_obs > 1e-6 and it >= 4:
+                vx, vy = px / s_obs, py / s_obs
+                qx, qy = cx - ox, cy - oy
+                b = vx * qx + vy * qy
+                s2 = r * r - (qx * qx + qy * qy) + b * b
+                if s2 > (0.5 * r) ** 2 and b > 0.0:
+                    sq = math.sqrt(s2)
+                    res = s_obs - (b - sq)
+                    # d s_pred / d q = v + (q - b v) / sq ; d s_pred / d r = -r / sq
+                    gx = vx + (qx - b * vx) / sq
+                    gy = vy + (qy - b * vy) / sq
+                    jac[0] = -gx
+                    jac[1] = -gy
+                    jac[2] = r / sq
+                    # the lean moves the point (p - a z), i.e. the circle by +a z
+                    jac[3] = -gx * z
+                    jac[4] = -gy * z
+                    ray_ok = True
+            if not ray_ok:
+                res = dist - r
+                ux = ex / dist
+                uy = ey / dist
+                # d res / d (cx, cy, r, ax, ay)
+                jac[0] = -ux
+                jac[1] = -uy
+                jac[2] = -1.0
                 jac[3] = -ux * z
                 jac[4] = -uy * z
             for a in range(npar):
-                jtr[a] += jac[a] * res
-                for b in range(npar):
-                    jtj[a, b] += jac[a] * jac[b]
-            ss += res * res
+                ja = jac[a] * wq
+                jtr[a] += ja * res
+                for b in range(a + 1):
+                    jtj[a, b] += ja * jac[b]
+            ss += wq * res * res
+            sw += wq
             nin += 1
         if nin < npar + 3:
-            return cx, cy, ax, ay, r, np.inf, nin, False
-        rms = math.sqrt(ss / nin)
+            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
+        rms = math.sqrt(ss / sw)
         for a in range(npar):
+            for b in range(a):
+                jtj[b, a] = jtj[a, b]
             jtj[a, a] += 1e-9 + 1e-6 * jtj[a, a]
         delta = _solve_spd(jtj, -jtr)
         cx += delta[0]
@@ -427,19 +487,29 @@ def fit_tilted_cylinder(pts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m):
             ax += delta[3]
             ay += delta[4]
         if not (r > 0.0 and r < 5.0) or not math.isfinite(cx + cy + ax + ay):
-            return cx, cy, ax, ay, r, np.inf, nin, False
-        ok = True
+            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
+        small = abs(delta[0]) + abs(delta[1]) + abs(delta[2]) < 1e-5 and it >= 5
         if it >= 2:
             thr = max(trim_m, 3.0 * rms)
+            changed = False
             for q in range(n):
                 k = idx[q]
                 z = pts[k, 2]
                 ex = pts[k, 0] - cx - ax * z
                 ey = pts[k, 1] - cy - ay * z
-                w[q] = abs(math.sqrt(ex * ex + ey * ey) - r) <= thr
+                inl = abs(math.sqrt(ex * ex + ey * ey) - r) <= thr
+                if inl != w[q]:
+                    changed = True
+                w[q] = inl
+            if small and not changed:
+                break
     # Final statistics on the final inliers.
     ss = 0.0
+    sw = 0.0
     nin = 0
+    zlo = np.inf
+    zhi = -np.inf
+    dsum = 0.0
     for q in range(n):
         if w[q]:
             k = idx[q]
@@ -447,10 +517,97 @@ def fit_tilted_cylinder(pts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m):
             ex = pts[k, 0] - cx - ax * z
             ey = pts[k, 1] - cy - ay * z
             res = math.sqrt(ex * ex + ey * ey) - r
-            ss += res * res
+            ss += wts[k] * res * res
+            sw += wts[k]
             nin += 1
-    rms = math.sqrt(ss / nin) if nin > 0 else np.inf
-    return cx, cy, ax, ay, r, rms, nin, ok
+            zlo = min(zlo, z)
+            zhi = max(zhi, z)
+            dsum += math.sqrt(pts[k, 0] ** 2 + pts[k, 1] ** 2)
+    if nin == 0:
+        return cx, cy, ax, ay, r, np.inf, 0, 0.0, 0.0, False
+    return cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True
+
+
+@numba.njit(cache=True)
+def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
+    """Least-squares ``dist = c0 + c1 dz + c2 dz^2`` of the points' distance to the leaning axis
+    against height (dz from their mean), over points within ``reach`` of the axis; returns c2
+    (1/m). A cylinder has c2 ~ 0; a sphere of radius R about -1 / (2 R)."""
+    n = idx.shape[0]
+    r2 = reach * reach
+    zs = 0.0
+    m = 0
+    for q in range(n):
+        k = idx[q]
+        z = pts[k, 2]
+        ex = pts[k, 0] - cx - ax * z
+        ey = pts[k, 1] - cy - ay * z
+        if ex * ex + ey * ey <= r2:
+            zs += z
+            m += 1
+    if m < 6:
+        return 0.0
+    zm = zs / m
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for q in range(n):
+        k = idx[q]
+        z = pts[k, 2]
+        ex = pts[k, 0] - cx - ax * z
+        ey = pts[k, 1] - cy - ay * z
+        d2 = ex * ex + ey * ey
+        if d2 <= r2:
+            dz = z - zm
+            f0, f1, f2 = 1.0, dz, dz * dz
+            d = math.sqrt(d2)
+            a[0, 0] += f0 * f0
+            a[0, 1] += f0 * f1
+            a[0, 2] += f0 * f2
+            a[1, 1] += f1 * f1
+            a[1, 2] += f1 * f2
+            a[2, 2] += f2 * f2
+            b[0] += f0 * d
+            b[1] += f1 * d
+            b[2] += f2 * d
+    a[1, 0] = a[0, 1]
+    a[2, 0] = a[0, 2]
+    a[2, 1] = a[1, 2]
+    for i in range(3):
+        a[i, i] += 1e-9
+    c = _solve_spd(a, b)
+    return c[2]
+
+
+@numba.njit(cache=True)
+def column_top(pts, keep, cx, cy, ax, ay, reach):
+    """Smallest z (highest point) among kept points within ``reach`` of the leaning axis;
+    +inf when none."""
+    best = np.inf
+    r2 = reach * reach
+    for k in range(pts.shape[0]):
+        if keep[k]:
+            z = pts[k, 2]
+            ex = pts[k, 0] - cx - ax * z
+            ey = pts[k, 1] - cy - ay * z
+            if ex * ex + ey * ey <= r2 and z < best:
+                best = z
+    return best
+
+
+@numba.njit(cache=True)
+def max_elevation_near(dirs, m, bearing, tol):
+    """Highest elevation (rad) of the directions ``m @ dirs[i]`` whose azimuth is within ``tol``
+    of ``bearing``; -inf when none (FRD: elevation positive up)."""
+    best = -np.inf
+    for i in range(dirs.shape[0]):
+        x = m[0, 0] * dirs[i, 0] + m[0, 1] * dirs[i, 1] + m[0, 2] * dirs[i, 2]
+        y = m[1, 0] * dirs[i, 0] + m[1, 1] * dirs[i, 1] + m[1, 2] * dirs[i, 2]
+        z = m[2, 0] * dirs[i, 0] + m[2, 1] * dirs[i, 1] + m[2, 2] * dirs[i, 2]
+        d = math.atan2(y, x) - bearing
+        d = (d + math.pi) % (2.0 * math.pi) - math.pi
+        if abs(d) <= tol:
+            best = max(best, math.atan2(-z, math.sqrt(x * x + y * y)))
+    return best
 
 
 def as_depth_array(depth: object, shape: tuple[int, int]) -> NDArray | None:

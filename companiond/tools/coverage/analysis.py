@@ -167,31 +167,48 @@ def rule_text(threshold: float, pitches_deg: Sequence[float]) -> str:
     return RULE_TEXT.format(tau=threshold, pitches=pitches)
 
 
-def recommend(maps: CoverageMaps, threshold: float = DEFAULT_THRESHOLD) -> Recommendation:
-    """Apply the rule of this module's docstring to one rig's maps."""
+def likely_box(
+    values: NDArray[np.float64],
+    r_q_m: NDArray[np.float64],
+    dh_m: NDArray[np.float64],
+    threshold: float,
+) -> tuple[NDArray[np.bool_], tuple[float, float] | None, tuple[float, float] | None, float]:
+    """``(likely mask, r_q range, dh range, box fill)`` of a (pitch, dh, r_q) array: a cell is
+    likely when its value is >= threshold at every pitch; the ranges span the likely cells."""
     if not (math.isfinite(threshold) and 0.0 < threshold <= 1.0):
         raise ValueError(f"threshold {threshold} outside (0, 1]")
-    worst = maps.pole.min(axis=0)
     # The metrics are areas of polygons: allow for round-off at "fully covered".
-    likely = worst >= threshold - 1e-9
-    sc = maps.scenario
+    likely = values.min(axis=0) >= threshold - 1e-9
     if not likely.any():
+        return likely, None, None, 0.0
+    ii, jj = np.nonzero(likely)
+    box = likely[ii.min() : ii.max() + 1, jj.min() : jj.max() + 1]
+    return (
+        likely,
+        (float(r_q_m[jj].min()), float(r_q_m[jj].max())),
+        (float(dh_m[ii].min()), float(dh_m[ii].max())),
+        float(box.mean()),
+    )
+
+
+def recommend(maps: CoverageMaps, threshold: float = DEFAULT_THRESHOLD) -> Recommendation:
+    """Apply the rule of this module's docstring to one rig's maps."""
+    likely, r_range, dh_range, fill = likely_box(maps.pole, maps.r_q_m, maps.dh_m, threshold)
+    sc = maps.scenario
+    if r_range is None or dh_range is None:
         return Recommendation(
             maps.rig.key, threshold, maps.pitches_deg, likely, None, None, 0.0, None, None, None
         )
-    ii, jj = np.nonzero(likely)
-    r_lo, r_hi = float(maps.r_q_m[jj].min()), float(maps.r_q_m[jj].max())
-    d_lo, d_hi = float(maps.dh_m[ii].min()), float(maps.dh_m[ii].max())
-    box = likely[ii.min() : ii.max() + 1, jj.min() : jj.max() + 1]
+    (r_lo, _), (d_lo, d_hi) = r_range, dh_range
     r_z = max(sc.detection_radius_m, r_lo)
     return Recommendation(
         rig_key=maps.rig.key,
         threshold=threshold,
         pitches_deg=maps.pitches_deg,
         likely=likely,
-        r_q_range_m=(r_lo, r_hi),
-        dh_range_m=(d_lo, d_hi),
-        box_fill=float(box.mean()),
+        r_q_range_m=r_range,
+        dh_range_m=dh_range,
+        box_fill=fill,
         r_z_m=round(r_z, 6),
         h_z_m=round(d_hi - d_lo, 6),
         d_z_m=round(sc.crossarm_radius_m + r_z + sc.pole_radius_m, 6),

@@ -50,12 +50,12 @@ class _Job:
     noise: bool
 
 
-# Per-process cache: (rig_index, scale) -> (PerceptionConfig, Detector, renderers).
-_CACHE: dict[tuple[int, int], Any] = {}
+# Per-process cache: (cameras, detector, scale) -> (PerceptionConfig, Detector, renderers).
+_CACHE: dict[tuple[Any, ...], Any] = {}
 
 
 def _setup(job: _Job) -> Any:
-    key = (job.rig_index, job.scale)
+    key = (job.cameras, job.detector, job.scale)
     if key not in _CACHE:
         from companiond.config.perception import PerceptionConfig
         from companiond.core.perception.camera import scale_rig
@@ -141,6 +141,11 @@ def run_empirical(
     1 runs in this process). ``scale`` bins every camera (same field of view, fewer pixels)."""
     if samples < 1:
         raise ValueError("samples must be >= 1")
+    from companiond.core.perception.camera import scale_camera
+
+    for rig in rigs:
+        for cam in rig.cameras:
+            scale_camera(cam, scale)  # ValueError for a bad factor, here rather than in a worker
     if not range_tol_m > 0.0:
         raise ValueError("range_tol_m must be > 0")
     scenario = scenario if scenario is not None else Scenario()

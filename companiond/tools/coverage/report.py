@@ -22,6 +22,7 @@ from companiond.tools.coverage.analysis import (
     Recommendation,
     format_recommendation,
     format_table,
+    likely_box,
     rule_text,
 )
 from companiond.tools.coverage.footprint import Frustum, camera_pose, disc, footprint
@@ -48,6 +49,34 @@ class EmpiricalMaps:
     range_tol_m: float
 
 
+def empirical_summary(emp: EmpiricalMaps, threshold: float) -> dict[str, object]:
+    """The likely box of the measured probability (same rule as the geometric one: P >= threshold
+    at every pitch), JSON-friendly."""
+    _, r_range, dh_range, fill = likely_box(emp.p_correct, emp.r_q_m, emp.dh_m, threshold)
+    return {
+        "rig": emp.rig_key,
+        "samples_per_cell": emp.samples,
+        "measured_likely_r_q_m": list(r_range) if r_range else None,
+        "measured_likely_dh_m": list(dh_range) if dh_range else None,
+        "box_fill": round(fill, 4),
+    }
+
+
+def format_empirical(emp: EmpiricalMaps, threshold: float) -> str:
+    """One printed line: where the real detector found the pole with P >= threshold."""
+    _, r, d, fill = likely_box(emp.p_correct, emp.r_q_m, emp.dh_m, threshold)
+    head = (
+        f"  measured (detector, P(detect) >= {threshold:g} at every pitch, "
+        f"{emp.samples} samples/cell): "
+    )
+    if r is None or d is None:
+        return head + "no cell"
+    return (
+        head + f"{r[0]:.2f} <= r_q <= {r[1]:.2f} m, {d[0]:+.2f} <= dh <= {d[1]:+.2f} m "
+        f"({100.0 * fill:.0f}% of the box's cells)"
+    )
+
+
 def _edges(c: NDArray[np.float64]) -> NDArray[np.float64]:
     """Cell edges around centres (uniform or not)."""
     if c.size == 1:
@@ -68,7 +97,11 @@ def _draw_box(ax, rec: Recommendation) -> None:  # type: ignore[no-untyped-def]
     if rec.r_q_range_m is None or rec.dh_range_m is None:
         return
     (r0, r1), (d0, d1) = rec.r_q_range_m, rec.dh_range_m
-    ax.plot([r0, r1, r1, r0, r0], [d0, d0, d1, d1, d0], color="k", lw=1.5, ls="--")
+    ax.plot(
+        [r0, r1, r1, r0, r0], [d0, d0, d1, d1, d0], color="k", lw=1.5, ls="--",
+        label="likely region (worst case over attitudes)",
+    )  # fmt: skip
+    ax.legend(loc="upper right", fontsize=7)
 
 
 def _save(fig, path: Path) -> None:  # type: ignore[no-untyped-def]

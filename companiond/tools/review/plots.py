@@ -104,27 +104,30 @@ def plot_state(flight: FlightLog, r_z: float | None) -> Figure:
     tk = flight.ticks
     lanes: list[str] = []
     for s in range(5):
-        spans = _runs(tk.t_s, tk.state == s)
-        ax.broken_barh([(a, b - a) for a, b in spans], (s - 0.38, 0.76), color=STATE_COLORS[s])
+        runs = _runs(tk.t_s, tk.state == s)
+        ax.broken_barh([(a, b - a) for a, b in runs], (s - 0.38, 0.76), color=STATE_COLORS[s])
         lanes.append(STATE_NAMES[s])
     if len(tk):
         ax.step(tk.t_s, tk.state, where="post", color="black", lw=0.8, alpha=0.6)
     kinds = sorted({str(r.get("kind", "unknown")) for r in flight.failsafes})
+    # a failsafe of a few ms (start-up, before the first messages) must still be visible
+    min_w = 0.003 * max(flight.t_last_s - flight.t_first_s, 1e-3)
     for k, kind in enumerate(kinds):
         row = 5 + k
-        spans, since = [], None
+        spans: list[tuple[float, float]] = []
+        since: float | None = None
         for rec in flight.failsafes:
             if str(rec.get("kind", "unknown")) != kind:
                 continue
             if rec.get("active") is True and since is None:
                 since = float(rec["t"])
             elif rec.get("active") is not True and since is not None:
-                spans.append((since, float(rec["t"]) - since))
+                spans.append((since, max(float(rec["t"]) - since, min_w)))
                 since = None
         if since is not None:
-            spans.append((since, flight.t_last_s - since))
+            spans.append((since, max(flight.t_last_s - since, min_w)))
         ax.broken_barh(spans, (row - 0.38, 0.76), color="#7f3b08", hatch="//", alpha=0.8)
-        lanes.append(f"failsafe\n{kind}")
+        lanes.append(f"failsafe {kind}")
     _shade(ax, _breach_spans(flight, r_z), BREACH_COLOR, 0.12, "breach of $r_z$")
     ax.set_yticks(range(len(lanes)), lanes)
     ax.set_ylim(-0.6, len(lanes) - 0.4)
@@ -135,25 +138,34 @@ def plot_state(flight: FlightLog, r_z: float | None) -> Figure:
     return fig
 
 
-def _measured_heading_vel(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The vehicle's velocity from the tlog (LOCAL_POSITION_NED), rotated into the heading frame
-    by the yaw from ATTITUDE (else the ticks' yaw) at each sample."""
-    tl = flight.tlog
-    if tl is None or tl.pos_t_s.size == 0:
-        return None
-    if tl.att_t_s.size:
-        yaw_t, yaw = tl.att_t_s, np.unwrap(tl.yaw_rad)
-    elif len(flight.ticks) and bool(np.any(np.isfinite(flight.ticks.yaw_rad))):
-        ok = np.isfinite(flight.ticks.yaw_rad)
-        yaw_t, yaw = flight.ticks.t_s[ok], np.unwrap(flight.ticks.yaw_rad[ok])
+def _measured_heading_vel(
+    flight: FlightLog,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] | None:
+    """The vehicle's own velocity in the heading frame: from the tlog (LOCAL_POSITION_NED rotated
+    by the ATTITUDE yaw, else the ticks' yaw), else from the SITL truth."""
+    tl, sim = flight.tlog, flight.sim
+    if tl is not None and tl.pos_t_s.size:
+        t, vel, label = tl.pos_t_s, tl.vel_ned_m_s, "vehicle (tlog)"
+        ok = np.isfinite(flight.ticks.yaw_rad) if len(flight.ticks) else np.zeros(0, bool)
+        if tl.att_t_s.size:
+            yaw_t, yaw = tl.att_t_s, np.unwrap(tl.yaw_rad)
+        elif bool(np.any(ok)):
+            yaw_t, yaw = flight.ticks.t_s[ok], np.unwrap(flight.ticks.yaw_rad[ok])
+        else:
+            return None
+        y = np.interp(t, yaw_t, yaw)
+    elif sim is not None and sim.t_s.size:
+        ok = np.isfinite(sim.yaw_rad) & np.all(np.isfinite(sim.vel_ned_m_s[:, :2]), axis=1)
+        if not bool(np.any(ok)):
+            return None
+        t, vel, y, label = sim.t_s[ok], sim.vel_ned_m_s[ok], sim.yaw_rad[ok], "vehicle (SITL truth)"
     else:
         return None
-    y = np.interp(tl.pos_t_s, yaw_t, yaw)
     vx = np.empty_like(y)
     vy = np.empty_like(y)
     for i in range(y.size):
-        vx[i], vy[i] = ned_to_heading_xy(tl.vel_ned_m_s[i, 0], tl.vel_ned_m_s[i, 1], float(y[i]))
-    return tl.pos_t_s, vx, vy
+        vx[i], vy[i] = ned_to_heading_xy(float(vel[i, 0]), float(vel[i, 1]), float(y[i]))
+    return t, vx, vy, label
 
 
 def plot_control(flight: FlightLog) -> Figure:
@@ -167,9 +179,7 @@ def plot_control(flight: FlightLog) -> Figure:
         _shade(ax, s3, STATE_COLORS[3], 0.12, "S3 threat")
         _shade(ax, s4, STATE_COLORS[4], 0.15, "S4 inside $r_z$")
         if meas is not None:
-            ax.plot(
-                meas[0], meas[1 + k], color="#54a24b", lw=0.9, alpha=0.8, label="vehicle (tlog)"
-            )
+            ax.plot(meas[0], meas[1 + k], color="#54a24b", lw=0.9, alpha=0.8, label=meas[3])
         if len(tk):
             ax.step(
                 tk.t_s,
@@ -239,7 +249,7 @@ def plot_path(
         if pts.shape[0] >= 2:
             segs = np.stack([pts[:-1], pts[1:]], axis=1)
             colors = [STATE_COLORS.get(int(s), "black") for s in st[:-1]]
-            ax.add_collection(LineCollection(list(segs), colors=colors, linewidths=2.0))
+            ax.add_collection(LineCollection(list(segs), colors=colors, linewidths=2.2, zorder=3))
         ax.plot(e[0], n[0], "o", color="black", ms=7, mfc="white", zorder=5)
         ax.plot(e[-1], n[-1], "s", color="black", ms=7, zorder=5)
         handles += [
@@ -259,8 +269,10 @@ def plot_path(
                 sim.pos_ned_m[ok, 1],
                 sim.pos_ned_m[ok, 0],
                 color="black",
-                lw=0.7,
+                lw=0.6,
                 ls=":",
+                alpha=0.6,
+                zorder=1,
                 label="true path (SITL)",
             )
             handles.append(h)
@@ -310,6 +322,18 @@ def plot_path(
                     label="pole from detections",
                 )
                 handles.append(h)
+    if path is None and pole is None:
+        ax.text(
+            0.5,
+            0.5,
+            "no positions in the log, tlog or SITL truth",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="grey",
+        )
+        ax.set_xticks([])
+        ax.set_yticks([])
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     ax.margins(0.08)
@@ -382,16 +406,15 @@ def plot_range(
             label=f"contact {contact_range_m:.2f} m",
         )
     top = ax.get_ylim()[1]
-    miss_t = det.t_s[~det.detected] if len(det) else tk.t_s[~tk.detected]
-    if miss_t.size:
-        # a rug in a strip along the bottom (axes coordinates), clear of the curves
-        ax.vlines(
-            miss_t,
-            0.0,
-            0.045,
+    t_res, hit_res = (det.t_s, det.detected) if len(det) else (tk.t_s, tk.detected)
+    misses = _runs(t_res, ~hit_res)
+    if misses:
+        # a strip along the bottom (axes coordinates), clear of the curves
+        ax.broken_barh(
+            [(a, b - a) for a, b in misses],
+            (0.0, 0.04),
             transform=ax.get_xaxis_transform(),
             color=BREACH_COLOR,
-            lw=0.8,
             label="no detection",
         )
     ax.set_ylim(0.0, max(top, (r_z or 0.0) * 1.3, 1.0))

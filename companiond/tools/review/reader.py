@@ -28,6 +28,7 @@ SCHEMA = 1
 LOG_EVENTS = frozenset(
     {
         "run_start",
+        "ready",
         "tick",
         "detection",
         "state_change",
@@ -71,6 +72,7 @@ class Ticks:
     threat: BOOL
     loop_ms: F64
     perception_ms: F64
+    frame_to_setpoint_ms: F64  # only on the first setpoint after a detection, else NaN
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -119,6 +121,8 @@ class SimTruth:
     end: dict[str, Any] | None
     t_s: F64
     pos_ned_m: F64  # (n, 3)
+    vel_ned_m_s: F64  # (n, 3)
+    yaw_rad: F64
     range_true_m: F64
     clearance_m: F64
     contacts: list[dict[str, Any]]
@@ -296,6 +300,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         threat=np.array([bad.flag(r, "threat") for r in recs], dtype=bool),
         loop_ms=np.array([bad.num(r, "loop_ms") for r in recs]),
         perception_ms=np.array([bad.num(r, "perception_ms") for r in recs]),
+        frame_to_setpoint_ms=np.array([bad.num(r, "frame_to_setpoint_ms") for r in recs]),
     )
 
 
@@ -589,6 +594,8 @@ def read_sim(path: Path, warnings: list[str]) -> SimTruth:
         end=end,
         t_s=np.array([float(r["t"]) for r in states], dtype=np.float64),
         pos_ned_m=np.array([bad.vec(r, "pos_ned", 3) for r in states]).reshape(n, 3),
+        vel_ned_m_s=np.array([bad.vec(r, "vel_ned", 3) for r in states]).reshape(n, 3),
+        yaw_rad=np.array([bad.num(r, "yaw_rad") for r in states], dtype=np.float64),
         range_true_m=np.array([bad.num(r, "range_true_m") for r in states], dtype=np.float64),
         clearance_m=np.array([bad.num(r, "clearance_m") for r in states], dtype=np.float64),
         contacts=[r for r in lines.records if r["event"] == "contact" and r["t"] is not None],

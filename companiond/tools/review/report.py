@@ -17,6 +17,7 @@ from companiond.tools.review import plots
 from companiond.tools.review.reader import FlightLog
 from companiond.tools.review.summary import format_summary, rounded
 
+MAX_TABLE_ROWS = 20
 PANELS = (
     ("state", "System state over time"),
     ("control", "Horizontal control: requested vs applied"),
@@ -87,15 +88,15 @@ def _rows(s: dict[str, Any]) -> list[tuple[str, str]]:
     ]
     rows += [(f"Time in {k}", _fmt(v, " s", 1)) for k, v in s["time_in_state_s"].items()]
     rows += [
-        (f"Minimum range ({rng['source']})", _fmt(rng["min_range_m"], " m")),
-        ("Minimum clearance", _fmt(rng["min_clearance_m"], " m")),
+        (f"Minimum range ({rng['source']})", _fmt(rng["min_range_m"], " m", 3)),
+        ("Minimum clearance", _fmt(rng["min_clearance_m"], " m", 3)),
     ]
     if b is None:
         rows.append(("Breaches", "n/a (protection radius unknown)"))
     else:
         rows += [
             ("Breaches", str(b["count"])),
-            ("Deepest breach", _fmt(b["deepest_m"], " m")),
+            ("Deepest breach", _fmt(b["deepest_m"], " m", 3)),
             ("Longest breach", _fmt(b["longest_s"], " s")),
         ]
     if rng["source"] != "log":
@@ -117,10 +118,14 @@ def _rows(s: dict[str, Any]) -> list[tuple[str, str]]:
     if isinstance(sim_rate, float):
         rows.append(("Detection rate (SITL: pole within camera range)", f"{100 * sim_rate:.1f} %"))
     rows += [
-        ("Failsafe activations", str(fs["activations"])),
+        ("Failsafe activations (in Inspect)", f"{fs['activations']} ({fs['in_inspect']})"),
         ("Contained errors", str(s["errors"])),
     ]
-    for name, key in (("Control loop", "control_loop"), ("Perception", "perception")):
+    for name, key in (
+        ("Control loop", "control_loop"),
+        ("Perception", "perception"),
+        ("Frame to setpoint", "frame_to_setpoint"),
+    ):
         pc = s["latency_ms"][key]
         rows.append(
             (
@@ -161,6 +166,15 @@ def render_html(s: dict[str, Any], pngs: dict[str, Path]) -> str:
     parts.append("</table></div><div>")
     b = s["breaches"]
     if b and b["intervals"]:
+        shown = b["intervals"]
+        note = ""
+        if len(shown) > MAX_TABLE_ROWS:  # chattering at the boundary: keep the deepest
+            deepest = sorted(shown, key=lambda i: -i["depth_m"])[:MAX_TABLE_ROWS]
+            shown = sorted(deepest, key=lambda i: i["start_s"])
+            note = (
+                f"<p>The {MAX_TABLE_ROWS} deepest of {len(b['intervals'])} breaches; all are "
+                "in summary.json.</p>"
+            )
         parts.append(
             "<h2>Breaches</h2><table><tr><th>start [s]</th><th>end [s]</th>"
             "<th>duration [s]</th><th>depth [m]</th></tr>"
@@ -169,10 +183,14 @@ def render_html(s: dict[str, Any], pngs: dict[str, Path]) -> str:
             f"<tr><td class='n'>{i['start_s']:.2f}</td><td class='n'>{i['end_s']:.2f}</td>"
             f"<td class='n'>{i['end_s'] - i['start_s']:.2f}</td>"
             f"<td class='n'>{i['depth_m']:.3f}</td></tr>"
-            for i in b["intervals"]
+            for i in shown
         ]
-        parts.append("</table>")
+        parts.append("</table>" + note)
     events = s["failsafes"]["events"]
+    note = ""
+    if len(events) > MAX_TABLE_ROWS:
+        note = f"<p>The first {MAX_TABLE_ROWS} of {len(events)} failsafe events.</p>"
+        events = events[:MAX_TABLE_ROWS]
     if events:
         parts.append(
             "<h2>Failsafe events</h2><table><tr><th>t [s]</th><th>kind</th>"
@@ -184,7 +202,7 @@ def render_html(s: dict[str, Any], pngs: dict[str, Path]) -> str:
             f"<td>{_esc(e['detail'] or '')}</td></tr>"
             for e in events
         ]
-        parts.append("</table>")
+        parts.append("</table>" + note)
     c = s["contacts"]
     if c and c["count"]:
         parts.append(

@@ -126,6 +126,7 @@ class _Run:
             cameras=2,
             scene=SCENE,
         )
+        self.rec(0.0, "ready")
         self.sim.append(
             {
                 "event": "sim_start",
@@ -340,18 +341,28 @@ class _Run:
         self.rec(t_end, "run_end", reason="signal", ticks=n_ticks + 1, duration_s=_r(t_end, 3))
         st = fm.breach_stats(fm.breaches(sim_t, sim_r, R_Z_M))
         clear = fm.clearance_m(sim_r, POLE_RADIUS_M, VEHICLE_RADIUS_M)
+        # the shape of companiond.sim.metrics.summarize (what companiond sitl prints)
         self.sim.append(
             {
                 "event": "sim_end",
                 "t": _r(t_end, 3),
+                "scenario": "sample-breach",
+                "law": "paper",
                 "duration_s": _r(t_end, 3),
                 "min_range_m": _r(min(sim_r)),
                 "min_clearance_m": None if clear is None else _r(float(np.min(clear))),
-                "breaches": st.count,
-                "deepest_breach_m": _r(st.deepest_m),
-                "longest_breach_s": _r(st.longest_s),
+                "protection_radius_m": R_Z_M,
+                "breaches": {
+                    "count": st.count,
+                    "deepest_m": _r(st.deepest_m),
+                    "longest_s": _r(st.longest_s, 3),
+                },
                 "contacts": 0,
+                "contact_objects": [],
+                "deepest_contact_m": 0.0,
                 "detection_rate": _r(fm.detection_rate(det_hits) or 0.0),
+                "detections": n_ticks + 1,
+                "detections_in_range": len(det_hits),
             }
         )
         # the tlog is written in arrival order; keep packets at one instant in emission order

@@ -7,7 +7,8 @@ and campaign summaries); this module only chooses the series they are computed f
   from the range the control law used (``tick.range_m``, which includes held, propagated ranges);
   the law's own view is always reported too, under ``perceived``;
 - detection rate and gaps from the ``detection`` records (else the ticks' ``detected`` flag);
-- latencies from ``tick.loop_ms`` and ``detection.latency_ms`` (else ``tick.perception_ms``).
+- latencies from ``tick.loop_ms``, ``detection.latency_ms`` (else ``tick.perception_ms``) and
+  ``tick.frame_to_setpoint_ms`` (capture of a detection's frame to the setpoint that used it).
 """
 
 from __future__ import annotations
@@ -110,9 +111,19 @@ def _breach_block(t: Any, r: Any, r_z: float | None) -> dict[str, Any] | None:
     }
 
 
+def _in_inspect_at(flight: FlightLog, t: float) -> bool:
+    """Whether the newest tick at or before ``t`` was in Inspect mode (False before any tick)."""
+    tk = flight.ticks
+    i = int(np.searchsorted(tk.t_s, t, side="right")) - 1
+    return bool(tk.inspect[i]) if i >= 0 else False
+
+
 def _failsafes(flight: FlightLog) -> dict[str, Any]:
-    """Activations per kind and how long each kind was active (open at the end: until the end)."""
-    by_kind: dict[str, dict[str, float]] = defaultdict(lambda: {"count": 0, "active_s": 0.0})
+    """Activations per kind, how many began in Inspect (the ones that held the vehicle), and how
+    long each kind was active (still active at the end: until the end)."""
+    by_kind: dict[str, dict[str, float]] = defaultdict(
+        lambda: {"count": 0, "in_inspect": 0, "active_s": 0.0}
+    )
     since: dict[str, float] = {}
     events: list[dict[str, Any]] = []
     for rec in flight.failsafes:
@@ -123,14 +134,20 @@ def _failsafes(flight: FlightLog) -> dict[str, Any]:
         if active and kind not in since:
             since[kind] = t
             by_kind[kind]["count"] += 1
+            by_kind[kind]["in_inspect"] += int(_in_inspect_at(flight, t))
         elif not active and kind in since:
             by_kind[kind]["active_s"] += t - since.pop(kind)
     for kind, t0 in since.items():
         by_kind[kind]["active_s"] += flight.t_last_s - t0
     return {
         "activations": int(sum(v["count"] for v in by_kind.values())),
+        "in_inspect": int(sum(v["in_inspect"] for v in by_kind.values())),
         "by_kind": {
-            k: {"count": int(v["count"]), "active_s": v["active_s"]}
+            k: {
+                "count": int(v["count"]),
+                "in_inspect": int(v["in_inspect"]),
+                "active_s": v["active_s"],
+            }
             for k, v in sorted(by_kind.items())
         },
         "events": events,
@@ -232,6 +249,7 @@ def summarize(
         "latency_ms": {
             "control_loop": fm.percentiles(tk.loop_ms),
             "perception": fm.percentiles(perception_ms),
+            "frame_to_setpoint": fm.percentiles(tk.frame_to_setpoint_ms),
         },
         "tlog": None
         if tl is None
@@ -258,7 +276,7 @@ def rounded(obj: Any, digits: int = 4) -> Any:
     return obj
 
 
-def _f(x: Any, fmt: str = "{:.2f}", unit: str = "") -> str:
+def _f(x: Any, fmt: str = "{:.3f}", unit: str = "") -> str:
     return "n/a" if x is None else fmt.format(x) + unit
 
 
@@ -284,7 +302,7 @@ def format_summary(s: dict[str, Any]) -> str:
     else:
         txt = f"{b['count']}"
         if b["count"]:
-            txt += f": deepest {b['deepest_m']:.2f} m, longest {b['longest_s']:.2f} s"
+            txt += f": deepest {b['deepest_m']:.3f} m, longest {b['longest_s']:.2f} s"
         rows.append((label, txt + f" ({rng['source']})"))
     p = s["perceived"]
     if rng["source"] != "log":
@@ -320,10 +338,20 @@ def format_summary(s: dict[str, Any]) -> str:
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
     )
-    rows.append(("failsafes", f"{fs['activations']}" + (f": {kinds}" if kinds else "")))
+    rows.append(
+        (
+            "failsafes",
+            f"{fs['activations']} ({fs['in_inspect']} in Inspect)"
+            + (f": {kinds}" if kinds else ""),
+        )
+    )
     if s["errors"]:
         rows.append(("contained errors", str(s["errors"])))
-    for name, key in (("control loop", "control_loop"), ("perception", "perception")):
+    for name, key in (
+        ("control loop", "control_loop"),
+        ("perception", "perception"),
+        ("frame to setpoint", "frame_to_setpoint"),
+    ):
         pc = s["latency_ms"][key]
         rows.append(
             (

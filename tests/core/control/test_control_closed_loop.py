@@ -5,12 +5,25 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companiond.config.control import ControlConfig
-from companiond.core.types import InspectState, StickRequest
+from companiond.core.types import Command, InspectState, StickRequest, VehicleState
 from companiond.testing.kinematic import KinematicVehicle, run_closed_loop, swept_arc_rad
 
 MARGIN_M = 0.05
+
+
+def test_kinematic_vehicle_delay_and_lag() -> None:
+    """The test vehicle holds still for the delay, then reaches 1 - 1/e of a step after tau."""
+    v = KinematicVehicle(yaw_rad=math.pi / 2, tau_s=0.3, delay_s=0.2)
+    v.command(Command(1.0, 0.0, 0.0, 0.0))  # forward while facing east
+    v.advance(0.2)
+    assert v.vn_m_s == 0.0 and v.ve_m_s == 0.0
+    v.advance(0.3)
+    assert v.ve_m_s == pytest.approx(1.0 - math.exp(-1.0), abs=1e-9)
+    assert abs(v.vn_m_s) < 1e-12
 
 
 @pytest.mark.parametrize("r_z", [2.0, 3.0])
@@ -70,3 +83,28 @@ def test_yaw_step_settles_without_oscillation() -> None:
     rows = run_closed_loop(cfg, v, lambda t, s: StickRequest.zero(), 15.0)
     late = [abs(r.bearing_rad) for r in rows if r.time_s > 10.0]
     assert max(late) <= math.radians(5.0)
+
+
+stick_seg = st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.sampled_from([0.0, -0.4, 0.4]))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(
+    st.lists(stick_seg, min_size=8, max_size=8),
+    st.floats(3.3, 7.0),
+    st.floats(-math.pi, math.pi),
+    st.floats(-math.pi, math.pi),
+)
+def test_barrier_random_pilot_never_breaches(
+    segs: list[tuple[float, float, float]], r0: float, a0: float, yaw0: float
+) -> None:
+    """Any piecewise-constant stick sequence (2 s segments) stays outside r_z - 0.05 m."""
+    cfg = ControlConfig(protection_radius_m=3.0, law="barrier")
+    v = KinematicVehicle(north_m=r0 * math.cos(a0), east_m=r0 * math.sin(a0), yaw_rad=yaw0)
+
+    def pilot(t: float, s: VehicleState) -> StickRequest:
+        vx, vy, w = segs[min(int(t / 2.0), 7)]
+        return StickRequest(vx, vy, 0.0, w)
+
+    rows = run_closed_loop(cfg, v, pilot, 16.0, rate_hz=20.0)
+    assert min(r.range_m for r in rows) >= 3.0 - MARGIN_M

@@ -1,0 +1,161 @@
+"""``companiond bench perception|loop``: perception latency/accuracy, daemon loop timing."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+from typing import Any
+
+HELP = "benchmarks: 'perception' (detector vs the Open3D reference) and 'loop' (daemon timing)"
+
+# Issue 3 targets, checked and printed by `bench perception`.
+TARGETS = {
+    "A_median_ms": 2.0,
+    "B_median_ms": 5.0,
+    "A_speedup": 5.0,
+    "B_speedup": 10.0,
+    "detection_rate": 0.99,
+    "range_err_p95_m": 0.03,
+    "bearing_err_p95_deg": 0.5,
+    "false_detection_rate": 0.005,
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of bench: one sub-command per benchmark."""
+    sub = p.add_subparsers(dest="bench", metavar="BENCH")
+    sub.required = True
+    pp = sub.add_parser(
+        "perception",
+        help="latency of our detector and the Open3D reference on identical frames; accuracy",
+        description="Median/p99 latency per two-frame pair for the flight detector and the "
+        "Open3D reference pipeline in scenarios A (pole at 2 m, ground out of range) and B "
+        "(ground 2 m below, 1%% speckle), their ratio and accuracy; --accuracy adds the seeded "
+        "accuracy suite (docs/perception.md).",
+    )
+    pp.add_argument("--accuracy", action="store_true", help="also run the full accuracy suite")
+    pp.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    pp.add_argument(
+        "--scenes", type=int, default=500, metavar="N", help="suite scenes with a pole (500)"
+    )
+    pp.add_argument(
+        "--empty", type=int, default=100, metavar="N", help="suite scenes without a pole (100)"
+    )
+    pp.add_argument("--seed", type=int, default=3, help="suite and frame seed (3)")
+    pp.add_argument(
+        "--repeats", type=int, default=300, metavar="N", help="timed calls per pipeline (300)"
+    )
+    pp.add_argument("--pairs", type=int, default=20, metavar="N", help="distinct frame pairs (20)")
+    pp.add_argument(
+        "--config", metavar="FILE", help="companiond YAML whose perception section to use"
+    )
+    pp.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    pp.set_defaults(_bench=_perception)
+    pl = sub.add_parser(
+        "loop",
+        help="daemon end-to-end timing over loopback (companiond.tools.bench_loop)",
+        add_help=False,
+    )
+    pl.add_argument("loop_args", nargs=argparse.REMAINDER, help="arguments of bench loop")
+    pl.set_defaults(_bench=_loop)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the selected benchmark."""
+    return int(args._bench(args))
+
+
+def _loop(args: argparse.Namespace) -> int:
+    try:
+        mod = importlib.import_module("companiond.tools.bench_loop")
+    except ModuleNotFoundError as exc:
+        if exc.name != "companiond.tools.bench_loop":
+            raise
+        print(
+            "companiond bench loop: companiond.tools.bench_loop is not available in this build",
+            file=sys.stderr,
+        )
+        return 2
+    parser = argparse.ArgumentParser(prog="companiond bench loop", description=mod.__doc__)
+    mod.add_arguments(parser)
+    return int(mod.main(parser.parse_args(args.loop_args)))
+
+
+def _check(latency: dict[str, Any], accuracy: dict[str, Any] | None) -> dict[str, Any]:
+    got: dict[str, float] = {
+        "A_median_ms": latency["A"]["ours_median_ms"],
+        "B_median_ms": latency["B"]["ours_median_ms"],
+        "A_speedup": latency["A"]["speedup"],
+        "B_speedup": latency["B"]["speedup"],
+    }
+    if accuracy is not None:
+        ours = accuracy["ours"]
+        for key in ("detection_rate", "range_err_p95_m", "bearing_err_p95_deg"):
+            got[key] = ours[key]
+        got["false_detection_rate"] = ours["false_detection_rate"]
+    out = {}
+    for key, value in got.items():
+        target = TARGETS[key]
+        higher_is_better = key.endswith("speedup") or key == "detection_rate"
+        ok = (value >= target) if higher_is_better else (value <= target)
+        out[key] = {
+            "measured": value,
+            "target": target,
+            "met": bool(ok and not math.isnan(value)),
+        }
+    return out
+
+
+def _perception(args: argparse.Namespace) -> int:
+    from companiond.config import ConfigError, load_config
+    from companiond.config.perception import PerceptionConfig
+    from companiond.tools import bench_perception as bp
+
+    if args.scenes < 0 or args.empty < 0 or args.repeats < 1 or args.pairs < 1:
+        print("bench perception: --scenes/--empty >= 0, --repeats/--pairs >= 1", file=sys.stderr)
+        return 2
+    cfg = PerceptionConfig()
+    if args.config:
+        try:
+            cfg = load_config(args.config).perception
+        except ConfigError as exc:
+            for line in exc.errors:
+                print(f"{exc.source}: {line}", file=sys.stderr)
+            return 2
+    progress = not args.no_progress
+    latency = bp.latency_benchmark(
+        cfg, repeats=args.repeats, n_pairs=args.pairs, seed=args.seed, progress=progress
+    )
+    accuracy = None
+    if args.accuracy:
+        _, accuracy = bp.accuracy_suite(
+            cfg, args.seed, args.scenes, args.empty, with_reference=True, progress=progress
+        )
+    targets = _check(latency, accuracy)
+    if args.json:
+        out: dict[str, Any] = {"latency": latency, "targets": targets}
+        if accuracy is not None:
+            out["accuracy"] = {
+                "seed": args.seed,
+                "min_pole_pixels": bp.MIN_POLE_PIXELS,
+                "pipelines": accuracy,
+            }
+        print(json.dumps(out, indent=2, allow_nan=True))
+        return 0
+    print(bp.format_latency(latency))
+    if accuracy is not None:
+        print()
+        print(
+            f"Accuracy suite (seed {args.seed}, {args.scenes} scenes with a pole, {args.empty} "
+            "without; ours = flight detector, paper = its raw 25 cm peak bin, reference = Open3D):"
+        )
+        print(bp.format_accuracy(accuracy))
+    print()
+    print("Targets (issue 3):")
+    for key, t in targets.items():
+        mark = "met" if t["met"] else "NOT MET"
+        print(f"  {key:24} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}")
+    return 0

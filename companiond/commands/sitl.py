@@ -1,0 +1,100 @@
+"""``companiond sitl``: fly a scenario closed-loop with the real daemon over UDP loopback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "fly a SITL scenario: simulated autopilot + vehicle + scene, the real daemon over loopback"
+
+DEFAULT_SPEEDUP = 4.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of sitl."""
+    p.add_argument("--scenario", default="paper-sim", help="name in sitl_fixtures/scenarios or path")
+    p.add_argument("--law", choices=("paper", "barrier"), default=None, help="default: the config's")
+    p.add_argument(
+        "--speedup", type=float, default=DEFAULT_SPEEDUP, help="simulated seconds per wall second"
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument("--log-dir", default=None, help="where the logs go (default: the config's)")
+    p.add_argument(
+        "--autopilot",
+        default=None,
+        metavar="CONNECTION",
+        help="fly against an external SITL autopilot (ArduPilot) at CONNECTION, e.g. "
+        "tcp:127.0.0.1:5760 (see docs/sitl.md)",
+    )
+    p.add_argument(
+        "--daemon-connection",
+        default=None,
+        help="with --autopilot: the daemon's own connection to it (default: the same host, "
+        "TCP port + 2, ArduPilot SITL's second serial port)",
+    )
+    p.add_argument("--verbose", action="store_true", help="let the daemon print to the terminal")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Load the scenario, fly it, print the summary."""
+    import asyncio
+    from pathlib import Path
+
+    from companiond.config import ConfigError, load_config
+    from companiond.sim.metrics import format_summary
+    from companiond.sim.scenario import REPO_ROOT, ScenarioError, load_scenario, resolve_scenario
+
+    try:
+        scn = load_scenario(args.scenario)
+        base = load_config(args.config or REPO_ROOT / "config" / "sitl.yaml")
+        cfg = scn.config(base, args.law)
+    except (ScenarioError, ConfigError) as exc:
+        print(f"sitl: {exc}", file=sys.stderr)
+        return 2
+    if not 0.1 <= args.speedup <= 50.0:
+        print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)
+        return 2
+    log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
+    try:
+        if args.autopilot is not None:
+            from companiond.sim.external import fly_external
+
+            summary, _, _ = asyncio.run(
+                fly_external(
+                    scn,
+                    resolve_scenario(args.scenario),
+                    cfg,
+                    args.autopilot,
+                    args.daemon_connection,
+                    log_dir,
+                    quiet=not args.verbose,
+                )
+            )
+        else:
+            from companiond.sim.loopback import fly_loopback
+
+            summary, _, _ = asyncio.run(
+                fly_loopback(
+                    scn,
+                    resolve_scenario(args.scenario),
+                    cfg,
+                    args.speedup,
+                    log_dir,
+                    quiet=not args.verbose,
+                )
+            )
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f"sitl: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+        print(f"logs              {summary['daemon_log']}\n                  {summary['sim_log']}")
+        print(
+            f"wall              {summary.get('wall_flight_s', 0):.1f} s of flight "
+            f"(speedup {summary.get('speedup')})"
+        )
+    return 0

@@ -1,0 +1,202 @@
+"""The ``scene`` camera source: both cameras rendered from the pose the autopilot reports.
+
+Selected in ``companiond run``'s config with ``service.camera_source.kind: scene`` and ``path`` =
+a scene file (``sitl_fixtures/scenes/*.yaml``) or a scenario file (then its ``sensor`` section
+sets the noise, the resolution factor for the noise and the dropout bursts). Frames are paced on
+the SERVICE clock (the autopilot's time_boot_ms with ``mavlink.clock: autopilot``), so a sped-up
+SITL autopilot gets frames at ``rate_hz`` of simulated time, not of wall time:
+
+- a capture is due every ``1 / rate_hz`` service seconds; the pose is the newest the pose provider
+  returns (LOCAL_POSITION_NED + ATTITUDE, as the daemon received them); no pose -> no frame;
+- the frame pair is rendered with :func:`companiond.sim.render.render_rig` (RealSense-like noise
+  from a seeded generator) in an executor thread and delivered ``latency_s`` service seconds after
+  its capture, stamped with the capture time;
+- dropout bursts (scripted in the scenario, timed from the first pose the source sees, which
+  against ``companiond sitl``'s autopilot is the scenario start, plus random ones) either blank the
+  frames (``blank``: a healthy camera that sees nothing, i.e. a missed detection) or withhold them
+  (``drop``: the cameras go stale).
+
+The wall-clock pacing polls the service clock every ``poll_s`` (1 ms by default).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from companiond.core.types import DepthFrame, VehicleState
+
+if TYPE_CHECKING:
+    from companiond.config import Config
+    from companiond.sim.scenario import Dropout
+    from companiond.sim.scene import Scene
+
+Clock = Callable[[], float]
+PoseProvider = Callable[[], VehicleState | None]
+
+
+class SceneCameraSource:
+    """Frames of every rig camera rendered from the reported pose (see the module docstring)."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        scene: Scene,
+        clock: Clock,
+        pose_provider: PoseProvider,
+        noise: Any,
+        rate_hz: float = 30.0,
+        latency_s: float = 0.03,
+        seed: int = 0,
+        dropouts: tuple[Dropout, ...] = (),
+        dropout_mode: str = "blank",
+        poll_s: float = 0.001,
+    ) -> None:
+        from companiond.sim.render import DepthRenderer
+
+        if not rate_hz > 0:
+            raise ValueError(f"scene camera rate must be > 0 Hz, got {rate_hz}")
+        self.cfg = cfg
+        self.scene = scene
+        self.clock = clock
+        self.pose_provider = pose_provider
+        self.noise = noise
+        self.period_s = 1.0 / rate_hz
+        self.latency_s = latency_s
+        self.rng = np.random.default_rng(seed)
+        self.dropouts = dropouts
+        self.dropout_mode = dropout_mode
+        self.poll_s = poll_s
+        self.renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
+        self.frame_number = 0
+        self.errors = 0
+        self.dropped = 0
+        self._t0: float | None = None  # service time of the first pose
+        self._closed = asyncio.Event()
+
+    async def start(self) -> None:
+        """Nothing to open; compile the renderer now (first use), not in the first frame."""
+        self._closed.clear()
+
+    async def close(self) -> None:
+        """Stop delivering."""
+        self._closed.set()
+
+    def _in_dropout(self, t: float) -> bool:
+        if self._t0 is None:
+            return False
+        rel = t - self._t0
+        return any(b.start_s <= rel < b.start_s + b.duration_s for b in self.dropouts)
+
+    def _render(self, pose: VehicleState, t_cap: float, n: int) -> list[DepthFrame]:
+        from companiond.sim.render import render_rig
+
+        return render_rig(
+            self.scene,
+            self.cfg.perception,
+            pose.north_m,
+            pose.east_m,
+            pose.down_m,
+            pose.roll_rad,
+            pose.pitch_rad,
+            pose.yaw_rad,
+            t_cap,
+            self.rng,
+            self.noise,
+            self.renderers,
+            n,
+        )
+
+    async def _wait_until(self, t_service: float) -> bool:
+        """Sleep (polling the service clock) until it reaches ``t_service``; False if closed."""
+        while self.clock() < t_service:
+            if self._closed.is_set():
+                return False
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._closed.wait(), self.poll_s)
+        return not self._closed.is_set()
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        """Frame pairs at ``rate_hz`` of service time, ``latency_s`` after their capture."""
+        loop = asyncio.get_running_loop()
+        next_cap: float | None = None
+        while not self._closed.is_set():
+            pose = self.pose_provider()
+            now = self.clock()
+            if pose is None:
+                if not await self._wait_until(now + self.period_s):
+                    return
+                continue
+            if self._t0 is None:
+                self._t0 = now
+            if next_cap is None:
+                next_cap = now
+            if now < next_cap:
+                if not await self._wait_until(next_cap):
+                    return
+                continue
+            t_cap = now
+            next_cap += self.period_s
+            if next_cap < now:
+                next_cap = now + self.period_s  # fell behind: skip captures, never burst
+            n = self.frame_number
+            self.frame_number += 1
+            if self._in_dropout(t_cap):
+                if self.dropout_mode == "drop":
+                    self.dropped += 1
+                    continue
+                frames = [
+                    DepthFrame(i, t_cap, np.zeros((c.height, c.width), np.uint16), n)
+                    for i, c in enumerate(self.cfg.perception.cameras)
+                ]
+            else:
+                try:
+                    frames = await loop.run_in_executor(None, self._render, pose, t_cap, n)
+                except Exception:
+                    self.errors += 1
+                    continue
+            if not await self._wait_until(t_cap + self.latency_s):
+                return
+            for f in frames:
+                yield f
+
+
+def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) -> SceneCameraSource:
+    """The scene source for ``cfg.service.camera_source`` (kind ``scene``)."""
+    from companiond.sim.lockstep import sensor_noise
+    from companiond.sim.render import DepthNoise
+    from companiond.sim.scenario import _read_yaml, dropout_schedule, load_scenario, load_scene
+
+    src = cfg.service.camera_source
+    if src.path is None:
+        raise ValueError("service.camera_source.path: the scene source needs a scene file")
+    path = Path(src.path)
+    data = _read_yaml(path)
+    dropouts: tuple[Dropout, ...] = ()
+    mode = "blank"
+    if "pilot" in data or "duration_s" in data:
+        scn = load_scenario(path)
+        scene = scn.scene
+        noise = sensor_noise(scn)  # the resolution is already in cfg (Scenario.config)
+        dropouts = dropout_schedule(scn.sensor, scn.duration_s, src.seed + 2)
+        mode = scn.sensor.dropout_mode
+    else:
+        scene = load_scene(path)
+        noise = DepthNoise()
+    return SceneCameraSource(
+        cfg,
+        scene,
+        clock,
+        pose_provider,
+        noise,
+        rate_hz=src.rate_hz,
+        latency_s=src.latency_s,
+        seed=src.seed,
+        dropouts=dropouts,
+        dropout_mode=mode,
+    )

@@ -1,0 +1,203 @@
+"""MavlinkEndpoint over every transport: codec, bad bytes, signing, tlog."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter, load_signing_key
+
+T = 5.0
+
+
+def run(coro: Any) -> Any:
+    return asyncio.run(asyncio.wait_for(coro, 30.0))
+
+
+async def pair(a_conn: str, b_conn_fn: Any) -> tuple[MavlinkEndpoint, MavlinkEndpoint]:
+    a = MavlinkEndpoint(a_conn, 1, 1)
+    await a.start()
+    b = MavlinkEndpoint(b_conn_fn(a), 1, 191)
+    await b.start()
+    return a, b
+
+
+def is_type(name: str) -> Any:
+    return lambda m: m.get_type() == name
+
+
+@pytest.mark.parametrize("kind", ["udp", "tcp"])
+def test_round_trip_udp_and_tcp(kind: str) -> None:
+    """Messages cross udpin/udpout and tcpin/tcp, in both directions, decoded intact."""
+
+    async def body() -> None:
+        if kind == "udp":
+            a, b = await pair(
+                "udpin:127.0.0.1:0", lambda a: f"udpout:127.0.0.1:{a.local_address[1]}"
+            )
+        else:
+            a, b = await pair("tcpin:127.0.0.1:0", lambda a: f"tcp:127.0.0.1:{a.local_address[1]}")
+            await asyncio.wait_for(b.link.connected.wait(), T)
+            await asyncio.wait_for(a.link.connected.wait(), T)
+        try:
+            fut = asyncio.ensure_future(a.wait_for(is_type("HEARTBEAT"), T))
+            await asyncio.sleep(0)
+            b.mav.heartbeat_send(18, 8, 0, 0, 4)
+            hb = await fut
+            assert (hb.type, hb.autopilot, hb.get_srcComponent()) == (18, 8, 191)
+            fut2 = asyncio.ensure_future(b.wait_for(is_type("ATTITUDE"), T))
+            await asyncio.sleep(0)
+            a.mav.attitude_send(1234, 0.1, -0.2, 1.5, 0.0, 0.0, 0.3)
+            att = await fut2
+            assert att.time_boot_ms == 1234 and att.yaw == pytest.approx(1.5, abs=1e-6)
+        finally:
+            await b.close()
+            await a.close()
+
+    run(body())
+
+
+def test_serial_over_pty() -> None:
+    """The serial transport reads and writes a pty like a UART (raw mode, baud set)."""
+
+    async def body() -> None:
+        master, slave = os.openpty()
+        slave_name = os.ttyname(slave)
+        ep = MavlinkEndpoint(f"{slave_name},57600", 1, 191)
+        await ep.start()
+        other = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)  # codec only, to encode
+        try:
+            msg = other.mav.heartbeat_encode(2, 3, 81, 4, 4)
+            fut = asyncio.ensure_future(ep.wait_for(is_type("HEARTBEAT"), T))
+            await asyncio.sleep(0)
+            os.write(master, bytes(msg.pack(other.mav)))
+            hb = await fut
+            assert hb.custom_mode == 4
+            ep.mav.heartbeat_send(18, 8, 0, 0, 4)
+            data = b""
+            loop = asyncio.get_running_loop()
+            while len(data) < 12:
+                data += await loop.run_in_executor(None, os.read, master, 256)
+            parsed = other.mav.parse_buffer(data)
+            assert parsed and parsed[0].get_type() == "HEARTBEAT"
+        finally:
+            await ep.close()
+            os.close(master)
+            os.close(slave)
+
+    run(body())
+
+
+def test_bad_bytes_counted_and_skipped() -> None:
+    """Garbage, a truncated packet and a bad CRC are counted; the next good packet decodes."""
+    ep = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
+    got: list[Any] = []
+    ep.on_message = got.append
+    enc = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+    good = bytes(enc.mav.heartbeat_encode(18, 8, 0, 0, 4).pack(enc.mav))
+    bad_crc = good[:-1] + bytes([good[-1] ^ 0x55])
+    ep._on_bytes(b"\x00\x01\x02 not mavlink at all \xff\xfe")
+    ep._on_bytes(bad_crc)
+    ep._on_bytes(good)
+    assert [m.get_type() for m in got] == ["HEARTBEAT"]
+    assert ep.stats.rx_bad >= 2
+    ep._on_bytes(good[:5])  # truncated datagram: the partial packet is dropped at the next one
+    ep._on_bytes(good)
+    assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]
+    assert ep.stats.rx_bad >= 3
+
+
+def test_stream_resyncs_after_garbage() -> None:
+    """On a byte stream (TCP/serial) garbage costs the packets it overlaps (a bogus length byte
+    swallows up to 263 bytes, as in pymavlink's parser), then the parser resyncs."""
+    ep = MavlinkEndpoint("tcp:127.0.0.1:1", 1, 1)
+    got: list[Any] = []
+    ep.on_message = got.append
+    enc = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+    good = bytes(enc.mav.heartbeat_encode(18, 8, 0, 0, 4).pack(enc.mav))
+    stream = b"junk\xfe\xfd\x07" + good + good[:7] + good * 20
+    for i in range(0, len(stream), 7):  # arbitrary chunking, as TCP delivers it
+        ep._on_bytes(stream[i : i + 7])
+    assert len(got) >= 5 and all(m.get_type() == "HEARTBEAT" for m in got)
+    assert ep.stats.rx_bad >= 1
+
+
+def test_callback_exception_contained() -> None:
+    """An exception in on_message is counted, never propagated into the transport."""
+    ep = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
+
+    def boom(_m: Any) -> None:
+        raise RuntimeError("x")
+
+    ep.on_message = boom
+    enc = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+    ep._on_bytes(bytes(enc.mav.heartbeat_encode(18, 8, 0, 0, 4).pack(enc.mav)))
+    assert ep.stats.rx_errors_callback == 1
+
+
+def test_signing_accepts_signed_rejects_unsigned_and_wrong_key() -> None:
+    """With signing on, only packets signed with our key are delivered; the rest are counted."""
+    key = bytes(range(32))
+    rx = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+    rx.setup_signing(key)
+    got: list[Any] = []
+    rx.on_message = got.append
+    signed = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
+    signed.setup_signing(key, link_id=1)
+    unsigned = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
+    wrong = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
+    wrong.setup_signing(bytes(32), link_id=2)
+    for ep in (unsigned, wrong, signed):
+        rx._on_bytes(bytes(ep.mav.heartbeat_encode(2, 3, 0, 4, 4).pack(ep.mav)))
+    assert len(got) == 1 and got[0].get_signed()
+    assert rx.stats.rx_rejected == 2
+
+
+def test_signing_key_file_forms(tmp_path: Path) -> None:
+    """Key files: 32 raw bytes or 64 hex characters; anything else is a clear error."""
+    key = bytes(range(32))
+    (tmp_path / "raw").write_bytes(key)
+    (tmp_path / "hex").write_text(key.hex() + "\n")
+    (tmp_path / "short").write_bytes(b"abc")
+    assert load_signing_key(tmp_path / "raw") == key
+    assert load_signing_key(tmp_path / "hex") == key
+    with pytest.raises(ValueError, match="32 raw bytes"):
+        load_signing_key(tmp_path / "short")
+    with pytest.raises(ValueError, match="32 bytes"):
+        MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1).setup_signing(b"short")
+
+
+def test_tlog_readable_by_pymavlink_and_never_overwritten(tmp_path: Path) -> None:
+    """The .tlog (8-byte timestamp + packet) is read back by mavutil; an existing file is kept."""
+    path = tmp_path / "x.tlog"
+    tlog = TlogWriter(path)
+    ep = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191, tlog=tlog)
+    ep.mav.heartbeat_send(18, 8, 0, 0, 4)  # no peer yet: dropped on the wire, still logged
+    ep.mav.statustext_send(4, b"hello")
+    tlog.close()
+    conn = mavutil.mavlink_connection(str(path))
+    types = []
+    while (m := conn.recv_match()) is not None:
+        types.append(m.get_type())
+    conn.close()
+    assert types == ["HEARTBEAT", "STATUSTEXT"]
+    with pytest.raises(FileExistsError):
+        TlogWriter(path)
+
+
+def test_send_without_peer_is_counted_not_raised() -> None:
+    """udpin before any peer spoke: sends are dropped and counted."""
+
+    async def body() -> None:
+        ep = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+        await ep.start()
+        ep.mav.heartbeat_send(18, 8, 0, 0, 4)
+        assert ep.link.tx_dropped == 1
+        await ep.close()
+
+    run(body())
