@@ -98,8 +98,24 @@ perception:
     bin_m: 0.25                  # x-y histogram bin (the paper's 25 cm), m
     min_points: 30               # fewer supporting points = no pole
     min_confidence: 0.5          # lower confidence = no pole [0, 1]
-    pole_radius_m: 0.3           # prior pole radius for the visible-half correction, m
-    ground_clearance_m: 0.3      # ignore points this close above the lowest level structure, m
+    pole_radius_m: 0.3           # prior pole radius: first guess of the fit / the centroid push, m
+    ground_clearance_m: 0.3      # points this close above a detected ground are not scored, m
+    # beyond the paper (docs/perception.md): vertical-structure scoring, centreline refinement
+    refine: cylinder             # cylinder (leaning-cylinder fit) | centroid (3x3-bin centroid +
+                                 # (2/pi) r push) | none (the paper's raw peak bin)
+    slice_m: 0.1                 # height slice of the vertical-structure score, m
+    min_extent_m: 0.5            # a pole shows at least this much height, m
+    column_cell_m: 0.05          # x-y cell of the column test, m
+    column_min_height_m: 0.4     # a cell occupied over less height is not pole surface, m
+    gather_radius_m: 0.75        # points this close to a candidate column feed its fit, m
+    min_radius_m: 0.08           # credible fitted pole radius, lower bound, m
+    max_radius_m: 0.5            # ... upper bound (a wall fits as a huge radius), m
+    max_curvature: 0.1           # max |d2 radius / d height2| of the fit, 1/m (a sphere fails)
+    max_rms_m: 0.02              # max RMS residual of the fit at close range, m
+    rms_per_m2: 0.003            # ... plus this per m^2 of range (stereo noise grows as z^2), m
+    trim_m: 0.03                 # fit residual beyond which a point is an outlier (or 3 RMS), m
+    max_tilt_deg: 10.0           # max credible pole lean, deg
+    max_candidates: 4            # columns examined per frame pair, best score first
 
 mavlink:
   connection: "udpin:0.0.0.0:14550"  # pymavlink-style: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT,

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 HELP = "run the flight daemon (MAVLink link, cameras, perception, assisted control)"
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,6 +37,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"{args.config}: mavlink.connection: {exc}", file=sys.stderr)
         return 2
     log_dir = Path(args.log_dir) if args.log_dir else None
+    # the perception thread runs Python between its kernels; by default the event loop thread
+    # may then wait up to 5 ms for the GIL, which shows as setpoint jitter: hand it over sooner
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     try:
         daemon = Daemon(cfg, config_path=str(args.config), log_directory=log_dir)
         return asyncio.run(daemon.run())

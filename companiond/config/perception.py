@@ -71,7 +71,7 @@ class DetectorConfig(Section):
     min_radius_m: float = Field(0.08, gt=0.0, le=2.0, description="smallest credible pole radius")
     max_radius_m: float = Field(0.5, gt=0.0, le=3.0, description="largest credible pole radius")
     max_curvature: float = Field(
-        0.25, ge=0.0, le=10.0, description="max |d2 radius / d height2| (1/m): spheres fail"
+        0.1, ge=0.0, le=10.0, description="max |d2 radius / d height2| (1/m): spheres fail"
     )
     max_rms_m: float = Field(0.02, gt=0.0, le=0.5, description="max RMS of the cylinder fit, near")
     rms_per_m2: float = Field(

@@ -28,8 +28,9 @@ What lives here (docs/daemon.md):
   the newest ATTITUDE yaw into LOCAL_NED for SET_POSITION_TARGET_LOCAL_NED (type_mask 0x05C7).
 - **Setpoint timing.** While a command exists, a setpoint is due every 1/``setpoint_rate_hz`` on a
   fixed schedule (:attr:`Controller.next_setpoint_due_s`: the service wakes for it), and also at
-  once when a fresh input (RC_CHANNELS, a detection, a HEARTBEAT, an RC failsafe report) changed the
-  command or the state. The schedule is not shifted by those extra setpoints.
+  once after every new detection, and when a fresh input (RC_CHANNELS, a HEARTBEAT, an RC failsafe
+  report) changed the command or the state. The schedule is not shifted by those extra setpoints
+  (``TickOutput.setpoint_scheduled`` tells them apart).
 - **Feedback**: STATUSTEXT on state changes ("INSPECT S3 2.4m", at most one per
   :data:`STATE_TEXT_MIN_INTERVAL_S`, the newest state wins) and on failsafes while Inspect is
   enabled; NAMED_VALUE_FLOAT pole range/bearing/state at ``mavlink.named_value_rate_hz``;
@@ -149,6 +150,7 @@ class Controller:
         self._failsafes: dict[str, str] = {}
         self._events: list[dict[str, Any]] = []
         self._fresh = False
+        self._fresh_obs = False
         self._next_sp: float | None = None
         self._last_sp: tuple[float, float, float, float] | None = None
         self._last_sp_state = InspectState.MANUAL
@@ -222,6 +224,7 @@ class Controller:
         self._last_obs = obs
         self._perception_ms = float(latency_ms)
         self._fresh = True
+        self._fresh_obs = True
         self._events.append(
             {
                 "event": "detection",
@@ -302,6 +305,7 @@ class Controller:
         """One control step at service time ``t``: decide, and say what to send and log."""
         cfg = self.cfg
         fresh, self._fresh = self._fresh, False
+        fresh_obs, self._fresh_obs = self._fresh_obs, False
         statustexts: list[tuple[int, str]] = []
         events, self._events = self._events, []
 
@@ -425,8 +429,10 @@ class Controller:
                     self._next_sp += self._sp_period_s
                     if self._next_sp <= t:
                         self._next_sp = t + self._sp_period_s  # fell behind: restart the phase
-            elif fresh and (state is not self._last_sp_state or _changed(sp_now, self._last_sp)):
-                send = True  # a fresh input changed the command: do not wait for the schedule
+            elif (fresh_obs and command is not None) or (
+                fresh and (state is not self._last_sp_state or _changed(sp_now, self._last_sp))
+            ):
+                send = True  # a new detection, or an input that changed the command: send now
             if send:
                 setpoint = sp_now
                 self._last_sp = sp_now

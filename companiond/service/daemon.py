@@ -56,6 +56,8 @@ MAV_FRAME_BODY_FRD = 12
 MAV_DISTANCE_SENSOR_UNKNOWN = 4
 LINK_STATS_PERIOD_S = 10.0
 STREAM_CHECK_PERIOD_S = 2.0  # re-request a stream not seen for this long
+ERROR_LOG_FIRST = 10  # contained exceptions logged in full per place, then 1 in ERROR_LOG_EVERY
+ERROR_LOG_EVERY = 100
 SETPOINT_SPIN_S = 0.0015  # wake this much before a scheduled setpoint, then yield until due
 
 STREAMS = (
@@ -89,7 +91,8 @@ class Daemon:
 
     Inject ``detector``, ``camera_source``, ``clock`` and ``notifier`` to test or benchmark it;
     by default they come from the config. ``on_setpoint`` observers are called with
-    (TickOutput, monotonic send time) after each SET_POSITION_TARGET_LOCAL_NED is written.
+    (TickOutput, monotonic send time, MAVLink seq) after each SET_POSITION_TARGET_LOCAL_NED is
+    written (the seq lets a receiver tell the scheduled stream from the extra setpoints).
     """
 
     def __init__(
@@ -130,7 +133,7 @@ class Daemon:
         self._last_watchdog = -1e9
         self._status = ""
         self._obs_frame_t: float | None = None  # capture time of a detection not yet sent
-        self.on_setpoint: list[Callable[[TickOutput, float], None]] = []
+        self.on_setpoint: list[Callable[[TickOutput, float, int], None]] = []
         self.frame_to_setpoint_ms: deque[float] = deque(maxlen=100_000)
         self.loop_ms: deque[float] = deque(maxlen=100_000)
         self.errors: dict[str, int] = {}
@@ -189,10 +192,16 @@ class Daemon:
 
     def _log_exception(self, where: str, exc: BaseException) -> None:
         self._count_error(where)
+        n = self.errors[where]
+        if n == 1:
+            print(f"companiond: {where}: {exc}", file=sys.stderr)  # the journal sees it too
+        if n > ERROR_LOG_FIRST and n % ERROR_LOG_EVERY:
+            return  # a detector failing at 30 Hz must not flood the log: first 10, then 1 in 100
         self._log(
             "error",
             level="error",
             where=where,
+            count=n,
             error=repr(exc),
             exc="".join(traceback.format_exception(exc))[-4000:],
         )
@@ -289,6 +298,7 @@ class Daemon:
         boot_ms = self.time_boot_ms
         if out.setpoint_ned is not None:
             vn, ve, vd, yaw_rate = out.setpoint_ned
+            seq = mav.seq  # the MAVLink sequence number this setpoint goes out with
             mav.set_position_target_local_ned_send(
                 boot_ms,
                 cfg.target_system,
@@ -313,7 +323,7 @@ class Daemon:
                 out.record["frame_to_setpoint_ms"] = round(self.frame_to_setpoint_ms[-1], 3)
                 self._obs_frame_t = None
             for cb in self.on_setpoint:
-                cb(out, sent_mono)
+                cb(out, sent_mono, seq)
         for severity, text in out.statustexts:
             mav.statustext_send(severity, text.encode("utf-8")[:50])
         for name, value in out.named_values:

@@ -60,7 +60,9 @@ def warm_kernels(cfg: Config) -> None:
     Detector(cfg.perception).detect(frames, 0.0, 0.0, time_s=0.0)
 
 
-def daemon_config(scn: Scenario, cfg: Config, connection: str, scenario_path: Path) -> dict[str, Any]:
+def daemon_config(
+    scn: Scenario, cfg: Config, connection: str, scenario_path: Path, log_dir: Path
+) -> dict[str, Any]:
     """The daemon's config mapping: ``cfg`` (already the scenario's) wired to the loopback peer and
     the scene camera source on the scenario file."""
     d = cfg.model_dump(mode="json")
@@ -70,6 +72,7 @@ def daemon_config(scn: Scenario, cfg: Config, connection: str, scenario_path: Pa
     d["service"]["camera_source"]["path"] = str(scenario_path.resolve())
     d["service"]["camera_source"]["seed"] = scn.seed
     d["service"]["systemd_notify"] = False
+    d["service"]["log"]["directory"] = str(log_dir.resolve())
     return d
 
 
@@ -118,7 +121,7 @@ async def fly_loopback(
             asked.append(int(msg.param1))
 
     peer.on_message = on_msg
-    d = daemon_config(scn, cfg, peer.connection_for_daemon, scenario_path)
+    d = daemon_config(scn, cfg, peer.connection_for_daemon, scenario_path, log_dir)
     cfg_path = log_dir / f".sitl-{os.getpid()}.yaml"
     cfg_path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
     t_wall0 = time.time()

@@ -9,8 +9,10 @@ The envelope (:class:`Envelope`, docs/perception.md "Accuracy suite"): centrelin
 0.5-4 m, but at least ``radius + min_clearance_m`` so that the visible surface lies beyond the
 cameras' minimum range; bearing uniform across the rig's horizontal field of view (the centreline
 may sit at the very edge, half the pole out of view); radius 0.2-0.4 m; height 6-10 m; lean up to
-5 deg toward a random azimuth; random crossarm orientation and 0-4 wires; the vehicle anywhere from
-1 m above the ground to 1.5 m above the pole top, rolled and pitched up to 10 deg. Ground,
+5 deg toward a random azimuth; random crossarm orientation and 0-4 wires; the vehicle alongside the
+pole, anywhere from 1 m above the ground up to the pole top (``altitude_m``; :data:`ABOVE_TOP` is
+the envelope of views from up to 1.5 m above the top, where the pole may show as little more than
+its top cap: measured separately), rolled and pitched up to 10 deg. Ground,
 distractors (a wall, a second pole farther away, a tree-like blob, none nearer than
 ``distractor_gap_m`` to the pole) and speckle are on in a configurable share of the scenes. Scenes
 without a pole keep the ground and distractors other than poles. Everything comes from the
@@ -38,7 +40,8 @@ class Envelope:
     radius_m: tuple[float, float] = (0.2, 0.4)
     height_m: tuple[float, float] = (6.0, 10.0)
     max_tilt_deg: float = 5.0
-    altitude_m: tuple[float, float] = (1.0, 1.5)  # (lowest above ground, highest above the top)
+    altitude_m: tuple[float, float] = (1.0, 0.0)  # (lowest above ground, highest above the top)
+    above_top_only: bool = False  # draw the altitude between the top and altitude_m[1] above it
     max_attitude_deg: float = 10.0
     bearing_margin_deg: float = 0.0  # keep the centreline this far inside the horizontal FOV
     p_ground: float = 0.6
@@ -46,6 +49,9 @@ class Envelope:
     p_speckle: float = 0.5
     max_speckle: float = 0.01
     distractor_gap_m: float = 1.0  # distractor surface to pole centreline, at least
+
+
+ABOVE_TOP = Envelope(altitude_m=(1.0, 1.5), above_top_only=True)
 
 
 @dataclass(frozen=True)
@@ -95,7 +101,8 @@ def generate_scene(
     height = _u(rng, env.height_m)
     r_q = float(rng.uniform(max(env.range_m[0], radius + env.min_clearance_m), env.range_m[1]))
     bearing = float(rng.uniform(-half_fov, half_fov))
-    altitude = float(rng.uniform(env.altitude_m[0], height + env.altitude_m[1]))
+    lo_alt = height if env.above_top_only else env.altitude_m[0]
+    altitude = float(rng.uniform(lo_alt, height + env.altitude_m[1]))
     # The vehicle at the origin of north/east; the centreline crosses its height at (r_q, bearing).
     veh = np.array([0.0, 0.0])
     az = yaw + bearing

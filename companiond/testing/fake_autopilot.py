@@ -11,9 +11,9 @@ behaves like an ArduPilot port seen by a second client:
 
 Scripting: mutate :attr:`state` (an :class:`AutopilotState`), toggle :attr:`heartbeat_enabled` and
 :attr:`streams_enabled`, mute single streams (:attr:`muted`), send one message now with the
-``send_*`` methods, or raw bytes with :meth:`send_raw`. A simulator reuses it by updating ``state`` from its vehicle model and reading
-setpoints through :attr:`on_message` (called for every received message) and by supplying
-``time_boot_s`` (its simulated clock; the messages' time_boot_ms follow it).
+``send_*`` methods, or raw bytes with :meth:`send_raw`. A simulator reuses it by updating
+``state`` from its vehicle model, reading setpoints through :attr:`on_message` (called for every
+received message) and supplying ``time_boot_s`` (its simulated clock; time_boot_ms follows it).
 """
 
 from __future__ import annotations

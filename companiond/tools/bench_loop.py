@@ -5,14 +5,18 @@ The real :class:`~companiond.service.daemon.Daemon` (real Detector on the synthe
 UDP loopback in the same process; everything is timed at the fake autopilot with
 ``time.monotonic``. Three phases of equal length:
 
-1. ``steady``: sticks centred, the pole 3 m ahead (State 2): the only setpoints are the scheduled
-   20 Hz stream; its period jitter is ``|interval - 1/rate|`` over every received setpoint.
+1. ``steady``: sticks centred, the pole 3 m ahead (State 2);
 2. ``rc``: the bench sends RC_CHANNELS itself at 50 Hz and toggles the roll stick every 5th
-   message; latency = RC_CHANNELS written -> the first setpoint whose velocity reflects it.
-3. ``depth``: full forward stick into the threat cone; latency = a depth frame's capture time ->
-   the first setpoint sent after its detection was integrated (the daemon measures it on the
-   service clock; a detection that leaves the command unchanged waits for the schedule and is
-   counted as it is).
+   message; latency = RC_CHANNELS written -> the first setpoint (received) whose velocity
+   reflects it;
+3. ``depth``: full forward stick into the threat cone (State 3).
+
+Over all three phases: the setpoint period jitter is ``|interval - 1/rate|`` between consecutive
+received setpoints of the fixed-rate 20 Hz stream (the daemon reports the MAVLink sequence number
+of each scheduled setpoint; the extra setpoints sent at once after a detection or a stick change
+are told apart by it, and their own latencies are the other two figures); depth frame -> setpoint
+= a frame's capture time -> the setpoint sent right after its detection (the daemon measures it
+on the service clock, after the send returns).
 
 The synthetic source's simulated capture latency is set to 0 here: the bench measures the
 daemon's own pipeline. The config is the flight default with ``protection_radius_m: 2`` so that
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import itertools
 import json
 import math
 import statistics
@@ -78,10 +83,14 @@ async def _bench(seconds: float) -> dict[str, Any]:
     peer.state.custom_mode = 4  # GUIDED
     peer.state.set_channel(7, 2000)  # inspect switch on
     setpoints: list[tuple[float, float, float]] = []  # (t_arrival, vn, ve)
+    arrivals: dict[int, float] = {}  # setpoint arrival by MAVLink seq (wraps at 256)
+    scheduled: list[tuple[int, float]] = []  # (seq, t_sent) of the fixed-rate stream
 
     def on_msg(m: Any) -> None:
         if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            setpoints.append((time.monotonic(), m.vx, m.vy))
+            now = time.monotonic()
+            setpoints.append((now, m.vx, m.vy))
+            arrivals[m.get_seq()] = now
 
     peer.on_message = on_msg
     peer.record = False
@@ -100,6 +109,30 @@ async def _bench(seconds: float) -> dict[str, Any]:
         )
         clock = ServiceClock(cfg.mavlink.clock)
         daemon = Daemon(cfg, clock=clock, log_directory=Path(tmp))
+        sched_arrivals: list[float] = []
+        counts = {"scheduled_sent": 0, "scheduled_matched": 0}
+
+        def on_sent(out: Any, _t_sent: float, seq: int) -> None:
+            if out.setpoint_scheduled:
+                scheduled.append((seq, _t_sent))
+
+        def collect_scheduled() -> None:
+            # match each scheduled send to its arrival by seq; sends younger than 50 ms may not
+            # have been delivered yet and wait for the next call (seq wraps every 256 packets)
+            now = time.monotonic()
+            keep = []
+            for seq, t_sent in scheduled:
+                if now - t_sent < 0.05:
+                    keep.append((seq, t_sent))
+                    continue
+                counts["scheduled_sent"] += 1
+                t_arr = arrivals.get(seq)
+                if t_arr is not None and 0.0 <= t_arr - t_sent < 0.5:
+                    counts["scheduled_matched"] += 1
+                    sched_arrivals.append(t_arr)
+            scheduled[:] = keep
+
+        daemon.on_setpoint.append(on_sent)
         task = asyncio.create_task(daemon.run())
         try:
             await asyncio.wait_for(daemon.ready.wait(), 30.0)
@@ -110,14 +143,14 @@ async def _bench(seconds: float) -> dict[str, Any]:
                     raise RuntimeError("bench: the daemon did not reach Inspect with detections")
                 await asyncio.sleep(0.05)
             det0 = daemon.detections
+            scheduled.clear()
+            daemon.frame_to_setpoint_ms.clear()
 
-            # phase 1: steady, scheduled stream only
-            i0 = len(setpoints)
-            await asyncio.sleep(phase_s)
-            steady = setpoints[i0:]
-            period = 1.0 / cfg.mavlink.setpoint_rate_hz
-            intervals = [(b[0] - a[0]) for a, b in zip(steady, steady[1:], strict=False)]
-            jitter = [abs(dt - period) * 1000.0 for dt in intervals]
+            # phase 1: steady
+            t1 = time.monotonic()
+            while time.monotonic() < t1 + phase_s:
+                await asyncio.sleep(0.1)
+                collect_scheduled()
 
             # phase 2: RC latency, the bench drives RC_CHANNELS
             peer.muted.add("RC_CHANNELS")
@@ -137,6 +170,8 @@ async def _bench(seconds: float) -> dict[str, Any]:
                     peer.send_rc_channels()
                 k += 1
                 next_t += 0.02
+                if k % 10 == 0:
+                    collect_scheduled()
                 await asyncio.sleep(max(0.0, next_t - time.monotonic()))
             peer.state.set_channel(1, 1500)
             peer.muted.discard("RC_CHANNELS")
@@ -157,13 +192,16 @@ async def _bench(seconds: float) -> dict[str, Any]:
 
             # phase 3: frame -> setpoint with full stick into the threat cone
             peer.state.set_channel(2, 1000)  # full forward (pitch reversed)
-            await asyncio.sleep(0.3)
-            daemon.frame_to_setpoint_ms.clear()
             n_det = daemon.detections
             t3 = time.monotonic()
-            await asyncio.sleep(phase_s)
+            while time.monotonic() < t3 + phase_s:
+                await asyncio.sleep(0.1)
+                collect_scheduled()
             frame_lat = list(daemon.frame_to_setpoint_ms)
             det_rate = (daemon.detections - n_det) / (time.monotonic() - t3)
+            period = 1.0 / cfg.mavlink.setpoint_rate_hz
+            intervals = [b - a for a, b in itertools.pairwise(sched_arrivals)]
+            jitter = [abs(dt - period) * 1000.0 for dt in intervals]
             peer.state.set_channel(2, 1500)
             loop_ms = list(daemon.loop_ms)
             errors = dict(daemon.errors)
@@ -178,6 +216,8 @@ async def _bench(seconds: float) -> dict[str, Any]:
         "perception_rate_hz": round(det_rate, 2),
         "rc_to_setpoint_ms": _summary(rc_lat) | {"missed": missed},
         "setpoint_period_ms": _summary([x * 1000.0 for x in intervals]),
+        "setpoints_received": len(setpoints),
+        "scheduled_setpoints": counts,
         "setpoint_jitter_ms": _summary(jitter),
         "frame_to_setpoint_ms": _summary(frame_lat),
         "control_step_ms": _summary(loop_ms),
@@ -201,7 +241,16 @@ async def _bench(seconds: float) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark; print a table or one JSON object. Exit 0 even when a target is missed."""
-    res = asyncio.run(_bench(float(args.seconds)))
+    import sys
+
+    from companiond.commands.run import GIL_SWITCH_INTERVAL_S
+
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as ``companiond run`` does
+    try:
+        res = asyncio.run(_bench(float(args.seconds)))
+    finally:
+        sys.setswitchinterval(previous)
     if args.json:
         print(json.dumps(res))
         return 0
@@ -218,7 +267,8 @@ def main(args: argparse.Namespace) -> int:
         print(
             f"  {label:<24} p50 {s['p50']} ms  p99 {s['p99']} ms  max {s['max']} ms  (n={s['n']})"
         )
-    print(f"  RC changes without a matching setpoint within 100 ms: {res['rc_to_setpoint_ms']['missed']}")
+    missed = res["rc_to_setpoint_ms"]["missed"]
+    print(f"  RC changes without a matching setpoint within 100 ms: {missed}")
     for k, ok in res["met"].items():
         print(f"  target {k} <= {TARGETS[k]} ms: {'met' if ok else 'NOT met'}")
     if res["daemon_errors"]:

@@ -26,7 +26,7 @@ from companiond.core.perception.detector import Detector
 from companiond.core.types import DepthFrame, PoleObservation
 from companiond.sim.render import DepthNoise, DepthRenderer, camera_pose_ned, scene_solids
 from companiond.sim.scene import Pole, Scene
-from companiond.sim.scenegen import GeneratedScene, generate_suite
+from companiond.sim.scenegen import Envelope, GeneratedScene, generate_suite
 
 MIN_POLE_PIXELS = 200  # the detection target counts scenes with this many valid pole pixels
 
@@ -37,6 +37,8 @@ class ReferenceDetector:
     def __init__(self, cfg: PerceptionConfig) -> None:
         import open3d as o3d  # heavy: only the benchmark needs it
 
+        # Empty clouds make Open3D print a warning on stdout per call; keep stdout clean.
+        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
         self._o3d = o3d
         self.cfg = cfg
         self.det = cfg.detector
@@ -73,6 +75,8 @@ class ReferenceDetector:
             return PoleObservation.none(t_obs)
         pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(clouds)))
         pcd = pcd.voxel_down_sample(self.det.voxel_m)
+        if len(pcd.points) == 0:
+            return PoleObservation.none(t_obs)
         # Open3D counts the point itself (field notes): N neighbours = nb_points N + 1.
         pcd, _ = pcd.remove_radius_outlier(
             nb_points=self.det.outlier_min_neighbours + 1, radius=self.det.outlier_radius_m
@@ -190,13 +194,14 @@ def accuracy_suite(
     n_empty: int,
     with_reference: bool = False,
     progress: bool = False,
+    env: Envelope | None = None,
 ) -> tuple[list[SceneResult], dict[str, dict[str, Any]]]:
     """Render the seeded suite, run every pipeline, return per-scene results and summaries.
 
     Pipelines: ``ours`` (the flight detector), ``paper`` (its raw peak bin on the same cloud), and
     with ``with_reference`` the Open3D ``reference``.
     """
-    suite = generate_suite(seed, cfg, n_pole, n_empty)
+    suite = generate_suite(seed, cfg, n_pole, n_empty, env)
     renderers = [DepthRenderer(c) for c in cfg.cameras]
     det = Detector(cfg)
     ref = ReferenceDetector(cfg) if with_reference else None

@@ -201,3 +201,35 @@ def test_send_without_peer_is_counted_not_raised() -> None:
         await ep.close()
 
     run(body())
+
+
+def test_tcp_client_reconnects() -> None:
+    """The tcp: client reconnects when the server side drops the connection."""
+
+    async def body() -> None:
+        srv = MavlinkEndpoint("tcpin:127.0.0.1:0", 1, 1)
+        await srv.start()
+        port = srv.local_address[1]  # type: ignore[index]
+        cli = MavlinkEndpoint(f"tcp:127.0.0.1:{port}", 1, 191)
+        cli.link.retry_s = 0.05  # type: ignore[attr-defined]
+        await cli.start()
+        try:
+            await asyncio.wait_for(srv.link.connected.wait(), T)
+            first = srv.link.connects  # type: ignore[attr-defined]
+            proto = srv.link._proto  # type: ignore[attr-defined]
+            proto.transport.close()  # the server drops the client
+            await asyncio.wait_for(_until(lambda: srv.link.connects > first), T)  # type: ignore[attr-defined]
+            fut = asyncio.ensure_future(srv.wait_for(is_type("HEARTBEAT"), T))
+            await asyncio.wait_for(_until(lambda: cli.link.connected.is_set()), T)
+            cli.mav.heartbeat_send(18, 8, 0, 0, 4)
+            assert (await fut).type == 18
+        finally:
+            await cli.close()
+            await srv.close()
+
+    run(body())
+
+
+async def _until(cond: Any) -> None:
+    while not cond():
+        await asyncio.sleep(0.01)

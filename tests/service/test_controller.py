@@ -378,3 +378,19 @@ def test_obstacle_distance_huge_range_is_clear() -> None:
     outs = r.run(0.3)
     od = [o.obstacle_distance for o in outs if o.obstacle_distance is not None][-1]
     assert set(od.distances_cm) <= {od.max_distance_cm + 1, 65535}
+
+
+def test_new_detection_sends_setpoint_at_once() -> None:
+    """A fresh detection sends a setpoint in that step, even when the command is unchanged."""
+    r = Rig()
+    r.obs = PoleObservation(0.0, True, 4.0, 0.0)
+    r.run(0.5)
+    r.obs = None
+    while (r.c.next_setpoint_due_s or 0.0) - (r.t + DT) < 0.005:
+        r.run(DT)
+    assert r.run(DT)[0].setpoint_ned is None  # nothing new, not due: nothing sent
+    while (r.c.next_setpoint_due_s or 0.0) - (r.t + DT) < 0.005:
+        r.run(DT)
+    r.c.on_observation(r.t + DT, PoleObservation(r.t + DT, True, 4.0, 0.0), 3.0)
+    out = r.run(DT)[0]
+    assert out.setpoint_ned is not None and not out.setpoint_scheduled

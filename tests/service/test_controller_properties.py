@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from companiond.config import Config
@@ -52,6 +52,10 @@ rc_healthy = st.builds(
     st.sampled_from([2000, 2000, 2000, 1700, 1699, 1000, 0, 65535]),
     st.sampled_from([8, 8, 16, 18]),
 )
+rc_switch_on = st.builds(
+    lambda sticks: (8, [*sticks, 1000, 1000, 2000, 1000]),
+    st.lists(st.integers(1000, 2000), min_size=4, max_size=4),
+)
 rc_garbage = st.tuples(st.integers(-3, 40), st.lists(pwm_any, max_size=20))
 rc_msg = st.one_of(rc_healthy, rc_healthy, rc_healthy, rc_garbage)
 
@@ -76,6 +80,12 @@ obs_healthy = st.builds(
     lambda r, b, det: ("now", det, r, b),
     st.floats(0.0, 8.0),
     st.floats(-math.pi, math.pi),
+    st.sampled_from([True, True, True, False]),
+)
+obs_near_stream_pole = st.builds(  # the stream's pole (run_stream adds it), slightly jittered
+    lambda dr, db, det: ("pole", det, dr, db),
+    st.floats(-0.2, 0.2),
+    st.floats(-0.05, 0.05),
     st.sampled_from([True, True, True, False]),
 )
 obs_garbage = st.tuples(any_float, st.booleans(), any_float, any_float)
@@ -112,6 +122,27 @@ def steps(dt: st.SearchStrategy[float]) -> st.SearchStrategy[Step]:
         obs=st.one_of(obs_msg, st.none()),
         latency_ms=st.one_of(st.floats(0.0, 200.0), st.sampled_from(SPECIAL)),
     )
+
+
+def healthy_steps(dt: st.SearchStrategy[float]) -> st.SearchStrategy[Step]:
+    """A well-formed batch in GUIDED with the switch on: random sticks and pole, so S1-S4 occur."""
+    return st.builds(
+        Step,
+        dt_s=dt,
+        hb=st.just((GUIDED, 4)),
+        rc=st.one_of(rc_switch_on, rc_switch_on, rc_healthy, st.none()),
+        rc_failsafe=st.none(),
+        att=att_healthy,
+        lpos=lpos_healthy,
+        cams=st.just((0, 1)),
+        obs=st.one_of(obs_near_stream_pole, obs_near_stream_pole, obs_healthy, st.none()),
+        latency_ms=st.floats(0.0, 200.0),
+    )
+
+
+def mixed_steps(dt: st.SearchStrategy[float]) -> st.SearchStrategy[Step]:
+    """Mostly healthy batches (long Inspect stretches) interleaved with arbitrary ones."""
+    return st.one_of(healthy_steps(dt), healthy_steps(dt), steps(dt))
 
 
 dt_forward = st.one_of(st.sampled_from([0.02, 0.02, 0.02, 0.0, 0.001]), st.floats(0.0, 3.0))
@@ -208,6 +239,7 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
         assert (vd, w) == (cmd.vz_m_s, cmd.yaw_rate_rad_s)
     if not oracles:
         return
+    event(f"state {out.state.short}, sent {sp is not None}")  # --hypothesis-show-statistics
 
     if oracle.must_be_manual(t):
         assert out.mode == "manual" and out.setpoint_ned is None and cmd is None
@@ -219,6 +251,7 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
         speed = math.hypot(cmd.vx_m_s, cmd.vy_m_s)
         if out.state is InspectState.S4_INSIDE and c.law == "barrier":
             if not oracle.attitude_stale(t):
+                event("RC hold in S4 under barrier: push-out checked")
                 # only the push-out remains: outward along the pole direction, within its limits
                 assert min(c.pushout_min_m_s, c.pushout_max_m_s) - EPS <= speed
                 assert speed <= c.pushout_max_m_s + EPS
@@ -233,8 +266,10 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
             assert speed == 0.0, (out.state, cmd)
 
 
-def run_stream(cfg: Config, stream: list[Step], oracles: bool) -> list[TickOutput]:
-    """Feed ``stream`` to a fresh Controller, checking every tick."""
+def run_stream(
+    cfg: Config, stream: list[Step], oracles: bool, pole: tuple[float, float] = (4.0, 0.0)
+) -> list[TickOutput]:
+    """Feed ``stream`` to a fresh Controller, checking every tick (``pole``: the stream's pole)."""
     ctl = Controller(cfg)
     oracle = Oracle(cfg)
     t = 1000.0
@@ -260,7 +295,9 @@ def run_stream(cfg: Config, stream: list[Step], oracles: bool) -> list[TickOutpu
             ctl.on_camera_frame(t, cam)
         if s.obs is not None:
             when, detected, range_m, bearing_rad = s.obs
-            obs_t = t if when == "now" else float(when)  # type: ignore[arg-type]
+            obs_t = t if when in ("now", "pole") else float(when)  # type: ignore[arg-type]
+            if when == "pole":
+                range_m, bearing_rad = pole[0] + range_m, pole[1] + bearing_rad
             obs = PoleObservation(obs_t, detected, range_m, bearing_rad, None, 400, 0.9)
             ctl.on_observation(t, obs, s.latency_ms)
         out = ctl.tick(t)
@@ -270,7 +307,7 @@ def run_stream(cfg: Config, stream: list[Step], oracles: bool) -> list[TickOutpu
 
 
 FAST = settings(
-    max_examples=120,
+    max_examples=150,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
@@ -278,20 +315,28 @@ FAST = settings(
 
 @pytest.mark.parametrize("law", sorted(CONFIGS))
 @FAST
-@given(stream=st.lists(steps(dt_forward), min_size=1, max_size=60))
-def test_any_input_stream_is_safe_bounded_and_gated(law: str, stream: list[Step]) -> None:
+@given(
+    stream=st.lists(mixed_steps(dt_forward), min_size=1, max_size=40),
+    pole=st.tuples(st.floats(0.0, 7.0), st.floats(-math.pi, math.pi)),
+)
+def test_any_input_stream_is_safe_bounded_and_gated(
+    law: str, stream: list[Step], pole: tuple[float, float]
+) -> None:
     """Any inputs: no raise, finite bounded setpoints, Manual gating, RC-hold and no-yaw holds."""
-    run_stream(CONFIGS[law], stream, oracles=True)
+    run_stream(CONFIGS[law], stream, oracles=True, pole=pole)
 
 
 @pytest.mark.parametrize("law", sorted(CONFIGS))
 @settings(FAST, max_examples=60)
-@given(stream=st.lists(steps(dt_any), min_size=1, max_size=60))
+@given(
+    stream=st.lists(mixed_steps(dt_any), min_size=1, max_size=40),
+    pole=st.tuples(st.floats(0.0, 7.0), st.floats(-math.pi, math.pi)),
+)
 def test_clock_jumps_never_raise_or_produce_unbounded_setpoints(
-    law: str, stream: list[Step]
+    law: str, stream: list[Step], pole: tuple[float, float]
 ) -> None:
     """Service time jumping backwards as well: still no raise and finite, bounded setpoints."""
-    run_stream(CONFIGS[law], stream, oracles=False)
+    run_stream(CONFIGS[law], stream, oracles=False, pole=pole)
 
 
 def _healthy(dt: float, rc: bool, obs: tuple[float, float] | None, sticks: list[int]) -> Step:
@@ -309,7 +354,7 @@ def _healthy(dt: float, rc: bool, obs: tuple[float, float] | None, sticks: list[
 
 
 @pytest.mark.parametrize("law", sorted(CONFIGS))
-@settings(FAST, max_examples=80)
+@settings(FAST, max_examples=60)
 @given(
     range_m=st.floats(0.0, 6.0),
     bearing_rad=st.floats(-math.pi, math.pi),

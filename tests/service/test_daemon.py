@@ -331,3 +331,81 @@ def test_second_signal_forces_exit(tmp_path: Path) -> None:
     assert d._stop.is_set() and not forced
     d._on_signal(15)
     assert forced == [128 + 15]
+
+
+def _decoded(sysid: int, compid: int, build: Callable[[Any], Any]) -> Any:
+    """A message as the daemon receives it (packed by a codec with this sysid/compid, parsed)."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+    enc = mavlink2.MAVLink(None, sysid, compid)
+    dec = mavlink2.MAVLink(None, 0, 0)
+    msgs = dec.parse_buffer(bytes(build(enc).pack(enc)))
+    assert msgs
+    return msgs[0]
+
+
+def test_only_the_configured_autopilot_sets_the_mode(tmp_path: Path) -> None:
+    """HEARTBEATs of a GCS, another component or an INVALID autopilot never change the mode."""
+    d = Daemon(make_config(tmp_path), detector=FixedDetector())
+    c = d.controller
+    own = _decoded(1, 1, lambda e: e.heartbeat_encode(2, 3, 129, 5, 4))
+    d._on_message(own)
+    assert c._custom_mode == 5
+    for sysid, compid, autopilot in ((255, 190, 8), (1, 191, 8), (2, 1, 3), (1, 1, 8), (1, 2, 3)):
+        hb = _decoded(sysid, compid, lambda e, a=autopilot: e.heartbeat_encode(2, a, 129, 4, 4))
+        d._on_message(hb)
+        assert c._custom_mode == 5, (sysid, compid, autopilot)
+
+
+def test_rc_failsafe_statustext_parsing(tmp_path: Path) -> None:
+    """STATUSTEXT "Radio Failsafe" sets, "Radio Failsafe Cleared" clears; other texts do not."""
+    d = Daemon(make_config(tmp_path), detector=FixedDetector())
+    c = d.controller
+    for text, expect in (
+        (b"Radio Failsafe", True),
+        (b"PreArm: something", True),
+        (b"Radio Failsafe Cleared", False),
+    ):
+        d._on_message(_decoded(1, 1, lambda e, x=text: e.statustext_encode(2, x)))
+        assert c._rc_failsafe_reported is expect
+
+
+def test_autopilot_clock_follows_a_sped_up_autopilot(tmp_path: Path) -> None:
+    """Against a 5x sped-up autopilot the service clock runs 5x and the timeouts with it."""
+
+    async def body() -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        peer_kwargs = {"time_boot_s": lambda: 100.0 + 5.0 * (loop.time() - t0)}
+        async with service(tmp_path, peer_kwargs=peer_kwargs, mavlink__clock="autopilot") as (
+            d,
+            peer,
+        ):
+            await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            await wait_condition(lambda: abs(d.clock.rate - 5.0) < 1.0)
+            peer.heartbeat_enabled = False
+            await wait_condition(lambda: "heartbeat_lost" in d.controller.active_failsafes)
+
+    run(body())
+    lines = [json.loads(x) for x in next(tmp_path.glob("*.jsonl")).read_text().splitlines()]
+    ticks = [r for r in lines if r["event"] == "tick"]
+    assert ticks[-1]["t"] > 100.0  # the service clock is the autopilot's time_boot_ms
+
+
+def test_logging_exception_contained(tmp_path: Path) -> None:
+    """A log writer that raises (disk full) is counted; setpoints keep flowing."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (d, peer):
+            await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            assert d.log is not None
+
+            def broken(*_a: Any, **_k: Any) -> None:
+                raise OSError(28, "No space left on device")
+
+            d.log.write = broken  # type: ignore[method-assign]
+            await wait_condition(lambda: d.errors.get("logging", 0) >= 5)
+            for _ in range(5):
+                await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())

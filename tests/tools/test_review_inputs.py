@@ -9,6 +9,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from companiond.cli import main
 from companiond.tools.review.reader import read_flight
@@ -291,3 +293,47 @@ def test_degenerate_logs_still_draw_every_panel(
     assert "no run_end" in err
     for name in ("state", "control", "path", "range"):
         assert (tmp_path / "rev" / f"{name}.png").stat().st_size > 5_000
+
+
+def test_broken_sim_truth_is_ignored_with_a_warning(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An empty .sim.jsonl beside the log: a warning, and the figures come from the log."""
+    breach_copy.with_name("run.sim.jsonl").write_bytes(b"")
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "SITL truth ignored" in err and "empty" in err
+    s = json.loads(out)
+    assert s["range"]["source"] == "log" and s["contacts"] is None
+
+
+_SMALL = (LOGS / "sample-unknown.jsonl").read_bytes()
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    cut=st.integers(min_value=0, max_value=len(_SMALL)),
+    flips=st.lists(
+        st.tuples(st.integers(min_value=0, max_value=len(_SMALL) - 1), st.integers(0, 255)),
+        max_size=12,
+    ),
+    junk=st.binary(max_size=64),
+)
+def test_mangled_logs_never_crash(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    cut: int,
+    flips: list[tuple[int, int]],
+    junk: bytes,
+) -> None:
+    """Any truncation, byte corruption and trailing junk: a review (0) or a clear error (2)."""
+    data = bytearray(_SMALL)
+    for pos, val in flips:
+        data[pos] = val
+    p = tmp_path / "mangled.jsonl"
+    p.write_bytes(bytes(data[:cut]) + junk)
+    rc, _, err = _review(capsys, p, "--no-plots", "--json")
+    assert rc in (0, 2), err
+    assert "internal error" not in err

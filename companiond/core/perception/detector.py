@@ -44,7 +44,8 @@ from companiond.core.perception.camera import body_to_level, camera_to_body
 from companiond.core.types import DepthFrame, PoleObservation
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
-_BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
+_BEARING_TOL = math.radians(3.0)
+_MAX_FIT_POINTS = 600  # voxels fed to the cylinder fit (evenly subsampled above this)  # top-row rays this close in azimuth bound the view upward
 
 
 @dataclass(frozen=True, slots=True)
@@ -213,8 +214,11 @@ class Detector:
             return DetectionDetail(
                 obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
+        above = self._above_ground(pts, keep)
+        if above is not keep:
+            counts, occ = k.column_histogram(pts, above, det.bin_m, self._half_m, det.slice_m, z0)
         extent = k.block_extent(occ, counts)
-        best, cands = self._examine(pts, wts, keep, counts, extent, level)
+        best, cands = self._examine(pts, wts, above, counts, extent, level)
         if best is None:
             return DetectionDetail(
                 none, paper, n_points, n_slots, n_kept, math.nan, cands, tuple(rejected)
@@ -276,6 +280,22 @@ class Detector:
             if isinstance(t, int | float) and math.isfinite(t) and not (t <= newest):
                 newest = float(t)
         return out, newest
+
+    def _above_ground(self, pts: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """``keep`` without the ground and ``ground_clearance_m`` above it, when a ground is seen.
+
+        The ground is the most populated ``slice_m`` height slice below the vehicle (levelled
+        cloud) that holds at least 15% of the points and fills its footprint as a surface does
+        (wires and a crossarm seen from above are lines and do not count).
+        """
+        det = self.det
+        n_keep = int(keep.sum())
+        ground_z = k.ground_level(
+            pts, keep, det.slice_m, 0.3, max(det.min_points, 0.15 * n_keep), det.bin_m, 4, 0.3
+        )
+        if not math.isfinite(ground_z):
+            return keep
+        return keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
 
     def _bin_centre(self, bx: int, by: int) -> tuple[float, float]:
         b = self.det.bin_m
@@ -348,16 +368,18 @@ class Detector:
         return best, tuple(cands)
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
+        """Count-weighted centre of the 3x3 block of bins around (bx, by)."""
         nb = counts.shape[0]
-        sx = sy = sw = 0.0
-        for ax in range(max(0, bx - 1), min(nb, bx + 2)):
-            for ay in range(max(0, by - 1), min(nb, by + 2)):
-                w = float(counts[ax, ay])
-                x, y = self._bin_centre(ax, ay)
-                sx, sy, sw = sx + w * x, sy + w * y, sw + w
+        x0, x1 = max(0, bx - 1), min(nb, bx + 2)
+        y0, y1 = max(0, by - 1), min(nb, by + 2)
+        w = counts[x0:x1, y0:y1].astype(np.float64)
+        sw = float(w.sum())
         if sw <= 0.0:
             return self._bin_centre(bx, by)
-        return sx / sw, sy / sw
+        b = self.det.bin_m
+        xs = -self._half_m + (np.arange(x0, x1) + 0.5) * b
+        ys = -self._half_m + (np.arange(y0, y1) + 0.5) * b
+        return float(xs @ w.sum(axis=1)) / sw, float(ys @ w.sum(axis=0)) / sw
 
     def _suppress(self, score: NDArray[np.float64], x: float, y: float, radius: float) -> None:
         b = self.det.bin_m
@@ -408,10 +430,13 @@ class Detector:
             return cand, ((cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
         fit_tilt = z_extent >= 0.5
         o = level @ self._cam_mean_body
+        # The fit needs a few hundred voxels, not thousands: an even subsample keeps the cost
+        # bounded on a near pole (the counts that weigh each voxel are kept).
+        fit_idx = idx[:: max(1, n // _MAX_FIT_POINTS)]
         cx, cy, ax, ay, r, rms, nin, extent, d_pts, ok = k.fit_tilted_cylinder(
             pts,
             wts,
-            idx,
+            fit_idx,
             cx0,
             cy0,
             det.pole_radius_m,
@@ -422,6 +447,9 @@ class Detector:
             float(o[1]),
         )
         reason = "ok"
+        curv = math.nan
+        if ok:
+            curv = k.radius_curvature(pts, idx, cx, cy, ax, ay, 1.5 * r + 0.05)
         if not ok:
             reason = "fit failed"
         elif not (det.min_radius_m <= r <= det.max_radius_m):
@@ -430,8 +458,8 @@ class Detector:
             reason = f"rms {rms:.3f} m"
         elif math.degrees(math.atan(math.hypot(ax, ay))) > det.max_tilt_deg:
             reason = "lean"
-        elif abs(k.radius_curvature(pts, idx, cx, cy, ax, ay, 1.5 * r + 0.05)) > det.max_curvature:
-            reason = "radius changes with height (a blob)"
+        elif abs(curv) > det.max_curvature:
+            reason = f"radius changes with height (a blob): {curv:.2f} /m"
         elif nin < det.min_points:
             reason = "too few inliers"
         elif extent < det.min_extent_m:
@@ -454,12 +482,16 @@ class Detector:
             if top is not None and top < 0.0:
                 # The vehicle is above the top: the nearest part of the pole is its top.
                 cx, cy = cx - ax * top, cy - ay * top
+        if credible:
+            reason = f"ok (curvature {curv:.2f} /m)"
         cand = Candidate(
             float(cx), float(cy), float(r), float(rms), int(nin), extent, credible, reason
         )
         if not credible:
             return cand, None
-        return cand, (float(cx), float(cy), float(r), int(nin), float(conf), top)
+        # Supporting points: the column points the inlier share of the (subsampled) fit stands for.
+        n_sup = round(nin * n / max(1, fit_idx.size))
+        return cand, (float(cx), float(cy), float(r), int(n_sup), float(conf), top)
 
     def _top(
         self,

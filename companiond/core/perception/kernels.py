@@ -129,12 +129,13 @@ def accumulate_voxels(
             px = z * (xu * m[0, 0] + b0) + t[0]
             py = z * (xu * m[1, 0] + b1) + t[1]
             pz = z * (xu * m[2, 0] + b2) + t[2]
-            ix = math.floor(px * inv_voxel)
-            iy = math.floor(py * inv_voxel)
-            iz = math.floor(pz * inv_voxel)
-            if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
+            # Shifted so that truncation is floor: indices 0 .. 2 * lim - 1 on each axis.
+            fx = px * inv_voxel + lim
+            fy = py * inv_voxel + lim
+            fz = pz * inv_voxel + lim
+            if not (0.0 <= fx < 2 * lim and 0.0 <= fy < 2 * lim and 0.0 <= fz < 2 * lim):
                 continue
-            key = _voxel_key(ix, iy, iz)
+            key = (int(fx) << (2 * KEY_BITS)) | (int(fy) << KEY_BITS) | int(fz)
             if key == last_key:
                 s = last_slot  # neighbouring pixels mostly share a voxel
             else:
@@ -480,15 +481,18 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
                 jtj[b, a] = jtj[a, b]
             jtj[a, a] += 1e-9 + 1e-6 * jtj[a, a]
         delta = _solve_spd(jtj, -jtr)
-        cx += delta[0]
-        cy += delta[1]
-        r += delta[2]
+        # Trust region: at most 0.1 m per step, radius kept in [0.02, 2] m, lean under 0.5.
+        step = math.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
+        scale = 1.0 if step <= 0.1 else 0.1 / step
+        cx += scale * delta[0]
+        cy += scale * delta[1]
+        r = min(2.0, max(0.02, r + scale * delta[2]))
         if fit_tilt:
-            ax += delta[3]
-            ay += delta[4]
-        if not (r > 0.0 and r < 5.0) or not math.isfinite(cx + cy + ax + ay):
+            ax = min(0.5, max(-0.5, ax + scale * delta[3]))
+            ay = min(0.5, max(-0.5, ay + scale * delta[4]))
+        if not math.isfinite(cx + cy + ax + ay + r):
             return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
-        small = abs(delta[0]) + abs(delta[1]) + abs(delta[2]) < 1e-5 and it >= 5
+        small = step < 1e-5 and it >= 5
         if it >= 2:
             thr = max(trim_m, 3.0 * rms)
             changed = False
@@ -576,6 +580,61 @@ def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
         a[i, i] += 1e-9
     c = _solve_spd(a, b)
     return c[2]
+
+
+@numba.njit(cache=True)
+def ground_level(pts, keep, slice_m, z_min, min_count, bin_m, min_span_bins, min_fill):
+    """Height (z, down) of a ground-like slab in the levelled cloud, or nan.
+
+    The most populated ``slice_m`` slice with z > ``z_min`` holding ``min_count`` points or more,
+    whose points (with the neighbouring slices) fill at least ``min_fill`` of their x-y bounding
+    box in ``bin_m`` cells and span ``min_span_bins`` cells both ways: a surface, not the lines of
+    wires and a crossarm seen from above."""
+    n = pts.shape[0]
+    zmax = z_min
+    for k in range(n):
+        if keep[k] and pts[k, 2] > zmax:
+            zmax = pts[k, 2]
+    ns = int((zmax - z_min) / slice_m) + 1
+    if ns < 1:
+        return np.nan
+    hist = np.zeros(ns, dtype=np.int64)
+    for k in range(n):
+        if keep[k] and pts[k, 2] > z_min:
+            hist[min(ns - 1, int((pts[k, 2] - z_min) / slice_m))] += 1
+    i = int(np.argmax(hist))
+    if hist[i] < min_count:
+        return np.nan
+    lo = z_min + (i - 1) * slice_m
+    hi = z_min + (i + 2) * slice_m
+    x0 = y0 = np.inf
+    x1 = y1 = -np.inf
+    m = 0
+    zs = 0.0
+    for k in range(n):
+        if keep[k] and lo <= pts[k, 2] <= hi:
+            x0 = min(x0, pts[k, 0])
+            x1 = max(x1, pts[k, 0])
+            y0 = min(y0, pts[k, 1])
+            y1 = max(y1, pts[k, 1])
+            zs += pts[k, 2]
+            m += 1
+    nx = int((x1 - x0) / bin_m) + 1
+    ny = int((y1 - y0) / bin_m) + 1
+    if nx < min_span_bins or ny < min_span_bins or nx * ny > 4_000_000:
+        return np.nan
+    occ = np.zeros((nx, ny), dtype=np.bool_)
+    filled = 0
+    for k in range(n):
+        if keep[k] and lo <= pts[k, 2] <= hi:
+            a = int((pts[k, 0] - x0) / bin_m)
+            b = int((pts[k, 1] - y0) / bin_m)
+            if not occ[a, b]:
+                occ[a, b] = True
+                filled += 1
+    if filled < min_fill * nx * ny:
+        return np.nan
+    return zs / m
 
 
 @numba.njit(cache=True)

@@ -223,6 +223,85 @@ def _path(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] |
     return None
 
 
+def _xy(v: Any) -> tuple[float, float] | None:
+    """(north, east) of a logged NED vector, or None."""
+    if isinstance(v, list) and len(v) >= 2 and all(isinstance(x, int | float) for x in v[:2]):
+        return float(v[0]), float(v[1])
+    return None
+
+
+def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
+    """The logged scene seen from above: crossarm, extra poles, walls, trees (SITL scenes).
+
+    Reads the ``Scene`` dataclass as logged (``sim_start.scene``); unknown shapes are skipped.
+    Returns legend handles.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    if not isinstance(scene, dict):
+        return []
+    grey = "#6b6b6b"
+    handles: list[Any] = []
+    ca = scene.get("crossarm")
+    if isinstance(ca, dict) and pole is not None:
+        half, yaw = ca.get("half_length_m"), ca.get("yaw_deg", 0.0)
+        if isinstance(half, int | float) and isinstance(yaw, int | float):
+            # crossarm yaw is from north toward east (NED), centred on the pole top
+            dn, de = half * math.cos(math.radians(yaw)), half * math.sin(math.radians(yaw))
+            pn, pe = pole["north_m"], pole["east_m"]
+            ax.plot(
+                [pe - de, pe + de],
+                [pn - dn, pn + dn],
+                color="#5b3a1e",
+                lw=3.0,
+                solid_capstyle="butt",
+                alpha=0.7,
+                zorder=4,
+            )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="#5b3a1e",
+                    lw=3.0,
+                    alpha=0.7,
+                    label=f"crossarm ($r_c$ = {half:.2f} m)",
+                )
+            )
+    n_other = 0
+    for ep in scene.get("extra_poles") or []:
+        if isinstance(ep, dict) and (b := _xy(ep.get("base_ned_m"))) is not None:
+            r = ep.get("radius_m", 0.2)
+            ax.add_patch(Circle((b[1], b[0]), float(r), color=grey, zorder=4))
+            ax.update_datalim([(b[1] - 1.0, b[0] - 1.0), (b[1] + 1.0, b[0] + 1.0)])
+            n_other += 1
+    for wall in scene.get("walls") or []:
+        if not isinstance(wall, dict) or (c := _xy(wall.get("centre_ned_m"))) is None:
+            continue
+        yaw, width = wall.get("yaw_deg", 0.0), wall.get("width_m", 0.0)
+        if isinstance(yaw, int | float) and isinstance(width, int | float):
+            # the wall faces yaw_deg: it extends along yaw + 90 deg
+            y = math.radians(yaw)
+            dn, de = -0.5 * width * math.sin(y), 0.5 * width * math.cos(y)
+            ax.plot([c[1] - de, c[1] + de], [c[0] - dn, c[0] + dn], color=grey, lw=4.0, zorder=4)
+            n_other += 1
+    n_blobs = 0
+    for blob in scene.get("blobs") or []:
+        if isinstance(blob, dict) and (c := _xy(blob.get("centre_ned_m"))) is not None:
+            r = blob.get("radius_m", 1.0)
+            ax.add_patch(Circle((c[1], c[0]), float(r), color="#7fbf7f", alpha=0.5, zorder=2))
+            ax.update_datalim([(c[1] - r, c[0] - r), (c[1] + r, c[0] + r)])
+            n_blobs += 1
+    if n_other:
+        handles.append(Line2D([], [], color=grey, lw=4.0, label="other poles, walls (scene)"))
+    if n_blobs:
+        handles.append(
+            Line2D([], [], marker="o", color="#7fbf7f", ms=9, ls="", label="trees (scene)")
+        )
+    return handles
+
+
 def plot_path(
     flight: FlightLog,
     r_z: float | None,
@@ -277,6 +356,12 @@ def plot_path(
             )
             handles.append(h)
         ax.update_datalim(pts)
+    scene = None
+    for rec in (flight.sim.start if flight.sim else None, flight.run_start):
+        if rec and isinstance(rec.get("scene"), dict):
+            scene = rec["scene"]
+            break
+    handles += _draw_scene(ax, scene, pole)
     if pole is not None:
         pe, pn = pole["east_m"], pole["north_m"]
         rp = pole.get("radius_m")

@@ -44,6 +44,9 @@ SIM_EVENTS = frozenset({"sim_start", "sim_state", "contact", "sim_end"})
 # the file is not a tlog or we lost the packet framing.
 _TLOG_US_MIN, _TLOG_US_MAX = 946_684_800_000_000, 4_102_444_800_000_000
 _MAX_LISTED = 5  # damaged line numbers listed in a warning before summarising
+# Larger magnitudes are corruption, not flight data (metres, seconds, m/s, ms): read as null.
+_MAX_VALUE = 1e6
+_MAX_T_S = 1e11  # ``t`` may be a UNIX-like clock; NaN and inf are not JSON, but 1e308 is
 
 
 class ReviewError(Exception):
@@ -230,7 +233,7 @@ def _parse_line(text: bytes) -> dict[str, Any] | None:
     if not isinstance(rec.get("event"), str) or "t" not in rec:
         return None
     t = rec["t"]
-    if t is not None and not (_is_number(t) and math.isfinite(t)):
+    if t is not None and not (_is_number(t) and abs(t) <= _MAX_T_S):
         return None
     return rec
 
@@ -249,7 +252,7 @@ class _Bad:
         v = rec.get(key)
         if v is None:
             return math.nan
-        if _is_number(v):
+        if _is_number(v) and abs(v) <= _MAX_VALUE:
             return float(v)
         self.counts[key] += 1
         return math.nan
@@ -258,7 +261,11 @@ class _Bad:
         v = rec.get(key)
         if v is None:
             return [math.nan] * n
-        if isinstance(v, list) and len(v) >= n and all(_is_number(x) or x is None for x in v[:n]):
+        if (
+            isinstance(v, list)
+            and len(v) >= n
+            and all(x is None or (_is_number(x) and abs(x) <= _MAX_VALUE) for x in v[:n])
+        ):
             return [math.nan if x is None else float(x) for x in v[:n]]
         self.counts[key] += 1
         return [math.nan] * n
@@ -307,7 +314,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
 def _detections(recs: list[dict[str, Any]], bad: _Bad) -> Detections:
     def when(r: dict[str, Any]) -> float:
         ft = r.get("frame_t")
-        return float(ft) if _is_number(ft) and math.isfinite(ft) else float(r["t"])
+        return float(ft) if _is_number(ft) and abs(ft) <= _MAX_T_S else float(r["t"])
 
     return Detections(
         t_s=np.array([when(r) for r in recs], dtype=np.float64),
@@ -625,6 +632,11 @@ def scene_pole(scene: Any) -> tuple[float, float, float | None] | None:
     else:
         base = scene.get("pole_base_ned_m", scene.get("pole_base_ned"))
         radius = scene.get("pole_radius_m")
-    if not (isinstance(base, list) and len(base) >= 2 and all(_is_number(x) for x in base[:2])):
+    if not (
+        isinstance(base, list)
+        and len(base) >= 2
+        and all(_is_number(x) and abs(x) <= _MAX_VALUE for x in base[:2])
+    ):
         return None
-    return float(base[0]), float(base[1]), float(radius) if _is_number(radius) else None
+    ok_radius = _is_number(radius) and 0.0 < radius <= 100.0
+    return float(base[0]), float(base[1]), float(radius) if ok_radius else None

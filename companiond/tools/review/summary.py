@@ -30,12 +30,18 @@ def _num(x: Any) -> float | None:
     return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else None
 
 
+def _radius(x: Any) -> float | None:
+    """A logged radius when it is plausible (0, 1000] m, else None (corrupt or absent)."""
+    r = _num(x)
+    return r if r is not None and 0.0 < r <= 1000.0 else None
+
+
 def protection_radius_m(flight: FlightLog, override: float | None = None) -> float | None:
     """r_z: the override, else run_start's, else the SITL truth's."""
     if override is not None:
         return override
     for rec in (flight.run_start, flight.sim.start if flight.sim else None):
-        if rec and (r := _num(rec.get("protection_radius_m"))) is not None and r > 0.0:
+        if rec and (r := _radius(rec.get("protection_radius_m"))) is not None:
             return r
     return None
 
@@ -45,7 +51,7 @@ def vehicle_radius_m(flight: FlightLog, override: float | None = None) -> float 
     if override is not None:
         return override
     for rec in (flight.sim.start if flight.sim else None, flight.run_start):
-        if rec and (r := _num(rec.get("vehicle_radius_m"))) is not None:
+        if rec and (r := _radius(rec.get("vehicle_radius_m"))) is not None:
             return r
     return None
 
@@ -296,7 +302,7 @@ def format_summary(s: dict[str, Any]) -> str:
     rows.append(("min range", f"{_f(rng['min_range_m'], unit=' m')} ({rng['source']})"))
     rows.append(("min clearance", _f(rng["min_clearance_m"], unit=" m")))
     b = s["breaches"]
-    label = f"breaches of r_z {_f(rz, '{:.2f}', ' m')}"
+    label = f"breaches of r_z {_f(rz, '{:g}', ' m')}"
     if b is None:
         rows.append((label, "n/a (protection radius unknown: --protection-radius-m)"))
     else:

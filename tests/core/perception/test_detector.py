@@ -1,0 +1,287 @@
+"""Pole detector: accuracy on known scenes, robustness to bad frames, clutter rejection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companiond.config.perception import DetectorConfig, PerceptionConfig
+from companiond.core.perception.camera import scale_rig
+from companiond.core.perception.detector import Detector
+from companiond.core.types import DepthFrame
+from companiond.sim.render import DepthNoise, DepthRenderer, render_rig
+from companiond.sim.scene import Blob, Pole, Scene, Wall
+
+CFG = PerceptionConfig()
+RANGE_TOL_M = 0.03  # the issue's range target (p95)
+BEARING_TOL_RAD = math.radians(0.5)
+
+
+@pytest.fixture(scope="module")
+def det() -> Detector:
+    return Detector(CFG)
+
+
+@pytest.fixture(scope="module")
+def renderers() -> list[DepthRenderer]:
+    return [DepthRenderer(c) for c in CFG.cameras]
+
+
+def _frames(  # type: ignore[no-untyped-def]
+    scene,
+    renderers,
+    north=-2.0,
+    east=0.0,
+    alt=3.0,
+    roll=0.0,
+    pitch=0.0,
+    yaw=0.0,
+    seed=1,
+    noise=None,
+    t=5.0,
+):
+    noise = noise if noise is not None else DepthNoise()
+    return render_rig(
+        scene,
+        CFG,
+        north,
+        east,
+        -alt,
+        roll,
+        pitch,
+        yaw,
+        t,
+        np.random.default_rng(seed),
+        noise,
+        renderers,
+    )
+
+
+def _truth(north: float, east: float, yaw: float) -> tuple[float, float]:
+    """Range and heading-frame bearing of a vertical pole at the origin."""
+    rng = math.hypot(north, east)
+    b = math.atan2(-east, -north) - yaw
+    return rng, math.atan2(math.sin(b), math.cos(b))
+
+
+POLE = Scene(pole=Pole(radius_m=0.25, height_m=8.0))
+
+
+@pytest.mark.parametrize(
+    ("north", "east", "yaw"),
+    [(-2.0, 0.0, 0.0), (-3.5, 1.0, 0.1), (-0.8, -0.3, -0.2), (1.5, 1.5, -2.0)],
+)
+def test_pole_range_and_bearing_to_the_centreline(det, renderers, north, east, yaw) -> None:  # type: ignore[no-untyped-def]
+    """A noisy pole is found at its centreline: range within 3 cm, bearing within 0.5 deg."""
+    obs = det.detect(_frames(POLE, renderers, north, east, yaw=yaw))
+    rng, brg = _truth(north, east, yaw)
+    assert obs.detected
+    assert obs.range_m == pytest.approx(rng, abs=RANGE_TOL_M)
+    assert abs(obs.bearing_rad - brg) < BEARING_TOL_RAD
+    assert 0.0 <= obs.confidence <= 1.0 and obs.n_points >= CFG.detector.min_points
+
+
+def test_exact_frames_give_the_exact_centreline(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Without noise the fitted centreline is within 3 mm and the radius within 3 mm."""
+    d = det.detect_detail(_frames(POLE, renderers, -2.3, 0.4, noise=DepthNoise.off()))
+    rng, brg = _truth(-2.3, 0.4, 0.0)
+    assert d.observation.range_m == pytest.approx(rng, abs=0.003)
+    assert abs(d.observation.bearing_rad - brg) < math.radians(0.1)
+    assert d.radius_m == pytest.approx(0.25, abs=0.003)
+
+
+def test_beats_the_papers_raw_peak_bin(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """The paper's peak bin is quantised and on the surface (> 5 cm off); ours is within 3 cm."""
+    d = det.detect_detail(_frames(POLE, renderers, -2.0, 0.0))
+    assert d.paper.detected
+    assert abs(d.paper.range_m - 2.0) > 0.05
+    assert abs(d.observation.range_m - 2.0) < RANGE_TOL_M
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_one_camera_carries_the_detection(det, renderers, which) -> None:  # type: ignore[no-untyped-def]
+    """With the other camera missing (None) one camera alone still finds the pole."""
+    frames = _frames(POLE, renderers, -2.0, 0.0)
+    only = [f if i == which else None for i, f in enumerate(frames)]
+    obs = det.detect(only)
+    assert obs.detected
+    assert obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
+
+
+def test_no_frames_is_a_valid_none(det) -> None:  # type: ignore[no-untyped-def]
+    """Both cameras missing, an empty list, or a non-sequence: a 'none' observation."""
+    for frames in ([None, None], [], None, 42):
+        obs = det.detect(frames, time_s=3.0)  # type: ignore[arg-type]
+        assert not obs.detected and obs.time_s == 3.0
+
+
+def test_all_invalid_depth_is_a_valid_none(det) -> None:  # type: ignore[no-untyped-def]
+    """Frames of zeros, of 65535 (beyond range) or just below min range give 'none'."""
+    for value in (0, 65535, 150):
+        frames = [DepthFrame(i, 1.0, np.full((480, 640), value, np.uint16)) for i in range(2)]
+        obs = det.detect(frames)
+        assert not obs.detected and obs.n_points == 0
+
+
+def test_nan_depth_is_invalid_not_fatal(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A float depth image (depth units) with NaN, inf and negative pixels still detects."""
+    frames = _frames(POLE, renderers, -2.0, 0.0)
+    bad = []
+    for f in frames:
+        d = f.depth.astype(np.float64)
+        d[::7, ::3] = np.nan
+        d[1::11, :] = np.inf
+        d[2::13, :] = -5.0
+        bad.append(DepthFrame(f.camera, f.time_s, d))  # type: ignore[arg-type]
+    obs = det.detect(bad)
+    assert obs.detected and obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
+    all_nan = [DepthFrame(i, 0.0, np.full((480, 640), np.nan)) for i in range(2)]
+    assert not det.detect(all_nan).detected  # type: ignore[arg-type]
+
+
+def test_bad_frames_are_rejected_with_a_reason(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Wrong shape, wrong dtype, unknown camera index, a duplicate: skipped, reasons given."""
+    good = _frames(POLE, renderers, -2.0, 0.0)
+    frames = [
+        DepthFrame(0, 0.0, np.zeros((240, 320), np.uint16)),  # wrong shape
+        DepthFrame(1, 0.0, np.zeros((480, 640), np.complex64)),  # type: ignore[arg-type]
+        DepthFrame(7, 0.0, good[0].depth),  # no such camera
+        good[1],
+        good[1],  # the same camera twice
+        "garbage",
+    ]
+    d = det.detect_detail(frames)  # type: ignore[arg-type]
+    assert d.observation.detected  # camera 1 alone
+    assert len(d.rejected) == 5
+    assert any("shape" in r for r in d.rejected) and any("unknown camera" in r for r in d.rejected)
+
+
+def test_time_defaults_to_the_newest_frame(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Without time_s the observation carries the newest usable frame's capture time."""
+    a, b = _frames(POLE, renderers, -2.0, 0.0)
+    frames = [DepthFrame(0, 4.0, a.depth), DepthFrame(1, 4.5, b.depth)]
+    assert det.detect(frames).time_s == 4.5
+    assert det.detect(frames, time_s=9.0).time_s == 9.0
+    assert math.isnan(det.detect([None, None]).time_s)
+
+
+def test_levelling_with_attitude(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Rolled 8 deg and pitched -10 deg, the levelled range is within 3 cm; unlevelled it is not
+    needed to be, and a NaN attitude falls back to no levelling without raising."""
+    frames = _frames(POLE, renderers, -2.5, 0.0, roll=math.radians(8), pitch=math.radians(-10))
+    obs = det.detect(frames, math.radians(8), math.radians(-10))
+    assert obs.detected and obs.range_m == pytest.approx(2.5, abs=RANGE_TOL_M)
+    d = det.detect_detail(frames, math.nan, 0.0)
+    assert any("attitude" in r for r in d.rejected)
+
+
+def test_ground_and_speckle_do_not_outvote_the_pole(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Ground 1.5 m below and 1% speckle: the pole still wins, within 3 cm."""
+    frames = _frames(POLE, renderers, -3.0, 0.5, alt=1.5, noise=DepthNoise(speckle_fraction=0.01))
+    obs = det.detect(frames)
+    rng, _ = _truth(-3.0, 0.5, 0.0)
+    assert obs.detected and obs.range_m == pytest.approx(rng, abs=RANGE_TOL_M)
+
+
+@pytest.mark.parametrize(
+    "scene",
+    [
+        Scene(pole=None, ground=True),
+        Scene(pole=None, ground=True, walls=(Wall((2.0, 0.0, -2.0), 180.0, 4.0, 4.0),)),
+        Scene(pole=None, ground=False, walls=(Wall((2.5, 0.5, -2.5), 140.0, 3.0, 5.0),)),
+        Scene(pole=None, ground=True, blobs=(Blob((2.0, 0.3, -1.0), 0.6),)),
+        Scene(pole=None, ground=True, blobs=(Blob((1.6, -0.2, -2.5), 0.9),)),
+    ],
+    ids=["ground", "wall-facing", "wall-oblique", "blob", "big-blob"],
+)
+def test_clutter_without_a_pole_is_not_a_pole(det, renderers, scene) -> None:  # type: ignore[no-untyped-def]
+    """Ground, walls and tree-like blobs alone are not reported as a pole."""
+    frames = _frames(scene, renderers, 0.0, 0.0, alt=2.5, noise=DepthNoise(speckle_fraction=0.005))
+    assert not det.detect(frames).detected
+
+
+def test_pole_in_front_of_a_wall(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A wall 1.5 m behind the pole does not pull the answer off the pole."""
+    scene = Scene(
+        pole=Pole(radius_m=0.25, height_m=8.0), walls=(Wall((1.8, 0.0, -2.5), 180.0, 6.0, 5.0),)
+    )
+    obs = det.detect(_frames(scene, renderers, -2.0, 0.0))
+    assert obs.detected and obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
+
+
+def test_nearest_of_two_poles(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Two poles in view: the nearer one (the one the vehicle can hit) is reported."""
+    scene = Scene(
+        pole=Pole(radius_m=0.25, height_m=8.0), extra_poles=(Pole((1.5, -1.0, 0.0), 0.3, 9.0),)
+    )
+    obs = det.detect(_frames(scene, renderers, -1.5, 0.0))
+    assert obs.detected and obs.range_m == pytest.approx(1.5, abs=RANGE_TOL_M)
+
+
+def test_pole_top_height_when_seen(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """The top 1 m above the vehicle at 3 m is reported (0.25 m); a top out of view is None."""
+    scene = Scene(pole=Pole(radius_m=0.25, height_m=6.0))
+    obs = det.detect(_frames(scene, renderers, -3.0, 0.0, alt=5.0))
+    assert obs.detected and obs.top_above_vehicle_m is not None
+    assert obs.top_above_vehicle_m == pytest.approx(1.0, abs=0.25)
+    tall = Scene(pole=Pole(radius_m=0.25, height_m=20.0), crossarm=None, wires=None)
+    obs = det.detect(_frames(tall, renderers, -2.0, 0.0, alt=5.0))
+    assert obs.detected and obs.top_above_vehicle_m is None
+
+
+def test_leaning_pole_centreline_at_vehicle_height(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Leaning 5 deg: the range is to the centreline where it crosses the vehicle's height."""
+    pole = Pole(
+        base_ned_m=(0.0, 0.0, 0.0), radius_m=0.3, height_m=9.0, tilt_deg=5.0, tilt_azimuth_deg=90.0
+    )
+    alt = 4.0
+    lean = alt * math.tan(math.radians(5.0))  # east of the base at the vehicle's height
+    obs = det.detect(_frames(Scene(pole=pole), renderers, -2.5, 0.0, alt=alt))
+    rng = math.hypot(2.5, lean)
+    assert obs.detected and obs.range_m == pytest.approx(rng, abs=RANGE_TOL_M)
+    assert abs(obs.bearing_rad - math.atan2(lean, 2.5)) < BEARING_TOL_RAD
+
+
+def test_deterministic(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """The same frames give the same observation (no hidden state between calls)."""
+    frames = _frames(POLE, renderers, -2.0, 0.3)
+    a = det.detect(frames)
+    det.detect(_frames(Scene(pole=None), renderers))
+    b = det.detect(frames)
+    assert a == b
+
+
+@pytest.mark.parametrize("refine", ["centroid", "none"])
+def test_other_refinements(renderers, refine) -> None:  # type: ignore[no-untyped-def]
+    """'centroid' is within 6 cm (prior radius 0.3 vs 0.25), 'none' is the paper's raw bin."""
+    cfg = CFG.model_copy(update={"detector": DetectorConfig(refine=refine)})
+    d = Detector(cfg).detect_detail(_frames(POLE, renderers, -2.0, 0.0))
+    assert d.observation.detected
+    if refine == "none":
+        assert d.observation == d.paper
+    else:
+        assert d.observation.range_m == pytest.approx(2.0, abs=0.06)
+
+
+def test_low_resolution_rig() -> None:
+    """The 160x120 binned rig (campaign) still finds the pole within 3 cm."""
+    cfg = scale_rig(CFG, 4)
+    rends = [DepthRenderer(c) for c in cfg.cameras]
+    frames = render_rig(
+        POLE,
+        cfg,
+        -2.0,
+        0.0,
+        -3.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        np.random.default_rng(2),
+        DepthNoise(),
+        rends,
+    )
+    obs = Detector(cfg).detect(frames)
+    assert obs.detected and obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
