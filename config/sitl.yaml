@@ -112,7 +112,8 @@ perception:
     max_radius_m: 0.5            # ... upper bound (a wall fits as a huge radius), m
     max_curvature: 0.1           # max |d2 radius / d height2| of the fit, 1/m (a sphere fails)
     max_rms_m: 0.02              # max RMS residual of the fit at close range, m
-    rms_per_m2: 0.003            # ... plus this per m^2 of range (stereo noise grows as z^2), m
+    rms_per_m2: 0.003            # ... plus this per m^2 of range (stereo noise ~ z^2 / fx), m,
+                                 # for fx = 554 px; scaled by 554 / fx for coarser cameras
     trim_m: 0.03                 # fit residual beyond which a point is an outlier (or 3 RMS), m
     max_tilt_deg: 10.0           # max credible pole lean, deg
     max_candidates: 4            # columns examined per frame pair, best score first

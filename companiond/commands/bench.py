@@ -6,6 +6,7 @@ import argparse
 import importlib
 import json
 import math
+import os
 import sys
 from typing import Any
 
@@ -52,14 +53,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     pp.add_argument(
         "--config", metavar="FILE", help="companiond YAML whose perception section to use"
     )
+    pp.add_argument(
+        "--reference-threads",
+        type=int,
+        metavar="N",
+        help="limit Open3D (OpenMP) to N threads; default: Open3D's own choice (all cores); "
+        "our detector is single-threaded",
+    )
     pp.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     pp.set_defaults(_bench=_perception)
+    # bench_loop is imported only when run; its own parser reads everything after "loop" (no
+    # option is this parser's own: prefix "+" so that "--json" or "--help" pass through).
     pl = sub.add_parser(
         "loop",
         help="daemon end-to-end timing over loopback (companiond.tools.bench_loop)",
         add_help=False,
+        prefix_chars="+",
     )
-    pl.add_argument("loop_args", nargs=argparse.REMAINDER, help="arguments of bench loop")
+    pl.add_argument("loop_args", nargs="*", help="arguments of bench loop (see bench loop --help)")
     pl.set_defaults(_bench=_loop)
 
 
@@ -82,6 +93,17 @@ def _loop(args: argparse.Namespace) -> int:
     parser = argparse.ArgumentParser(prog="companiond bench loop", description=mod.__doc__)
     mod.add_arguments(parser)
     return int(mod.main(parser.parse_args(args.loop_args)))
+
+
+def _no_nan(v: Any) -> Any:
+    """JSON-safe copy: NaN / inf (a figure with no samples) become null."""
+    if isinstance(v, dict):
+        return {k: _no_nan(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_no_nan(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def _check(latency: dict[str, Any], accuracy: dict[str, Any] | None) -> dict[str, Any]:
@@ -110,6 +132,17 @@ def _check(latency: dict[str, Any], accuracy: dict[str, Any] | None) -> dict[str
 
 
 def _perception(args: argparse.Namespace) -> int:
+    if args.reference_threads is not None:
+        if args.reference_threads < 1:
+            print("bench perception: --reference-threads must be >= 1", file=sys.stderr)
+            return 2
+        if "open3d" in sys.modules:
+            print(
+                "bench perception: open3d already imported, cannot limit threads", file=sys.stderr
+            )
+            return 2
+        # OpenMP reads this when Open3D loads.
+        os.environ["OMP_NUM_THREADS"] = str(args.reference_threads)
     from companiond.config import ConfigError, load_config
     from companiond.config.perception import PerceptionConfig
     from companiond.tools import bench_perception as bp
@@ -129,22 +162,36 @@ def _perception(args: argparse.Namespace) -> int:
     latency = bp.latency_benchmark(
         cfg, repeats=args.repeats, n_pairs=args.pairs, seed=args.seed, progress=progress
     )
-    accuracy = None
+    accuracy = above = None
     if args.accuracy:
+        from companiond.sim.scenegen import ABOVE_TOP
+
         _, accuracy = bp.accuracy_suite(
             cfg, args.seed, args.scenes, args.empty, with_reference=True, progress=progress
         )
+        # Outside the envelope, informational: views from above the pole top.
+        _, above = bp.accuracy_suite(
+            cfg, args.seed + 1000, max(1, args.scenes // 5), 0, progress=progress, env=ABOVE_TOP
+        )
     targets = _check(latency, accuracy)
+    threads = os.environ.get("OMP_NUM_THREADS", "Open3D default")
     if args.json:
-        out: dict[str, Any] = {"latency": latency, "targets": targets}
+        out: dict[str, Any] = {
+            "latency": latency,
+            "targets": targets,
+            "reference_threads": threads,
+            "cpu_count": os.cpu_count(),
+        }
         if accuracy is not None:
             out["accuracy"] = {
                 "seed": args.seed,
                 "min_pole_pixels": bp.MIN_POLE_PIXELS,
                 "pipelines": accuracy,
+                "above_top_informational": above,
             }
-        print(json.dumps(out, indent=2, allow_nan=True))
+        print(json.dumps(_no_nan(out), indent=2, allow_nan=False))
         return 0
+    print(f"Open3D threads: {threads} (machine: {os.cpu_count()} cores); our detector: 1 thread")
     print(bp.format_latency(latency))
     if accuracy is not None:
         print()
@@ -153,6 +200,13 @@ def _perception(args: argparse.Namespace) -> int:
             "without; ours = flight detector, paper = its raw 25 cm peak bin, reference = Open3D):"
         )
         print(bp.format_accuracy(accuracy))
+        if above is not None:
+            print()
+            print(
+                f"Outside the envelope, informational: {max(1, args.scenes // 5)} views from up to "
+                "1.5 m above the pole top (seed + 1000):"
+            )
+            print(bp.format_accuracy(above))
     print()
     print("Targets (issue 3):")
     for key, t in targets.items():

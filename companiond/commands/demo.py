@@ -59,8 +59,19 @@ def main(args: argparse.Namespace) -> int:
         base = ControlConfig.model_validate(
             {**base.model_dump(), "protection_radius_m": args.protection_radius}
         )
-    if not (args.tau >= 0 and args.delay >= 0 and args.rate > 0 and args.start > 0):
-        print("demo: --tau, --delay >= 0 and --rate, --start > 0 required", file=sys.stderr)
+    if not (
+        args.tau >= 0
+        and args.delay >= 0
+        and args.orbit_s >= 0
+        and args.rate > 0
+        and args.start > 0
+        and args.approach_s * args.rate >= 1  # at least one control step of approach
+    ):
+        print(
+            "demo: --tau, --delay, --orbit-s >= 0 and --rate, --start, --approach-s > 0 "
+            "(at least one control period) required",
+            file=sys.stderr,
+        )
         return 2
     laws = ["barrier", "paper"] if args.law == "both" else [args.law]
     r_z = base.protection_radius_m
@@ -119,14 +130,16 @@ def main(args: argparse.Namespace) -> int:
             f"  approach min range {a_min.range_m:.4f} m at t {a_min.time_s:.2f} s "
             f"(r_z {r_z:g} m, {a_min.range_m - r_z:+.4f} m), final {approach[-1].range_m:.3f} m"
         )
-        seq = sequence(orbit, None)
-        print(f"  orbit states ({len(seq)} changes): " + " ".join(seq[:40]))
-        print(
-            f"  orbit arc {arc:.1f} deg, range {min(o_rng):.3f}..{max(o_rng):.3f} m "
-            f"(start {o_rng[0]:.3f} m), max |bearing| "
-            f"{math.degrees(max(abs(r.bearing_rad) for r in orbit)):.1f} deg"
-        )
-        overall = min(a_min.range_m, min(o_rng))
+        overall = a_min.range_m
+        if orbit:  # --orbit-s 0 skips the orbit
+            seq = sequence(orbit, None)
+            print(f"  orbit states ({len(seq)} changes): " + " ".join(seq[:40]))
+            print(
+                f"  orbit arc {arc:.1f} deg, range {min(o_rng):.3f}..{max(o_rng):.3f} m "
+                f"(start {o_rng[0]:.3f} m), max |bearing| "
+                f"{math.degrees(max(abs(r.bearing_rad) for r in orbit)):.1f} deg"
+            )
+            overall = min(overall, min(o_rng))
         summary.append((law, overall))
     print()
     for law, r_min in summary:

@@ -13,8 +13,12 @@ DEFAULT_SPEEDUP = 4.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of sitl."""
-    p.add_argument("--scenario", default="paper-sim", help="name in sitl_fixtures/scenarios or path")
-    p.add_argument("--law", choices=("paper", "barrier"), default=None, help="default: the config's")
+    p.add_argument(
+        "--scenario", default="paper-sim", help="name in sitl_fixtures/scenarios or path"
+    )
+    p.add_argument(
+        "--law", choices=("paper", "barrier"), default=None, help="default: the config's"
+    )
     p.add_argument(
         "--speedup", type=float, default=DEFAULT_SPEEDUP, help="simulated seconds per wall second"
     )

@@ -78,7 +78,7 @@ class DetectorConfig(Section):
         0.003,
         ge=0.0,
         le=0.1,
-        description="added to max_rms_m per m^2 of range (stereo noise ~ z^2)",
+        description="added to max_rms_m per m^2 of range (stereo noise ~ z^2 / fx), at fx = 554 px",
     )
     trim_m: float = Field(
         0.03, gt=0.0, le=0.5, description="fit residual beyond which a point is out"

@@ -12,8 +12,9 @@ Definitions (docs/review.md repeats them for users):
   (the last sample when the series ends inside); its *depth* is ``r_z - min range`` within it.
 - *Clearance* is ``range - pole radius - vehicle radius`` (the gap between the vehicle's bounding
   circle and the pole surface); negative means contact.
-- *Time in state*: each sample holds its value until the next sample; the last sample holds for
-  the median sample period.
+- *Time in state*: each sample holds its value until the next sample, but for at most
+  :data:`MAX_HOLD_PERIODS` median sample periods (a longer gap is missing data, e.g. a clock jump
+  or logging stopped, not time spent in that state); the last sample holds for the median period.
 - A *missed-detection gap* starts at the first detector result that did not see the pole and ends at
   the next result that did. Only gaps between two detections count: before the first detection and
   after the last one the pole is usually just out of range or out of view.
@@ -136,15 +137,22 @@ def nanmin_or_none(values: ArrayLike) -> float | None:
     return float(np.min(v)) if v.size else None
 
 
+MAX_HOLD_PERIODS = 10.0
+
+
 def sample_durations_s(t_s: ArrayLike) -> NDArray[np.float64]:
-    """How long each sample holds: until the next one; the last for the median period."""
+    """How long each sample holds: until the next one, capped at :data:`MAX_HOLD_PERIODS` median
+    periods; the last for the median period."""
     t = np.asarray(t_s, dtype=np.float64)
     if t.size == 0:
         return t.copy()
     if t.size == 1:
         return np.zeros(1)
     d = np.diff(t)
-    return np.append(d, float(np.median(d)))
+    med = float(np.median(d))
+    if med > 0.0:
+        d = np.minimum(d, MAX_HOLD_PERIODS * med)
+    return np.append(d, med)
 
 
 def time_in_states_s(t_s: ArrayLike, states: Iterable[int]) -> dict[int, float]:

@@ -13,7 +13,8 @@ What lives here (docs/daemon.md):
 - **RC** through :func:`companiond.core.rc.map_rc`. Failsafes ``rc_stale`` (no RC_CHANNELS for
   ``rc.stale_timeout_s``), ``rc_invalid`` (chancount 0 or a mapped channel invalid) and
   ``rc_failsafe`` (STATUSTEXT "Radio Failsafe" via :meth:`Controller.on_rc_failsafe`, or HEARTBEAT
-  system_status CRITICAL) pass ``stick=None`` to the core: a zero request, i.e. hold.
+  system_status CRITICAL) pass ``stick=None`` to the core: a zero request, i.e. hold. A reported
+  RC failsafe lasts until ``on_rc_failsafe(t, False)``.
 - **Autopilot lost** (``heartbeat_lost``, no HEARTBEAT for ``mavlink.heartbeat_timeout_s``): Inspect
   is disabled, nothing is streamed; when HEARTBEATs return, Inspect restarts in State 1.
 - **PX4 pre-stream.** With ``mavlink.autopilot: px4`` zero-velocity setpoints stream at the setpoint
@@ -249,6 +250,11 @@ class Controller:
     def next_setpoint_due_s(self) -> float | None:
         """When the next scheduled setpoint is due (None: not streaming)."""
         return self._next_sp
+
+    @property
+    def rc_failsafe_reported(self) -> bool:
+        """The last RC failsafe report (:meth:`on_rc_failsafe`)."""
+        return self._rc_failsafe_reported
 
     @property
     def active_failsafes(self) -> tuple[str, ...]:

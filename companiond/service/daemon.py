@@ -133,6 +133,7 @@ class Daemon:
         self._last_watchdog = -1e9
         self._status = ""
         self._obs_frame_t: float | None = None  # capture time of a detection not yet sent
+        self._ap_mode: int | None = None  # the autopilot's custom_mode in its last HEARTBEAT
         self.on_setpoint: list[Callable[[TickOutput, float, int], None]] = []
         self.frame_to_setpoint_ms: deque[float] = deque(maxlen=100_000)
         self.loop_ms: deque[float] = deque(maxlen=100_000)
@@ -220,7 +221,18 @@ class Daemon:
         if mtype == "HEARTBEAT":
             if msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
                 return  # a GCS or another companion forwarded by the autopilot
-            c.on_heartbeat(clock.now(), msg.custom_mode, msg.base_mode, msg.system_status)
+            t = clock.now()
+            if (
+                c.rc_failsafe_reported
+                and msg.custom_mode != self._ap_mode
+                and msg.custom_mode in cfg.offboard_modes
+                and msg.system_status != mavlink2.MAV_STATE_CRITICAL
+            ):
+                # a lost "Radio Failsafe Cleared" must not latch the hold forever: the pilot
+                # switching into the offboard mode again with the autopilot healthy clears it
+                c.on_rc_failsafe(t, False)
+            self._ap_mode = msg.custom_mode
+            c.on_heartbeat(t, msg.custom_mode, msg.base_mode, msg.system_status)
             fresh = True
         elif mtype == "RC_CHANNELS":
             clock.on_autopilot_time(msg.time_boot_ms)

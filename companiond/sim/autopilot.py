@@ -273,7 +273,13 @@ class AutopilotCore:
             self._guided = _Guided()
 
     def on_set_position_target_local_ned(
-        self, coordinate_frame: int, type_mask: int, vx: float, vy: float, vz: float, yaw_rate: float
+        self,
+        coordinate_frame: int,
+        type_mask: int,
+        vx: float,
+        vy: float,
+        vz: float,
+        yaw_rate: float,
     ) -> None:
         """SET_POSITION_TARGET_LOCAL_NED (#84): velocity + yaw rate targets in GUIDED only."""
         if self.mode != GUIDED or not self.armed:
@@ -526,7 +532,9 @@ class AutopilotPeer:
                 msg.coordinate_frame, msg.type_mask, msg.vx, msg.vy, msg.vz, msg.yaw_rate
             )
         elif kind == "COMMAND_LONG":
-            res = core.on_command_long(msg.command, [getattr(msg, f"param{i}") for i in range(1, 8)])
+            res = core.on_command_long(
+                msg.command, [getattr(msg, f"param{i}") for i in range(1, 8)]
+            )
             self.send(CommandAck(msg.command, res))
         elif kind == "SET_MODE":
             core.set_mode(int(msg.custom_mode))
@@ -590,7 +598,7 @@ async def run_paced(
     core = peer.core
     t0_wall = now()
     t0_sim = core.time_s
-    while core.time_s < until_s:
+    while core.time_s < until_s - 1e-9:
         t_next = min(until_s, core.time_s + step_s)
         if before_step is not None:
             before_step(core.time_s)

@@ -45,7 +45,7 @@ from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_ran
 
 STEP_S = 0.005
 TRUTH_RATE_HZ = 100.0
-SIM_LOG_RATE_HZ = 20.0
+SIM_LOG_RATE_HZ = TRUTH_RATE_HZ  # every truth sample: the summary is what the log recomputes
 
 DetectFn = Callable[[Sequence[DepthFrame | None], float, float, float], PoleObservation]
 
@@ -141,7 +141,7 @@ def fly(
     link = scn.link_delay_s
     to_daemon: deque[tuple[float, Any]] = deque()
     to_ap: deque[tuple[float, tuple[float, float, float, float]]] = deque()
-    frames_due: deque[tuple[float, float, list[DepthFrame] | None]] = deque()
+    frames_due: deque[tuple[float, float, list[DepthFrame]]] = deque()
     cam_period = 1.0 / scn.sensor.rate_hz
     latency = scn.sensor.latency_s
     next_cap = 0.0
@@ -265,7 +265,6 @@ def fly(
         fresh_obs = False
         while frames_due and frames_due[0][0] <= t + 1e-9:
             _, tc, frames = frames_due.popleft()
-            assert frames is not None
             for f in frames:
                 ctl.on_camera_frame(tc, f.camera)
             ok = ctl.cameras_ok(t)
@@ -338,5 +337,13 @@ def fly(
     )
     if record:
         log.sim.append({"event": "sim_end", "t": t, **summary})
-        log.daemon.append({"event": "run_end", "t": t, "reason": "scenario end", "ticks": len(tick_t), "duration_s": t})
+        log.daemon.append(
+            {
+                "event": "run_end",
+                "t": t,
+                "reason": "scenario end",
+                "ticks": len(tick_t),
+                "duration_s": t,
+            }
+        )
     return summary, log

@@ -76,6 +76,15 @@ def daemon_config(
     return d
 
 
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the parent dies (Linux prctl PR_SET_PDEATHSIG), so a killed
+    ``companiond sitl`` never leaves an orphan daemon behind."""
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+
+
 def _find_log(log_dir: Path, pid: int, since: float) -> Path | None:
     for p in sorted(log_dir.glob("companiond-*.jsonl")):
         if p.name.endswith(".sim.jsonl") or p.stat().st_mtime < since - 1.0:
@@ -125,11 +134,14 @@ async def fly_loopback(
     cfg_path = log_dir / f".sitl-{os.getpid()}.yaml"
     cfg_path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
     t_wall0 = time.time()
-    out = subprocess.DEVNULL if quiet else None
+    err_path = log_dir / f".sitl-{os.getpid()}.stderr"
+    # a file, not a pipe: it never fills up; closed in the finally below
+    err_file = open(err_path, "wb") if quiet else None  # noqa: SIM115
     proc = subprocess.Popen(
         [sys.executable, "-m", "companiond", "run", "--config", str(cfg_path)],
-        stdout=out,
-        stderr=subprocess.PIPE if quiet else None,
+        stdout=subprocess.DEVNULL if quiet else None,
+        stderr=err_file,
+        preexec_fn=_die_with_parent,
     )
     r_z = cfg.control.protection_radius_m
     pilot = scn.make_pilot(r_z)
@@ -181,7 +193,7 @@ async def fly_loopback(
         settle_until: float | None = None
         while True:
             if proc.poll() is not None:
-                err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+                err = err_path.read_text(errors="replace") if err_file is not None else ""
                 raise RuntimeError(f"the daemon exited with {proc.returncode}: {err[-2000:]}")
             if time.monotonic() > t_dead:
                 raise RuntimeError("the daemon did not ask for its streams in time")
@@ -203,15 +215,23 @@ async def fly_loopback(
                 proc.kill()
                 proc.wait()
         await peer.close()
+        if err_file is not None:
+            err_file.close()
         with contextlib.suppress(OSError):
             cfg_path.unlink()
+            err_path.unlink()
     daemon_log = _find_log(log_dir, proc.pid, t_wall0)
     if daemon_log is None:
         raise RuntimeError(f"no daemon log for pid {proc.pid} in {log_dir}")
     # contacts with their deepest overlap
     sim = [r for r in sim if r["event"] != "contact"]
     sim.extend(
-        {"event": "contact", "t": round(c.time_s, 4), "object": c.object, "depth_m": round(c.depth_m, 4)}
+        {
+            "event": "contact",
+            "t": round(c.time_s, 4),
+            "object": c.object,
+            "depth_m": round(c.depth_m, 4),
+        }
         for c in contacts.contacts
     )
     sim_log = daemon_log.with_name(daemon_log.name[: -len(".jsonl")] + ".sim.jsonl")

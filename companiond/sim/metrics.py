@@ -113,10 +113,19 @@ def summarize_logs(
         raise ValueError(f"{sim_log}: no sim_start record")
     states = [r for r in sim if r.get("event") == "sim_state"]
     st_t = [float(r["t"]) for r in states]
-    st_r = [float(r["range_true_m"]) if r.get("range_true_m") is not None else math.nan for r in states]
+    st_r = [
+        float(r["range_true_m"]) if r.get("range_true_m") is not None else math.nan for r in states
+    ]
     contacts = [r for r in sim if r.get("event") == "contact"]
-    ticks = [r for r in dae if r.get("event") == "tick"]
-    dets = [r for r in dae if r.get("event") == "detection"]
+    # the daemon runs before and after the scenario (start-up, shutdown): only the flight counts
+    t_lo = st_t[0] if st_t else -math.inf
+    t_hi = st_t[-1] if st_t else math.inf
+    ticks = [r for r in dae if r.get("event") == "tick" and t_lo <= float(r["t"]) <= t_hi]
+    dets = [
+        r
+        for r in dae
+        if r.get("event") == "detection" and t_lo <= float(r.get("frame_t") or r["t"]) <= t_hi
+    ]
     det_t = [float(d.get("frame_t") or d.get("t") or 0.0) for d in dets]
     rr = np.interp(det_t, st_t, st_r) if st_t and det_t else np.zeros(len(det_t))
     scene = start.get("scene") or {}
@@ -190,10 +199,18 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         return {"flights": 0}
     deep = np.array([float(r["breaches_deepest_m"]) for r in rows])
     cnt = np.array([int(r["breaches_count"]) for r in rows])
-    clr = np.array([math.nan if r["min_clearance_m"] in (None, "") else float(r["min_clearance_m"]) for r in rows])
+    clr = np.array(
+        [
+            math.nan if r["min_clearance_m"] in (None, "") else float(r["min_clearance_m"])
+            for r in rows
+        ]
+    )
     con = np.array([int(r["contacts"]) for r in rows])
     det = np.array(
-        [math.nan if r["detection_rate"] in (None, "") else float(r["detection_rate"]) for r in rows]
+        [
+            math.nan if r["detection_rate"] in (None, "") else float(r["detection_rate"])
+            for r in rows
+        ]
     )
     pct = fm.percentiles(clr, (1.0, 5.0, 50.0)) or {}
     return {

@@ -34,10 +34,19 @@ from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
 from companiond.sim.vehicle import VehicleParams, WindParams
 
 BASE_CONFIG = REPO_ROOT / "config" / "sitl.yaml"
-PILOT_KINDS = ("full_stick", "diagonal", "spiral_in", "panic_reversal", "outside_view", "stick_in_zone")
+PILOT_KINDS = (
+    "full_stick",
+    "diagonal",
+    "spiral_in",
+    "panic_reversal",
+    "outside_view",
+    "stick_in_zone",
+)
 
 
-def random_scenario(seed: int, run: int, duration_s: float = 60.0) -> tuple[Scenario, dict[str, Any]]:
+def random_scenario(
+    seed: int, run: int, duration_s: float = 60.0
+) -> tuple[Scenario, dict[str, Any]]:
     """One random flight and the parameters that describe it (CSV columns)."""
     rng = np.random.default_rng([seed, run])
     u = rng.uniform

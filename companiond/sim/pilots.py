@@ -236,7 +236,9 @@ class AdversarialPilot:
         if k == "diagonal":
             return PilotInput(forward=self.forward, right=self.side * self.lateral, inspect=True)
         if k == "spiral_in":
-            return PilotInput(forward=0.5 * self.forward, right=self.side * self.lateral, inspect=True)
+            return PilotInput(
+                forward=0.5 * self.forward, right=self.side * self.lateral, inspect=True
+            )
         if k == "stick_in_zone":
             if self._phase == "in" and rng < self.protection_radius_m + 0.2:
                 self._phase = "hold"

@@ -54,7 +54,10 @@ class DepthNoise:
     ``subpixel_px`` and ``baseline_m`` set ``sigma_z = z^2 * subpixel / (fx * baseline)``; D435:
     baseline 50 mm, subpixel about 0.08 px. ``hole_fraction`` of pixels are dropped at random,
     ``edge_holes`` adds the stereo occlusion band at depth edges, ``speckle_fraction`` of pixels get
-    a uniformly random depth in the camera's valid range.
+    a uniformly random depth in the camera's valid range. ``focal_px`` overrides the focal length
+    in the noise model: set it to the full-resolution camera's fx when a binned camera
+    (:func:`~companiond.core.perception.camera.scale_camera`) stands in for it, so the metric noise
+    stays that of the real camera (binning would otherwise multiply it by the factor).
     """
 
     enabled: bool = True
@@ -63,8 +66,11 @@ class DepthNoise:
     hole_fraction: float = 0.01
     edge_holes: bool = True
     speckle_fraction: float = 0.0
+    focal_px: float | None = None  # focal length of the noise model; None: the camera's own fx
 
     def __post_init__(self) -> None:
+        if self.focal_px is not None and not self.focal_px > 0.0:
+            raise ValueError(f"focal_px must be > 0, got {self.focal_px}")
         if not (self.subpixel_px >= 0.0 and self.baseline_m > 0.0):
             raise ValueError("subpixel_px must be >= 0 and baseline_m > 0")
         for name in ("hole_fraction", "speckle_fraction"):
@@ -78,8 +84,10 @@ class DepthNoise:
         return DepthNoise(enabled=False)
 
     def sigma_m(self, z_m: float, fx_px: float) -> float:
-        """Standard deviation of the depth noise at depth ``z_m`` (m)."""
-        return z_m * z_m * self.subpixel_px / (fx_px * self.baseline_m)
+        """Standard deviation of the depth noise at depth ``z_m`` (m) for a camera of ``fx_px``
+        (``focal_px`` wins when set)."""
+        f = self.focal_px if self.focal_px is not None else fx_px
+        return z_m * z_m * self.subpixel_px / (f * self.baseline_m)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -332,7 +340,7 @@ class DepthRenderer:
             _noisy_quantise(
                 z,
                 rng,
-                noise.subpixel_px / (cam.fx * noise.baseline_m),
+                noise.sigma_m(1.0, cam.fx),
                 cam.fx * noise.baseline_m if noise.edge_holes else 0.0,
                 noise.hole_fraction,
                 noise.speckle_fraction,

@@ -65,11 +65,12 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
         if not isinstance(d["ground"], bool):
             raise ScenarioError(f"{where}.ground: a boolean is required")
         kw["ground"] = d["ground"]
-    for key, cls in (("walls", Wall), ("extra_poles", Pole), ("blobs", Blob)):
+    lists: tuple[tuple[str, type], ...] = (("walls", Wall), ("extra_poles", Pole), ("blobs", Blob))
+    for key, lcls in lists:
         items = d.get(key) or []
         if not isinstance(items, list):
             raise ScenarioError(f"{where}.{key}: a list is required")
-        kw[key] = tuple(_dc_from(cls, it, f"{where}.{key}[{i}]") for i, it in enumerate(items))
+        kw[key] = tuple(_dc_from(lcls, it, f"{where}.{key}[{i}]") for i, it in enumerate(items))
     scene = Scene(**kw)
     if scene.pole is not None and not (scene.pole.radius_m > 0 and scene.pole.height_m > 0):
         raise ScenarioError(f"{where}.pole: radius_m and height_m must be > 0")
@@ -178,9 +179,9 @@ class Scenario:
     vehicle: VehicleParams
     start_ned_m: tuple[float, float, float]
     start_yaw_rad: float
-    wind: WindParams = WindParams()
+    wind: WindParams = field(default_factory=WindParams)
     gusts: tuple[tuple[float, tuple[float, float, float], float], ...] = ()  # (t, vec, dur)
-    sensor: SensorSpec = SensorSpec()
+    sensor: SensorSpec = field(default_factory=SensorSpec)
     link_delay_s: float = 0.01
     control: Mapping[str, Any] = field(default_factory=dict)
     pilot: Mapping[str, Any] = field(default_factory=dict)
@@ -310,7 +311,14 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
     else:  # face the pole, offset by yaw_off_deg
         off = math.radians(_num(start, "yaw_off_deg", f"{where}.start", 0.0))
         yaw = math.atan2(pole_ne[1] - start_ned[1], pole_ne[0] - start_ned[0]) + off
-    unknown = set(start) - {"ned_m", "range_m", "azimuth_deg", "altitude_m", "yaw_deg", "yaw_off_deg"}
+    unknown = set(start) - {
+        "ned_m",
+        "range_m",
+        "azimuth_deg",
+        "altitude_m",
+        "yaw_deg",
+        "yaw_off_deg",
+    }
     if unknown:
         raise ScenarioError(f"{where}.start: unknown key(s) {sorted(unknown)}")
     w = dict(d.get("wind") or {})
@@ -325,7 +333,11 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
         if not (isinstance(vec, list) and len(vec) == 3):
             raise ScenarioError(f"{gw}.vel_ned_m_s: [n, e, d] required")
         gusts.append(
-            (_num(g, "t_s", gw), (float(vec[0]), float(vec[1]), float(vec[2])), _num(g, "duration_s", gw))
+            (
+                _num(g, "t_s", gw),
+                (float(vec[0]), float(vec[1]), float(vec[2])),
+                _num(g, "duration_s", gw),
+            )
         )
     s = dict(d.get("sensor") or {})
     drops = s.pop("dropouts", []) or []
@@ -344,11 +356,17 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
         if extra:
             raise ScenarioError(f"{where}.pilot: unknown key(s) {sorted(extra)}")
         try:
-            pilot["segments"] = parse_segments(pilot.get("segments") or [], f"{where}.pilot.segments")
+            pilot["segments"] = parse_segments(
+                pilot.get("segments") or [], f"{where}.pilot.segments"
+            )
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
     else:
-        names = {f.name for f in fields(AdversarialPilot)} - {"kind", "pole_ne_m", "protection_radius_m"}
+        names = {f.name for f in fields(AdversarialPilot)} - {
+            "kind",
+            "pole_ne_m",
+            "protection_radius_m",
+        }
         names = {n for n in names if not n.startswith("_")}
         extra = set(pilot) - names - {"kind"}
         if extra:
@@ -400,6 +418,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     p = resolve_scenario(str(name_or_path))
     if not p.exists():
         raise ScenarioError(
-            f"scenario {name_or_path!r}: no such file {p}; available: {', '.join(available_scenarios())}"
+            f"scenario {name_or_path!r}: no such file {p}; "
+            f"available: {', '.join(available_scenarios())}"
         )
     return scenario_from_dict(_read_yaml(p), p.parent, str(p))

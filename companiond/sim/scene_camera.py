@@ -80,8 +80,19 @@ class SceneCameraSource:
         self._closed = asyncio.Event()
 
     async def start(self) -> None:
-        """Nothing to open; compile the renderer now (first use), not in the first frame."""
+        """Load the renderer's and the detector's compiled kernels now (numba's cache, ~1 s),
+        so the first simulated seconds are not flown blind. The daemon awaits this before it
+        talks to the autopilot."""
         self._closed.clear()
+        await asyncio.get_running_loop().run_in_executor(None, self._warm)
+
+    def _warm(self) -> None:
+        from companiond.core.perception.detector import Detector
+
+        pose = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        frames = self._render(pose, 0.0, -1)
+        # numba dispatchers are per process: one detection compiles/loads them for the daemon's
+        Detector(self.cfg.perception).detect(frames, 0.0, 0.0, time_s=0.0)
 
     async def close(self) -> None:
         """Stop delivering."""

@@ -145,7 +145,8 @@ class Wind:
             az = float(self._rng.uniform(-math.pi, math.pi))
             vec = (amp * math.cos(az), amp * math.sin(az), 0.0)
             self._gusts.append(_Gust(self._next_gust_s, p.gust_duration_s, vec))
-            self._next_gust_s = self._draw_next(self._next_gust_s)
+            # gusts do not overlap: "up to gust_max" holds for the discrete gusts' sum
+            self._next_gust_s = self._draw_next(self._next_gust_s + p.gust_duration_s)
         w = [p.mean_ned_m_s[i] + self._turb[i] for i in range(3)]
         alive = []
         for g in self._gusts:
@@ -340,7 +341,9 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + u * ab)))
 
 
-def _box_dist(p: np.ndarray, centre: np.ndarray, axes: list[np.ndarray], half: list[float]) -> float:
+def _box_dist(
+    p: np.ndarray, centre: np.ndarray, axes: list[np.ndarray], half: list[float]
+) -> float:
     d = p - centre
     q = [abs(float(d @ ax)) - h for ax, h in zip(axes, half, strict=True)]
     outside = math.sqrt(sum(max(x, 0.0) ** 2 for x in q))

@@ -2,7 +2,7 @@
 name: diagonal
 description: "diagonal approach (full forward + full right), aimed at the pole"
 duration_s: 40
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 9.0, azimuth_deg: -90.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

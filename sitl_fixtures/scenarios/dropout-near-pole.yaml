@@ -3,7 +3,7 @@
 name: dropout-near-pole
 description: "missed-detection burst at the zone edge with full stick"
 duration_s: 24
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 7.0, azimuth_deg: -90.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

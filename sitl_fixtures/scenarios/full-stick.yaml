@@ -3,7 +3,7 @@
 name: full-stick
 description: "full forward stick at the pole, 100 ms latency, 20 % dropout, 5 m/s gusts"
 duration_s: 40
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: s800}
 start: {range_m: 9.0, azimuth_deg: -90.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

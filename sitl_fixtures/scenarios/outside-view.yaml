@@ -3,7 +3,7 @@
 name: outside-view
 description: "approach from outside the cameras' view, turning toward the pole"
 duration_s: 40
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 8.0, azimuth_deg: 135.0, altitude_m: 3.0, yaw_off_deg: 60.0}
 control: {protection_radius_m: 2.0}

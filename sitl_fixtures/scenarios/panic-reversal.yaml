@@ -2,7 +2,7 @@
 name: panic-reversal
 description: "stick reversal in panic near the zone, repeated"
 duration_s: 40
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: s800}
 start: {range_m: 8.0, azimuth_deg: 0.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

@@ -2,7 +2,7 @@
 name: spiral-in
 description: "spiral in: lateral stick with half forward"
 duration_s: 40
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 6.0, azimuth_deg: 180.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

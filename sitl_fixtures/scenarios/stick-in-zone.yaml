@@ -3,7 +3,7 @@
 name: stick-in-zone
 description: "push to the zone edge, then centred sticks"
 duration_s: 30
-scene: ../scenes/paper-sim.yaml
+scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: s800}
 start: {range_m: 7.0, azimuth_deg: 90.0, altitude_m: 3.0}
 control: {protection_radius_m: 2.0}

@@ -38,3 +38,22 @@ def test_demo_bad_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_demo_rejects_bad_numbers(capsys: pytest.CaptureFixture[str]) -> None:
     """Non-positive rate is rejected with exit 2."""
     assert main(["demo", "--rate", "0"]) == 2
+
+
+def test_demo_without_orbit(capsys: pytest.CaptureFixture[str]) -> None:
+    """--orbit-s 0 runs the approach only and still prints the minimum range (no crash)."""
+    assert main(["demo", "--law", "barrier", "--approach-s", "3", "--orbit-s", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "approach min range" in out and "orbit arc" not in out
+    assert "minimum range, law barrier:" in out
+
+
+@pytest.mark.parametrize(
+    "argv", [["--approach-s", "0"], ["--approach-s", "-1"], ["--orbit-s", "-1"]]
+)
+def test_demo_rejects_empty_or_negative_phases(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An approach shorter than one control period, or a negative orbit, exits 2 (no crash)."""
+    assert main(["demo", *argv]) == 2
+    assert "--approach-s" in capsys.readouterr().err

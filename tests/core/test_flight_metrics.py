@@ -69,6 +69,14 @@ def test_time_in_states_sums_to_the_span_plus_one_period() -> None:
     got = fm.time_in_states_s(t, [1, 1, 3, 1])
     assert got == {1: 2.0 + 1.0, 3: 2.0}
     assert fm.time_in_states_s([], []) == {}
+
+
+def test_a_gap_in_the_samples_is_not_time_in_a_state() -> None:
+    """A 60 s hole between 0.02 s samples (clock jump, logging stopped) counts 10 periods only."""
+    t = np.concatenate([np.arange(5) * 0.02, 60.0 + np.arange(5) * 0.02])
+    got = fm.time_in_states_s(t, [0] * 5 + [2] * 5)
+    assert got[0] == pytest.approx(4 * 0.02 + 10 * 0.02, abs=1e-9)
+    assert got[2] == pytest.approx(5 * 0.02, abs=1e-9)
     with pytest.raises(ValueError):
         fm.time_in_states_s([0.0, 1.0], [1])
 

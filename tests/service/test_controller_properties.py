@@ -196,7 +196,7 @@ class Oracle:
         return not offboard or not self.switch_on
 
     def rc_hold(self, t: float) -> bool:
-        """RC stale / invalid / failsafe reported / autopilot CRITICAL: the core gets a zero stick."""
+        """RC stale, invalid, failsafe reported or autopilot CRITICAL: the core gets zero stick."""
         stale = self.rc_t is None or t - self.rc_t > self.cfg.rc.stale_timeout_s
         critical = self.hb_fresh(t) and self.status == MAV_STATE_CRITICAL
         return stale or not self.sticks_valid or self.rc_failsafe or critical

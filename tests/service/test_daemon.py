@@ -174,6 +174,8 @@ def test_heartbeat_loss_silences_and_resumes(tmp_path: Path) -> None:
             await peer.wait_for(sp(peer), timeout=TIMEOUT)
             peer.heartbeat_enabled = False
             await wait_condition(lambda: "heartbeat_lost" in d.controller.active_failsafes)
+            # a barrier: whatever was sent before our next HEARTBEAT has arrived with it
+            await peer.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 191, TIMEOUT)
             n = len(peer.messages(sp(peer)))
             for _ in range(2):  # two more of our 1 Hz heartbeats: no setpoint in between
                 await peer.wait_for("HEARTBEAT", lambda m: m.get_srcComponent() == 191, TIMEOUT)
@@ -409,3 +411,22 @@ def test_logging_exception_contained(tmp_path: Path) -> None:
                 await peer.wait_for(sp(peer), timeout=TIMEOUT)
 
     run(body())
+
+
+def test_reported_rc_failsafe_clears_on_healthy_offboard_reentry(tmp_path: Path) -> None:
+    """A "Radio Failsafe" with a lost "Cleared" ends on re-entering GUIDED while not CRITICAL."""
+    d = Daemon(make_config(tmp_path), detector=FixedDetector())
+    c = d.controller
+
+    def hb(mode: int, status: int) -> Any:
+        return _decoded(1, 1, lambda e: e.heartbeat_encode(2, 3, 129, mode, status))
+
+    d._on_message(hb(4, 4))
+    d._on_message(_decoded(1, 1, lambda e: e.statustext_encode(2, b"Radio Failsafe")))
+    d._on_message(hb(9, 5))  # LAND, CRITICAL
+    d._on_message(hb(4, 5))  # back to GUIDED but still CRITICAL: the report stands
+    assert c.rc_failsafe_reported
+    d._on_message(hb(5, 4))
+    assert c.rc_failsafe_reported  # LOITER: not an offboard mode
+    d._on_message(hb(4, 4))  # GUIDED again, healthy
+    assert not c.rc_failsafe_reported

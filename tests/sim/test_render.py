@@ -256,3 +256,19 @@ def test_bad_noise_parameters_raise() -> None:
         DepthNoise(hole_fraction=1.5)
     with pytest.raises(ValueError):
         DepthNoise(baseline_m=0.0)
+
+
+def test_noise_focal_override_for_binned_cameras() -> None:
+    """focal_px sets the noise model's focal length: a binned camera keeps the real camera's
+    metric noise (sigma at 2 m within 5% of the full-resolution figure)."""
+    full = CameraConfig(name="c")
+    noise = DepthNoise(hole_fraction=0.0, edge_holes=False, focal_px=full.fx)
+    wall = Wall(centre_ned_m=(2.0, 0.0, -3.0), yaw_deg=180.0, width_m=20.0, height_m=20.0)
+    scene = Scene(pole=None, crossarm=None, wires=None, ground=False, walls=(wall,))
+    r, t = camera_pose_ned(SMALL, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0)
+    d = DepthRenderer(SMALL).render(scene, r, t, np.random.default_rng(4), noise)
+    z = d[d > 0] * 0.001
+    assert z.std() == pytest.approx(noise.sigma_m(2.0, SMALL.fx), rel=0.05)
+    assert noise.sigma_m(2.0, SMALL.fx) == pytest.approx(DepthNoise().sigma_m(2.0, full.fx))
+    with pytest.raises(ValueError):
+        DepthNoise(focal_px=0.0)

@@ -81,7 +81,7 @@ def test_cli_json(capsys) -> None:  # type: ignore[no-untyped-def]
     )
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"latency", "targets", "accuracy"}
+    assert set(out) == {"latency", "targets", "accuracy", "reference_threads", "cpu_count"}
     assert set(out["targets"]) >= {"A_median_ms", "B_speedup", "detection_rate"}
     assert out["accuracy"]["pipelines"]["ours"]["scenes_with_pole"] == 3
 
@@ -105,3 +105,12 @@ def test_bench_loop_missing_module_exits_2(monkeypatch, capsys) -> None:  # type
     monkeypatch.setitem(sys.modules, "companiond.tools.bench_loop", None)
     assert cli_main(["bench", "loop"]) == 2
     assert "bench_loop" in capsys.readouterr().err
+
+
+def test_bench_loop_dispatches_to_the_tool(capsys) -> None:  # type: ignore[no-untyped-def]
+    """`bench loop --help` reaches companiond.tools.bench_loop's own parser."""
+    pytest.importorskip("companiond.tools.bench_loop")
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["bench", "loop", "--help"])
+    assert exc.value.code == 0
+    assert "bench loop" in capsys.readouterr().out

@@ -337,3 +337,41 @@ def test_mangled_logs_never_crash(
     rc, _, err = _review(capsys, p, "--no-plots", "--json")
     assert rc in (0, 2), err
     assert "internal error" not in err
+
+
+def test_absurd_magnitudes_are_read_as_null(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A corrupt 1e308 in a position or a radius is not flight data: null, warned, drawn fine."""
+    lines = _lines(breach_copy)
+    first = json.loads(lines[0])
+    first["protection_radius_m"] = 1e308
+    first["scene"]["pole"]["base_ned_m"] = [1e308, 0.0, 0.0]
+    lines[0] = json.dumps(first).encode() + b"\n"
+    idx = [i for i, ln in enumerate(lines) if b'"event": "tick"' in ln]
+    r = json.loads(lines[idx[3]])
+    r["pos_ned"] = [1e308, -1e308, 0.0]
+    lines[idx[3]] = json.dumps(r).encode() + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--json", "--out", breach_copy.parent / "rev")
+    assert rc == 0, err
+    assert "pos_ned x1" in err and "protection_radius_m 1e+308 is not usable" in err
+    s = json.loads(out)
+    assert s["protection_radius_m"] is None and s["breaches"] is None
+    assert s["pole"]["source"] == "detections"
+
+
+def test_contained_errors_counted_from_their_running_count(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The daemon logs the first 10 errors per place, then every 100th: the count says how many."""
+    recs = [{"event": "error", "t": 5.0 + i, "where": "perception", "count": n, "error": "E"}
+            for i, n in enumerate([*range(1, 11), 100, 200])]  # fmt: skip
+    recs.append({"event": "error", "t": 20.0, "where": "camera", "error": "E"})  # no count
+    with breach_copy.open("ab") as fh:
+        fh.write(b"".join(json.dumps(r).encode() + b"\n" for r in recs))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["errors_by_where"] == {"camera": 1, "perception": 200}
+    assert s["errors"] == 201

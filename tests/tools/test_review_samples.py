@@ -126,3 +126,25 @@ def test_truncated_sample_report_lists_its_warnings(
     for needle in ("cut off mid-line", "no run_end", "partial packet"):
         assert needle in err
         assert needle in page
+
+
+def test_sitl_contacts_are_counted_and_listed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Contact records in the SITL truth appear in the summary and the page."""
+    for suffix in (".jsonl", ".tlog"):
+        (tmp_path / f"run{suffix}").write_bytes((LOGS / f"sample-breach{suffix}").read_bytes())
+    sim = (LOGS / "sample-breach.sim.jsonl").read_text().splitlines()
+    contacts = [
+        {"event": "contact", "t": 12.5, "object": "pole", "depth_m": 0.04},
+        {"event": "contact", "t": 13.0, "object": "crossarm", "depth_m": 0.11},
+    ]
+    sim[-1:-1] = [json.dumps(c) for c in contacts]
+    (tmp_path / "run.sim.jsonl").write_text("\n".join(sim) + "\n")
+    rc = main(["review", str(tmp_path / "run.jsonl"), "--out", str(tmp_path / "rev"), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    c = json.loads(out)["contacts"]
+    assert c["count"] == 2 and c["by_object"] == {"crossarm": 1, "pole": 1}
+    assert c["deepest_m"] == pytest.approx(0.11, abs=1e-9) and c["first_t_s"] == 12.5
+    assert "<h2>Contacts</h2>" in (tmp_path / "rev" / "report.html").read_text()

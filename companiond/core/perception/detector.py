@@ -44,8 +44,9 @@ from companiond.core.perception.camera import body_to_level, camera_to_body
 from companiond.core.types import DepthFrame, PoleObservation
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
-_BEARING_TOL = math.radians(3.0)
-_MAX_FIT_POINTS = 600  # voxels fed to the cylinder fit (evenly subsampled above this)  # top-row rays this close in azimuth bound the view upward
+_BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
+_FX_REFERENCE_PX = 554.256  # the paper camera (640 px, +-30 deg)
+_MAX_FIT_POINTS = 400  # voxels fed to the cylinder fit (evenly subsampled above this)
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,11 +124,23 @@ class Detector:
                 )
             )
         self._cams = tuple(cams)
+        # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper camera's
+        # 554 px focal length) grows for a lower-resolution camera.
+        self._rms_scale = max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras))
         # Where the camera rays start, on average (the fit measures residuals along them).
         self._cam_mean_body = np.mean([c.t_cb for c in cams], axis=0)
         # Histogram extent: every camera's farthest point plus its offset, rounded up to bins.
-        reach = max(c.max_range_m / math.cos(math.radians(60.0)) for c in cfg.cameras)
-        reach = min(reach, 12.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
+        # (the length of the longest ray, to an image corner at max range).
+        reach = max(
+            c.max_range_m
+            * math.hypot(
+                1.0,
+                max(c.cx + 0.5, c.width - 0.5 - c.cx) / c.fx,
+                max(c.cy + 0.5, c.height - 0.5 - c.cy) / c.fy,
+            )
+            for c in cfg.cameras
+        )
+        reach = min(reach, 20.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
         self._scratch = k.VoxelScratch()
 
@@ -197,6 +210,7 @@ class Detector:
             det.outlier_min_neighbours,
             sc.ctab,
             sc.c_next,
+            sc.stab,
             stamp,
             sc.mask,
         )
@@ -207,16 +221,14 @@ class Detector:
                 none, none, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
         z0 = -0.5 * k.N_SLICES * det.slice_m
-        counts, occ = k.column_histogram(pts, keep, det.bin_m, self._half_m, det.slice_m, z0)
-        paper = self._paper(counts, t_obs)
+        paper = self._paper(k.xy_counts(pts, keep, det.bin_m, self._half_m), t_obs)
         if det.refine == "none":
             obs = paper
             return DetectionDetail(
                 obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
         above = self._above_ground(pts, keep)
-        if above is not keep:
-            counts, occ = k.column_histogram(pts, above, det.bin_m, self._half_m, det.slice_m, z0)
+        counts, occ = k.column_histogram(pts, above, det.bin_m, self._half_m, det.slice_m, z0)
         extent = k.block_extent(occ, counts)
         best, cands = self._examine(pts, wts, above, counts, extent, level)
         if best is None:
@@ -454,7 +466,7 @@ class Detector:
             reason = "fit failed"
         elif not (det.min_radius_m <= r <= det.max_radius_m):
             reason = f"radius {r:.2f} m"
-        elif rms > det.max_rms_m + det.rms_per_m2 * (cx * cx + cy * cy):
+        elif rms > det.max_rms_m + self._rms_scale * det.rms_per_m2 * (cx * cx + cy * cy):
             reason = f"rms {rms:.3f} m"
         elif math.degrees(math.atan(math.hypot(ax, ay))) > det.max_tilt_deg:
             reason = "lean"
@@ -469,7 +481,7 @@ class Detector:
         credible = reason == "ok"
         conf = 0.0
         if credible:
-            rms_lim = det.max_rms_m + det.rms_per_m2 * (cx * cx + cy * cy)
+            rms_lim = det.max_rms_m + self._rms_scale * det.rms_per_m2 * (cx * cx + cy * cy)
             conf = (
                 min(1.0, extent / (3.0 * det.min_extent_m))
                 * (1.0 - 0.5 * (rms / rms_lim) ** 2)

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 KEY_BITS = 11  # voxel index bits per axis: +-1024 voxels
 KEY_OFFSET = 1 << (KEY_BITS - 1)
-N_SLICES = 128  # height slices per histogram bin
+N_SLICES = 96  # height slices per histogram bin (+-4.8 m at 0.1 m)
 
 
 class VoxelScratch:
@@ -50,6 +50,8 @@ class VoxelScratch:
         # Coarse grid of the radius filter: (tag, head of the cell's linked list).
         self.ctab = np.zeros((cap, 2), dtype=np.int64)
         self.c_next = np.zeros(self.max_voxels, dtype=np.int64)
+        # Super-cells (twice the radius) with point counts: a quick upper bound on neighbours.
+        self.stab = np.zeros((cap, 2), dtype=np.int64)
 
     def next_stamp(self) -> int:
         """A fresh frame id for the hash tables."""
@@ -113,22 +115,27 @@ def accumulate_voxels(
     n_points = 0
     last_key = -1
     last_slot = 0
+    # Scalars, not array reads, in the loop: the stores into vacc could alias m and t otherwise.
+    m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
+    m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
+    m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
+    t0, t1, t2 = t[0], t[1], t[2]
     for j in range(h):
         row = depth[j * stride]
         yv = ray_y[j]
         # Partial products along the row: p = z * (x * m[:, 0] + (y * m[:, 1] + m[:, 2])) + t
-        b0 = yv * m[0, 1] + m[0, 2]
-        b1 = yv * m[1, 1] + m[1, 2]
-        b2 = yv * m[2, 1] + m[2, 2]
+        b0 = yv * m01 + m02
+        b1 = yv * m11 + m12
+        b2 = yv * m21 + m22
         for i in range(w):
             d = row[i * stride]
             if not (d >= lower and d <= limit and d > 0):  # also rejects NaN
                 continue
             z = d * depth_scale
             xu = ray_x[i]
-            px = z * (xu * m[0, 0] + b0) + t[0]
-            py = z * (xu * m[1, 0] + b1) + t[1]
-            pz = z * (xu * m[2, 0] + b2) + t[2]
+            px = z * (xu * m00 + b0) + t0
+            py = z * (xu * m10 + b1) + t1
+            pz = z * (xu * m20 + b2) + t2
             # Shifted so that truncation is floor: indices 0 .. 2 * lim - 1 on each axis.
             fx = px * inv_voxel + lim
             fy = py * inv_voxel + lim
@@ -186,8 +193,13 @@ def voxel_centroids(vacc, slots, n_slots):
 
 
 @numba.njit(cache=True)
-def radius_filter(pts, radius, min_neighbours, ctab, c_next, stamp, mask):
-    """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``."""
+def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
+    """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
+
+    A point's own cell is searched first (on a surface it nearly always holds enough
+    neighbours); failing that, the counts of the 2 x 2 x 2 super-cells (edge 2 radius) that
+    contain its whole neighbourhood bound the answer, which settles isolated points (speckle)
+    without visiting all 27 cells."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     if min_neighbours <= 0:
@@ -220,6 +232,19 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stamp, mask):
             if (v >> STAMP_SHIFT) != stamp:
                 ctab[s, 0] = tag
                 ctab[s, 1] = k
+                break
+            s = (s + 1) & mask
+        key = _voxel_key(ix >> 1, iy >> 1, iz >> 1)  # super-cell: edge 2 radius
+        tag = stamp_bits | key
+        s = _hash(key, mask)
+        while True:
+            v = stab[s, 0]
+            if v == tag:
+                stab[s, 1] += 1
+                break
+            if (v >> STAMP_SHIFT) != stamp:
+                stab[s, 0] = tag
+                stab[s, 1] = 1
                 break
             s = (s + 1) & mask
     for k in range(n):
@@ -259,7 +284,48 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stamp, mask):
             if found >= min_neighbours:
                 keep[k] = True
                 break
+            if o == 0:
+                # The neighbourhood [p - r, p + r] lies in super-cells floor((p - r) / 2r) and
+                # the next one along each axis: their counts bound the neighbours.
+                bound = -1  # the point itself
+                sx0 = math.floor((x - radius) * inv * 0.5)
+                sy0 = math.floor((y - radius) * inv * 0.5)
+                sz0 = math.floor((z - radius) * inv * 0.5)
+                for q8 in range(8):
+                    sx = sx0 + (q8 & 1)
+                    sy = sy0 + ((q8 >> 1) & 1)
+                    sz = sz0 + (q8 >> 2)
+                    if abs(sx) >= lim or abs(sy) >= lim or abs(sz) >= lim:
+                        continue
+                    key = _voxel_key(sx, sy, sz)
+                    tag = stamp_bits | key
+                    s = _hash(key, mask)
+                    while True:
+                        v = stab[s, 0]
+                        if v == tag:
+                            bound += stab[s, 1]
+                            break
+                        if (v >> STAMP_SHIFT) != stamp:
+                            break
+                        s = (s + 1) & mask
+                if bound < min_neighbours:
+                    break
     return keep
+
+
+@numba.njit(cache=True)
+def xy_counts(pts, keep, bin_m, half_extent_m):
+    """The paper's x-y histogram: kept points per ``bin_m`` bin over [-half, half)^2."""
+    nb = math.ceil(2.0 * half_extent_m / bin_m)
+    counts = np.zeros((nb, nb), dtype=np.int64)
+    inv = 1.0 / bin_m
+    for k in range(pts.shape[0]):
+        if keep[k]:
+            bx = math.floor((pts[k, 0] + half_extent_m) * inv)
+            by = math.floor((pts[k, 1] + half_extent_m) * inv)
+            if 0 <= bx < nb and 0 <= by < nb:
+                counts[bx, by] += 1
+    return counts
 
 
 @numba.njit(cache=True)
@@ -492,7 +558,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
             ay = min(0.5, max(-0.5, ay + scale * delta[4]))
         if not math.isfinite(cx + cy + ax + ay + r):
             return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
-        small = step < 1e-5 and it >= 5
+        small = step < 1e-4 and it >= 5  # 0.1 mm: well below the noise
         if it >= 2:
             thr = max(trim_m, 3.0 * rms)
             changed = False
@@ -505,7 +571,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
                 if inl != w[q]:
                     changed = True
                 w[q] = inl
-            if small and not changed:
+            if small and (not changed or it >= 7):
                 break
     # Final statistics on the final inliers.
     ss = 0.0

@@ -213,10 +213,10 @@ def _path(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] |
     if len(tk):
         ok = np.all(np.isfinite(tk.pos_ned_m[:, :2]), axis=1)
         if bool(np.any(ok)):
-            return tk.t_s[ok], tk.pos_ned_m[ok, 0], tk.pos_ned_m[ok, 1], "log (pos_ned)"
+            return tk.t_s[ok], tk.pos_ned_m[ok, 0], tk.pos_ned_m[ok, 1], "log pos_ned"
     tl = flight.tlog
     if tl is not None and tl.pos_t_s.size:
-        return tl.pos_t_s, tl.pos_ned_m[:, 0], tl.pos_ned_m[:, 1], "tlog (LOCAL_POSITION_NED)"
+        return tl.pos_t_s, tl.pos_ned_m[:, 0], tl.pos_ned_m[:, 1], "tlog LOCAL_POSITION_NED"
     sim = flight.sim
     if sim is not None and sim.t_s.size:
         return sim.t_s, sim.pos_ned_m[:, 0], sim.pos_ned_m[:, 1], "SITL truth"
@@ -224,17 +224,31 @@ def _path(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] |
 
 
 def _xy(v: Any) -> tuple[float, float] | None:
-    """(north, east) of a logged NED vector, or None."""
-    if isinstance(v, list) and len(v) >= 2 and all(isinstance(x, int | float) for x in v[:2]):
-        return float(v[0]), float(v[1])
+    """(north, east) of a logged NED vector, or None (absent or not plausible)."""
+    if isinstance(v, list) and len(v) >= 2:
+        n, e = v[0], v[1]
+        if all(isinstance(x, int | float) and abs(x) <= 1e6 for x in (n, e)):
+            return float(n), float(e)
     return None
+
+
+def _size(x: Any) -> float | None:
+    """A logged size (radius, length) when plausible, (0, 1000] m; else None."""
+    ok = isinstance(x, int | float) and not isinstance(x, bool) and 0.0 < x <= 1000.0
+    return float(x) if ok else None
+
+
+def _angle_deg(x: Any) -> float | None:
+    """A logged angle in degrees when it is a plausible number, else None."""
+    ok = isinstance(x, int | float) and not isinstance(x, bool) and abs(x) <= 1e4
+    return float(x) if ok else None
 
 
 def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
     """The logged scene seen from above: crossarm, extra poles, walls, trees (SITL scenes).
 
-    Reads the ``Scene`` dataclass as logged (``sim_start.scene``); unknown shapes are skipped.
-    Returns legend handles.
+    Reads the ``Scene`` dataclass as logged (``sim_start.scene``); unknown or implausible shapes
+    are skipped. Returns legend handles.
     """
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
@@ -245,8 +259,8 @@ def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
     handles: list[Any] = []
     ca = scene.get("crossarm")
     if isinstance(ca, dict) and pole is not None:
-        half, yaw = ca.get("half_length_m"), ca.get("yaw_deg", 0.0)
-        if isinstance(half, int | float) and isinstance(yaw, int | float):
+        half, yaw = _size(ca.get("half_length_m")), _angle_deg(ca.get("yaw_deg", 0.0))
+        if half is not None and yaw is not None:
             # crossarm yaw is from north toward east (NED), centred on the pole top
             dn, de = half * math.cos(math.radians(yaw)), half * math.sin(math.radians(yaw))
             pn, pe = pole["north_m"], pole["east_m"]
@@ -260,27 +274,21 @@ def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
                 zorder=4,
             )
             handles.append(
-                Line2D(
-                    [],
-                    [],
-                    color="#5b3a1e",
-                    lw=3.0,
-                    alpha=0.7,
-                    label=f"crossarm ($r_c$ = {half:.2f} m)",
-                )
-            )
+                Line2D([], [], color="#5b3a1e", lw=3.0, alpha=0.7,
+                       label=f"crossarm ($r_c$ = {half:.2f} m)")
+            )  # fmt: skip
     n_other = 0
     for ep in scene.get("extra_poles") or []:
         if isinstance(ep, dict) and (b := _xy(ep.get("base_ned_m"))) is not None:
-            r = ep.get("radius_m", 0.2)
-            ax.add_patch(Circle((b[1], b[0]), float(r), color=grey, zorder=4))
+            r = _size(ep.get("radius_m")) or 0.2
+            ax.add_patch(Circle((b[1], b[0]), r, color=grey, zorder=4))
             ax.update_datalim([(b[1] - 1.0, b[0] - 1.0), (b[1] + 1.0, b[0] + 1.0)])
             n_other += 1
     for wall in scene.get("walls") or []:
         if not isinstance(wall, dict) or (c := _xy(wall.get("centre_ned_m"))) is None:
             continue
-        yaw, width = wall.get("yaw_deg", 0.0), wall.get("width_m", 0.0)
-        if isinstance(yaw, int | float) and isinstance(width, int | float):
+        yaw, width = _angle_deg(wall.get("yaw_deg", 0.0)), _size(wall.get("width_m"))
+        if yaw is not None and width is not None:
             # the wall faces yaw_deg: it extends along yaw + 90 deg
             y = math.radians(yaw)
             dn, de = -0.5 * width * math.sin(y), 0.5 * width * math.cos(y)
@@ -289,8 +297,8 @@ def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
     n_blobs = 0
     for blob in scene.get("blobs") or []:
         if isinstance(blob, dict) and (c := _xy(blob.get("centre_ned_m"))) is not None:
-            r = blob.get("radius_m", 1.0)
-            ax.add_patch(Circle((c[1], c[0]), float(r), color="#7fbf7f", alpha=0.5, zorder=2))
+            r = _size(blob.get("radius_m")) or 1.0
+            ax.add_patch(Circle((c[1], c[0]), r, color="#7fbf7f", alpha=0.5, zorder=2))
             ax.update_datalim([(c[1] - r, c[0] - r), (c[1] + r, c[0] + r)])
             n_blobs += 1
     if n_other:
@@ -356,6 +364,11 @@ def plot_path(
             )
             handles.append(h)
         ax.update_datalim(pts)
+        tc = _contact_times(flight)
+        if tc.size:
+            cn, ce = np.interp(tc, t, n), np.interp(tc, t, e)
+            (h,) = ax.plot(ce, cn, "X", color="black", ms=10, zorder=7, label="contact (SITL)")
+            handles.append(h)
     scene = None
     for rec in (flight.sim.start if flight.sim else None, flight.run_start):
         if rec and isinstance(rec.get("scene"), dict):
@@ -443,6 +456,15 @@ def _detection_estimate(flight: FlightLog) -> tuple[float, float] | None:
     return None if est is None else (est["north_m"], est["east_m"])
 
 
+def _contact_times(flight: FlightLog) -> np.ndarray:
+    """Times of the SITL truth's contact records."""
+    sim = flight.sim
+    if sim is None:
+        return np.zeros(0)
+    ts = [c.get("t") for c in sim.contacts]
+    return np.array([float(t) for t in ts if isinstance(t, int | float)], dtype=np.float64)
+
+
 def plot_range(
     flight: FlightLog,
     r_z: float | None,
@@ -480,6 +502,10 @@ def plot_range(
             alpha=0.5,
             label="detections",
         )
+    tc = _contact_times(flight)
+    if tc.size and sim is not None and sim.t_s.size:
+        rc = np.interp(tc, sim.t_s, sim.range_true_m)
+        ax.plot(tc, rc, "X", color="black", ms=9, zorder=6, label="contact (SITL)")
     if r_z is not None:
         ax.axhline(r_z, color=BREACH_COLOR, ls="--", lw=1.4, label=f"$r_z$ = {r_z:g} m")
     if contact_range_m is not None:
@@ -488,7 +514,7 @@ def plot_range(
             color="#5b3a1e",
             ls=":",
             lw=1.2,
-            label=f"contact {contact_range_m:.2f} m",
+            label=f"contact range {contact_range_m:.2f} m",
         )
     top = ax.get_ylim()[1]
     t_res, hit_res = (det.t_s, det.detected) if len(det) else (tk.t_s, tk.detected)

@@ -402,6 +402,9 @@ def read_flight(path: str | Path, *, with_tlog: bool = True, with_sim: bool = Tr
     if run_start is None:
         warnings.append(f"{log.name}: no run_start record: protection radius and scene unknown")
     else:
+        rz = run_start.get("protection_radius_m")
+        if not (_is_number(rz) and 0.0 < rz <= 1000.0):
+            warnings.append(f"{log.name}: run_start protection_radius_m {rz!r} is not usable")
         schema = run_start.get("schema")
         if schema != SCHEMA:
             warnings.append(
@@ -455,10 +458,11 @@ def read_flight(path: str | Path, *, with_tlog: bool = True, with_sim: bool = Tr
 
 
 def _wall_to_log_clock(recs: list[dict[str, Any]]) -> Callable[[F64], F64] | None:
-    """Map UNIX seconds to the log's ``t`` by a straight-line fit of ``t`` against ``wall``.
+    """Map UNIX seconds to the log's ``t`` through the log's own (``wall``, ``t``) pairs.
 
-    A line, not an offset: with ``mavlink.clock: autopilot`` against a sped-up SITL, ``t`` runs
-    faster than the wall clock.
+    Piecewise linear between the records, not one offset: with ``mavlink.clock: autopilot`` the
+    service clock follows the wall clock until the autopilot is heard, then the autopilot's clock,
+    which a sped-up SITL runs faster than the wall. Outside the records' span: the end offsets.
     """
     pairs = [
         (wall, float(r["t"]))
@@ -469,13 +473,23 @@ def _wall_to_log_clock(recs: list[dict[str, Any]]) -> Callable[[F64], F64] | Non
         return None
     w = np.array([p[0] for p in pairs])
     t = np.array([p[1] for p in pairs])
-    if w.size >= 2 and float(np.ptp(w)) > 1e-3:
-        slope, icept = np.polyfit(w - w[0], t, 1)
-        if slope > 0.0:
-            w0 = float(w[0])
-            return lambda x: slope * (x - w0) + icept
-    off = float(np.median(t - w))
-    return lambda x: x + off
+    order = np.argsort(w, kind="stable")
+    w, t = w[order], t[order]
+    # one t per distinct wall time (ms resolution: many records share one), increasing in both
+    wu, first = np.unique(w, return_index=True)
+    tu = np.maximum.accumulate(np.maximum.reduceat(t, first))
+    if wu.size == 1:
+        off = float(tu[0] - wu[0])
+        return lambda x: x + off
+    lo, hi = float(tu[0] - wu[0]), float(tu[-1] - wu[-1])
+    w0, w1 = float(wu[0]), float(wu[-1])
+
+    def to_t(x: F64) -> F64:
+        x = np.asarray(x, dtype=np.float64)
+        y = np.interp(x, wu, tu)
+        return np.where(x < w0, x + lo, np.where(x > w1, x + hi, y))
+
+    return to_t
 
 
 def read_tlog(
@@ -638,5 +652,5 @@ def scene_pole(scene: Any) -> tuple[float, float, float | None] | None:
         and all(_is_number(x) and abs(x) <= _MAX_VALUE for x in base[:2])
     ):
         return None
-    ok_radius = _is_number(radius) and 0.0 < radius <= 100.0
-    return float(base[0]), float(base[1]), float(radius) if ok_radius else None
+    r = float(radius) if _is_number(radius) and 0.0 < radius <= 100.0 else None
+    return float(base[0]), float(base[1]), r

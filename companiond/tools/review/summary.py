@@ -214,6 +214,18 @@ def summarize(
             "first_t_s": float(sim.contacts[0]["t"]) if sim.contacts else None,
         }
 
+    # the daemon logs the first 10 errors per place, then every 100th, each with its running
+    # ``count``: the largest count is the number of exceptions there
+    errors_by_where: dict[str, int] = defaultdict(int)
+    for rec in flight.errors:
+        where = str(rec.get("where", "unknown"))
+        n = rec.get("count")
+        n_int = int(n) if isinstance(n, int) and not isinstance(n, bool) and n > 0 else None
+        errors_by_where[where] = (
+            max(errors_by_where[where], n_int) if n_int else errors_by_where[where] + 1
+        )
+    errors_by_where = dict(sorted(errors_by_where.items()))
+
     tl = flight.tlog
     return {
         "log": flight.path.name,
@@ -228,6 +240,14 @@ def summarize(
         "vehicle_radius_m": r_v,
         "pole": pole,
         "time_in_state_s": {s.short: in_state.get(int(s), 0.0) for s in InspectState},
+        # span of the ticks not covered by any (gaps longer than MAX_HOLD_PERIODS periods)
+        "time_without_ticks_s": max(
+            0.0,
+            float(tk.t_s[-1] - tk.t_s[0] + fm.sample_durations_s(tk.t_s)[-1])
+            - float(np.sum(fm.sample_durations_s(tk.t_s))),
+        )
+        if len(tk)
+        else 0.0,
         "time_in_inspect_s": float(np.sum(fm.sample_durations_s(tk.t_s)[tk.inspect]))
         if len(tk)
         else 0.0,
@@ -251,7 +271,8 @@ def summarize(
             "gaps": len(gaps),
         },
         "failsafes": _failsafes(flight),
-        "errors": len(flight.errors),
+        "errors": sum(errors_by_where.values()),
+        "errors_by_where": errors_by_where,
         "latency_ms": {
             "control_loop": fm.percentiles(tk.loop_ms),
             "perception": fm.percentiles(perception_ms),
@@ -296,7 +317,10 @@ def format_summary(s: dict[str, Any]) -> str:
     shutdown = "clean shutdown" if s["clean_shutdown"] else "NO clean shutdown"
     rows.append(("duration", f"{s['duration_s']:.1f} s ({s['ticks']} ticks, {shutdown})"))
     tis = s["time_in_state_s"]
-    rows.append(("time in state", "  ".join(f"{k} {v:.1f} s" for k, v in tis.items())))
+    tis_txt = "  ".join(f"{k} {v:.1f} s" for k, v in tis.items())
+    if s["time_without_ticks_s"] > 0.5:
+        tis_txt += f"  (no ticks for {s['time_without_ticks_s']:.1f} s)"
+    rows.append(("time in state", tis_txt))
     rz = s["protection_radius_m"]
     rng = s["range"]
     rows.append(("min range", f"{_f(rng['min_range_m'], unit=' m')} ({rng['source']})"))
@@ -352,7 +376,8 @@ def format_summary(s: dict[str, Any]) -> str:
         )
     )
     if s["errors"]:
-        rows.append(("contained errors", str(s["errors"])))
+        where = ", ".join(f"{k} x{v}" for k, v in s["errors_by_where"].items())
+        rows.append(("contained errors", f"{s['errors']}: {where}"))
     for name, key in (
         ("control loop", "control_loop"),
         ("perception", "perception"),

@@ -99,11 +99,11 @@ def test_radius_filter_drops_isolated_points() -> None:
     pair = np.array([[-2.0, 0.0, 0.0], [-2.05, 0.0, 0.0]])
     pts = np.vstack([patch, lone, pair])
     sc = k.VoxelScratch(10)
-    keep = k.radius_filter(pts, 0.15, 4, sc.ctab, sc.c_next, sc.next_stamp(), sc.mask)
+    keep = k.radius_filter(pts, 0.15, 4, sc.ctab, sc.c_next, sc.stab, sc.next_stamp(), sc.mask)
     assert keep[:50].all() and not keep[50:].any()
     # Exactly 4 neighbours is enough; 3 is not (the point itself does not count).
     five = np.array([[0.0, 0.0, 0.0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
-    keep = k.radius_filter(five, 0.15, 4, sc.ctab, sc.c_next, sc.next_stamp(), sc.mask)
+    keep = k.radius_filter(five, 0.15, 4, sc.ctab, sc.c_next, sc.stab, sc.next_stamp(), sc.mask)
     assert keep[0] and not keep[1:].any()
 
 

@@ -1,0 +1,178 @@
+"""The simulated ArduCopter: modes, GUIDED targets, GUID_TIMEOUT, arming, failsafe, streams."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import pytest
+
+from companiond.sim.autopilot import (
+    GUIDED,
+    LAND,
+    LOITER,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_FAILED,
+    Attitude,
+    AutopilotCore,
+    AutopilotPeer,
+    Heartbeat,
+    LocalPositionNed,
+    RcChannels,
+    StatusText,
+)
+from companiond.sim.vehicle import Vehicle, VehicleParams
+
+
+def _core(**kw: object) -> AutopilotCore:
+    v = Vehicle(VehicleParams.paper_sim(), (0.0, 0.0, -5.0), 0.0)
+    return AutopilotCore(v, **kw)  # type: ignore[arg-type]
+
+
+def _radio(mode_pwm: int, pitch: int = 1500) -> list[int]:
+    ch = [1500] * 18
+    ch[1] = pitch
+    ch[4] = mode_pwm
+    return ch
+
+
+def test_mode_switch_bands_select_loiter_and_guided() -> None:
+    """Channel 5 low = LOITER, high = GUIDED (FLTMODE1/6), acting on a change of band."""
+    core = _core()
+    core.set_radio(_radio(1000))
+    core.advance(0.1)
+    assert core.mode == LOITER
+    core.set_radio(_radio(1900))
+    core.advance(0.2)
+    assert core.mode == GUIDED
+    core.set_mode(LOITER)  # a GCS mode change sticks until the switch moves again
+    core.advance(0.3)
+    assert core.mode == LOITER
+    core.set_radio(_radio(1000))
+    core.advance(0.4)
+    core.set_radio(_radio(2000))
+    core.advance(0.5)
+    assert core.mode == GUIDED
+
+
+def test_loiter_flies_the_master_sticks() -> None:
+    """Pitch stick forward (low PWM) in LOITER flies north at LOIT_SPEED with yaw 0."""
+    core = _core()
+    core.set_radio(_radio(1000, pitch=1000))
+    core.advance(6.0)
+    assert core.vehicle.truth.vel[0] == pytest.approx(core.params.loiter_speed_m_s, rel=0.05)
+
+
+def test_guided_velocity_target_and_guid_timeout() -> None:
+    """A LOCAL_NED velocity target is flown; 3 s after the last one the vehicle stops."""
+    core = _core()
+    core.set_radio(_radio(1900))
+    core.advance(0.1)
+    core.on_set_position_target_local_ned(1, 0x05C7, 0.0, 1.0, 0.0, 0.2)
+    core.advance(2.5)
+    assert core.vehicle.truth.vel[1] == pytest.approx(1.0, rel=0.1)
+    assert core.vehicle.truth.yaw_rate_rad_s == pytest.approx(0.2, rel=0.05)
+    core.advance(3.2)  # 3.1 s after the target: GUID_TIMEOUT
+    core.advance(6.0)
+    assert abs(core.vehicle.truth.vel[1]) < 0.05
+    assert abs(core.vehicle.truth.yaw_rate_rad_s) < 0.01
+
+
+def test_guided_rejects_bad_targets() -> None:
+    """NaN and position targets are ignored; an unsupported frame stops the vehicle."""
+    core = _core()
+    core.set_radio(_radio(1900))
+    core.advance(0.1)
+    core.on_set_position_target_local_ned(1, 0x05C7, math.nan, 0.0, 0.0, 0.0)
+    core.on_set_position_target_local_ned(1, 0x0DF8, 5.0, 0.0, 0.0, 0.0)  # position: ignored
+    core.advance(1.0)
+    assert abs(core.vehicle.truth.vel[0]) < 1e-6
+    core.on_set_position_target_local_ned(1, 0x05C7, 1.0, 0.0, 0.0, 0.0)
+    core.advance(2.0)
+    assert core.vehicle.truth.vel[0] > 0.5
+    core.on_set_position_target_local_ned(21, 0x05C7, 1.0, 0.0, 0.0, 0.0)  # MAV_FRAME 21: stop
+    core.advance(5.0)
+    assert abs(core.vehicle.truth.vel[0]) < 0.05
+
+
+def test_body_frame_targets_rotate_by_yaw() -> None:
+    """BODY_NED (8) forward at yaw 90 deg flies east."""
+    v = Vehicle(VehicleParams.paper_sim(), (0.0, 0.0, -5.0), math.pi / 2)
+    core = AutopilotCore(v)
+    core.set_radio(_radio(1900))
+    core.advance(0.1)
+    core.on_set_position_target_local_ned(8, 0x05C7, 1.0, 0.0, 0.0, 0.0)
+    core.advance(2.5)
+    assert v.truth.vel[1] == pytest.approx(1.0, rel=0.1)
+    assert abs(v.truth.vel[0]) < 0.1
+
+
+def test_arming_refused_with_throttle_high_on_the_ground() -> None:
+    """MAV_CMD_COMPONENT_ARM_DISARM is refused on the ground while the throttle is not low."""
+    v = Vehicle(VehicleParams.paper_sim(), (0.0, 0.0, 0.0), 0.0)
+    core = AutopilotCore(v, armed=False)
+    core.set_radio(_radio(1000))
+    assert core.on_command_long(400, [1.0]) == MAV_RESULT_FAILED
+    low = _radio(1000)
+    low[2] = 1000
+    core.set_radio(low)
+    assert core.on_command_long(400, [1.0]) == MAV_RESULT_ACCEPTED
+    assert core.heartbeat().base_mode & 128
+
+
+def test_radio_loss_is_an_rc_failsafe() -> None:
+    """Radio lost: STATUSTEXT 'Radio Failsafe', system_status CRITICAL, LAND; RC keeps coming."""
+    core = _core()
+    core.set_radio(_radio(1900))
+    core.advance(0.1)
+    core.set_radio(None)
+    out = core.advance(1.0)
+    texts = [t.text for t in out if isinstance(t, StatusText)]
+    assert "Radio Failsafe" in texts
+    assert core.mode == LAND
+    assert core.heartbeat().system_status == 5
+    rc = [t for t in out if isinstance(t, RcChannels)]
+    assert rc and rc[-1].chancount == 0
+
+
+def test_streams_follow_set_message_interval_on_simulated_time() -> None:
+    """ATTITUDE at the asked 50 Hz, HEARTBEAT at 1 Hz; time_boot_ms is simulated time."""
+    core = _core(time_s=10.0)
+    assert core.on_command_long(511, [30.0, 20000.0]) == MAV_RESULT_ACCEPTED
+    out = core.advance(12.0)
+    att = [t for t in out if isinstance(t, Attitude)]
+    hb = [t for t in out if isinstance(t, Heartbeat)]
+    assert len(att) == pytest.approx(100, abs=2)
+    assert len(hb) == pytest.approx(2, abs=1)
+    assert att[0].time_boot_ms >= 10_000 and att[-1].time_boot_ms <= 12_000
+    assert core.on_command_long(511, [999.0, 1000.0]) != MAV_RESULT_ACCEPTED
+
+
+def test_peer_speaks_mavlink_over_loopback() -> None:
+    """The peer answers SET_MESSAGE_INTERVAL with COMMAND_ACK and streams on the sim clock."""
+    from companiond.adapters.mavlink.endpoint import MavlinkEndpoint
+
+    async def run() -> tuple[list[str], list[int]]:
+        core = _core(time_s=100.0)
+        peer = AutopilotPeer(core)
+        await peer.start()
+        got: list[object] = []
+        client = MavlinkEndpoint(peer.connection_for_daemon, 255, 190, on_message=got.append)
+        await client.start()
+        client.mav.heartbeat_send(6, 8, 0, 0, 4)
+        client.mav.command_long_send(1, 1, 511, 0, 32.0, 10000.0, 0, 0, 0, 0, 0)
+        await client.wait_for(lambda m: m.get_type() == "COMMAND_ACK", 5.0)
+        peer.flush(core.advance(100.2))
+        await client.wait_for(
+            lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.time_boot_ms >= 100_150, 5.0
+        )
+        await client.close()
+        await peer.close()
+        names = [m.get_type() for m in got]  # type: ignore[attr-defined]
+        times = [m.time_boot_ms for m in got if m.get_type() == "LOCAL_POSITION_NED"]  # type: ignore[attr-defined]
+        return names, times
+
+    names, times = asyncio.run(run())
+    assert "HEARTBEAT" in names and "COMMAND_ACK" in names
+    assert len(times) >= 15 and all(100_000 <= t <= 100_200 for t in times)
+    assert LocalPositionNed is not None

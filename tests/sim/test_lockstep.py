@@ -1,0 +1,101 @@
+"""Closed-loop lockstep flights with the daemon's Controller, Detector and renderer."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from companiond.config import load_config
+from companiond.sim import lockstep
+from companiond.sim.metrics import summarize_logs
+from companiond.sim.scenario import REPO_ROOT, load_scenario
+
+BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+
+
+def _fly(name: str, law: str) -> tuple[dict[str, object], lockstep.FlightLog]:
+    scn = load_scenario(name)
+    return lockstep.fly(scn, scn.config(BASE, law), seed=scn.seed)
+
+
+def test_orbit_emerges_with_lateral_stick_only(tmp_path: Path) -> None:
+    """Lateral stick only, nose held on the pole by yaw assist: >= 90 deg of arc swept at a
+    near-constant range (within 0.25 m over the first 90 deg), no forward stick at all."""
+    summary, log = _fly("orbit", "barrier")
+    ticks = [r for r in log.daemon if r.get("event") == "tick" and 4.2 <= r["t"] <= 22.0]
+    assert ticks and all(r["stick"] is not None and r["stick"][0] == 0.0 for r in ticks)
+    assert all(r["stick"][1] > 0.5 for r in ticks)  # lateral only
+    states = [r for r in log.sim if r["event"] == "sim_state" and 4.2 <= r["t"] <= 22.0]
+    arc, prev, ranges = 0.0, None, []
+    for r in states:
+        a = math.atan2(r["pos_ned"][1], r["pos_ned"][0])
+        if prev is not None:
+            arc += (a - prev + math.pi) % (2 * math.pi) - math.pi
+        prev = a
+        if abs(arc) <= math.pi / 2:
+            ranges.append(r["range_true_m"])
+    assert abs(math.degrees(arc)) >= 90.0
+    assert max(ranges) - min(ranges) <= 0.25
+    assert summary["contacts"] == 0
+    assert summary["time_in_state_s"].get("S2", 0.0) > 15.0  # type: ignore[union-attr]
+
+
+def test_dropout_burst_near_the_pole_does_not_breach_under_barrier() -> None:
+    """Two 0.8 s missed-detection bursts at the zone edge with full stick: barrier holds the zone
+    (no breach deeper than 0.1 m, no contact); the pole is held across the bursts."""
+    summary, log = _fly("dropout-near-pole", "barrier")
+    assert summary["breaches"]["deepest_m"] <= 0.1  # type: ignore[index]
+    assert summary["contacts"] == 0
+    misses = [r for r in log.daemon if r.get("event") == "detection" and 9.0 <= r["frame_t"] < 9.8]
+    assert misses and not any(r["detected"] for r in misses)
+    held = [r for r in log.daemon if r.get("event") == "tick" and 9.3 <= r["t"] < 9.8]
+    assert held and all(r["state"] in (3, 4) and r["pole_held"] for r in held)
+
+
+def test_paper_law_does_not_push_out_with_centred_sticks() -> None:
+    """The paper law's known weakness: inside the zone with zero stick nothing pushes out;
+    the barrier law pushes the vehicle back out (same flight, same seed)."""
+    out = {law: _fly("stick-in-zone", law)[1] for law in ("paper", "barrier")}
+
+    def final_range(log: lockstep.FlightLog) -> float:
+        return [r for r in log.sim if r["event"] == "sim_state"][-1]["range_true_m"]
+
+    assert final_range(out["barrier"]) >= 2.0 - 0.05
+    assert final_range(out["paper"]) < final_range(out["barrier"])
+
+
+def test_logs_reproduce_the_summary(tmp_path: Path) -> None:
+    """The written daemon log and truth log give the same summary as the run itself."""
+    summary, log = _fly("approach-short", "barrier")
+    a, b = log.write(tmp_path / "flight")
+    again = summarize_logs(a, b)
+    for key in ("breaches", "contacts", "min_range_m", "min_clearance_m", "detection_rate"):
+        assert again[key] == summary[key]
+    first = json.loads(a.read_text().splitlines()[0])
+    assert first["event"] == "run_start"
+
+
+def test_no_scene_pole_is_an_error_not_a_crash() -> None:
+    """A scene without a pole: ranges are NaN, no breach, no crash."""
+    import dataclasses
+
+    from companiond.sim.scene import Scene
+
+    scn = load_scenario("approach-short")
+    scn = dataclasses.replace(scn, scene=Scene(pole=None), duration_s=3.0)
+    summary, _ = lockstep.fly(scn, scn.config(BASE, "barrier"))
+    assert summary["breaches"]["count"] == 0  # type: ignore[index]
+    assert summary["min_range_m"] is None
+
+
+@pytest.mark.parametrize("law", ["barrier"])
+def test_approach_state_sequence(law: str) -> None:
+    """S1 -> S2 -> S3 in order on the short approach, stopped outside r_z."""
+    summary, log = _fly("approach-short", law)
+    seq = [r["state"] for r in log.daemon if r.get("event") == "tick"]
+    firsts = [seq.index(s) for s in (1, 2, 3)]
+    assert firsts == sorted(firsts)
+    assert summary["breaches"]["deepest_m"] <= 0.1  # type: ignore[index]

@@ -1,0 +1,106 @@
+"""Scenario and scene files: the shipped ones load, bad ones fail naming the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from companiond.config import load_config
+from companiond.sim.scenario import (
+    REPO_ROOT,
+    ScenarioError,
+    SensorSpec,
+    available_scenarios,
+    dropout_schedule,
+    load_scenario,
+    load_scene,
+)
+
+BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+
+
+@pytest.mark.parametrize("name", available_scenarios())
+def test_every_shipped_scenario_loads_and_builds_a_config(name: str) -> None:
+    """Each sitl_fixtures scenario validates, makes a pilot and a valid daemon config."""
+    scn = load_scenario(name)
+    cfg = scn.config(BASE, "paper")
+    assert cfg.control.law == "paper"
+    assert scn.make_pilot(cfg.control.protection_radius_m) is not None
+    cam = cfg.perception.cameras[0]
+    assert cam.width == scn.sensor.width
+    assert cam.fx == pytest.approx(BASE.perception.cameras[0].fx * cam.width / 640)
+
+
+def test_paper_scenarios_match_the_paper() -> None:
+    """paper-sim: p_c (0,0,5), r_c 1.5, r_z 2, 1 kg; paper-flight: r_c 1.1, r_z 3, 4.62 kg."""
+    sim = load_scenario("paper-sim")
+    assert sim.scene.crossarm is not None and sim.scene.pole is not None
+    top = sim.scene.pole.height_m - sim.scene.crossarm.below_top_m
+    assert top == pytest.approx(5.0) and sim.scene.crossarm.half_length_m == 1.5
+    assert sim.protection_radius_m == 2.0 and sim.vehicle.mass_kg == 1.0
+    assert not sim.sensor.noise and not sim.sensor.dropouts
+    fl = load_scenario("paper-flight")
+    assert fl.scene.crossarm is not None and fl.scene.crossarm.half_length_m == 1.1
+    assert fl.protection_radius_m == 3.0 and fl.vehicle.mass_kg == 4.62
+    assert fl.sensor.dropouts
+
+
+def _write(tmp: Path, data: dict[str, object]) -> Path:
+    p = tmp / "s.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _minimal() -> dict[str, object]:
+    return {
+        "duration_s": 10,
+        "scene": {"pole": {"radius_m": 0.2}},
+        "start": {"range_m": 5.0, "altitude_m": 3.0},
+        "pilot": {"kind": "full_stick"},
+    }
+
+
+@pytest.mark.parametrize(
+    ("patch", "match"),
+    [
+        ({"bogus": 1}, "unknown key"),
+        ({"duration_s": -1}, "duration_s"),
+        ({"scene": {"pole": {"radius": 0.2}}}, "scene.pole"),
+        ({"start": {"range_m": "far", "altitude_m": 3}}, "start.range_m"),
+        ({"pilot": {"kind": "nope"}}, "pilot.kind"),
+        ({"sensor": {"random_fraction": 1.5}}, "sensor"),
+        ({"vehicle": {"preset": "jumbo"}}, "vehicle.preset"),
+        ({"vehicle": {"mass_kg": 0}}, "mass_kg"),
+        ({"scene": "missing.yaml"}, "cannot read"),
+    ],
+)
+def test_bad_scenarios_name_the_key(tmp_path: Path, patch: dict[str, object], match: str) -> None:
+    """A broken scenario is a ScenarioError naming the file and the key."""
+    d = _minimal()
+    d.update(patch)
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(_write(tmp_path, d))
+
+
+def test_unknown_scenario_lists_the_available_ones() -> None:
+    """A typo'd name says which scenarios exist."""
+    with pytest.raises(ScenarioError, match="paper-sim"):
+        load_scenario("paper-simm")
+
+
+def test_scene_files_and_scenario_files_both_give_a_scene() -> None:
+    """load_scene reads a scene file, and the scene of a scenario file (camera source path)."""
+    a = load_scene(REPO_ROOT / "sitl_fixtures" / "scenes" / "paper-flight.yaml")
+    b = load_scene(REPO_ROOT / "sitl_fixtures" / "scenarios" / "paper-flight.yaml")
+    assert a == b
+
+
+def test_random_dropouts_cover_about_the_fraction() -> None:
+    """random_fraction 0.2 loses about 20 % of a long flight, deterministically per seed."""
+    spec = SensorSpec(random_fraction=0.2, random_burst_s=0.5)
+    bursts = dropout_schedule(spec, 2000.0, seed=3)
+    lost = sum(b.duration_s for b in bursts) / 2000.0
+    assert lost == pytest.approx(0.2, abs=0.03)
+    assert bursts == dropout_schedule(spec, 2000.0, seed=3)
