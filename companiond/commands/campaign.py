@@ -16,6 +16,10 @@ TABLE_ROWS = (
     ("breach_rate", "breach rate", "{:.1%}"),
     ("breaches_over_0.1m", "breaches deeper than 0.1 m", "{}"),
     ("deepest_breach_m", "deepest breach (m)", "{:.3f}"),
+    ("deepest_breach_pole_known_m", "  with the pole known (m)", "{:.3f}"),
+    ("breaches_over_0.1m_pole_known", "  > 0.1 m, pole known", "{}"),
+    ("deepest_breach_after_loss_m", "  after a loss (S1) (m)", "{:.3f}"),
+    ("breaches_over_0.1m_after_loss", "  > 0.1 m, after a loss", "{}"),
     ("breach_depth_p95_m", "breach depth p95 (m)", "{:.3f}"),
     ("min_clearance_m", "min clearance, worst (m)", "{:.3f}"),
     ("min_clearance_p1_m", "min clearance p1 (m)", "{:.3f}"),
@@ -117,6 +121,23 @@ def main(args: argparse.Namespace) -> int:
             for r in rows:
                 w.writerow(r)
     per_law = {law: aggregate(r for r in rows if r["law"] == law) for law in laws}
+    by_pilot = {
+        law: {
+            p: {
+                "flights": sum(1 for r in rows if r["law"] == law and r["pilot"] == p),
+                "breaches_over_0.1m": sum(
+                    1
+                    for r in rows
+                    if r["law"] == law and r["pilot"] == p and float(r["breaches_deepest_m"]) > 0.1
+                ),
+                "contacts": sum(
+                    int(r["contacts"]) for r in rows if r["law"] == law and r["pilot"] == p
+                ),
+            }
+            for p in sorted({str(r["pilot"]) for r in rows})
+        }
+        for law in laws
+    }
     result = {
         "runs": args.runs,
         "seed": args.seed,
@@ -126,6 +147,7 @@ def main(args: argparse.Namespace) -> int:
         "failed_flights": errors,
         "csv": args.out,
         "laws": per_law,
+        "by_pilot": by_pilot,
     }
     if args.json:
         print(json.dumps(result))
@@ -135,6 +157,14 @@ def main(args: argparse.Namespace) -> int:
             f"seed {args.seed}, {workers} workers, {wall:.0f} s wall -> {args.out}"
         )
         print(format_table(per_law))
+        print("per pilot: flights / breaches deeper than 0.1 m / contacts")
+        for p in sorted({str(r["pilot"]) for r in rows}):
+            cells = "".join(
+                f"{by_pilot[law][p]['flights']:>5} /{by_pilot[law][p]['breaches_over_0.1m']:>3} /"
+                f"{by_pilot[law][p]['contacts']:>3}  "
+                for law in laws
+            )
+            print(f"  {p:<26}{cells}")
         if errors:
             print(f"{errors} flight(s) failed (see above)")
     return 1 if errors else 0

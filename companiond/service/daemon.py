@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -569,6 +570,10 @@ class Daemon:
                 except Exception as exc:
                     self._log_exception("perception", exc)
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="perception")
+            # a full cyclic GC over the ~80k objects of the imported libraries takes ~20 ms on
+            # the loop thread (a late setpoint): collect once now and exempt them from later GCs
+            gc.collect()
+            gc.freeze()
             self.ready.set()
             self.notifier.ready("starting")
             self._log("ready")
@@ -617,5 +622,6 @@ class Daemon:
             if self.log is not None:
                 self.log.close()
             self.notifier.close()
+            gc.unfreeze()
             self.stopped.set()
         return code

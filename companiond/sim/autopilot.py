@@ -460,11 +460,13 @@ class AutopilotCore:
             return
         veh.set_velocity_request(0.0, 0.0, 0.0, 0.0)
 
-    def advance(self, until_s: float, control_period_s: float = 1.0 / 400.0) -> list[Telemetry]:
+    def advance(self, until_s: float, control_period_s: float = 1.0 / 100.0) -> list[Telemetry]:
         """Run the autopilot and the vehicle up to ``until_s``; return the telemetry due meanwhile.
 
-        The mode logic runs at ``control_period_s`` (ArduCopter's 400 Hz main loop); the physics
-        at 400 Hz inside :meth:`Vehicle.advance`. Telemetry carries the state at its send time.
+        The mode logic (stick and target -> velocity request) runs every ``control_period_s``
+        (100 Hz: the request changes no faster than RC frames and setpoints arrive); the
+        vehicle's controllers and physics at 400 Hz inside :meth:`Vehicle.advance`. Telemetry
+        carries the state at its send time.
         """
         out = self._out
         self._out = []

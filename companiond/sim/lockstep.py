@@ -44,6 +44,7 @@ from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
 
 STEP_S = 0.005
+RADIO_PERIOD_S = 0.02  # RC frames at 50 Hz
 TRUTH_RATE_HZ = 100.0
 SIM_LOG_RATE_HZ = TRUTH_RATE_HZ  # every truth sample: the summary is what the log recomputes
 
@@ -71,6 +72,32 @@ class FlightLog:
 def scene_record(scn: Scenario) -> dict[str, Any]:
     """The scene as JSON (``sim_start.scene``, ``run_start.scene``)."""
     return json.loads(json.dumps(asdict(scn.scene)))
+
+
+LOSS_WINDOW_S = 2.0
+
+
+def breach_causes(
+    t: Sequence[float], r: Sequence[float], states: Sequence[int], r_z: float
+) -> dict[str, Any]:
+    """Split the breaches by what the daemon knew: a breach is *after a loss* when the daemon was
+    in Manual or State 1 (no pole known: the request passes unchanged) at any sample from
+    ``LOSS_WINDOW_S`` before it to its end; otherwise the law had the pole all along."""
+    from companiond.core import flight_metrics as fm
+
+    known, lost, n_lost = 0.0, 0.0, 0
+    for b in fm.breaches(t, r, r_z) if len(t) else []:
+        i0 = int(np.searchsorted(t, b.start_s - LOSS_WINDOW_S))
+        i1 = int(np.searchsorted(t, b.end_s, side="right"))
+        if any(s in (0, 1) for s in states[i0:i1]):
+            lost, n_lost = max(lost, b.depth_m), n_lost + 1
+        else:
+            known = max(known, b.depth_m)
+    return {
+        "breach_deepest_pole_known_m": round(known, 4),
+        "breach_deepest_after_loss_m": round(lost, 4),
+        "breaches_after_loss": n_lost,
+    }
 
 
 def sensor_noise(scn: Scenario) -> Any:
@@ -149,10 +176,12 @@ def fly(
     next_tick = 0.0
     truth_period = 1.0 / TRUTH_RATE_HZ
     next_truth = 0.0
+    next_radio = 0.0
     log_every = round(TRUTH_RATE_HZ / SIM_LOG_RATE_HZ)
     n_truth = 0
     sim_t: list[float] = []
     sim_r: list[float] = []
+    sim_state: list[int] = []
     tick_t: list[float] = []
     tick_s: list[int] = []
     det_t: list[float] = []
@@ -206,8 +235,10 @@ def fly(
     t = 0.0
     end = scn.duration_s
     while t < end - 1e-9:
-        # pilot -> receiver
-        core.set_radio(enc.channels(pilot(t, vehicle.state())))
+        # pilot -> receiver, at the radio's 50 Hz frame rate
+        if t + 1e-9 >= next_radio:
+            next_radio += RADIO_PERIOD_S
+            core.set_radio(enc.channels(pilot(t, vehicle.state())))
         # setpoints arriving at the autopilot
         while to_ap and to_ap[0][0] <= t + 1e-9:
             vn, ve, vd, yr = to_ap.popleft()[1]
@@ -286,6 +317,7 @@ def fly(
             rq = horizontal_range_m(scn.scene, pos)  # type: ignore[arg-type]
             sim_t.append(t)
             sim_r.append(rq)
+            sim_state.append(int(ctl.state))
             for c in contacts.check(t, pos):  # type: ignore[arg-type]
                 if record:
                     log.sim.append(
@@ -333,7 +365,12 @@ def fly(
         det_t=det_t,
         det_detected=det_hit,
         det_in_range=det_in,
-        extra={"seed": seed, "setpoints": setpoints, "dropout_bursts": len(bursts)},
+        extra={
+            "seed": seed,
+            "setpoints": setpoints,
+            "dropout_bursts": len(bursts),
+            **breach_causes(sim_t, sim_r, sim_state, r_z),
+        },
     )
     if record:
         log.sim.append({"event": "sim_end", "t": t, **summary})

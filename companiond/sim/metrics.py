@@ -213,7 +213,7 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         ]
     )
     pct = fm.percentiles(clr, (1.0, 5.0, 50.0)) or {}
-    return {
+    out: dict[str, Any] = {
         "flights": n,
         "breach_rate": round(float(np.mean(cnt > 0)), 4),
         "breaches_over_0.1m": int(np.sum(deep > 0.1)),
@@ -227,3 +227,11 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "flights_with_contact": int(np.sum(con > 0)),
         "detection_rate_mean": round(float(np.nanmean(det)), 4) if np.isfinite(det).any() else None,
     }
+    if rows and "breach_deepest_pole_known_m" in rows[0]:
+        known = np.array([float(r["breach_deepest_pole_known_m"]) for r in rows])
+        lost = np.array([float(r["breach_deepest_after_loss_m"]) for r in rows])
+        out["deepest_breach_pole_known_m"] = round(float(np.max(known)), 4)
+        out["breaches_over_0.1m_pole_known"] = int(np.sum(known > 0.1))
+        out["deepest_breach_after_loss_m"] = round(float(np.max(lost)), 4)
+        out["breaches_over_0.1m_after_loss"] = int(np.sum(lost > 0.1))
+    return out

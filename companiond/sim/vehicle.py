@@ -243,8 +243,7 @@ class Vehicle:
     def _substep(self) -> None:
         p, s, dt = self.p, self.truth, self._dt
         t = self.time_s
-        w = self.wind.step(t, dt) if self.wind is not None else (0.0, 0.0, 0.0)
-        self.wind_ned = w
+        w = self.wind_ned
         for i in (0, 1):
             self._shape_axis(i, self._req[i], p.accel_max_m_s2, p.jerk_max_m_s3, dt)
         self._shape_axis(2, self._req[2], p.accel_z_max_m_s2, p.jerk_max_m_s3 * 2.0, dt)
@@ -298,7 +297,14 @@ class Vehicle:
         self.time_s = t + dt
 
     def advance(self, until_s: float) -> None:
-        """Integrate at 400 Hz up to ``until_s`` (whole substeps; the remainder carries over)."""
+        """Integrate at 400 Hz up to ``until_s`` (whole substeps; the remainder carries over).
+
+        The wind is sampled once per call (the callers advance in steps of 10 ms or less; gusts
+        last seconds and the turbulence's correlation time is seconds) and held meanwhile."""
+        if self.time_s + 0.5 * self._dt > until_s:
+            return
+        if self.wind is not None:
+            self.wind_ned = self.wind.step(self.time_s, until_s - self.time_s)
         while self.time_s + 0.5 * self._dt <= until_s:
             self._substep()
 
@@ -334,18 +340,25 @@ class Vehicle:
 # hits (companiond.sim.render.scene_solids).
 
 
-def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    den = float(ab @ ab)
-    u = 0.0 if den <= 0.0 else _clamp(float((p - a) @ ab) / den, 0.0, 1.0)
-    return float(np.linalg.norm(p - (a + u * ab)))
+Vec = tuple[float, float, float]
 
 
-def _box_dist(
-    p: np.ndarray, centre: np.ndarray, axes: list[np.ndarray], half: list[float]
-) -> float:
-    d = p - centre
-    q = [abs(float(d @ ax)) - h for ax, h in zip(axes, half, strict=True)]
+def _dot(a: Vec, b: Vec) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _seg_dist(p: Vec, a: Vec, axis: Vec, length: float) -> float:
+    """Distance from p to the segment a + s axis, s in [0, length] (axis a unit vector)."""
+    w = (p[0] - a[0], p[1] - a[1], p[2] - a[2])
+    u = _clamp(_dot(w, axis), 0.0, length)
+    return math.sqrt(
+        (w[0] - u * axis[0]) ** 2 + (w[1] - u * axis[1]) ** 2 + (w[2] - u * axis[2]) ** 2
+    )
+
+
+def _box_dist(p: Vec, centre: Vec, axes: tuple[Vec, ...], half: tuple[float, ...]) -> float:
+    d = (p[0] - centre[0], p[1] - centre[1], p[2] - centre[2])
+    q = [abs(_dot(d, ax)) - h for ax, h in zip(axes, half, strict=True)]
     outside = math.sqrt(sum(max(x, 0.0) ** 2 for x in q))
     inside = min(max(q), 0.0)
     return outside + inside
@@ -358,36 +371,33 @@ class SceneGeometry:
         from companiond.sim import render
 
         self.scene = scene
-        self._items: list[tuple[str, int, np.ndarray]] = []
+        self._items: list[tuple[str, int, tuple[float, ...]]] = []
         counts: dict[str, int] = {}
         for s in render.scene_solids(scene):
             n = counts.get(s.label, 0)
             counts[s.label] = n + 1
             name = s.label if n == 0 else f"{s.label}{n}"
-            self._items.append((name, s.kind, np.asarray(s.params, dtype=np.float64)))
+            self._items.append((name, s.kind, tuple(float(x) for x in s.params)))
         self._kinds = render
 
     def distances(self, pos_ned_m: tuple[float, float, float]) -> dict[str, float]:
         """Distance (m) from a point to each solid's surface (negative inside), keyed by name."""
         r = self._kinds
-        p = np.asarray(pos_ned_m, dtype=np.float64)
+        p = (float(pos_ned_m[0]), float(pos_ned_m[1]), float(pos_ned_m[2]))
         out: dict[str, float] = {}
         for name, kind, q in self._items:
             if kind == r.PLANE:
-                out[name] = float(q[3] - q[0:3] @ p)  # ground: n . p = c with n down
+                out[name] = q[3] - _dot((q[0], q[1], q[2]), p)  # ground: n . p = c, n down
             elif kind == r.CYLINDER:
-                a = q[0:3]
-                out[name] = _seg_dist(p, a, a + q[7] * q[3:6]) - float(q[6])
+                out[name] = _seg_dist(p, (q[0], q[1], q[2]), (q[3], q[4], q[5]), q[7]) - q[6]
             elif kind == r.BOX:
-                out[name] = _box_dist(
-                    p, q[0:3], [q[3:6], q[6:9], q[9:12]], [float(x) for x in q[12:15]]
-                )
+                axes = ((q[3], q[4], q[5]), (q[6], q[7], q[8]), (q[9], q[10], q[11]))
+                out[name] = _box_dist(p, (q[0], q[1], q[2]), axes, (q[12], q[13], q[14]))
             elif kind == r.SPHERE:
-                out[name] = float(np.linalg.norm(p - q[0:3])) - float(q[3])
+                out[name] = math.dist(p, (q[0], q[1], q[2])) - q[3]
             elif kind == r.RECT:
-                out[name] = _box_dist(
-                    p, q[0:3], [q[3:6], q[6:9], q[11:14]], [float(q[9]), float(q[10]), 0.0]
-                )
+                axes = ((q[3], q[4], q[5]), (q[6], q[7], q[8]), (q[11], q[12], q[13]))
+                out[name] = _box_dist(p, (q[0], q[1], q[2]), axes, (q[9], q[10], 0.0))
         return out
 
 

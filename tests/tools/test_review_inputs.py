@@ -8,6 +8,7 @@ import struct
 from datetime import UTC, datetime
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -375,3 +376,23 @@ def test_contained_errors_counted_from_their_running_count(
     s = json.loads(out)
     assert s["errors_by_where"] == {"camera": 1, "perception": 200}
     assert s["errors"] == 201
+
+
+def test_tlog_times_across_a_service_clock_jump() -> None:
+    """When t jumps to the autopilot clock (wall-based 0.5 s, then 60 s at 4x), a packet from
+    just before the jump stays before it and later ones follow the sped-up clock."""
+    from companiond.tools.review.reader import _wall_to_log_clock
+
+    w0 = 1_800_000_000.0
+    recs = [
+        {"t": 0.0, "wall": w0},
+        {"t": 0.5, "wall": w0 + 0.5},
+        {"t": 60.0, "wall": w0 + 0.6},
+        {"t": 64.0, "wall": w0 + 1.6},
+    ]
+    for r in recs:
+        r["wall"] = datetime.fromtimestamp(r["wall"], tz=UTC).isoformat()
+    to_t = _wall_to_log_clock(recs)
+    assert to_t is not None
+    got = to_t(np.array([w0 + 0.25, w0 + 0.55, w0 + 1.1, w0 + 2.6]))
+    np.testing.assert_allclose(got, [0.25, 0.55, 62.0, 65.0], atol=1e-6)

@@ -1,4 +1,7 @@
-"""Compiled (numba ``@njit(cache=True)``) kernels of the pole detector's hot path.
+"""Compiled (numba ``@njit(cache=True, nogil=True)``) kernels of the pole detector's hot path.
+
+nogil: the daemon runs the detector in an executor thread; releasing the GIL keeps the event
+loop (setpoint timing) running while a frame pair is processed.
 
 The detector (:mod:`companiond.core.perception.detector`) calls, per frame pair:
 
@@ -62,7 +65,7 @@ class VoxelScratch:
 STAMP_SHIFT = 3 * KEY_BITS + 1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always")
 def _hash(key, mask):
     # xor-shift-multiply mixer: every key bit reaches the low (masked) bits, so neighbouring
     # voxels spread over the table instead of forming long probe chains.
@@ -72,14 +75,14 @@ def _hash(key, mask):
     return np.int64(x & np.uint64(mask))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always")
 def _voxel_key(ix, iy, iz):
     return (
         ((ix + KEY_OFFSET) << (2 * KEY_BITS)) | ((iy + KEY_OFFSET) << KEY_BITS) | (iz + KEY_OFFSET)
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def accumulate_voxels(
     depth,
     stride,
@@ -177,7 +180,7 @@ def accumulate_voxels(
     return n_slots, n_points
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def voxel_centroids(vacc, slots, n_slots):
     """Centroids (n, 3) and point counts (n,) of the voxels in insertion order."""
     pts = np.empty((n_slots, 3), dtype=np.float64)
@@ -192,7 +195,7 @@ def voxel_centroids(vacc, slots, n_slots):
     return pts, cnt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
     """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
 
@@ -313,7 +316,7 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
     return keep
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def xy_counts(pts, keep, bin_m, half_extent_m):
     """The paper's x-y histogram: kept points per ``bin_m`` bin over [-half, half)^2."""
     nb = math.ceil(2.0 * half_extent_m / bin_m)
@@ -328,7 +331,7 @@ def xy_counts(pts, keep, bin_m, half_extent_m):
     return counts
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
     """The x-y histogram over [-half, half)^2 with ``bin_m`` bins: counts (nb, nb) and per-bin
     height-slice occupancy (nb, nb, N_SLICES) for slices of ``slice_m`` from ``z0_m`` (z down)."""
@@ -350,7 +353,7 @@ def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
     return counts, occ
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def block_extent(occ, counts):
     """Per bin: number of height slices occupied anywhere in its 3x3 block of bins."""
     nb = counts.shape[0]
@@ -377,7 +380,7 @@ def block_extent(occ, counts):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
     """Indices of the kept points within ``gather_m`` of (cx, cy) that sit in a ``cell_m`` x-y
     cell occupied at ``min_slices`` or more height slices (vertical structure, not ground,
@@ -427,7 +430,7 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
     return out[:m]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _solve_spd(a, b):
     """Solve the small symmetric positive-definite system a x = b (Cholesky; no LAPACK)."""
     n = b.shape[0]
@@ -456,7 +459,7 @@ def _solve_spd(a, b):
     return x
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox, oy):
     """Gauss-Newton fit of ``(x - cx - ax z)^2 + (y - cy - ay z)^2 = r^2`` to ``pts[idx]``.
 
@@ -598,7 +601,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
     return cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
     """Least-squares ``dist = c0 + c1 dz + c2 dz^2`` of the points' distance to the leaning axis
     against height (dz from their mean), over points within ``reach`` of the axis; returns c2
@@ -648,7 +651,7 @@ def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
     return c[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def ground_level(pts, keep, slice_m, z_min, min_count, bin_m, min_span_bins, min_fill):
     """Height (z, down) of a ground-like slab in the levelled cloud, or nan.
 
@@ -703,7 +706,7 @@ def ground_level(pts, keep, slice_m, z_min, min_count, bin_m, min_span_bins, min
     return zs / m
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def column_top(pts, keep, cx, cy, ax, ay, reach):
     """Smallest z (highest point) among kept points within ``reach`` of the leaning axis;
     +inf when none."""
@@ -719,7 +722,7 @@ def column_top(pts, keep, cx, cy, ax, ay, reach):
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def max_elevation_near(dirs, m, bearing, tol):
     """Highest elevation (rad) of the directions ``m @ dirs[i]`` whose azimuth is within ``tol``
     of ``bearing``; -inf when none (FRD: elevation positive up)."""

@@ -98,6 +98,19 @@ def _finish_time_axis(ax: Axes, flight: FlightLog) -> None:
     ax.grid(True, alpha=0.3)
 
 
+def _tick_gaps(flight: FlightLog) -> list[tuple[float, float]]:
+    """Holes in the ticks longer than the time-in-state hold (clock jumps, logging stopped)."""
+    t = flight.ticks.t_s
+    if t.size < 3:
+        return []
+    d = np.diff(t)
+    med = float(np.median(d))
+    if med <= 0.0:
+        return []
+    idx = np.flatnonzero(d > fm.MAX_HOLD_PERIODS * med)
+    return [(float(t[i]), float(t[i + 1])) for i in idx]
+
+
 def plot_state(flight: FlightLog, r_z: float | None) -> Figure:
     """Panel 1: the inspect state machine over time (a lane per state), failsafes above it."""
     fig, (ax,) = _figure(11.0, 3.4)
@@ -129,6 +142,9 @@ def plot_state(flight: FlightLog, r_z: float | None) -> Figure:
         ax.broken_barh(spans, (row - 0.38, 0.76), color="#7f3b08", hatch="//", alpha=0.8)
         lanes.append(f"failsafe {kind}")
     _shade(ax, _breach_spans(flight, r_z), BREACH_COLOR, 0.12, "breach of $r_z$")
+    for k, (a, b) in enumerate(_tick_gaps(flight)):
+        ax.axvspan(a, b, facecolor="#f7f7f7", edgecolor="#d0d0d0", hatch="//", lw=0, zorder=3,
+                   label="no ticks logged" if k == 0 else None)  # fmt: skip
     ax.set_yticks(range(len(lanes)), lanes)
     ax.set_ylim(-0.6, len(lanes) - 0.4)
     ax.set_title("System state")

@@ -46,6 +46,7 @@ _TLOG_US_MIN, _TLOG_US_MAX = 946_684_800_000_000, 4_102_444_800_000_000
 _MAX_LISTED = 5  # damaged line numbers listed in a warning before summarising
 # Larger magnitudes are corruption, not flight data (metres, seconds, m/s, ms): read as null.
 _MAX_VALUE = 1e6
+MAX_CLOCK_RATE = 100.0  # log seconds per wall second beyond which t jumped rather than ran
 _MAX_T_S = 1e11  # ``t`` may be a UNIX-like clock; NaN and inf are not JSON, but 1e308 is
 
 
@@ -483,10 +484,15 @@ def _wall_to_log_clock(recs: list[dict[str, Any]]) -> Callable[[F64], F64] | Non
         return lambda x: x + off
     lo, hi = float(tu[0] - wu[0]), float(tu[-1] - wu[-1])
     w0, w1 = float(wu[0]), float(wu[-1])
+    # A segment where t runs far faster than any SITL speedup is a clock jump (the service clock
+    # switching to the autopilot's): packets in it belong before the jump, not spread across it.
+    jump = np.diff(tu) > MAX_CLOCK_RATE * np.diff(wu)
 
     def to_t(x: F64) -> F64:
         x = np.asarray(x, dtype=np.float64)
         y = np.interp(x, wu, tu)
+        seg = np.clip(np.searchsorted(wu, x, side="right") - 1, 0, wu.size - 2)
+        y = np.where(jump[seg], x - wu[seg] + tu[seg], y)
         return np.where(x < w0, x + lo, np.where(x > w1, x + hi, y))
 
     return to_t
