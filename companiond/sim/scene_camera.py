@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections import deque
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -133,48 +134,47 @@ class SceneCameraSource:
         return not self._closed.is_set()
 
     async def frames(self) -> AsyncIterator[DepthFrame]:
-        """Frame pairs at ``rate_hz`` of service time, ``latency_s`` after their capture."""
+        """Frame pairs at ``rate_hz`` of service time, each delivered ``latency_s`` after its
+        capture (a pipeline: captures keep their schedule while earlier ones are in flight)."""
         loop = asyncio.get_running_loop()
         next_cap: float | None = None
+        pending: deque[tuple[float, list[DepthFrame]]] = deque()
         while not self._closed.is_set():
-            pose = self.pose_provider()
             now = self.clock()
-            if pose is None:
-                if not await self._wait_until(now + self.period_s):
-                    return
-                continue
-            if self._t0 is None:
+            while pending and pending[0][0] <= now:
+                for f in pending.popleft()[1]:
+                    yield f
+            pose = self.pose_provider()
+            if pose is not None and self._t0 is None:
                 self._t0 = now
-            if next_cap is None:
-                next_cap = now
-            if now < next_cap:
-                if not await self._wait_until(next_cap):
-                    return
+            if pose is not None and (next_cap is None or now >= next_cap):
+                t_cap = now
+                next_cap = (now if next_cap is None else next_cap) + self.period_s
+                if next_cap < now:
+                    next_cap = now + self.period_s  # fell behind: skip captures, never burst
+                n = self.frame_number
+                self.frame_number += 1
+                if self._in_dropout(t_cap):
+                    if self.dropout_mode == "drop":
+                        self.dropped += 1
+                        continue
+                    frames = [
+                        DepthFrame(i, t_cap, np.zeros((c.height, c.width), np.uint16), n)
+                        for i, c in enumerate(self.cfg.perception.cameras)
+                    ]
+                else:
+                    try:
+                        frames = await loop.run_in_executor(None, self._render, pose, t_cap, n)
+                    except Exception:
+                        self.errors += 1
+                        continue
+                pending.append((t_cap + self.latency_s, frames))
                 continue
-            t_cap = now
-            next_cap += self.period_s
-            if next_cap < now:
-                next_cap = now + self.period_s  # fell behind: skip captures, never burst
-            n = self.frame_number
-            self.frame_number += 1
-            if self._in_dropout(t_cap):
-                if self.dropout_mode == "drop":
-                    self.dropped += 1
-                    continue
-                frames = [
-                    DepthFrame(i, t_cap, np.zeros((c.height, c.width), np.uint16), n)
-                    for i, c in enumerate(self.cfg.perception.cameras)
-                ]
-            else:
-                try:
-                    frames = await loop.run_in_executor(None, self._render, pose, t_cap, n)
-                except Exception:
-                    self.errors += 1
-                    continue
-            if not await self._wait_until(t_cap + self.latency_s):
+            wake = now + self.period_s if next_cap is None or pose is None else next_cap
+            if pending:
+                wake = min(wake, pending[0][0])
+            if not await self._wait_until(wake):
                 return
-            for f in frames:
-                yield f
 
 
 def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) -> SceneCameraSource:

@@ -87,7 +87,7 @@ def test_dropout_bursts_blank_or_drop_frames() -> None:
             cfg,
             scn.scene,
             clock,
-            lambda: _pose(clock.t),
+            lambda c=clock: _pose(c.t),
             DepthNoise.off(),
             30.0,
             0.0,
