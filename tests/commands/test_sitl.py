@@ -14,8 +14,9 @@ from companiond.sim.metrics import read_jsonl
 
 
 def test_sitl_end_to_end_over_loopback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """The short approach at 2x (margin for a busy machine): the daemon's log shows State 1 -> 2 -> 3 in order, no contact,
-    no breach deeper than 0.1 m under barrier; the truth log sits beside the daemon log."""
+    """The short approach at 2x (margin for a busy machine): the daemon's log shows State
+    1 -> 2 -> 3 in order, no contact, no breach deeper than 0.1 m under barrier; the truth log
+    sits beside the daemon log."""
     code = cli_main(
         [
             "sitl",
