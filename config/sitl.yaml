@@ -8,7 +8,7 @@ control:
   protection_radius_m: 2.0       # r_z: protection cylinder radius about the pole centreline, m [0.3, 50]
   attenuation_length_m: 1.0      # lambda of the paper law: k = 1 - exp(-|r_q - r_z| / lambda), m (0, 20]
   brake_decel_m_s2: 1.5          # a_brake the vehicle can surely achieve, barrier law, m/s^2 (0.05, 20]
-  delay_s: 0.3                   # end-to-end delay sensor -> motion the barrier allows for, s [0, 3]
+  delay_s: 0.5                   # end-to-end delay sensor -> motion the barrier allows for, s [0, 3]
   approach_gain_1_s: 1.0         # linear cap near the boundary: v_max <= gain * (r_q - r_z), 1/s (0, 10]
   pushout_gain_1_s: 1.0          # State 4 push-out speed per metre of breach depth, 1/s [0, 10]
   pushout_max_m_s: 0.8           # cap on the push-out speed, m/s [0, 5]
@@ -17,7 +17,7 @@ control:
   max_horizontal_speed_m_s: 2.0  # full stick horizontal request, m/s (0, 20]
   max_vertical_speed_m_s: 1.0    # full stick vertical request, m/s (0, 10]
   max_pilot_yaw_rate_deg_s: 30.0 # full stick yaw-rate request, deg/s (0, 360]
-  detection_hold_s: 1.0          # keep a close pole "present" this long after the last detection, s [0, 10]
+  detection_hold_s: 5.0          # keep a close pole "present" this long after the last detection, s [0, 30]
   detection_hold_range_m: 6.0    # ... only if it was last seen closer than this, m [0, 50]
   yaw:
     kp: 3.0                      # yaw PD proportional gain (paper Table I), 1/s [0, 20]

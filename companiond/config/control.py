@@ -28,7 +28,7 @@ class ControlConfig(Section):
     protection_radius_m: float = Field(ge=0.3, le=50.0, description="r_z, about the centreline")
     attenuation_length_m: float = Field(1.0, gt=0.0, le=20.0, description="lambda of law paper")
     brake_decel_m_s2: float = Field(1.5, gt=0.05, le=20.0, description="a_brake, barrier law")
-    delay_s: float = Field(0.3, ge=0.0, le=3.0, description="end-to-end delay, sensor to motion")
+    delay_s: float = Field(0.5, ge=0.0, le=3.0, description="end-to-end delay, sensor to motion")
     approach_gain_1_s: float = Field(
         1.0, gt=0.0, le=10.0, description="linear cap v_max <= gain * d near the boundary"
     )
@@ -44,7 +44,7 @@ class ControlConfig(Section):
     max_vertical_speed_m_s: float = Field(1.0, gt=0.0, le=10.0)
     max_pilot_yaw_rate_deg_s: float = Field(30.0, gt=0.0, le=360.0)
     detection_hold_s: float = Field(
-        1.0, ge=0.0, le=10.0, description="keep a close pole 'present' this long without detection"
+        5.0, ge=0.0, le=30.0, description="keep a close pole 'present' this long without detection"
     )
     detection_hold_range_m: float = Field(
         6.0, ge=0.0, le=50.0, description="only hold a pole last seen closer than this"

@@ -17,9 +17,8 @@ import math
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.laws import apply_law
+from companiond.core.control.laws import apply_law, is_threat
 from companiond.core.control.state_machine import next_state
-from companiond.core.control.threat import threat_geometry
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy
 from companiond.core.tracker import (
@@ -144,11 +143,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         rate = 0.0  # no measured bearing rate during a hold: P term only
 
     threat = False
+    approach = 0.0
     if pole is not None:
-        geo = threat_geometry(
-            req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, cfg.protection_radius_m
-        )
-        threat = geo.threat
+        approach = measured_approach_m_s(inp.vehicle, pole.bearing_rad)
+        threat = is_threat(cfg, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
     state = next_state(
         cfg, st.state, inp.inspect_enabled, None if pole is None else pole.range_m, threat
     )
@@ -159,7 +157,6 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         cmd = Command(req.vx_m_s, req.vy_m_s, req.vz_m_s, req.yaw_rate_rad_s)
         return new_st, CoreOutput(state, cmd, pole, False, 1.0)
 
-    approach = measured_approach_m_s(inp.vehicle, pole.bearing_rad)
     law = apply_law(cfg, state, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
     ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)

@@ -255,8 +255,9 @@ def test_all_cameras_stale_is_a_missed_detection_with_hold() -> None:
     outs = r.run(1.0)
     assert outs[-1].state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
     r.cams = False
-    outs = r.run(2.0)
-    stale_t = r.t - 2.0 + r.cfg.perception.camera_stale_timeout_s
+    span_s = r.cfg.control.detection_hold_s + 1.0
+    outs = r.run(span_s)
+    stale_t = r.t - span_s + r.cfg.perception.camera_stale_timeout_s
     mid = [o for o in outs if stale_t < o.record["t"] < stale_t + 0.3]
     assert mid and all(o.record["pole_held"] for o in mid)
     assert outs[-1].state is InspectState.S1_NO_DETECTION

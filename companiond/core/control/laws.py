@@ -101,10 +101,11 @@ def barrier_law(
 ) -> LawResult:
     """The barrier law: direction-preserving stopping bound in S3, push-out in S4.
 
-    S3 threat: the request scaled by the largest s in [0, 1] with s * (u . p_hat) <= v_max(d).
+    S3: the request scaled by the largest s in [0, 1] with s * (u . p_hat) <= v_max(d); under
+    barrier, S3 holds every request whose approach speed exceeds the bound (:func:`is_threat`).
     S4: the component toward the pole is removed and the outward component raised to at least
-    the push-out speed (even for zero stick); the tangential component passes. Other states and
-    non-threat (tangential) requests pass unchanged.
+    the push-out speed (even for zero stick); the tangential component passes. Requests whose
+    approach speed is within the bound (tangential, outward, slow) pass unchanged.
     """
     geo = threat_geometry(vx_m_s, vy_m_s, range_m, bearing_rad, cfg.protection_radius_m)
     px, py = geo.p_hat
@@ -116,11 +117,38 @@ def barrier_law(
         threat = radial > 0.0
         scale = math.hypot(tx, ty) / speed if threat and speed > ZERO_REQUEST_M_S else 1.0
         return LawResult(tx - outward * px, ty - outward * py, threat, scale)
-    if state is not InspectState.S3_THREAT or not geo.threat:
+    if state is not InspectState.S3_THREAT:
         return LawResult(vx_m_s, vy_m_s, geo.threat, 1.0)
+    # State 3 under barrier covers every request with an approach component above the bound
+    # (is_threat), not only those inside the paper's cone: with yaw assist turning the heading
+    # frame, a request that misses the disc now (psi_v > eta) curves into it, and the campaign
+    # showed such requests breaching at the zone edge. A request whose approach speed is within
+    # v_max(d) passes exactly, so orbiting (psi_v ~ pi/2) still passes unchanged.
     v_max = v_max_m_s(cfg, barrier_distance_m(cfg, range_m, measured_approach_m_s))
-    s = 1.0 if geo.radial_m_s <= v_max else max(0.0, v_max / geo.radial_m_s)
+    if geo.radial_m_s <= v_max:
+        return LawResult(vx_m_s, vy_m_s, geo.threat, 1.0)
+    s = max(0.0, v_max / geo.radial_m_s)
     return LawResult(s * vx_m_s, s * vy_m_s, True, s)
+
+
+def is_threat(
+    cfg: ControlConfig,
+    vx_m_s: float,
+    vy_m_s: float,
+    range_m: float,
+    bearing_rad: float,
+    measured_approach_m_s: float = 0.0,
+) -> bool:
+    """Whether the request makes the state machine enter State 3 (or counts as a threat in 4).
+
+    ``paper``: the threat cone (psi_v <= eta). ``barrier``: the cone, or an approach speed above
+    the stopping bound v_max(d) (the request the barrier law will scale).
+    """
+    geo = threat_geometry(vx_m_s, vy_m_s, range_m, bearing_rad, cfg.protection_radius_m)
+    if geo.threat or cfg.law != "barrier" or geo.inside or geo.radial_m_s <= 0.0:
+        return geo.threat
+    d_m = barrier_distance_m(cfg, range_m, measured_approach_m_s)
+    return geo.radial_m_s > v_max_m_s(cfg, d_m)
 
 
 def apply_law(

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from companiond.config.control import ControlConfig, YawConfig
 from companiond.core.control import (
     apply_law,
+    is_threat,
     pushout_speed_m_s,
     threat_geometry,
     v_max_m_s,
@@ -62,18 +63,19 @@ def test_output_never_faster_than_request_except_pushout(
 def test_barrier_radial_speed_bounded_by_v_max(
     vx: float, vy: float, r_q: float, b: float, r_z: float, p: dict[str, float], meas: float
 ) -> None:
-    """Barrier: for any threat outside the zone the radial approach speed is <= v_max(d).
+    """Barrier: outside the zone the radial approach speed is <= v_max(d) for ANY request.
 
-    Whatever the vehicle's measured approach speed ``meas`` (it can only tighten the bound).
+    Not only for requests inside the paper's cone: with the heading turning under yaw assist a
+    request outside the cone can still curve into the disc. Whatever the vehicle's measured
+    approach speed ``meas`` (it can only tighten the bound).
     """
     c = ControlConfig.model_validate({"protection_radius_m": r_z, "law": "barrier", **p})
-    g = threat_geometry(vx, vy, r_q, b, r_z)
-    s = _state_for(r_q, r_z, g.threat)
+    s = _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b, meas))
     out = apply_law(c, s, vx, vy, r_q, b, meas)
     radial = out.vx_m_s * math.cos(b) + out.vy_m_s * math.sin(b)
     if s is S.S4_INSIDE:
         assert radial <= TOL  # inside: never toward the pole
-    elif g.threat:
+    else:
         assert radial <= v_max_m_s(c, r_q - r_z) + TOL
 
 
@@ -82,7 +84,8 @@ def test_barrier_radial_speed_bounded_by_v_max(
 def test_tangential_requests_pass(
     lw: str, mag: float, r_q: float, b: float, r_z: float, extra: float, left: bool
 ) -> None:
-    """Outside the zone, a request outside the cone (psi_v > eta) passes exactly."""
+    """Outside the zone, a request outside the cone (psi_v > eta) passes exactly under paper;
+    under barrier it passes exactly when its approach speed is within v_max(d)."""
     if r_q <= r_z:
         r_q = r_z + 0.01 + r_q
     c = ControlConfig(protection_radius_m=r_z, law=lw)  # type: ignore[arg-type]
@@ -92,7 +95,27 @@ def test_tangential_requests_pass(
     vx, vy = mag * math.cos(a), mag * math.sin(a)
     g = threat_geometry(vx, vy, r_q, b, r_z)
     assert not g.threat
-    out = apply_law(c, _state_for(r_q, r_z, g.threat), vx, vy, r_q, b)
+    out = apply_law(c, _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b)), vx, vy, r_q, b)
+    if lw == "paper" or g.radial_m_s <= v_max_m_s(c, r_q - r_z):
+        assert (out.vx_m_s, out.vy_m_s) == (vx, vy)
+    else:
+        assert math.hypot(out.vx_m_s, out.vy_m_s) < mag  # scaled, direction kept
+        assert abs(out.vx_m_s * vy - out.vy_m_s * vx) <= 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(law, st.floats(0.0, 2.0), rng, angle, rz, st.floats(0.0, 1.0), st.booleans())
+def test_orbit_and_outward_requests_pass(
+    lw: str, mag: float, r_q: float, b: float, r_z: float, frac: float, left: bool
+) -> None:
+    """Outside the zone, a tangential or outward request (psi_v >= pi/2) passes exactly."""
+    if r_q <= r_z:
+        r_q = r_z + 0.01 + r_q
+    c = ControlConfig(protection_radius_m=r_z, law=lw)  # type: ignore[arg-type]
+    psi_v = 0.5 * math.pi + frac * 0.5 * math.pi
+    a = b + (psi_v if left else -psi_v)
+    vx, vy = mag * math.cos(a), mag * math.sin(a)
+    out = apply_law(c, _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b)), vx, vy, r_q, b)
     assert (out.vx_m_s, out.vy_m_s) == (vx, vy)
 
 
