@@ -5,6 +5,7 @@ step the estimate is re-derived from the anchor and the vehicle's newest pose, s
 bearing follow the vehicle's own motion (position delta in NED and yaw change) between
 detections. After a missed detection the pole stays "present" (``held``) for
 ``detection_hold_s``, but only if it was last seen closer than ``detection_hold_range_m``
+and only while its propagated range stays below it
 (paper Section VI: the real flight breached the zone on missed detections). A far pole is dropped
 at the first miss. When no detector result arrives at all, the estimate is kept until its last
 sighting is older than ``max(detection_hold_s, NO_RESULT_TIMEOUT_S)``.
@@ -128,5 +129,7 @@ def update_tracker(
         rng, brg = prev.range_m, prev.bearing_rad
     else:
         rng, brg = prev.range_m, prev.bearing_rad
+    if held and not rng < cfg.detection_hold_range_m:
+        return TrackerState(), None  # flown away from a held pole: it no longer matters
     est = PoleEstimate(rng, brg, last_seen, held)
     return TrackerState(est, st.anchor_ne_m, st.last_seen_range_m), est

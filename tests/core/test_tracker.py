@@ -109,3 +109,12 @@ def test_clock_backwards_is_bounded() -> None:
     assert est is not None and est.last_seen_s == 10.0
     st, est = update_tracker(C, st, 11.5, PoleObservation.none(11.5), veh())
     assert est is None
+
+
+def test_held_pole_dropped_once_flown_beyond_hold_range() -> None:
+    """A held pole is dropped as soon as its propagated range reaches detection_hold_range_m."""
+    st, _ = update_tracker(C, initial_tracker_state(), 1.0, seen(1.0, 4.0), veh())
+    st, est = update_tracker(C, st, 1.1, PoleObservation.none(1.1), veh(n=-1.5))
+    assert est is not None and est.held and est.range_m == pytest.approx(5.5, abs=1e-9)
+    st, est = update_tracker(C, st, 1.2, PoleObservation.none(1.2), veh(n=-2.0))
+    assert est is None

@@ -35,6 +35,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -47,6 +48,9 @@ _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside th
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
 _FX_REFERENCE_PX = 554.256  # the paper camera (640 px, +-30 deg)
 _MAX_FIT_POINTS = 400  # voxels fed to the cylinder fit (evenly subsampled above this)
+_MAX_THREADS = 2  # perception's share of the companion computer's cores
+_MIN_PARALLEL_PIXELS = 40_000  # strided pixels per frame pair below which one thread is faster
+_BLOCK_ROWS = 8  # strided rows per block handed alternately to the threads
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,7 +146,13 @@ class Detector:
         )
         reach = min(reach, 20.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
-        self._scratch = k.VoxelScratch()
+        # Two threads (the daemon runs the detector in one executor thread beside a light
+        # control loop, so the second core is free) when the strided images are big enough
+        # to repay a parallel launch; a binned rig (campaign) stays on one thread.
+        n_px = sum(len(range(0, c.width, s)) * len(range(0, c.height, s)) for c in cfg.cameras)
+        threads = min(_MAX_THREADS, int(getattr(numba.config, "NUMBA_NUM_THREADS", 1)))
+        self._parallel = threads > 1 and n_px >= _MIN_PARALLEL_PIXELS
+        self._scratch = k.VoxelScratch(n_threads=threads if self._parallel else 1)
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -179,9 +189,35 @@ class Detector:
         n_slots = 0
         n_points = 0
         inv_voxel = 1.0 / det.voxel_m
+        par = self._parallel
+        if par:
+            sc.n_slots_t[:] = 0
+            sc.n_points_t[:] = 0
         for cam, depth in usable:
             m = level @ cam.r_cb
             t = level @ cam.t_cb
+            if par:
+                k.accumulate_voxels_parallel(
+                    depth,
+                    det.pixel_stride,
+                    cam.depth_scale_m,
+                    cam.min_range_m,
+                    cam.max_range_m,
+                    cam.ray_x,
+                    cam.ray_y,
+                    m,
+                    t,
+                    inv_voxel,
+                    sc.vtag_t,
+                    sc.vacc_t,
+                    sc.slots_t,
+                    sc.n_slots_t,
+                    sc.n_points_t,
+                    stamp,
+                    sc.mask,
+                    _BLOCK_ROWS,
+                )
+                continue
             n_slots, n_pts = k.accumulate_voxels(
                 depth,
                 det.pixel_stride,
@@ -201,10 +237,21 @@ class Detector:
                 sc.mask,
             )
             n_points += n_pts
-        if n_slots >= sc.max_voxels:
+        full = n_slots >= sc.max_voxels
+        if par:
+            n_points = int(sc.n_points_t.sum())
+            n_slots, merge_full = k.merge_voxel_tables(
+                sc.vtag_t, sc.vacc_t, sc.slots_t, sc.n_slots_t, stamp, sc.mask
+            )
+            full = (
+                merge_full
+                or n_slots >= sc.max_voxels
+                or bool((sc.n_slots_t >= sc.max_voxels).any())
+            )
+        if full:
             rejected.append("voxel table full: cloud truncated")
         pts, wts = k.voxel_centroids(sc.vacc, sc.slots, n_slots)
-        keep = k.radius_filter(
+        keep = (k.radius_filter_parallel if par else k.radius_filter)(
             pts,
             det.outlier_radius_m,
             det.outlier_min_neighbours,
@@ -384,14 +431,19 @@ class Detector:
         nb = counts.shape[0]
         x0, x1 = max(0, bx - 1), min(nb, bx + 2)
         y0, y1 = max(0, by - 1), min(nb, by + 2)
-        w = counts[x0:x1, y0:y1].astype(np.float64)
-        sw = float(w.sum())
+        # Nine bins: plain Python is cheaper here than a chain of small numpy calls.
+        b = self.det.bin_m
+        block = counts[x0:x1, y0:y1].tolist()
+        sw = sx = sy = 0.0
+        for i, row in enumerate(block):
+            xc = -self._half_m + (x0 + i + 0.5) * b
+            for j, w in enumerate(row):
+                sw += w
+                sx += w * xc
+                sy += w * (-self._half_m + (y0 + j + 0.5) * b)
         if sw <= 0.0:
             return self._bin_centre(bx, by)
-        b = self.det.bin_m
-        xs = -self._half_m + (np.arange(x0, x1) + 0.5) * b
-        ys = -self._half_m + (np.arange(y0, y1) + 0.5) * b
-        return float(xs @ w.sum(axis=1)) / sw, float(ys @ w.sum(axis=0)) / sw
+        return sx / sw, sy / sw
 
     def _suppress(self, score: NDArray[np.float64], x: float, y: float, radius: float) -> None:
         b = self.det.bin_m
@@ -417,13 +469,12 @@ class Detector:
             return Candidate(
                 float(c[0]), float(c[1]), math.nan, math.nan, n, 0.0, False, "too few column points"
             ), None
-        sel = pts[idx]
-        cxy = sel[:, :2].mean(axis=0)
-        dist0 = float(np.hypot(cxy[0], cxy[1]))
-        ux, uy = (cxy / dist0) if dist0 > 1e-6 else (1.0, 0.0)
+        mx, my, z_lo, z_hi = k.column_stats(pts, idx)
+        dist0 = math.hypot(mx, my)
+        ux, uy = (mx / dist0, my / dist0) if dist0 > 1e-6 else (1.0, 0.0)
         push = (2.0 / math.pi) * det.pole_radius_m
-        cx0, cy0 = cxy[0] + push * ux, cxy[1] + push * uy
-        z_extent = float(sel[:, 2].max() - sel[:, 2].min())
+        cx0, cy0 = mx + push * ux, my + push * uy
+        z_extent = z_hi - z_lo
         if det.refine == "centroid":
             extent = z_extent
             ok = extent >= det.min_extent_m

@@ -42,13 +42,21 @@ class VoxelScratch:
     (about 1.3 MB) to stay in cache. A slot whose stamp is not the current frame's is empty.
     """
 
-    def __init__(self, capacity_log2: int = 15) -> None:
+    def __init__(self, capacity_log2: int = 15, n_threads: int = 1) -> None:
         cap = 1 << capacity_log2
         self.mask = cap - 1
         self.max_voxels = cap // 2  # keep the load factor <= 0.5
-        self.vtag = np.zeros(cap, dtype=np.int64)
-        self.vacc = np.zeros((cap, 4), dtype=np.float64)
-        self.slots = np.zeros(self.max_voxels, dtype=np.int64)
+        self.n_threads = max(1, n_threads)
+        # One voxel table per thread of accumulate_voxels_parallel; table 0 receives the merge
+        # and is the single table of the serial kernels (vtag, vacc, slots).
+        self.vtag_t = np.zeros((self.n_threads, cap), dtype=np.int64)
+        self.vacc_t = np.zeros((self.n_threads, cap, 4), dtype=np.float64)
+        self.slots_t = np.zeros((self.n_threads, self.max_voxels), dtype=np.int64)
+        self.n_slots_t = np.zeros(self.n_threads, dtype=np.int64)
+        self.n_points_t = np.zeros(self.n_threads, dtype=np.int64)
+        self.vtag = self.vtag_t[0]
+        self.vacc = self.vacc_t[0]
+        self.slots = self.slots_t[0]
         self.stamp = 0
         # Coarse grid of the radius filter: (tag, head of the cell's linked list).
         self.ctab = np.zeros((cap, 2), dtype=np.int64)
@@ -82,6 +90,121 @@ def _voxel_key(ix, iy, iz):
     )
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _accumulate_rows(
+    depth,
+    stride,
+    depth_scale,
+    min_range,
+    max_range,
+    ray_x,
+    ray_y,
+    m,
+    t,
+    inv_voxel,
+    vtag,
+    vacc,
+    slots,
+    n_slots,
+    stamp,
+    mask,
+    n_part,
+    part,
+    block_rows,
+):
+    """The body of :func:`accumulate_voxels` over the strided rows ``j`` with
+    ``(j // block_rows) % n_part == part`` (one thread's share of the image)."""
+    h = ray_y.shape[0]
+    w = ray_x.shape[0]
+    max_slots = slots.shape[0]
+    limit = max_range / depth_scale
+    lower = min_range / depth_scale
+    lim = 1 << (KEY_BITS - 1)
+    stamp_bits = stamp << STAMP_SHIFT
+    n_points = 0
+    # Scalars, not array reads, in the loop: the stores into vacc could alias m and t otherwise.
+    m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
+    m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
+    m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
+    t0, t1, t2 = t[0], t[1], t[2]
+    # The run of consecutive points in one voxel is summed in registers and added to the table
+    # when the voxel changes: no store-to-load chain through memory per point.
+    cur_key = -1
+    s = -1
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    sc = 0.0
+    for j in range(h):
+        if (j // block_rows) % n_part != part:
+            continue
+        row = depth[j * stride]
+        yv = ray_y[j]
+        # Partial products along the row: p = z * (x * m[:, 0] + (y * m[:, 1] + m[:, 2])) + t
+        b0 = yv * m01 + m02
+        b1 = yv * m11 + m12
+        b2 = yv * m21 + m22
+        for i in range(w):
+            d = row[i * stride]
+            if not (d >= lower and d <= limit and d > 0):  # also rejects NaN
+                continue
+            z = d * depth_scale
+            xu = ray_x[i]
+            px = z * (xu * m00 + b0) + t0
+            py = z * (xu * m10 + b1) + t1
+            pz = z * (xu * m20 + b2) + t2
+            # Shifted so that truncation is floor: indices 0 .. 2 * lim - 1 on each axis.
+            fx = px * inv_voxel + lim
+            fy = py * inv_voxel + lim
+            fz = pz * inv_voxel + lim
+            if not (0.0 <= fx < 2 * lim and 0.0 <= fy < 2 * lim and 0.0 <= fz < 2 * lim):
+                continue
+            key = (int(fx) << (2 * KEY_BITS)) | (int(fy) << KEY_BITS) | int(fz)
+            if key != cur_key:
+                if s >= 0:
+                    vacc[s, 0] += sx
+                    vacc[s, 1] += sy
+                    vacc[s, 2] += sz
+                    vacc[s, 3] += sc
+                sx = 0.0
+                sy = 0.0
+                sz = 0.0
+                sc = 0.0
+                cur_key = key
+                tag = stamp_bits | key
+                s = _hash(key, mask)
+                while True:
+                    v = vtag[s]
+                    if v == tag:
+                        break
+                    if (v >> STAMP_SHIFT) != stamp:
+                        if n_slots >= max_slots:
+                            s = -1
+                            break
+                        vtag[s] = tag
+                        vacc[s, 0] = 0.0
+                        vacc[s, 1] = 0.0
+                        vacc[s, 2] = 0.0
+                        vacc[s, 3] = 0.0
+                        slots[n_slots] = s
+                        n_slots += 1
+                        break
+                    s = (s + 1) & mask
+            if s < 0:
+                continue  # table full: this voxel is dropped
+            sx += px
+            sy += py
+            sz += pz
+            sc += 1.0
+            n_points += 1
+    if s >= 0:
+        vacc[s, 0] += sx
+        vacc[s, 1] += sy
+        vacc[s, 2] += sz
+        vacc[s, 3] += sc
+    return n_slots, n_points
+
+
 @numba.njit(cache=True, nogil=True)
 def accumulate_voxels(
     depth,
@@ -108,76 +231,123 @@ def accumulate_voxels(
     ``min_range`` or farther than ``max_range`` are skipped. When the table is full further new
     voxels are dropped (the caller sees n_slots == len(slots)).
     """
-    h = ray_y.shape[0]
-    w = ray_x.shape[0]
+    return _accumulate_rows(
+        depth,
+        stride,
+        depth_scale,
+        min_range,
+        max_range,
+        ray_x,
+        ray_y,
+        m,
+        t,
+        inv_voxel,
+        vtag,
+        vacc,
+        slots,
+        n_slots,
+        stamp,
+        mask,
+        1,
+        0,
+        1,
+    )
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def accumulate_voxels_parallel(
+    depth,
+    stride,
+    depth_scale,
+    min_range,
+    max_range,
+    ray_x,
+    ray_y,
+    m,
+    t,
+    inv_voxel,
+    vtag_t,
+    vacc_t,
+    slots_t,
+    n_slots_t,
+    n_points_t,
+    stamp,
+    mask,
+    block_rows,
+):
+    """:func:`accumulate_voxels` split over threads: thread ``p`` takes the blocks of
+    ``block_rows`` strided rows with block index ``% n_threads == p`` into its own table
+    ``vtag_t[p]``, ``vacc_t[p]``, ``slots_t[p]``, updating ``n_slots_t[p]`` and adding to
+    ``n_points_t[p]``. Interleaved blocks balance the threads when one part of the image (the
+    ground) holds most of the points. :func:`merge_voxel_tables` then merges the tables."""
+    n_threads = vtag_t.shape[0]
+    for p in numba.prange(n_threads):
+        ns, npt = _accumulate_rows(
+            depth,
+            stride,
+            depth_scale,
+            min_range,
+            max_range,
+            ray_x,
+            ray_y,
+            m,
+            t,
+            inv_voxel,
+            vtag_t[p],
+            vacc_t[p],
+            slots_t[p],
+            n_slots_t[p],
+            stamp,
+            mask,
+            n_threads,
+            p,
+            block_rows,
+        )
+        n_slots_t[p] = ns
+        n_points_t[p] += npt
+
+
+@numba.njit(cache=True, nogil=True)
+def merge_voxel_tables(vtag_t, vacc_t, slots_t, n_slots_t, stamp, mask):
+    """Add the voxels of tables 1.. into table 0 (in insertion order: deterministic); returns
+    (n_slots of table 0, True when table 0 overflowed and voxels were dropped)."""
+    vtag = vtag_t[0]
+    vacc = vacc_t[0]
+    slots = slots_t[0]
     max_slots = slots.shape[0]
-    limit = max_range / depth_scale
-    lower = min_range / depth_scale
-    lim = 1 << (KEY_BITS - 1)
-    stamp_bits = stamp << STAMP_SHIFT
-    n_points = 0
-    last_key = -1
-    last_slot = 0
-    # Scalars, not array reads, in the loop: the stores into vacc could alias m and t otherwise.
-    m00, m01, m02 = m[0, 0], m[0, 1], m[0, 2]
-    m10, m11, m12 = m[1, 0], m[1, 1], m[1, 2]
-    m20, m21, m22 = m[2, 0], m[2, 1], m[2, 2]
-    t0, t1, t2 = t[0], t[1], t[2]
-    for j in range(h):
-        row = depth[j * stride]
-        yv = ray_y[j]
-        # Partial products along the row: p = z * (x * m[:, 0] + (y * m[:, 1] + m[:, 2])) + t
-        b0 = yv * m01 + m02
-        b1 = yv * m11 + m12
-        b2 = yv * m21 + m22
-        for i in range(w):
-            d = row[i * stride]
-            if not (d >= lower and d <= limit and d > 0):  # also rejects NaN
-                continue
-            z = d * depth_scale
-            xu = ray_x[i]
-            px = z * (xu * m00 + b0) + t0
-            py = z * (xu * m10 + b1) + t1
-            pz = z * (xu * m20 + b2) + t2
-            # Shifted so that truncation is floor: indices 0 .. 2 * lim - 1 on each axis.
-            fx = px * inv_voxel + lim
-            fy = py * inv_voxel + lim
-            fz = pz * inv_voxel + lim
-            if not (0.0 <= fx < 2 * lim and 0.0 <= fy < 2 * lim and 0.0 <= fz < 2 * lim):
-                continue
-            key = (int(fx) << (2 * KEY_BITS)) | (int(fy) << KEY_BITS) | int(fz)
-            if key == last_key:
-                s = last_slot  # neighbouring pixels mostly share a voxel
-            else:
-                tag = stamp_bits | key
-                s = _hash(key, mask)
-                while True:
-                    v = vtag[s]
-                    if v == tag:
+    n_slots = n_slots_t[0]
+    key_mask = (1 << STAMP_SHIFT) - 1
+    full = False
+    for p in range(1, vtag_t.shape[0]):
+        for q in range(n_slots_t[p]):
+            src = slots_t[p, q]
+            tag = vtag_t[p, src]
+            s = _hash(tag & key_mask, mask)
+            while True:
+                v = vtag[s]
+                if v == tag:
+                    break
+                if (v >> STAMP_SHIFT) != stamp:
+                    if n_slots >= max_slots:
+                        s = -1
                         break
-                    if (v >> STAMP_SHIFT) != stamp:
-                        if n_slots >= max_slots:
-                            s = -1
-                            break
-                        vtag[s] = tag
-                        vacc[s, 0] = 0.0
-                        vacc[s, 1] = 0.0
-                        vacc[s, 2] = 0.0
-                        vacc[s, 3] = 0.0
-                        slots[n_slots] = s
-                        n_slots += 1
-                        break
-                    s = (s + 1) & mask
-                if s < 0:
-                    continue
-                last_key = key
-                last_slot = s
-            vacc[s, 0] += px
-            vacc[s, 1] += py
-            vacc[s, 2] += pz
-            vacc[s, 3] += 1.0
-            n_points += 1
-    return n_slots, n_points
+                    vtag[s] = tag
+                    vacc[s, 0] = 0.0
+                    vacc[s, 1] = 0.0
+                    vacc[s, 2] = 0.0
+                    vacc[s, 3] = 0.0
+                    slots[n_slots] = s
+                    n_slots += 1
+                    break
+                s = (s + 1) & mask
+            if s < 0:
+                full = True
+                continue
+            vacc[s, 0] += vacc_t[p, src, 0]
+            vacc[s, 1] += vacc_t[p, src, 1]
+            vacc[s, 2] += vacc_t[p, src, 2]
+            vacc[s, 3] += vacc_t[p, src, 3]
+    return n_slots, full
 
 
 @numba.njit(cache=True, nogil=True)
@@ -195,24 +365,19 @@ def voxel_centroids(vacc, slots, n_slots):
     return pts, cnt
 
 
-@numba.njit(cache=True, nogil=True)
-def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
-    """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
-
-    A point's own cell is searched first (on a surface it nearly always holds enough
-    neighbours); failing that, the counts of the 2 x 2 x 2 super-cells (edge 2 radius) that
-    contain its whole neighbourhood bound the answer, which settles isolated points (speckle)
-    without visiting all 27 cells."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _radius_build(pts, radius, ctab, stab, stamp, mask):
+    """Points sorted by cell of edge ``radius``: ``(cell (n, 3), cell id per point (-1 out of
+    the key range), cell start offsets, sorted xyz (n, 3), sorted position of each point)``.
+    ``ctab`` maps a cell key to its id; ``stab`` counts the points per super-cell (edge 2
+    radius)."""
     n = pts.shape[0]
-    keep = np.zeros(n, dtype=np.bool_)
-    if min_neighbours <= 0:
-        keep[:] = True
-        return keep
     inv = 1.0 / radius
-    r2 = radius * radius
     lim = 1 << (KEY_BITS - 1)
     stamp_bits = stamp << STAMP_SHIFT
     cell = np.empty((n, 3), dtype=np.int64)
+    cid = np.empty(n, dtype=np.int64)
+    n_cells = 0
     for k in range(n):
         ix = math.floor(pts[k, 0] * inv)
         iy = math.floor(pts[k, 1] * inv)
@@ -220,7 +385,7 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
         cell[k, 0] = ix
         cell[k, 1] = iy
         cell[k, 2] = iz
-        c_next[k] = -1
+        cid[k] = -1
         if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
             continue
         key = _voxel_key(ix, iy, iz)
@@ -229,12 +394,13 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
         while True:
             v = ctab[s, 0]
             if v == tag:
-                c_next[k] = ctab[s, 1]
-                ctab[s, 1] = k
+                cid[k] = ctab[s, 1]
                 break
             if (v >> STAMP_SHIFT) != stamp:
                 ctab[s, 0] = tag
-                ctab[s, 1] = k
+                ctab[s, 1] = n_cells
+                cid[k] = n_cells
+                n_cells += 1
                 break
             s = (s + 1) & mask
         key = _voxel_key(ix >> 1, iy >> 1, iz >> 1)  # super-cell: edge 2 radius
@@ -250,69 +416,155 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
                 stab[s, 1] = 1
                 break
             s = (s + 1) & mask
+    # Counting sort by cell: each cell's points contiguous (no pointer chasing in the queries).
+    start = np.zeros(n_cells + 1, dtype=np.int64)
     for k in range(n):
-        found = 0
-        x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
-        # Own cell first: on a surface it nearly always holds enough neighbours.
-        for o in range(27):
-            oo = (o + 13) % 27
-            ix = cell[k, 0] + oo % 3 - 1
-            iy = cell[k, 1] + oo // 3 % 3 - 1
-            iz = cell[k, 2] + oo // 9 - 1
+        if cid[k] >= 0:
+            start[cid[k] + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:n_cells].copy()
+    spts = np.empty((max(1, start[n_cells]), 3), dtype=np.float64)
+    pos = np.full(n, -1, dtype=np.int64)
+    for k in range(n):
+        c = cid[k]
+        if c >= 0:
+            q = fill[c]
+            fill[c] += 1
+            spts[q, 0] = pts[k, 0]
+            spts[q, 1] = pts[k, 1]
+            spts[q, 2] = pts[k, 2]
+            pos[k] = q
+    return cell, cid, start, spts, pos
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _radius_query(
+    k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
+):
+    """True when point ``k`` has at least ``min_neighbours`` others within ``radius``
+    (read-only on the tables: safe to run for many points at once)."""
+    inv = 1.0 / radius
+    r2 = radius * radius
+    lim = 1 << (KEY_BITS - 1)
+    stamp_bits = stamp << STAMP_SHIFT
+    found = 0
+    x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
+    cx, cy, cz = cell[k, 0], cell[k, 1], cell[k, 2]
+    me = pos[k]
+    # The side of its cell the point lies on, per axis: the own cell and the 7 cells on that
+    # side hold most of the ball, so they are searched first (the answer does not depend on
+    # the order, only how soon the search stops).
+    hx = 1 if x * inv - cx >= 0.5 else -1
+    hy = 1 if y * inv - cy >= 0.5 else -1
+    hz = 1 if z * inv - cz >= 0.5 else -1
+    for o in range(35):
+        if o < 8:
+            ox = (o & 1) * hx
+            oy = ((o >> 1) & 1) * hy
+            oz = (o >> 2) * hz
+        else:
+            oo = o - 8  # the other 19 of the 27 cells
+            ox = oo % 3 - 1
+            oy = oo // 3 % 3 - 1
+            oz = oo // 9 - 1
+            if (ox == 0 or ox == hx) and (oy == 0 or oy == hy) and (oz == 0 or oz == hz):
+                continue
+        c = -1
+        if o == 0:
+            c = cid[k]
+        else:
+            ix = cx + ox
+            iy = cy + oy
+            iz = cz + oz
             if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
                 continue
             key = _voxel_key(ix, iy, iz)
             tag = stamp_bits | key
             s = _hash(key, mask)
-            head = -1
             while True:
                 v = ctab[s, 0]
                 if v == tag:
-                    head = ctab[s, 1]
+                    c = ctab[s, 1]
                     break
                 if (v >> STAMP_SHIFT) != stamp:
                     break
                 s = (s + 1) & mask
-            q = head
-            while q >= 0:
-                if q != k:
-                    ex = pts[q, 0] - x
-                    ey = pts[q, 1] - y
-                    ez = pts[q, 2] - z
+        if c >= 0:
+            for q in range(start[c], start[c + 1]):
+                if q != me:
+                    ex = spts[q, 0] - x
+                    ey = spts[q, 1] - y
+                    ez = spts[q, 2] - z
                     if ex * ex + ey * ey + ez * ez <= r2:
                         found += 1
                         if found >= min_neighbours:
-                            break
-                q = c_next[q]
-            if found >= min_neighbours:
-                keep[k] = True
-                break
-            if o == 0:
-                # The neighbourhood [p - r, p + r] lies in super-cells floor((p - r) / 2r) and
-                # the next one along each axis: their counts bound the neighbours.
-                bound = -1  # the point itself
-                sx0 = math.floor((x - radius) * inv * 0.5)
-                sy0 = math.floor((y - radius) * inv * 0.5)
-                sz0 = math.floor((z - radius) * inv * 0.5)
-                for q8 in range(8):
-                    sx = sx0 + (q8 & 1)
-                    sy = sy0 + ((q8 >> 1) & 1)
-                    sz = sz0 + (q8 >> 2)
-                    if abs(sx) >= lim or abs(sy) >= lim or abs(sz) >= lim:
-                        continue
-                    key = _voxel_key(sx, sy, sz)
-                    tag = stamp_bits | key
-                    s = _hash(key, mask)
-                    while True:
-                        v = stab[s, 0]
-                        if v == tag:
-                            bound += stab[s, 1]
-                            break
-                        if (v >> STAMP_SHIFT) != stamp:
-                            break
-                        s = (s + 1) & mask
-                if bound < min_neighbours:
-                    break
+                            return True
+        if o == 0:
+            # The neighbourhood [p - r, p + r] lies in super-cells floor((p - r) / 2r) and
+            # the next one along each axis: their counts bound the neighbours.
+            bound = -1  # the point itself
+            sx0 = math.floor((x - radius) * inv * 0.5)
+            sy0 = math.floor((y - radius) * inv * 0.5)
+            sz0 = math.floor((z - radius) * inv * 0.5)
+            for q8 in range(8):
+                sx = sx0 + (q8 & 1)
+                sy = sy0 + ((q8 >> 1) & 1)
+                sz = sz0 + (q8 >> 2)
+                if abs(sx) >= lim or abs(sy) >= lim or abs(sz) >= lim:
+                    continue
+                key = _voxel_key(sx, sy, sz)
+                tag = stamp_bits | key
+                s = _hash(key, mask)
+                while True:
+                    v = stab[s, 0]
+                    if v == tag:
+                        bound += stab[s, 1]
+                        break
+                    if (v >> STAMP_SHIFT) != stamp:
+                        break
+                    s = (s + 1) & mask
+            if bound < min_neighbours:
+                return False
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
+    """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
+
+    The points are sorted by cell (edge ``radius``) so a cell's points are contiguous. A
+    point's own cell is searched first (on a surface it nearly always holds enough
+    neighbours); failing that, the counts of the 2 x 2 x 2 super-cells (edge 2 radius) that
+    contain its whole neighbourhood bound the answer, which settles isolated points (speckle)
+    without visiting all 27 cells. ``c_next`` is unused (kept for the call signature)."""
+    n = pts.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    if min_neighbours <= 0:
+        keep[:] = True
+        return keep
+    cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
+    for k in range(n):
+        keep[k] = _radius_query(
+            k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
+        )
+    return keep
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def radius_filter_parallel(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
+    """:func:`radius_filter` with the neighbour queries spread over the threads (the grid is
+    built serially, then only read)."""
+    n = pts.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    if min_neighbours <= 0:
+        keep[:] = True
+        return keep
+    cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
+    for k in numba.prange(n):
+        keep[k] = _radius_query(
+            k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
+        )
     return keep
 
 
@@ -428,6 +680,23 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
             out[m] = cand[q]
             m += 1
     return out[:m]
+
+
+@numba.njit(cache=True, nogil=True)
+def column_stats(pts, idx):
+    """Mean x, mean y, lowest and highest z of ``pts[idx]`` (idx not empty)."""
+    sx = 0.0
+    sy = 0.0
+    zlo = np.inf
+    zhi = -np.inf
+    for q in range(idx.shape[0]):
+        k = idx[q]
+        sx += pts[k, 0]
+        sy += pts[k, 1]
+        zlo = min(zlo, pts[k, 2])
+        zhi = max(zhi, pts[k, 2])
+    n = max(1, idx.shape[0])
+    return sx / n, sy / n, zlo, zhi
 
 
 @numba.njit(cache=True, nogil=True)
