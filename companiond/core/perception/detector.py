@@ -35,7 +35,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,9 +47,6 @@ _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside th
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
 _FX_REFERENCE_PX = 554.256  # the paper camera (640 px, +-30 deg)
 _MAX_FIT_POINTS = 400  # voxels fed to the cylinder fit (evenly subsampled above this)
-_MAX_THREADS = 2  # perception's share of the companion computer's cores
-_MIN_PARALLEL_PIXELS = 40_000  # strided pixels per frame pair below which one thread is faster
-_BLOCK_ROWS = 8  # strided rows per block handed alternately to the threads
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,13 +142,7 @@ class Detector:
         )
         reach = min(reach, 20.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
-        # Two threads (the daemon runs the detector in one executor thread beside a light
-        # control loop, so the second core is free) when the strided images are big enough
-        # to repay a parallel launch; a binned rig (campaign) stays on one thread.
-        n_px = sum(len(range(0, c.width, s)) * len(range(0, c.height, s)) for c in cfg.cameras)
-        threads = min(_MAX_THREADS, int(getattr(numba.config, "NUMBA_NUM_THREADS", 1)))
-        self._parallel = threads > 1 and n_px >= _MIN_PARALLEL_PIXELS
-        self._scratch = k.VoxelScratch(n_threads=threads if self._parallel else 1)
+        self._scratch = k.VoxelScratch()
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -189,35 +179,9 @@ class Detector:
         n_slots = 0
         n_points = 0
         inv_voxel = 1.0 / det.voxel_m
-        par = self._parallel
-        if par:
-            sc.n_slots_t[:] = 0
-            sc.n_points_t[:] = 0
         for cam, depth in usable:
             m = level @ cam.r_cb
             t = level @ cam.t_cb
-            if par:
-                k.accumulate_voxels_parallel(
-                    depth,
-                    det.pixel_stride,
-                    cam.depth_scale_m,
-                    cam.min_range_m,
-                    cam.max_range_m,
-                    cam.ray_x,
-                    cam.ray_y,
-                    m,
-                    t,
-                    inv_voxel,
-                    sc.vtag_t,
-                    sc.vacc_t,
-                    sc.slots_t,
-                    sc.n_slots_t,
-                    sc.n_points_t,
-                    stamp,
-                    sc.mask,
-                    _BLOCK_ROWS,
-                )
-                continue
             n_slots, n_pts = k.accumulate_voxels(
                 depth,
                 det.pixel_stride,
@@ -237,26 +201,14 @@ class Detector:
                 sc.mask,
             )
             n_points += n_pts
-        full = n_slots >= sc.max_voxels
-        if par:
-            n_points = int(sc.n_points_t.sum())
-            n_slots, merge_full = k.merge_voxel_tables(
-                sc.vtag_t, sc.vacc_t, sc.slots_t, sc.n_slots_t, stamp, sc.mask
-            )
-            full = (
-                merge_full
-                or n_slots >= sc.max_voxels
-                or bool((sc.n_slots_t >= sc.max_voxels).any())
-            )
-        if full:
+        if n_slots >= sc.max_voxels:
             rejected.append("voxel table full: cloud truncated")
-        pts, wts = k.voxel_centroids(sc.vacc, sc.slots, n_slots)
-        keep = (k.radius_filter_parallel if par else k.radius_filter)(
+        pts, wts = k.voxel_centroids(sc.vacc, n_slots)
+        keep = k.radius_filter(
             pts,
             det.outlier_radius_m,
             det.outlier_min_neighbours,
             sc.ctab,
-            sc.c_next,
             sc.stab,
             stamp,
             sc.mask,

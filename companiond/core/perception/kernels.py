@@ -7,10 +7,11 @@ The detector (:mod:`companiond.core.perception.detector`) calls, per frame pair:
 
 1. :func:`accumulate_voxels` once per camera: a fused pass over the strided depth image that
    validates each pixel, deprojects it, moves it to the levelled body frame and adds it to a voxel
-   grid held in an open-addressing hash table (no point cloud is ever materialised).
+   grid indexed by an open-addressing hash table (no point cloud is ever materialised).
 2. :func:`radius_filter`: radius outlier removal on the voxel centroids (a voxel with fewer than
    ``min_neighbours`` other centroids within ``radius`` is dropped), through a coarse grid of
-   cell size ``radius`` with linked lists, stopping as soon as enough neighbours are found.
+   cell size ``radius`` (points counting-sorted by cell, so a cell's points are contiguous),
+   stopping as soon as enough neighbours are found.
 3. :func:`column_histogram`: the paper's x-y histogram (counts) plus, per bin, which height slices
    are occupied (vertical structure).
 4. :func:`fit_tilted_cylinder`: Gauss-Newton fit of a cylinder with a small tilt to a candidate's
@@ -37,30 +38,22 @@ N_SLICES = 96  # height slices per histogram bin (+-4.8 m at 0.1 m)
 class VoxelScratch:
     """Preallocated hash tables for one detector (not thread-safe).
 
-    Each slot of the voxel table is one int64 tag ``(stamp << STAMP_SHIFT) | key`` plus one row
-    ``(sum x, sum y, sum z, count)``: two cache lines per new voxel at most, the table small enough
-    (about 1.3 MB) to stay in cache. A slot whose stamp is not the current frame's is empty.
+    Each slot of the voxel hash table is one int64 tag ``(stamp << STAMP_SHIFT) | key`` and the
+    voxel's id; the sums ``(x, y, z, count)`` live in a dense array by id, in insertion order, so
+    neighbouring pixels' voxels share cache lines and the centroids are one linear pass. A slot
+    whose stamp is not the current frame's is empty.
     """
 
-    def __init__(self, capacity_log2: int = 15, n_threads: int = 1) -> None:
+    def __init__(self, capacity_log2: int = 15) -> None:
         cap = 1 << capacity_log2
         self.mask = cap - 1
         self.max_voxels = cap // 2  # keep the load factor <= 0.5
-        self.n_threads = max(1, n_threads)
-        # One voxel table per thread of accumulate_voxels_parallel; table 0 receives the merge
-        # and is the single table of the serial kernels (vtag, vacc, slots).
-        self.vtag_t = np.zeros((self.n_threads, cap), dtype=np.int64)
-        self.vacc_t = np.zeros((self.n_threads, cap, 4), dtype=np.float64)
-        self.slots_t = np.zeros((self.n_threads, self.max_voxels), dtype=np.int64)
-        self.n_slots_t = np.zeros(self.n_threads, dtype=np.int64)
-        self.n_points_t = np.zeros(self.n_threads, dtype=np.int64)
-        self.vtag = self.vtag_t[0]
-        self.vacc = self.vacc_t[0]
-        self.slots = self.slots_t[0]
+        self.vtag = np.zeros(cap, dtype=np.int64)
+        self.slots = np.zeros(cap, dtype=np.int64)  # voxel id of each hash slot
+        self.vacc = np.zeros((self.max_voxels, 4), dtype=np.float64)  # by voxel id
         self.stamp = 0
-        # Coarse grid of the radius filter: (tag, head of the cell's linked list).
+        # Coarse grid of the radius filter: (tag, cell id).
         self.ctab = np.zeros((cap, 2), dtype=np.int64)
-        self.c_next = np.zeros(self.max_voxels, dtype=np.int64)
         # Super-cells (twice the radius) with point counts: a quick upper bound on neighbours.
         self.stab = np.zeros((cap, 2), dtype=np.int64)
 
@@ -90,8 +83,8 @@ def _voxel_key(ix, iy, iz):
     )
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _accumulate_rows(
+@numba.njit(cache=True, nogil=True)
+def accumulate_voxels(
     depth,
     stride,
     depth_scale,
@@ -108,15 +101,17 @@ def _accumulate_rows(
     n_slots,
     stamp,
     mask,
-    n_part,
-    part,
-    block_rows,
 ):
-    """The body of :func:`accumulate_voxels` over the strided rows ``j`` with
-    ``(j // block_rows) % n_part == part`` (one thread's share of the image)."""
+    """Add the camera's valid strided pixels to the voxel table; returns (n_slots, n_points).
+
+    ``ray_x`` / ``ray_y`` are the optical x/z and y/z of the strided columns / rows; ``m``, ``t``
+    map the optical frame to the levelled body frame. Pixels that are 0, NaN, nearer than
+    ``min_range`` or farther than ``max_range`` are skipped. When the table is full further new
+    voxels are dropped (the caller sees n_slots == len(vacc)).
+    """
     h = ray_y.shape[0]
     w = ray_x.shape[0]
-    max_slots = slots.shape[0]
+    max_slots = vacc.shape[0]
     limit = max_range / depth_scale
     lower = min_range / depth_scale
     lim = 1 << (KEY_BITS - 1)
@@ -136,8 +131,6 @@ def _accumulate_rows(
     sz = 0.0
     sc = 0.0
     for j in range(h):
-        if (j // block_rows) % n_part != part:
-            continue
         row = depth[j * stride]
         yv = ray_y[j]
         # Partial products along the row: p = z * (x * m[:, 0] + (y * m[:, 1] + m[:, 2])) + t
@@ -172,24 +165,26 @@ def _accumulate_rows(
                 sc = 0.0
                 cur_key = key
                 tag = stamp_bits | key
-                s = _hash(key, mask)
+                h_s = _hash(key, mask)
                 while True:
-                    v = vtag[s]
+                    v = vtag[h_s]
                     if v == tag:
+                        s = slots[h_s]
                         break
                     if (v >> STAMP_SHIFT) != stamp:
                         if n_slots >= max_slots:
                             s = -1
                             break
-                        vtag[s] = tag
+                        vtag[h_s] = tag
+                        s = n_slots
+                        slots[h_s] = s
                         vacc[s, 0] = 0.0
                         vacc[s, 1] = 0.0
                         vacc[s, 2] = 0.0
                         vacc[s, 3] = 0.0
-                        slots[n_slots] = s
                         n_slots += 1
                         break
-                    s = (s + 1) & mask
+                    h_s = (h_s + 1) & mask
             if s < 0:
                 continue  # table full: this voxel is dropped
             sx += px
@@ -206,161 +201,15 @@ def _accumulate_rows(
 
 
 @numba.njit(cache=True, nogil=True)
-def accumulate_voxels(
-    depth,
-    stride,
-    depth_scale,
-    min_range,
-    max_range,
-    ray_x,
-    ray_y,
-    m,
-    t,
-    inv_voxel,
-    vtag,
-    vacc,
-    slots,
-    n_slots,
-    stamp,
-    mask,
-):
-    """Add the camera's valid strided pixels to the voxel table; returns (n_slots, n_points).
-
-    ``ray_x`` / ``ray_y`` are the optical x/z and y/z of the strided columns / rows; ``m``, ``t``
-    map the optical frame to the levelled body frame. Pixels that are 0, NaN, nearer than
-    ``min_range`` or farther than ``max_range`` are skipped. When the table is full further new
-    voxels are dropped (the caller sees n_slots == len(slots)).
-    """
-    return _accumulate_rows(
-        depth,
-        stride,
-        depth_scale,
-        min_range,
-        max_range,
-        ray_x,
-        ray_y,
-        m,
-        t,
-        inv_voxel,
-        vtag,
-        vacc,
-        slots,
-        n_slots,
-        stamp,
-        mask,
-        1,
-        0,
-        1,
-    )
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def accumulate_voxels_parallel(
-    depth,
-    stride,
-    depth_scale,
-    min_range,
-    max_range,
-    ray_x,
-    ray_y,
-    m,
-    t,
-    inv_voxel,
-    vtag_t,
-    vacc_t,
-    slots_t,
-    n_slots_t,
-    n_points_t,
-    stamp,
-    mask,
-    block_rows,
-):
-    """:func:`accumulate_voxels` split over threads: thread ``p`` takes the blocks of
-    ``block_rows`` strided rows with block index ``% n_threads == p`` into its own table
-    ``vtag_t[p]``, ``vacc_t[p]``, ``slots_t[p]``, updating ``n_slots_t[p]`` and adding to
-    ``n_points_t[p]``. Interleaved blocks balance the threads when one part of the image (the
-    ground) holds most of the points. :func:`merge_voxel_tables` then merges the tables."""
-    n_threads = vtag_t.shape[0]
-    for p in numba.prange(n_threads):
-        ns, npt = _accumulate_rows(
-            depth,
-            stride,
-            depth_scale,
-            min_range,
-            max_range,
-            ray_x,
-            ray_y,
-            m,
-            t,
-            inv_voxel,
-            vtag_t[p],
-            vacc_t[p],
-            slots_t[p],
-            n_slots_t[p],
-            stamp,
-            mask,
-            n_threads,
-            p,
-            block_rows,
-        )
-        n_slots_t[p] = ns
-        n_points_t[p] += npt
-
-
-@numba.njit(cache=True, nogil=True)
-def merge_voxel_tables(vtag_t, vacc_t, slots_t, n_slots_t, stamp, mask):
-    """Add the voxels of tables 1.. into table 0 (in insertion order: deterministic); returns
-    (n_slots of table 0, True when table 0 overflowed and voxels were dropped)."""
-    vtag = vtag_t[0]
-    vacc = vacc_t[0]
-    slots = slots_t[0]
-    max_slots = slots.shape[0]
-    n_slots = n_slots_t[0]
-    key_mask = (1 << STAMP_SHIFT) - 1
-    full = False
-    for p in range(1, vtag_t.shape[0]):
-        for q in range(n_slots_t[p]):
-            src = slots_t[p, q]
-            tag = vtag_t[p, src]
-            s = _hash(tag & key_mask, mask)
-            while True:
-                v = vtag[s]
-                if v == tag:
-                    break
-                if (v >> STAMP_SHIFT) != stamp:
-                    if n_slots >= max_slots:
-                        s = -1
-                        break
-                    vtag[s] = tag
-                    vacc[s, 0] = 0.0
-                    vacc[s, 1] = 0.0
-                    vacc[s, 2] = 0.0
-                    vacc[s, 3] = 0.0
-                    slots[n_slots] = s
-                    n_slots += 1
-                    break
-                s = (s + 1) & mask
-            if s < 0:
-                full = True
-                continue
-            vacc[s, 0] += vacc_t[p, src, 0]
-            vacc[s, 1] += vacc_t[p, src, 1]
-            vacc[s, 2] += vacc_t[p, src, 2]
-            vacc[s, 3] += vacc_t[p, src, 3]
-    return n_slots, full
-
-
-@numba.njit(cache=True, nogil=True)
-def voxel_centroids(vacc, slots, n_slots):
+def voxel_centroids(vacc, n_slots):
     """Centroids (n, 3) and point counts (n,) of the voxels in insertion order."""
     pts = np.empty((n_slots, 3), dtype=np.float64)
     cnt = np.empty(n_slots, dtype=np.float64)
     for k in range(n_slots):
-        s = slots[k]
-        c = vacc[s, 3]
-        pts[k, 0] = vacc[s, 0] / c
-        pts[k, 1] = vacc[s, 1] / c
-        pts[k, 2] = vacc[s, 2] / c
+        c = vacc[k, 3]
+        pts[k, 0] = vacc[k, 0] / c
+        pts[k, 1] = vacc[k, 1] / c
+        pts[k, 2] = vacc[k, 2] / c
         cnt[k] = c
     return pts, cnt
 
@@ -442,8 +291,7 @@ def _radius_build(pts, radius, ctab, stab, stamp, mask):
 def _radius_query(
     k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
 ):
-    """True when point ``k`` has at least ``min_neighbours`` others within ``radius``
-    (read-only on the tables: safe to run for many points at once)."""
+    """True when point ``k`` has at least ``min_neighbours`` others within ``radius``."""
     inv = 1.0 / radius
     r2 = radius * radius
     lim = 1 << (KEY_BITS - 1)
@@ -530,14 +378,14 @@ def _radius_query(
 
 
 @numba.njit(cache=True, nogil=True)
-def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
+def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp, mask):
     """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
 
     The points are sorted by cell (edge ``radius``) so a cell's points are contiguous. A
     point's own cell is searched first (on a surface it nearly always holds enough
     neighbours); failing that, the counts of the 2 x 2 x 2 super-cells (edge 2 radius) that
     contain its whole neighbourhood bound the answer, which settles isolated points (speckle)
-    without visiting all 27 cells. ``c_next`` is unused (kept for the call signature)."""
+    without visiting all 27 cells."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     if min_neighbours <= 0:
@@ -545,23 +393,6 @@ def radius_filter(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
         return keep
     cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
     for k in range(n):
-        keep[k] = _radius_query(
-            k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
-        )
-    return keep
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def radius_filter_parallel(pts, radius, min_neighbours, ctab, c_next, stab, stamp, mask):
-    """:func:`radius_filter` with the neighbour queries spread over the threads (the grid is
-    built serially, then only read)."""
-    n = pts.shape[0]
-    keep = np.zeros(n, dtype=np.bool_)
-    if min_neighbours <= 0:
-        keep[:] = True
-        return keep
-    cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
-    for k in numba.prange(n):
         keep[k] = _radius_query(
             k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
         )

@@ -37,7 +37,7 @@ def _accumulate(points_cam: np.ndarray, voxel: float) -> tuple[np.ndarray, np.nd
         sc.mask,
     )
     assert n_pts == int(((z >= 0.2) & (z <= 4.0)).sum())
-    return k.voxel_centroids(sc.vacc, sc.slots, n)
+    return k.voxel_centroids(sc.vacc, n)
 
 
 def test_voxel_grid_averages_points_per_voxel() -> None:
@@ -61,7 +61,7 @@ def test_fresh_stamp_empties_the_table() -> None:
         depth, 1, 0.001, 0.2, 4.0, *args, sc.vtag, sc.vacc, sc.slots, 0, sc.next_stamp(), sc.mask
     )
     assert n1 == n2 == 4
-    _, cnt = k.voxel_centroids(sc.vacc, sc.slots, n2)
+    _, cnt = k.voxel_centroids(sc.vacc, n2)
     assert cnt.tolist() == [1.0, 1.0, 1.0, 1.0]
 
 
@@ -99,11 +99,11 @@ def test_radius_filter_drops_isolated_points() -> None:
     pair = np.array([[-2.0, 0.0, 0.0], [-2.05, 0.0, 0.0]])
     pts = np.vstack([patch, lone, pair])
     sc = k.VoxelScratch(10)
-    keep = k.radius_filter(pts, 0.15, 4, sc.ctab, sc.c_next, sc.stab, sc.next_stamp(), sc.mask)
+    keep = k.radius_filter(pts, 0.15, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
     assert keep[:50].all() and not keep[50:].any()
     # Exactly 4 neighbours is enough; 3 is not (the point itself does not count).
     five = np.array([[0.0, 0.0, 0.0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
-    keep = k.radius_filter(five, 0.15, 4, sc.ctab, sc.c_next, sc.stab, sc.next_stamp(), sc.mask)
+    keep = k.radius_filter(five, 0.15, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
     assert keep[0] and not keep[1:].any()
 
 
@@ -113,8 +113,8 @@ def _brute_keep(pts: np.ndarray, radius: float, min_neighbours: int) -> np.ndarr
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_radius_filter_matches_brute_force_serial_and_parallel(seed: int) -> None:
-    """Both radius filters keep exactly the points with >= N others within R (ties included)."""
+def test_radius_filter_matches_brute_force(seed: int) -> None:
+    """The radius filter keeps exactly the points with >= N others within R (ties included)."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 400))
     radius = float(rng.uniform(0.05, 0.4))
@@ -124,91 +124,8 @@ def test_radius_filter_matches_brute_force_serial_and_parallel(seed: int) -> Non
         pts = np.round(pts / 0.05) * 0.05  # points on cell borders and at exactly R apart
     sc = k.VoxelScratch(12)
     want = _brute_keep(pts, radius, min_nb)
-    for fn in (k.radius_filter, k.radius_filter_parallel):
-        got = fn(pts, radius, min_nb, sc.ctab, sc.c_next, sc.stab, sc.next_stamp(), sc.mask)
-        np.testing.assert_array_equal(got, want)
-
-
-def _sorted_voxels(cen: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    order = np.lexsort((cen[:, 2], cen[:, 1], cen[:, 0]))
-    return cen[order], cnt[order]
-
-
-@pytest.mark.parametrize("n_threads", [2, 3])
-def test_parallel_accumulate_and_merge_match_the_serial_grid(n_threads: int) -> None:
-    """Row blocks spread over per-thread tables and merged give the serial voxel grid."""
-    rng = np.random.default_rng(5)
-    depth = rng.integers(0, 4500, (60, 80)).astype(np.uint16)
-    depth[rng.random(depth.shape) < 0.2] = 0
-    ray_x = (np.arange(80) - 39.5) / 60.0
-    ray_y = (np.arange(60) - 29.5) / 60.0
-    m = np.array([[0.0, 0.5, 0.866], [1.0, 0.0, 0.0], [0.0, 0.866, -0.5]])
-    t = np.array([0.1, 0.0, -0.05])
-    args = (depth, 1, 0.001, 0.2, 4.0, ray_x, ray_y, m, t, 10.0)
-    ser = k.VoxelScratch(14)
-    n, n_pts = k.accumulate_voxels(
-        *args, ser.vtag, ser.vacc, ser.slots, 0, ser.next_stamp(), ser.mask
-    )
-    par = k.VoxelScratch(14, n_threads=n_threads)
-    par.next_stamp()  # stale entries of an earlier frame must not leak into this one
-    k.accumulate_voxels_parallel(
-        *args, par.vtag_t, par.vacc_t, par.slots_t, par.n_slots_t, par.n_points_t, 1, par.mask, 3
-    )
-    stamp = par.next_stamp()
-    par.n_slots_t[:] = 0
-    par.n_points_t[:] = 0
-    k.accumulate_voxels_parallel(
-        *args,
-        par.vtag_t,
-        par.vacc_t,
-        par.slots_t,
-        par.n_slots_t,
-        par.n_points_t,
-        stamp,
-        par.mask,
-        3,
-    )
-    n_par, full = k.merge_voxel_tables(
-        par.vtag_t, par.vacc_t, par.slots_t, par.n_slots_t, stamp, par.mask
-    )
-    assert not full and n_par == n and int(par.n_points_t.sum()) == n_pts > 0
-    c_ser, w_ser = _sorted_voxels(*k.voxel_centroids(ser.vacc, ser.slots, n))
-    c_par, w_par = _sorted_voxels(*k.voxel_centroids(par.vacc, par.slots, n_par))
-    np.testing.assert_array_equal(w_par, w_ser)
-    np.testing.assert_allclose(c_par, c_ser, rtol=0.0, atol=1e-12)
-
-
-def test_merge_overflow_is_reported() -> None:
-    """Per-thread voxels beyond table 0's capacity are dropped and flagged, never an error."""
-    par = k.VoxelScratch(6, n_threads=2)  # 32 voxels per table
-    depth = np.full((16, 200), 2000, np.uint16)
-    ray_x = np.linspace(-0.5, 0.5, 200)
-    ray_y = np.linspace(-0.5, 0.5, 16)
-    stamp = par.next_stamp()
-    k.accumulate_voxels_parallel(
-        depth,
-        1,
-        0.001,
-        0.2,
-        4.0,
-        ray_x,
-        ray_y,
-        np.eye(3),
-        np.zeros(3),
-        100.0,
-        par.vtag_t,
-        par.vacc_t,
-        par.slots_t,
-        par.n_slots_t,
-        par.n_points_t,
-        stamp,
-        par.mask,
-        1,
-    )
-    n, full = k.merge_voxel_tables(
-        par.vtag_t, par.vacc_t, par.slots_t, par.n_slots_t, stamp, par.mask
-    )
-    assert full and n == par.max_voxels
+    got = k.radius_filter(pts, radius, min_nb, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    np.testing.assert_array_equal(got, want)
 
 
 def _cylinder_points(cx: float, cy: float, r: float, lean: tuple[float, float], n: int = 2000):  # type: ignore[no-untyped-def]
