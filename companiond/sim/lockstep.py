@@ -38,7 +38,7 @@ from companiond.sim.autopilot import (
     RcChannels,
     StatusText,
 )
-from companiond.sim.metrics import summarize
+from companiond.sim.metrics import sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
@@ -326,19 +326,9 @@ def fly(
             if record and n_truth % log_every == 0:
                 s = vehicle.truth
                 log.sim.append(
-                    {
-                        "event": "sim_state",
-                        "t": round(t, 4),
-                        "pos_ned": [round(x, 4) for x in s.pos],
-                        "vel_ned": [round(x, 4) for x in s.vel],
-                        "yaw_rad": round(s.yaw_rad, 5),
-                        "range_true_m": round(rq, 4),
-                        "clearance_m": None
-                        if pole_r is None
-                        else round(rq - pole_r - scn.vehicle.radius_m, 4),
-                        "wind_ned": [round(x, 3) for x in vehicle.wind_ned],
-                        "mode": core.mode,
-                    }
+                    sim_state_record(
+                        t, s, rq, pole_r, scn.vehicle.radius_m, core.mode, vehicle.wind_ned
+                    )
                 )
             n_truth += 1
 

@@ -33,7 +33,7 @@ import yaml
 
 from companiond.config import Config
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams, AutopilotPeer, run_paced
-from companiond.sim.metrics import read_jsonl, summarize_logs
+from companiond.sim.metrics import read_jsonl, sim_state_record, summarize_logs
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
@@ -172,20 +172,7 @@ async def fly_loopback(
         if t >= next_log[0] - 1e-9:
             next_log[0] += SIM_LOG_PERIOD_S
             rq = horizontal_range_m(scn.scene, pos)
-            sim.append(
-                {
-                    "event": "sim_state",
-                    "t": round(t, 4),
-                    "pos_ned": [round(x, 4) for x in s.pos],
-                    "vel_ned": [round(x, 4) for x in s.vel],
-                    "yaw_rad": round(s.yaw_rad, 5),
-                    "range_true_m": round(rq, 4),
-                    "clearance_m": None
-                    if pole_r is None
-                    else round(rq - pole_r - scn.vehicle.radius_m, 4),
-                    "mode": core.mode,
-                }
-            )
+            sim.append(sim_state_record(t, s, rq, pole_r, scn.vehicle.radius_m, core.mode))
 
     try:
         # wait for the daemon: HEARTBEATs at boot time, frozen, until it asked for its streams

@@ -235,3 +235,35 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         out["deepest_breach_after_loss_m"] = round(float(np.max(lost)), 4)
         out["breaches_over_0.1m_after_loss"] = int(np.sum(lost > 0.1))
     return out
+
+
+def sim_state_record(
+    t: float,
+    truth: Any,
+    range_true_m: float,
+    pole_radius_m: float | None,
+    vehicle_radius_m: float,
+    mode: int,
+    wind_ned: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """One ``sim_state`` truth record (docs/log-format.md, "SITL truth"), as both runners write it.
+
+    ``truth`` is the vehicle's true state (``pos``, ``vel``, ``yaw_rad``), ``mode`` the simulated
+    autopilot's custom_mode; ``clearance_m`` is
+    range minus pole radius minus vehicle radius (None without a pole).
+    """
+    rec: dict[str, Any] = {
+        "event": "sim_state",
+        "t": round(t, 4),
+        "pos_ned": [round(x, 4) for x in truth.pos],
+        "vel_ned": [round(x, 4) for x in truth.vel],
+        "yaw_rad": round(truth.yaw_rad, 5),
+        "range_true_m": round(range_true_m, 4),
+        "clearance_m": None
+        if pole_radius_m is None
+        else round(range_true_m - pole_radius_m - vehicle_radius_m, 4),
+    }
+    if wind_ned is not None:
+        rec["wind_ned"] = [round(x, 3) for x in wind_ned]
+    rec["mode"] = mode
+    return rec
