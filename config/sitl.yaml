@@ -13,6 +13,10 @@ control:
   pushout_gain_1_s: 1.0          # State 4 push-out speed per metre of breach depth, 1/s [0, 10]
   pushout_max_m_s: 0.8           # cap on the push-out speed, m/s [0, 5]
   pushout_min_m_s: 0.1           # State 4 push-out floor (zero stick at r_z still pushes out), m/s [0, 1]
+  standoff_margin_m: 0.2         # barrier: approaches stop this far outside r_z (headroom for gusts and
+                                 # the autopilot's lag; State 4 still starts at r_z), m [0, 2]
+  approach_feedback_gain: 1.0    # barrier: a measured approach faster than it can stop from (a gust at
+                                 # the boundary) is commanded against: outward m/s per m/s of excess [0, 5]
   state_hysteresis_m: 0.1        # leave State 4 only once r_q > r_z + this (enter at r_q <= r_z), m [0, 1]
   max_horizontal_speed_m_s: 2.0  # full stick horizontal request, m/s (0, 20]
   max_vertical_speed_m_s: 1.0    # full stick vertical request, m/s (0, 10]
@@ -26,6 +30,13 @@ control:
     rate_max_deg_s: 30.0         # yaw-rate saturation of the assisted command, deg/s (0, 180]
     orbit_feedforward: true      # add the yaw rate the commanded velocity causes (beyond the paper;
                                  # false = the paper's PD only), bool
+  no_detection:                  # State 1 (no pole known) under barrier: never outrun the cameras
+    enabled: true                # false = State 1 passes the stick (as the paper), bool
+    sensor_horizon_m: 3.5        # horizontal range at which a pole is surely detected (the rig's 4 m
+                                 # depth range, less margin); must exceed r_z + standoff_margin_m, m (0, 50]
+    blind_budget_s: 1.0          # missed detections the State 1 speed limit still absorbs, s [0, 10]
+    sector_half_angle_deg: 25.0  # State 1 moves only within +-this of the nose (the rig sees +-30 deg),
+                                 # other directions are held; deg [0, 180]
 
 rc:                              # the secondary (pilot's inspect) transmitter, read from RC_CHANNELS
   roll:                          # lateral stick -> body y velocity

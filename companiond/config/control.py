@@ -21,6 +21,27 @@ class YawConfig(Section):
     )
 
 
+class NoDetectionGuardConfig(Section):
+    """State 1 under ``barrier``: never outrun the cameras (beyond the paper; docs/control.md).
+
+    With no pole known the request is limited to the directions the rig sees and to a speed that
+    can still stop outside r_z (+ the standoff margin) if a pole appears at the sensor horizon,
+    even after ``blind_budget_s`` of missed detections. With no camera delivering frames the
+    horizontal request is held at zero.
+    """
+
+    enabled: bool = Field(True, description="false = State 1 passes the request (as the paper)")
+    sensor_horizon_m: float = Field(
+        3.5, gt=0.0, le=50.0, description="horizontal range at which a pole is surely detected"
+    )
+    blind_budget_s: float = Field(
+        1.0, ge=0.0, le=10.0, description="missed-detection time the speed limit still absorbs"
+    )
+    sector_half_angle_deg: float = Field(
+        25.0, ge=0.0, le=180.0, description="State 1 motion only within +-this of the nose"
+    )
+
+
 class ControlConfig(Section):
     """The inspect-mode control law (paper Section V; docs/control.md)."""
 
@@ -37,6 +58,15 @@ class ControlConfig(Section):
     pushout_min_m_s: float = Field(
         0.1, ge=0.0, le=1.0, description="push-out floor in State 4 (zero stick at r_z still moves)"
     )
+    standoff_margin_m: float = Field(
+        0.2, ge=0.0, le=2.0, description="barrier: stop this far outside r_z (gust, lag headroom)"
+    )
+    approach_feedback_gain: float = Field(
+        1.0,
+        ge=0.0,
+        le=5.0,
+        description="barrier: outward m/s per m/s of measured approach it cannot stop from",
+    )
     state_hysteresis_m: float = Field(
         0.1, ge=0.0, le=1.0, description="leave State 4 only beyond r_z + this (no S3/S4 chatter)"
     )
@@ -50,6 +80,21 @@ class ControlConfig(Section):
         6.0, ge=0.0, le=50.0, description="only hold a pole last seen closer than this"
     )
     yaw: YawConfig = YawConfig()
+    no_detection: NoDetectionGuardConfig = NoDetectionGuardConfig()
+
+    @model_validator(mode="after")
+    def _guard_leaves_room(self) -> ControlConfig:
+        guard = self.no_detection
+        if self.law == "barrier" and guard.enabled:
+            room = guard.sensor_horizon_m - self.protection_radius_m - self.standoff_margin_m
+            if not room > 0.0:
+                raise ValueError(
+                    "no_detection.sensor_horizon_m must exceed protection_radius_m + "
+                    f"standoff_margin_m (got {guard.sensor_horizon_m} <= "
+                    f"{self.protection_radius_m} + {self.standoff_margin_m}): State 1 could "
+                    "never move; lower r_z, or set no_detection.enabled: false"
+                )
+        return self
 
 
 class ChannelConfig(Section):

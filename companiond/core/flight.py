@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.laws import apply_law, is_threat
+from companiond.core.control.laws import apply_law, is_threat, no_detection_guard
 from companiond.core.control.state_machine import next_state
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy
@@ -56,6 +56,7 @@ class CoreInputs:
     stick: StickRequest | None  # None = RC failsafe: treated as a zero request (hold)
     vehicle: VehicleState | None  # newest ATTITUDE/LOCAL_POSITION_NED, None if unknown
     observation: PoleObservation | None  # a NEW detector result since the last step, else None
+    sensing: bool = True  # at least one camera delivers frames (False: blind, State 1 holds)
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,8 +155,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(state, None, pole, threat, 1.0)
     if state is InspectState.S1_NO_DETECTION or pole is None:
-        cmd = Command(req.vx_m_s, req.vy_m_s, req.vz_m_s, req.yaw_rate_rad_s)
-        return new_st, CoreOutput(state, cmd, pole, False, 1.0)
+        # No pole known: the paper passes the request; the barrier never outruns the cameras.
+        guard = no_detection_guard(cfg, req.vx_m_s, req.vy_m_s, inp.sensing)
+        cmd = Command(guard.vx_m_s, guard.vy_m_s, req.vz_m_s, req.yaw_rate_rad_s)
+        return new_st, CoreOutput(state, cmd, pole, False, guard.scale)
 
     law = apply_law(cfg, state, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
     ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)

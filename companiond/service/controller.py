@@ -325,7 +325,8 @@ class Controller:
 
         obs = self._pending_obs
         self._pending_obs = None
-        if obs is None and self._n_cams and not any(self.cameras_ok(t)):
+        sensing = self._n_cams > 0 and any(self.cameras_ok(t))
+        if obs is None and self._n_cams and not sensing:
             obs = PoleObservation.none(t)  # every camera stale: a missed detection, not silence
 
         self._core, out = step(
@@ -337,6 +338,7 @@ class Controller:
                 stick=stick,
                 vehicle=vehicle,
                 observation=obs,
+                sensing=sensing,
             ),
         )
         state = out.state

@@ -55,10 +55,12 @@ def test_manual_sends_nothing_then_s1_first() -> None:
 
 @pytest.mark.parametrize("law", ["paper", "barrier"])
 def test_s1_s2_pass_through_exactly(law: str) -> None:
-    """S1 (no pole) and S2 (pole, no threat) pass vx, vy, vz exactly; S1 passes yaw too."""
+    """S1 (no pole, the barrier's State-1 guard off) and S2 (pole, no threat) pass vx, vy, vz
+    exactly; S1 passes yaw too."""
     stick = StickRequest(0.0, 1.3, -0.4, 0.1)
+    guard_off = C.no_detection.model_copy(update={"enabled": False})
     _, outs = run(
-        C.model_copy(update={"law": law}),
+        C.model_copy(update={"law": law, "no_detection": guard_off}),
         [
             CoreInputs(0.0, True, stick, veh(), None),
             CoreInputs(0.02, True, stick, veh(), None),
@@ -153,7 +155,7 @@ def test_nonfinite_observation_or_vehicle_never_nan(obs: PoleObservation) -> Non
 def test_request_limited_before_law() -> None:
     """Stick beyond the configured maxima is limited (direction kept) before the law."""
     _, outs = run(
-        C,
+        C.model_copy(update={"law": "paper"}),
         [
             CoreInputs(0.0, True, StickRequest(30.0, 40.0, 9.0, 9.0), veh(), None),
             CoreInputs(0.02, True, StickRequest(30.0, 40.0, 9.0, 9.0), veh(), None),
@@ -206,3 +208,70 @@ def test_missed_detection_holds_close_pole_in_s4() -> None:
     )
     assert outs[2].state is S.S4_INSIDE and outs[2].pole is not None and outs[2].pole.held
     assert outs[2].command is not None and outs[2].command.vx_m_s < 0.0
+
+
+def _s1_command(cfg: ControlConfig, stick: StickRequest, sensing: bool = True) -> CoreOutput:
+    _, outs = run(
+        cfg,
+        [
+            CoreInputs(0.0, True, stick, veh(), None, sensing),
+            CoreInputs(0.02, True, stick, veh(), None, sensing),
+        ],
+    )
+    assert outs[1].state is S.S1_NO_DETECTION and outs[1].command is not None
+    return outs[1]
+
+
+def test_barrier_s1_guard_limits_speed_to_the_sensor_horizon() -> None:
+    """Barrier S1: a full forward request is cut to v_max(horizon - r_z - margin, T + budget)
+    with its direction kept; vz and yaw pass exactly."""
+    from companiond.core.control.laws import no_detection_speed_m_s, v_max_m_s
+
+    out = _s1_command(C, StickRequest(1.6, 0.4, -0.3, 0.2))
+    cmd = out.command
+    assert cmd is not None
+    guard = C.no_detection
+    v_lim = v_max_m_s(
+        C,
+        guard.sensor_horizon_m - C.protection_radius_m - C.standoff_margin_m,
+        guard.blind_budget_s,
+    )
+    assert v_lim == pytest.approx(no_detection_speed_m_s(C), abs=1e-12)
+    assert 0.0 < v_lim < 1.6
+    assert math.hypot(cmd.vx_m_s, cmd.vy_m_s) == pytest.approx(v_lim, abs=1e-12)
+    assert cmd.vx_m_s / 1.6 == pytest.approx(cmd.vy_m_s / 0.4, rel=1e-12)
+    assert (cmd.vz_m_s, cmd.yaw_rate_rad_s) == (-0.3, 0.2)
+    assert out.scale == pytest.approx(v_lim / math.hypot(1.6, 0.4), rel=1e-12)
+
+
+@pytest.mark.parametrize("deg", [26.0, 90.0, -60.0, 180.0])
+def test_barrier_s1_guard_holds_requests_outside_the_camera_sector(deg: float) -> None:
+    """Barrier S1: a request more than sector_half_angle_deg (25) off the nose is held at zero
+    horizontally (the cameras do not look there); the vertical request passes."""
+    a = math.radians(deg)
+    cmd = _s1_command(C, StickRequest(0.3 * math.cos(a), 0.3 * math.sin(a), 0.5, 0.0)).command
+    assert cmd is not None
+    assert (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s) == (0.0, 0.0, 0.5)
+
+
+def test_barrier_s1_guard_slow_request_in_sector_passes_exactly() -> None:
+    """Barrier S1: a request within the sector and below the horizon speed passes bit for bit."""
+    a = math.radians(24.0)
+    cmd = _s1_command(C, StickRequest(0.1 * math.cos(a), 0.1 * math.sin(a), 0.0, 0.0)).command
+    assert cmd is not None
+    assert (cmd.vx_m_s, cmd.vy_m_s) == (0.1 * math.cos(a), 0.1 * math.sin(a))
+
+
+def test_barrier_s1_guard_blind_holds() -> None:
+    """Barrier S1 with no camera delivering frames: zero horizontal command, vertical passes."""
+    cmd = _s1_command(C, StickRequest(0.1, 0.0, -0.2, 0.1), sensing=False).command
+    assert cmd is not None
+    assert (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s) == (0.0, 0.0, -0.2, 0.1)
+
+
+def test_paper_s1_passes_even_when_blind() -> None:
+    """The paper law keeps State 1 a pass-through (its known weakness, measured in campaigns)."""
+    cfg = C.model_copy(update={"law": "paper"})
+    cmd = _s1_command(cfg, StickRequest(0.0, 1.3, 0.0, 0.0), sensing=False).command
+    assert cmd is not None
+    assert (cmd.vx_m_s, cmd.vy_m_s) == (0.0, 1.3)

@@ -264,6 +264,23 @@ def test_all_cameras_stale_is_a_missed_detection_with_hold() -> None:
     assert any(e["kind"] == "camera_stale" for e in events(outs, "failsafe"))
 
 
+def test_blind_state1_holds_under_the_barrier_guard() -> None:
+    """Guard on, no pole: forward stick moves at the State-1 speed limit while the cameras
+    deliver frames, and holds (zero horizontal setpoint) once every camera is stale."""
+    from companiond.core.control.laws import no_detection_speed_m_s
+
+    r = Rig(make_config(control__no_detection__enabled=True))
+    r.channels[1] = 1000  # full forward
+    outs = r.run(0.5)
+    vn = setpoints(outs)[-1][0]
+    assert outs[-1].state is InspectState.S1_NO_DETECTION
+    assert vn == pytest.approx(no_detection_speed_m_s(r.cfg.control), abs=1e-9)
+    r.cams = False
+    outs = r.run(1.0)
+    assert "camera_stale:" in " ".join(outs[-1].failsafes)
+    assert setpoints(outs)[-1][:2] == (0.0, 0.0)
+
+
 def test_threat_attenuates_full_stick_toward_pole() -> None:
     """A pole 4 m ahead (r_z 3 m) and full forward stick: the command is attenuated (S3)."""
     r = Rig()

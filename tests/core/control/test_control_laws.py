@@ -68,10 +68,11 @@ def test_paper_s4_away_request_unchanged() -> None:
 
 
 def test_barrier_s3_attenuates_to_v_max() -> None:
-    """Barrier S3: a head-on threat is scaled so its radial speed equals v_max(d)."""
-    c = cfg("barrier")
+    """Barrier S3: a head-on threat is scaled so its radial speed equals v_max(d), d measured
+    from r_z + standoff_margin_m."""
+    c = cfg("barrier", standoff_margin_m=0.2)
     d = 0.5
-    out = barrier_law(c, S.S3_THREAT, 2.0, 0.0, RZ + d, 0.0)
+    out = barrier_law(c, S.S3_THREAT, 2.0, 0.0, RZ + 0.2 + d, 0.0)
     assert out.threat
     assert out.vx_m_s == pytest.approx(v_max_m_s(c, d), abs=1e-12)
     assert out.vx_m_s < 2.0
@@ -158,6 +159,38 @@ def test_threat_zero_request_and_inside() -> None:
     assert threat_geometry(1.0, 0.0, 2.0, 0.0, RZ).eta_rad == pytest.approx(math.pi / 2)
 
 
+def test_barrier_stops_at_the_standoff_margin() -> None:
+    """Barrier S3 inside the standoff band (r_z < r_q <= r_z + margin): no approach at all, the
+    tangential part passes; with margin 0 the same place still allows a small approach."""
+    c = cfg("barrier", standoff_margin_m=0.3)
+    out = barrier_law(c, S.S3_THREAT, 1.0, 0.5, RZ + 0.2, 0.0)
+    assert out.vx_m_s == 0.0 and out.vy_m_s == 0.0 and out.scale == 0.0
+    free = barrier_law(cfg("barrier", standoff_margin_m=0.0), S.S3_THREAT, 1.0, 0.0, RZ + 0.2, 0.0)
+    assert 0.0 < free.vx_m_s < 1.0
+
+
+def test_barrier_commands_against_an_approach_it_cannot_stop_from() -> None:
+    """A measured approach above v_max(r_q - r_z - margin) (a gust) is a threat even with zero
+    stick, and S3/S4 add gain * excess outward (capped at pushout_max_m_s); a stoppable approach
+    adds nothing."""
+    from companiond.core.control.laws import approach_excess_m_s, is_threat
+
+    c = cfg("barrier", standoff_margin_m=0.2, approach_feedback_gain=1.0, pushout_max_m_s=0.8)
+    r_q = RZ + 0.25  # 5 cm outside the standoff band
+    excess = approach_excess_m_s(c, r_q, 0.5)
+    assert excess == pytest.approx(0.5 - v_max_m_s(c, 0.05), abs=1e-12) and excess > 0.0
+    assert is_threat(c, 0.0, 0.0, r_q, 0.0, 0.5)
+    out = barrier_law(c, S.S3_THREAT, 0.0, 0.0, r_q, 0.0, measured_approach_m_s=0.5)
+    assert out.vx_m_s == pytest.approx(-excess, abs=1e-12) and out.vy_m_s == 0.0
+    inside = barrier_law(c, S.S4_INSIDE, 0.0, 0.0, RZ - 0.1, 0.0, measured_approach_m_s=2.0)
+    assert inside.vx_m_s == pytest.approx(-0.8, abs=1e-12)  # floor + counter, capped
+    assert approach_excess_m_s(c, 10.0, 0.5) == 0.0  # far away: it can stop
+    assert approach_excess_m_s(c, r_q, -0.5) == 0.0  # retreating
+    assert approach_excess_m_s(c, r_q, math.nan) == 0.0
+    assert not is_threat(c, 0.0, 0.0, 10.0, 0.0, 0.5)
+    assert approach_excess_m_s(cfg("paper"), r_q, 0.5) == 0.0  # the paper law has no feedback
+
+
 def test_v_max_is_the_stopping_bound() -> None:
     """v_max(d) solves v T + max(v^2 / 2a, v / g) = d, is 0 at d <= 0 and grows with d."""
     c = cfg("barrier", brake_decel_m_s2=1.5, delay_s=0.3, approach_gain_1_s=1.0)
@@ -175,7 +208,7 @@ def test_v_max_is_the_stopping_bound() -> None:
 
 def test_barrier_measured_approach_tightens() -> None:
     """A measured approach speed spends v*T of the distance; a measured retreat is not credited."""
-    c = cfg("barrier", delay_s=0.3)
+    c = cfg("barrier", delay_s=0.3, standoff_margin_m=0.0, approach_feedback_gain=0.0)
     base = barrier_law(c, S.S3_THREAT, 2.0, 0.0, 3.0, 0.0)
     fast = barrier_law(c, S.S3_THREAT, 2.0, 0.0, 3.0, 0.0, measured_approach_m_s=1.0)
     back = barrier_law(c, S.S3_THREAT, 2.0, 0.0, 3.0, 0.0, measured_approach_m_s=-1.0)

@@ -34,6 +34,13 @@ barrier_params = st.fixed_dictionaries(
     }
 )
 TOL = 1e-9
+FAR_HORIZON = {"no_detection": {"sensor_horizon_m": 50.0}}  # State 1 guard: any r_z is valid
+
+
+def _cfg(r_z: float, lw: str, **kw: object) -> ControlConfig:
+    return ControlConfig.model_validate(
+        {"protection_radius_m": r_z, "law": lw, **FAR_HORIZON, **kw}
+    )
 
 
 def _state_for(r_q: float, r_z: float, threat: bool) -> S:
@@ -48,7 +55,7 @@ def test_output_never_faster_than_request_except_pushout(
     lw: str, s: S, vx: float, vy: float, r_q: float, b: float, r_z: float
 ) -> None:
     """|u_out| <= |u_req| in every state; in barrier S4 only by the push-out speed."""
-    c = ControlConfig(protection_radius_m=r_z, law=lw)  # type: ignore[arg-type]
+    c = _cfg(r_z, lw)
     out = apply_law(c, s, vx, vy, r_q, b)
     req = math.hypot(vx, vy)
     got = math.hypot(out.vx_m_s, out.vy_m_s)
@@ -69,14 +76,14 @@ def test_barrier_radial_speed_bounded_by_v_max(
     request outside the cone can still curve into the disc. Whatever the vehicle's measured
     approach speed ``meas`` (it can only tighten the bound).
     """
-    c = ControlConfig.model_validate({"protection_radius_m": r_z, "law": "barrier", **p})
+    c = _cfg(r_z, "barrier", **p)
     s = _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b, meas))
     out = apply_law(c, s, vx, vy, r_q, b, meas)
     radial = out.vx_m_s * math.cos(b) + out.vy_m_s * math.sin(b)
     if s is S.S4_INSIDE:
         assert radial <= TOL  # inside: never toward the pole
     else:
-        assert radial <= v_max_m_s(c, r_q - r_z) + TOL
+        assert radial <= v_max_m_s(c, r_q - r_z - c.standoff_margin_m) + TOL
 
 
 @settings(max_examples=300, deadline=None)
@@ -88,7 +95,7 @@ def test_tangential_requests_pass(
     under barrier it passes exactly when its approach speed is within v_max(d)."""
     if r_q <= r_z:
         r_q = r_z + 0.01 + r_q
-    c = ControlConfig(protection_radius_m=r_z, law=lw)  # type: ignore[arg-type]
+    c = _cfg(r_z, lw)
     eta = math.asin(min(1.0, r_z / r_q))
     psi_v = min(math.pi, eta + extra * (math.pi - eta) + 1e-6)
     a = b + (psi_v if left else -psi_v)
@@ -96,7 +103,7 @@ def test_tangential_requests_pass(
     g = threat_geometry(vx, vy, r_q, b, r_z)
     assert not g.threat
     out = apply_law(c, _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b)), vx, vy, r_q, b)
-    if lw == "paper" or g.radial_m_s <= v_max_m_s(c, r_q - r_z):
+    if lw == "paper" or g.radial_m_s <= v_max_m_s(c, r_q - r_z - c.standoff_margin_m):
         assert (out.vx_m_s, out.vy_m_s) == (vx, vy)
     else:
         assert math.hypot(out.vx_m_s, out.vy_m_s) < mag  # scaled, direction kept
@@ -111,7 +118,7 @@ def test_orbit_and_outward_requests_pass(
     """Outside the zone, a tangential or outward request (psi_v >= pi/2) passes exactly."""
     if r_q <= r_z:
         r_q = r_z + 0.01 + r_q
-    c = ControlConfig(protection_radius_m=r_z, law=lw)  # type: ignore[arg-type]
+    c = _cfg(r_z, lw)
     psi_v = 0.5 * math.pi + frac * 0.5 * math.pi
     a = b + (psi_v if left else -psi_v)
     vx, vy = mag * math.cos(a), mag * math.sin(a)
