@@ -23,6 +23,9 @@ control:
   max_pilot_yaw_rate_deg_s: 30.0 # full stick yaw-rate request, deg/s (0, 360]
   detection_hold_s: 5.0          # keep a close pole "present" this long after the last detection, s [0, 30]
   detection_hold_range_m: 6.0    # ... only if it was last seen closer than this, m [0, 50]
+  confirm_detections: 3          # a new pole is accepted after this many sightings agreeing within
+                                 # 0.5 m (a lone false detection is not a pole; 1 = the first) [1, 10]
+  confirm_window_s: 0.5          # ... all within this long, s (0, 5]
   yaw:
     kp: 3.0                      # yaw PD proportional gain (paper Table I), 1/s [0, 20]
     kd: 4.0                      # yaw PD derivative gain (paper Table I) [0, 20]

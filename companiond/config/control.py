@@ -79,6 +79,10 @@ class ControlConfig(Section):
     detection_hold_range_m: float = Field(
         6.0, ge=0.0, le=50.0, description="only hold a pole last seen closer than this"
     )
+    confirm_detections: int = Field(
+        3, ge=1, le=10, description="agreeing sightings before a new pole is accepted (1 = first)"
+    )
+    confirm_window_s: float = Field(0.5, gt=0.0, le=5.0, description="... all within this long (s)")
     yaw: YawConfig = YawConfig()
     no_detection: NoDetectionGuardConfig = NoDetectionGuardConfig()
 

@@ -23,6 +23,8 @@ from companiond.core.types import PoleObservation, VehicleState
 # Without any detector result, a (non-held) estimate survives at least this long: detections
 # arrive at camera rate (~30 Hz) while control steps run faster.
 NO_RESULT_TIMEOUT_S = 0.5
+# Sightings of a new pole confirm each other when their positions agree within this.
+CONFIRM_RADIUS_M = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,6 +44,9 @@ class TrackerState:
     estimate: PoleEstimate | None = None
     anchor_ne_m: tuple[float, float] | None = None
     last_seen_range_m: float = math.nan
+    # Unconfirmed sightings while no pole is known: (time, x, y), x/y in NED (or the heading
+    # frame when there was no pose), newest last.
+    pending: tuple[tuple[float, float, float], ...] = ()
 
 
 def initial_tracker_state() -> TrackerState:
@@ -93,18 +98,33 @@ def update_tracker(
         seen_s = observation.time_s if math.isfinite(observation.time_s) else time_s
         seen_s = min(seen_s, time_s)
         bearing = wrap_pi(observation.bearing_rad)
+        hx = observation.range_m * math.cos(bearing)
+        hy = observation.range_m * math.sin(bearing)
         anchor = None
         if veh is not None:
-            hx = observation.range_m * math.cos(bearing)
-            hy = observation.range_m * math.sin(bearing)
             dn, de = heading_to_ned_xy(hx, hy, veh.yaw_rad)
             anchor = (veh.north_m + dn, veh.east_m + de)
+        if st.estimate is None and cfg.confirm_detections > 1:
+            # A new pole needs confirm_detections agreeing sightings within confirm_window_s: a
+            # lone false detection (a tree's edge, speckle) must not become a pole that the yaw
+            # assist turns the cameras to while the real one is elsewhere.
+            x, y = anchor if anchor is not None else (hx, hy)
+            window = cfg.confirm_window_s
+            agree = [
+                p
+                for p in st.pending
+                if seen_s - window <= p[0] <= seen_s
+                and math.hypot(p[1] - x, p[2] - y) <= CONFIRM_RADIUS_M
+            ]
+            pending = (*agree, (seen_s, x, y))
+            if len(pending) < cfg.confirm_detections:
+                return TrackerState(pending=pending[-cfg.confirm_detections :]), None
         est = PoleEstimate(observation.range_m, bearing, seen_s, False)
         return TrackerState(est, anchor, observation.range_m), est
 
     prev = st.estimate
     if prev is None:
-        return TrackerState(), None
+        return TrackerState(pending=st.pending), None
     last_seen = min(prev.last_seen_s, time_s)
     age_s = time_s - last_seen
     if observation is not None:

@@ -22,6 +22,7 @@ The kernels are numba ``@njit(cache=True)``; the first call in a fresh checkout 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -174,82 +175,133 @@ def scene_solids(scene: Scene) -> list[Solid]:
 # Solids -> optical frame, pixel rectangles
 
 
-def _to_cam(
-    solid: Solid, r_ned_to_cam: NDArray[np.float64], t_cam_ned: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """The solid's parameter row in the optical frame."""
-    p = np.asarray(solid.params, dtype=np.float64)
-    row = np.zeros(_NPARAM)
-
-    def pt(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(r_ned_to_cam @ (v - t_cam_ned), dtype=np.float64)
-
-    def vec(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.asarray(r_ned_to_cam @ v, dtype=np.float64)
-
-    k = solid.kind
-    if k == PLANE:
-        n = vec(p[0:3])
-        row[0:3] = n
-        # n . p_ned = c  ->  n_cam . p_cam = c - n_ned . t
-        row[3] = p[3] - float(p[0:3] @ t_cam_ned)
-    elif k == RECT:
-        row[0:3] = pt(p[0:3])
-        row[3:6] = vec(p[3:6])
-        row[6:9] = vec(p[6:9])
-        row[9:11] = p[9:11]
-        row[11:14] = vec(p[11:14])
-    elif k == CYLINDER:
-        row[0:3] = pt(p[0:3])
-        row[3:6] = vec(p[3:6])
-        row[6:8] = p[6:8]
-    elif k == BOX:
-        row[0:3] = pt(p[0:3])
-        row[3:6] = vec(p[3:6])
-        row[6:9] = vec(p[6:9])
-        row[9:12] = vec(p[9:12])
-        row[12:15] = p[12:15]
-    elif k == SPHERE:
-        row[0:3] = pt(p[0:3])
-        row[3] = p[3]
-    return row
+@functools.lru_cache(maxsize=32)
+def scene_table(scene: Scene) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """:func:`solid_table` of :func:`scene_solids` (scenes are frozen: built once per scene)."""
+    kinds, prm = solid_table(scene_solids(scene))
+    kinds.setflags(write=False)
+    prm.setflags(write=False)
+    return kinds, prm
 
 
-def _aabb_cam(kind: int, row: NDArray[np.float64], z_lo: float, z_hi: float) -> NDArray | None:
-    """Conservative optical-frame box (2, 3) of the solid's part with z in [z_lo, z_hi]."""
-    if kind == CYLINDER:
-        b, a, r, h = row[0:3], row[3:6], row[6], row[7]
-        # Clip the axis segment to the slab widened by r, then take the capsule's box.
-        s0, s1 = 0.0, h
-        lo, hi = z_lo - r, z_hi + r
-        if abs(a[2]) < 1e-12:
-            if not (lo <= b[2] <= hi):
-                return None
+def solid_table(solids: Sequence[Solid]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Kinds (p,) and NED parameter rows (p, 16) of ``solids``, for :func:`_view_table`."""
+    kinds = np.array([s.kind for s in solids], dtype=np.int64)
+    prm = np.zeros((len(solids), _NPARAM), dtype=np.float64)
+    for i, s in enumerate(solids):
+        prm[i, : len(s.params)] = s.params
+    return kinds, prm
+
+
+@numba.njit(cache=True, inline="always")
+def _rot(r, v, i, out, j):
+    """out[j:j+3] = r @ v[i:i+3]."""
+    a, b, c = v[i], v[i + 1], v[i + 2]
+    for k in range(3):
+        out[j + k] = r[k, 0] * a + r[k, 1] * b + r[k, 2] * c
+
+
+@numba.njit(cache=True, inline="always")
+def _rot_point(r, t, v, i, out, j):
+    """out[j:j+3] = r @ (v[i:i+3] - t)."""
+    a, b, c = v[i] - t[0], v[i + 1] - t[1], v[i + 2] - t[2]
+    for k in range(3):
+        out[j + k] = r[k, 0] * a + r[k, 1] * b + r[k, 2] * c
+
+
+@numba.njit(cache=True)
+def _view_table(kinds, prm, r_nc, t, fx, fy, cx, cy, width, height, z_near, z_far, rows, rects):
+    """Solids -> optical-frame parameter rows and pixel rectangles; returns a keep mask.
+
+    Per solid: its parameters in the optical frame (points as r (p - t), vectors as r v), then a
+    conservative optical-frame box of its part with z in [z_near, z_far] (a cylinder's axis is
+    clipped to that slab widened by its radius first), projected to the pixel rectangle that
+    bounds the box's eight corners (one pixel of slack). A plane covers the whole image.
+    """
+    n = kinds.size
+    keep = np.zeros(n, dtype=np.bool_)
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for i in range(n):
+        k = kinds[i]
+        p = prm[i]
+        row = rows[i]
+        row[:] = 0.0
+        if k == PLANE:
+            _rot(r_nc, p, 0, row, 0)
+            row[3] = p[3] - (p[0] * t[0] + p[1] * t[1] + p[2] * t[2])
+            rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3] = 0, width - 1, 0, height - 1
+            keep[i] = True
+            continue
+        if k == RECT:
+            _rot_point(r_nc, t, p, 0, row, 0)
+            _rot(r_nc, p, 3, row, 3)
+            _rot(r_nc, p, 6, row, 6)
+            row[9], row[10] = p[9], p[10]
+            _rot(r_nc, p, 11, row, 11)
+            for a in range(3):
+                ext = abs(row[3 + a]) * row[9] + abs(row[6 + a]) * row[10]
+                lo[a], hi[a] = row[a] - ext, row[a] + ext
+        elif k == CYLINDER:
+            _rot_point(r_nc, t, p, 0, row, 0)
+            _rot(r_nc, p, 3, row, 3)
+            row[6], row[7] = p[6], p[7]
+            r, h = row[6], row[7]
+            s0, s1 = 0.0, h
+            zl, zh = z_near - r, z_far + r
+            if abs(row[5]) < 1e-12:
+                if not (zl <= row[2] <= zh):
+                    continue
+            else:
+                sa, sb = (zl - row[2]) / row[5], (zh - row[2]) / row[5]
+                s0, s1 = max(s0, min(sa, sb)), min(s1, max(sa, sb))
+                if s0 > s1:
+                    continue
+            for a in range(3):
+                q0, q1 = row[a] + s0 * row[3 + a], row[a] + s1 * row[3 + a]
+                lo[a], hi[a] = min(q0, q1) - r, max(q0, q1) + r
+        elif k == BOX:
+            _rot_point(r_nc, t, p, 0, row, 0)
+            _rot(r_nc, p, 3, row, 3)
+            _rot(r_nc, p, 6, row, 6)
+            _rot(r_nc, p, 9, row, 9)
+            row[12], row[13], row[14] = p[12], p[13], p[14]
+            for a in range(3):
+                ext = (
+                    abs(row[3 + a]) * row[12]
+                    + abs(row[6 + a]) * row[13]
+                    + abs(row[9 + a]) * row[14]
+                )
+                lo[a], hi[a] = row[a] - ext, row[a] + ext
+        elif k == SPHERE:
+            _rot_point(r_nc, t, p, 0, row, 0)
+            row[3] = p[3]
+            for a in range(3):
+                lo[a], hi[a] = row[a] - row[3], row[a] + row[3]
         else:
-            sa, sb = (lo - b[2]) / a[2], (hi - b[2]) / a[2]
-            s0, s1 = max(s0, min(sa, sb)), min(s1, max(sa, sb))
-            if s0 > s1:
-                return None
-        q0, q1 = b + s0 * a, b + s1 * a
-        box = np.stack([np.minimum(q0, q1) - r, np.maximum(q0, q1) + r])
-    elif kind == BOX:
-        c, e, hs = row[0:3], (row[3:6], row[6:9], row[9:12]), row[12:15]
-        ext = sum(abs(e[i]) * hs[i] for i in range(3))
-        box = np.stack([c - ext, c + ext])
-    elif kind == SPHERE:
-        c, r = row[0:3], row[3]
-        box = np.stack([c - r, c + r])
-    elif kind == RECT:
-        c, e1, e2, hw, hh = row[0:3], row[3:6], row[6:9], row[9], row[10]
-        ext = abs(e1) * hw + abs(e2) * hh
-        box = np.stack([c - ext, c + ext])
-    else:
-        return None
-    box[0, 2] = max(box[0, 2], z_lo)
-    box[1, 2] = min(box[1, 2], z_hi)
-    if box[0, 2] > box[1, 2]:
-        return None
-    return box
+            continue
+        lo[2] = max(lo[2], z_near)
+        hi[2] = min(hi[2], z_far)
+        if lo[2] > hi[2]:
+            continue
+        u_lo, u_hi, v_lo, v_hi = np.inf, -np.inf, np.inf, -np.inf
+        for c in range(8):
+            x = lo[0] if c % 2 == 0 else hi[0]
+            y = lo[1] if (c // 2) % 2 == 0 else hi[1]
+            z = lo[2] if c < 4 else hi[2]
+            u = fx * x / z + cx
+            v = fy * y / z + cy
+            u_lo, u_hi = min(u_lo, u), max(u_hi, u)
+            v_lo, v_hi = min(v_lo, v), max(v_hi, v)
+        u0 = max(0, math.floor(u_lo) - 1)
+        u1 = min(width - 1, math.ceil(u_hi) + 1)
+        v0 = max(0, math.floor(v_lo) - 1)
+        v1 = min(height - 1, math.ceil(v_hi) + 1)
+        if u0 > u1 or v0 > v1:
+            continue
+        rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3] = u0, u1, v0, v1
+        keep[i] = True
+    return keep
 
 
 class DepthRenderer:
@@ -263,55 +315,49 @@ class DepthRenderer:
         self.ray_y = (v - cam.cy) / cam.fy  # optical y / z per row
         # Render a little beyond the range cut: noise may pull a surface back inside it.
         self.z_far_m = cam.max_range_m * 1.25 + 0.1
-        self._full = np.array([0, cam.width - 1, 0, cam.height - 1], dtype=np.int64)
-
-    def _rect(self, kind: int, row: NDArray[np.float64]) -> NDArray[np.int64] | None:
-        if kind == PLANE:
-            return self._full
-        box = _aabb_cam(kind, row, Z_NEAR_M, self.z_far_m)
-        if box is None:
-            return None
-        xs = box[:, 0][[0, 1, 0, 1, 0, 1, 0, 1]]
-        ys = box[:, 1][[0, 0, 1, 1, 0, 0, 1, 1]]
-        zs = box[:, 2][[0, 0, 0, 0, 1, 1, 1, 1]]
-        cam = self.cam
-        us = cam.fx * xs / zs + cam.cx
-        vs = cam.fy * ys / zs + cam.cy
-        u0 = max(0, math.floor(us.min()) - 1)
-        u1 = min(cam.width - 1, math.ceil(us.max()) + 1)
-        v0 = max(0, math.floor(vs.min()) - 1)
-        v1 = min(cam.height - 1, math.ceil(vs.max()) + 1)
-        if u0 > u1 or v0 > v1:
-            return None
-        return np.array([u0, u1, v0, v1], dtype=np.int64)
 
     def solids_in_view(
-        self, solids: Sequence[Solid], r_cam_to_ned: NDArray, t_cam_ned: NDArray
+        self,
+        solids: Sequence[Solid] | tuple[NDArray[np.int64], NDArray[np.float64]],
+        r_cam_to_ned: NDArray,
+        t_cam_ned: NDArray,
     ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
-        """Kinds (p,), optical-frame parameter rows (p, 16) and pixel rectangles (p, 4)."""
-        r_nc = np.asarray(r_cam_to_ned, dtype=np.float64).T
+        """Kinds (p,), optical-frame parameter rows (p, 16) and pixel rectangles (p, 4).
+
+        ``solids`` may be a :func:`solid_table` (built once per scene: saves work per frame).
+        """
+        kinds, prm = solids if isinstance(solids, tuple) else solid_table(solids)
+        r_nc = np.ascontiguousarray(np.asarray(r_cam_to_ned, dtype=np.float64).T)
         t = np.asarray(t_cam_ned, dtype=np.float64).reshape(3)
-        kinds, rows, rects = [], [], []
-        for s in solids:
-            row = _to_cam(s, r_nc, t)
-            rect = self._rect(s.kind, row)
-            if rect is None:
-                continue
-            kinds.append(s.kind)
-            rows.append(row)
-            rects.append(rect)
-        if not kinds:
-            return np.zeros(0, np.int64), np.zeros((0, _NPARAM)), np.zeros((0, 4), np.int64)
-        return np.array(kinds, np.int64), np.stack(rows), np.stack(rects)
+        cam = self.cam
+        rows = np.empty((kinds.size, _NPARAM), dtype=np.float64)
+        rects = np.empty((kinds.size, 4), dtype=np.int64)
+        keep = _view_table(
+            kinds,
+            prm,
+            r_nc,
+            t,
+            cam.fx,
+            cam.fy,
+            cam.cx,
+            cam.cy,
+            cam.width,
+            cam.height,
+            Z_NEAR_M,
+            self.z_far_m,
+            rows,
+            rects,
+        )
+        return kinds[keep], rows[keep], rects[keep]
 
     def render_z(
         self,
-        scene: Scene | Sequence[Solid],
+        scene: Scene | Sequence[Solid] | tuple[NDArray[np.int64], NDArray[np.float64]],
         r_cam_to_ned: NDArray,
         t_cam_ned: NDArray,
     ) -> NDArray[np.float32]:
         """Exact optical-frame depth z per pixel (m), ``inf`` where no surface within range."""
-        solids = scene_solids(scene) if isinstance(scene, Scene) else list(scene)
+        solids = scene_table(scene) if isinstance(scene, Scene) else scene
         kinds, rows, rects = self.solids_in_view(solids, r_cam_to_ned, t_cam_ned)
         z = np.full((self.cam.height, self.cam.width), np.inf, dtype=np.float32)
         _cast(self.ray_x, self.ray_y, kinds, rows, rects, Z_NEAR_M, self.z_far_m, z)
@@ -319,7 +365,7 @@ class DepthRenderer:
 
     def render(
         self,
-        scene: Scene | Sequence[Solid],
+        scene: Scene | Sequence[Solid] | tuple[NDArray[np.int64], NDArray[np.float64]],
         r_cam_to_ned: NDArray,
         t_cam_ned: NDArray,
         rng: np.random.Generator | None,
@@ -329,7 +375,7 @@ class DepthRenderer:
 
         ``r_cam_to_ned`` maps optical-frame vectors to NED; ``t_cam_ned`` is the optical centre in
         NED. With ``rng`` None or ``noise.enabled`` False the image is exact (quantised, range-cut).
-        ``scene`` may also be a precomputed :func:`scene_solids` list (saves work per frame).
+        ``scene`` may also be a :func:`scene_solids` list or a :func:`solid_table`.
         """
         z = self.render_z(scene, r_cam_to_ned, t_cam_ned)
         cam = self.cam
@@ -390,7 +436,7 @@ def render_rig(
         renderers = [DepthRenderer(c) for c in cfg.cameras]
     if len(renderers) != len(cfg.cameras):
         raise ValueError(f"{len(renderers)} renderers for {len(cfg.cameras)} cameras")
-    solids = scene_solids(scene)
+    solids = scene_table(scene)
     frames = []
     for i, (cam, rend) in enumerate(zip(cfg.cameras, renderers, strict=True)):
         r, t = camera_pose_ned(cam, north_m, east_m, down_m, roll_rad, pitch_rad, yaw_rad)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numba
 import numpy as np
 
 from companiond.core.geometry import wrap_pi
@@ -165,6 +166,109 @@ class Wind:
         self._gusts.append(_Gust(start_s, dur, vec_ned_m_s))
 
 
+# --- the 400 Hz integration (numba: 24 000 substeps per simulated minute) -------------------------
+# State vector layout (_integrate): pos 0:3, vel 3:6, thrust acceleration 6:9, yaw 9, yaw rate 10,
+# roll 11, pitch 12, shaped velocity target 13:16 and its acceleration 16:19, position target
+# 19:22, velocity integrator 22:24, request 24:27, yaw-rate request 27, wind 28:31.
+_NSTATE = 31
+
+
+def _param_vector(p: VehicleParams) -> np.ndarray:
+    return np.array(
+        [
+            p.accel_max_m_s2,
+            p.jerk_max_m_s3,
+            p.accel_z_max_m_s2,
+            p.pos_leash_m,
+            GRAVITY_M_S2 * math.tan(math.radians(p.tilt_max_deg)),
+            p.pos_p_1_s,
+            p.vel_p_1_s,
+            p.vel_i_1_s2,
+            p.vel_i_max_m_s2,
+            p.attitude_tau_s,
+            p.drag_quadratic_kg_m,
+            p.drag_linear_kg_s,
+            p.mass_kg,
+            math.radians(p.yaw_rate_max_deg_s),
+            p.yaw_tau_s,
+        ],
+        dtype=np.float64,
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+@numba.njit(cache=True, inline="always")
+def _shape(x: np.ndarray, i: int, target: float, a_max: float, j_max: float, dt: float) -> None:
+    """Jerk- and acceleration-limited tracking of a velocity target (square-root shaper)."""
+    err = target - x[13 + i]
+    # the acceleration that would just reach the target at zero acceleration: sqrt(2 j |e|)
+    a_des = math.copysign(min(a_max, math.sqrt(2.0 * j_max * abs(err)), 8.0 * abs(err)), err)
+    x[16 + i] += _clip(a_des - x[16 + i], -j_max * dt, j_max * dt)
+    x[13 + i] += x[16 + i] * dt
+
+
+@numba.njit(cache=True)
+def _integrate(x: np.ndarray, prm: np.ndarray, n: int, dt: float) -> None:
+    """``n`` substeps of the model in the module docstring, in place on the state vector."""
+    a_max, j_max, a_z_max, leash, a_h_max = prm[0], prm[1], prm[2], prm[3], prm[4]
+    pos_p, vel_p, vel_i, vel_i_max, att_tau = prm[5], prm[6], prm[7], prm[8], prm[9]
+    drag_q, drag_l, mass, r_max, yaw_tau = prm[10], prm[11], prm[12], prm[13], prm[14]
+    g = GRAVITY_M_S2
+    a_cmd = np.empty(3)
+    for _ in range(n):
+        _shape(x, 0, x[24], a_max, j_max, dt)
+        _shape(x, 1, x[25], a_max, j_max, dt)
+        _shape(x, 2, x[26], a_z_max, j_max * 2.0, dt)
+        # position target follows the shaped velocity; the leash keeps the catch-up bounded
+        for i in range(3):
+            x[19 + i] += x[13 + i] * dt
+            e = x[19 + i] - x[i]
+            if abs(e) > leash:
+                x[19 + i] = x[i] + math.copysign(leash, e)
+        for i in range(2):
+            v_ref = x[13 + i] + pos_p * (x[19 + i] - x[i])
+            ev = v_ref - x[3 + i]
+            x[22 + i] = _clip(x[22 + i] + vel_i * ev * dt, -vel_i_max, vel_i_max)
+            a_cmd[i] = x[16 + i] + vel_p * ev + x[22 + i]
+        ah = math.hypot(a_cmd[0], a_cmd[1])
+        if ah > a_h_max:
+            a_cmd[0] *= a_h_max / ah
+            a_cmd[1] *= a_h_max / ah
+        v_ref_z = x[15] + pos_p * (x[21] - x[2])
+        a_cmd[2] = _clip(x[18] + 4.0 * (v_ref_z - x[5]), -0.8 * g, 0.8 * g)
+        # attitude (thrust direction) lag, jerk limited
+        k = dt / att_tau
+        jm = j_max * 4.0 * dt  # attitude jerk: the motors are faster than the shaper
+        for i in range(3):
+            x[6 + i] += _clip(k * (a_cmd[i] - x[6 + i]), -jm, jm)
+        # drag on the air-relative velocity
+        r0, r1, r2 = x[3] - x[28], x[4] - x[29], x[5] - x[30]
+        speed = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        drag = (drag_q * speed + drag_l) / mass
+        x[3] += (x[6] - drag * r0) * dt
+        x[4] += (x[7] - drag * r1) * dt
+        x[5] += (x[8] - drag * r2) * dt
+        for i in range(3):
+            x[i] += x[3 + i] * dt
+        # tilt that produces the thrust's horizontal acceleration (heading frame)
+        c, sn = math.cos(x[9]), math.sin(x[9])
+        ax = c * x[6] + sn * x[7]
+        ay = -sn * x[6] + c * x[7]
+        x[12] = -math.atan2(ax, g)
+        x[11] = math.atan2(ay * math.cos(x[12]), g)
+        # yaw
+        r_req = _clip(x[27], -r_max, r_max)
+        x[10] += (r_req - x[10]) * (dt / yaw_tau)
+        a = np.fmod(x[9] + x[10] * dt + math.pi, 2.0 * math.pi)  # wrap into (-pi, pi]
+        if a <= 0.0:
+            a += 2.0 * math.pi
+        x[9] = a - math.pi
+
+
 @dataclass(frozen=True, slots=True)
 class Contact:
     """The vehicle's sphere touching a scene object: ``depth_m`` how far it overlaps."""
@@ -220,6 +324,8 @@ class Vehicle:
         self._pt = list(start_ned_m)  # position target integrated from the velocity target
         self._vi = [0.0, 0.0]  # velocity PI integrator (horizontal)
         self.wind_ned = (0.0, 0.0, 0.0)
+        self._x = np.zeros(_NSTATE)
+        self._prm = _param_vector(params)
 
     def set_velocity_request(
         self, vn_m_s: float, ve_m_s: float, vd_m_s: float, yaw_rate_rad_s: float
@@ -231,71 +337,6 @@ class Vehicle:
         self._req = (vals[0], vals[1], vals[2])
         self._req_yaw_rate = vals[3]
 
-    def _shape_axis(self, i: int, target: float, a_max: float, j_max: float, dt: float) -> None:
-        """Jerk- and acceleration-limited tracking of a velocity target (square-root shaper)."""
-        err = target - self._vt[i]
-        # the acceleration that would just reach the target at zero acceleration: sqrt(2 j |e|)
-        a_des = math.copysign(min(a_max, math.sqrt(2.0 * j_max * abs(err)), 8.0 * abs(err)), err)
-        da = _clamp(a_des - self._at[i], -j_max * dt, j_max * dt)
-        self._at[i] += da
-        self._vt[i] += self._at[i] * dt
-
-    def _substep(self) -> None:
-        p, s, dt = self.p, self.truth, self._dt
-        t = self.time_s
-        w = self.wind_ned
-        for i in (0, 1):
-            self._shape_axis(i, self._req[i], p.accel_max_m_s2, p.jerk_max_m_s3, dt)
-        self._shape_axis(2, self._req[2], p.accel_z_max_m_s2, p.jerk_max_m_s3 * 2.0, dt)
-        # position target follows the shaped velocity; the leash keeps the catch-up bounded
-        for i in range(3):
-            self._pt[i] += self._vt[i] * dt
-            e = self._pt[i] - s.pos[i]
-            if abs(e) > p.pos_leash_m:
-                self._pt[i] = s.pos[i] + math.copysign(p.pos_leash_m, e)
-        g = GRAVITY_M_S2
-        a_h_max = g * math.tan(math.radians(p.tilt_max_deg))
-        a_cmd = [0.0, 0.0, 0.0]
-        for i in (0, 1):
-            v_ref = self._vt[i] + p.pos_p_1_s * (self._pt[i] - s.pos[i])
-            ev = v_ref - s.vel[i]
-            self._vi[i] = _clamp(
-                self._vi[i] + p.vel_i_1_s2 * ev * dt, -p.vel_i_max_m_s2, p.vel_i_max_m_s2
-            )
-            a_cmd[i] = self._at[i] + p.vel_p_1_s * ev + self._vi[i]
-        ah = math.hypot(a_cmd[0], a_cmd[1])
-        if ah > a_h_max:
-            a_cmd[0] *= a_h_max / ah
-            a_cmd[1] *= a_h_max / ah
-        v_ref_z = self._vt[2] + p.pos_p_1_s * (self._pt[2] - s.pos[2])
-        a_cmd[2] = _clamp(self._at[2] + 4.0 * (v_ref_z - s.vel[2]), -0.8 * g, 0.8 * g)
-        # attitude (thrust direction) lag, jerk limited
-        k = dt / p.attitude_tau_s
-        jmax = p.jerk_max_m_s3 * 4.0 * dt  # attitude jerk: the motors are faster than the shaper
-        for i in range(3):
-            da = _clamp(k * (a_cmd[i] - s.acc_thrust[i]), -jmax, jmax)
-            s.acc_thrust[i] += da
-        # drag on the air-relative velocity
-        rel = [s.vel[i] - w[i] for i in range(3)]
-        speed = math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2)
-        drag = (p.drag_quadratic_kg_m * speed + p.drag_linear_kg_s) / p.mass_kg
-        for i in range(3):
-            acc = s.acc_thrust[i] - drag * rel[i]
-            s.vel[i] += acc * dt
-            s.pos[i] += s.vel[i] * dt
-        # tilt that produces the thrust's horizontal acceleration (heading frame)
-        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
-        ax = c * s.acc_thrust[0] + sn * s.acc_thrust[1]
-        ay = -sn * s.acc_thrust[0] + c * s.acc_thrust[1]
-        s.pitch_rad = -math.atan2(ax, g)
-        s.roll_rad = math.atan2(ay * math.cos(s.pitch_rad), g)
-        # yaw
-        r_max = math.radians(p.yaw_rate_max_deg_s)
-        r_req = _clamp(self._req_yaw_rate, -r_max, r_max)
-        s.yaw_rate_rad_s += (r_req - s.yaw_rate_rad_s) * (dt / p.yaw_tau_s)
-        s.yaw_rad = wrap_pi(s.yaw_rad + s.yaw_rate_rad_s * dt)
-        self.time_s = t + dt
-
     def advance(self, until_s: float) -> None:
         """Integrate at 400 Hz up to ``until_s`` (whole substeps; the remainder carries over).
 
@@ -305,8 +346,38 @@ class Vehicle:
             return
         if self.wind is not None:
             self.wind_ned = self.wind.step(self.time_s, until_s - self.time_s)
-        while self.time_s + 0.5 * self._dt <= until_s:
-            self._substep()
+        n = 0
+        t = self.time_s
+        while t + 0.5 * self._dt <= until_s:
+            t += self._dt
+            n += 1
+        st, x = self.truth, self._x
+        x[0:3] = st.pos
+        x[3:6] = st.vel
+        x[6:9] = st.acc_thrust
+        x[9], x[10], x[11], x[12] = st.yaw_rad, st.yaw_rate_rad_s, st.roll_rad, st.pitch_rad
+        x[13:16] = self._vt
+        x[16:19] = self._at
+        x[19:22] = self._pt
+        x[22:24] = self._vi
+        x[24:27] = self._req
+        x[27] = self._req_yaw_rate
+        x[28:31] = self.wind_ned
+        _integrate(x, self._prm, n, self._dt)
+        st.pos = x[0:3].tolist()
+        st.vel = x[3:6].tolist()
+        st.acc_thrust = x[6:9].tolist()
+        st.yaw_rad, st.yaw_rate_rad_s, st.roll_rad, st.pitch_rad = (
+            float(x[9]),
+            float(x[10]),
+            float(x[11]),
+            float(x[12]),
+        )
+        self._vt = x[13:16].tolist()
+        self._at = x[16:19].tolist()
+        self._pt = x[19:22].tolist()
+        self._vi = x[22:24].tolist()
+        self.time_s = t
 
     def state(self) -> VehicleState:
         """The true state as a :class:`VehicleState` (what a perfect autopilot would report)."""

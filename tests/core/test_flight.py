@@ -11,7 +11,8 @@ from companiond.core.flight import CoreInputs, CoreOutput, CoreState, initial_co
 from companiond.core.types import InspectState as S
 from companiond.core.types import PoleObservation, StickRequest, VehicleState
 
-C = ControlConfig(protection_radius_m=2.0, law="barrier")
+# confirm_detections=1: one detection makes a pole here (confirmation: tests/core/test_tracker.py)
+C = ControlConfig(protection_radius_m=2.0, law="barrier", confirm_detections=1)
 
 
 def veh(n: float = 0.0, yaw: float = 0.0) -> VehicleState:

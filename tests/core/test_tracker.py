@@ -10,7 +10,10 @@ from companiond.config.control import ControlConfig
 from companiond.core.tracker import initial_tracker_state, update_tracker
 from companiond.core.types import PoleObservation, VehicleState
 
-C = ControlConfig(protection_radius_m=2.0, detection_hold_s=1.0, detection_hold_range_m=6.0)
+# confirm_detections=1: these tests are about tracking and holding; confirmation is tested below
+C = ControlConfig(
+    protection_radius_m=2.0, detection_hold_s=1.0, detection_hold_range_m=6.0, confirm_detections=1
+)
 
 
 def veh(n: float = 0.0, e: float = 0.0, yaw: float = 0.0) -> VehicleState:
@@ -118,3 +121,38 @@ def test_held_pole_dropped_once_flown_beyond_hold_range() -> None:
     assert est is not None and est.held and est.range_m == pytest.approx(5.5, abs=1e-9)
     st, est = update_tracker(C, st, 1.2, PoleObservation.none(1.2), veh(n=-2.0))
     assert est is None
+
+
+def _sight(t: float, r: float, b: float = 0.0) -> PoleObservation:
+    return PoleObservation(time_s=t, detected=True, range_m=r, bearing_rad=b)
+
+
+def test_new_pole_needs_confirming_sightings() -> None:
+    """With confirm_detections 3 a new pole is accepted on the third sighting agreeing within
+    0.5 m inside confirm_window_s; two alone give no pole."""
+    cfg = C.model_copy(update={"confirm_detections": 3, "confirm_window_s": 0.5})
+    st = initial_tracker_state()
+    v = VehicleState(0.0, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    outs = []
+    for i, t in enumerate((0.0, 0.033, 0.066)):
+        st, est = update_tracker(cfg, st, t, _sight(t, 3.0 + 0.01 * i), v)
+        outs.append(est)
+    assert outs[0] is None and outs[1] is None
+    assert outs[2] is not None and outs[2].range_m == pytest.approx(3.02, abs=1e-12)
+
+
+def test_scattered_sightings_do_not_confirm() -> None:
+    """Sightings too far apart in position (> 0.5 m) or in time (> window) never make a pole;
+    misses in between do not either."""
+    cfg = C.model_copy(update={"confirm_detections": 3, "confirm_window_s": 0.5})
+    v = VehicleState(0.0, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    st = initial_tracker_state()
+    for t, r in ((0.0, 3.0), (0.03, 4.0), (0.06, 3.0), (0.1, 5.0)):  # position jumps
+        st, est = update_tracker(cfg, st, t, _sight(t, r), v)
+        assert est is None
+    st = initial_tracker_state()
+    for t in (0.0, 0.4, 0.8, 1.2, 1.6):  # agreeing but sparse: at most 2 within 0.5 s
+        st, est = update_tracker(cfg, st, t, _sight(t, 3.0), v)
+        assert est is None
+        st, est = update_tracker(cfg, st, t + 0.1, PoleObservation.none(t + 0.1), v)
+        assert est is None
