@@ -3,7 +3,9 @@
 :func:`random_scenario` draws one flight from ``(seed, run)`` (the same flight for every law):
 
 - scene: pole radius 0.10-0.25 m, height 6-12 m, tilt up to 3 deg, crossarm r_c 0.8-1.8 m at a
-  random yaw, 0-4 wires, sometimes a distractor (a second pole, a wall or a tree blob) 6-15 m away;
+  random yaw, 0-4 wires, sometimes a distractor (a second pole, a wall or a tree blob) 6-15 m away,
+  never within 2 m of the straight approach (one drawn there is mirrored through the pole: it is
+  there to fool the detector; the law protects the pole, not whatever stands in the pilot's way);
 - protection radius r_z: 1.5-3.0 m, and never less than r_c + vehicle radius + 0.3 m (an r_z that
   does not enclose the crossarm is a configuration error: the law protects the cylinder only);
 - vehicle: the 1 kg quad or the 4.62 kg S800;
@@ -44,6 +46,30 @@ PILOT_KINDS = (
 )
 
 
+DISTRACTOR_CLEARANCE_M = 2.0
+
+
+def _seg_point_m(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Horizontal distance from point p to the segment a-b."""
+    ax, ay, bx, by = a[0], a[1], b[0], b[1]
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 <= 0.0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / L2))
+    return math.hypot(p[0] - ax - t * dx, p[1] - ay - t * dy)
+
+
+def _footprint_gap_m(kind: str, a: float, d: float, start: tuple[float, float, float]) -> float:
+    """Horizontal gap between a distractor's footprint and the start -> pole segment."""
+    c = (d * math.cos(a), d * math.sin(a))
+    seg = ((start[0], start[1]), (0.0, 0.0))
+    if kind == "wall":  # 6 m wide, facing the pole: sample its footprint every 0.25 m
+        e1 = (-math.sin(a), math.cos(a))
+        pts = [(c[0] + s * e1[0], c[1] + s * e1[1]) for s in np.linspace(-3.0, 3.0, 25)]
+        return min(_seg_point_m(p, *seg) for p in pts)
+    radius = 1.5 if kind == "blob" else 0.15
+    return _seg_point_m(c, *seg) - radius
+
+
 def random_scenario(
     seed: int, run: int, duration_s: float = 60.0
 ) -> tuple[Scenario, dict[str, Any]]:
@@ -60,18 +86,9 @@ def random_scenario(
     arm = Crossarm(half_length_m=float(u(0.8, 1.8)), yaw_deg=float(u(0.0, 180.0)))
     n_wires = int(rng.integers(0, 5))
     wires = Wires(count=n_wires) if n_wires else None
-    extras: dict[str, Any] = {}
     distractor = str(rng.choice(["none", "none", "pole", "wall", "blob"]))
     a = float(u(-math.pi, math.pi))
     d = float(u(6.0, 15.0))
-    c = (d * math.cos(a), d * math.sin(a))
-    if distractor == "pole":
-        extras["extra_poles"] = (Pole(base_ned_m=(c[0], c[1], 0.0), radius_m=0.15, height_m=8.0),)
-    elif distractor == "wall":
-        extras["walls"] = (Wall((c[0], c[1], -2.0), math.degrees(a), 6.0, 4.0),)
-    elif distractor == "blob":
-        extras["blobs"] = (Blob((c[0], c[1], -1.5), 1.5),)
-    scene = Scene(pole=pole, crossarm=arm, wires=wires, **extras)
     vname = str(rng.choice(["paper_sim", "s800"]))
     vehicle = VehicleParams.paper_sim() if vname == "paper_sim" else VehicleParams.s800()
     r_z = max(float(u(1.5, 3.0)), arm.half_length_m + vehicle.radius_m + 0.3)
@@ -114,6 +131,20 @@ def random_scenario(
     )
     ar = math.radians(az)
     start = (start_range * math.cos(ar), start_range * math.sin(ar), -alt)
+    # A distractor is there to fool the detector, not to stand in the way: one drawn across the
+    # straight approach (within DISTRACTOR_CLEARANCE_M of the start -> pole segment) is mirrored
+    # through the pole (no extra random draw, so every other flight stays as it was).
+    if distractor != "none" and _footprint_gap_m(distractor, a, d, start) < DISTRACTOR_CLEARANCE_M:
+        a = a + math.pi if a <= 0.0 else a - math.pi
+    c = (d * math.cos(a), d * math.sin(a))
+    extras: dict[str, Any] = {}
+    if distractor == "pole":
+        extras["extra_poles"] = (Pole(base_ned_m=(c[0], c[1], 0.0), radius_m=0.15, height_m=8.0),)
+    elif distractor == "wall":
+        extras["walls"] = (Wall((c[0], c[1], -2.0), math.degrees(a), 6.0, 4.0),)
+    elif distractor == "blob":
+        extras["blobs"] = (Blob((c[0], c[1], -1.5), 1.5),)
+    scene = Scene(pole=pole, crossarm=arm, wires=wires, **extras)
     yaw = math.atan2(-start[1], -start[0]) + math.radians(yaw_off)
     scn = Scenario(
         name=f"campaign-{seed}-{run}",
