@@ -6,7 +6,7 @@ description: "paper Fig. 9: start near, two close approaches with missed detecti
 duration_s: 62
 scene: ../scenes/paper-flight.yaml
 vehicle: {preset: s800}               # 4.62 kg
-start: {range_m: 6.0, azimuth_deg: 180.0, altitude_m: 5.0}
+start: {range_m: 3.7, azimuth_deg: 180.0, altitude_m: 5.0}  # in the 4 m depth range
 control: {protection_radius_m: 3.0}
 wind: {mean_ned_m_s: [0.0, 1.0, 0.0], turbulence_sigma_m_s: 0.3}
 sensor:
@@ -21,8 +21,8 @@ pilot:
     - {duration_s: 2, inspect: false, note: "hover in LOITER near the pole"}
     - {duration_s: 3, inspect: true, note: "Inspect: the pole is seen at once, yaw assist"}
     - {duration_s: 14, forward: 1.0, note: "first attempt: as close as possible"}
-    - {duration_s: 6, forward: -0.6, note: "back off"}
-    - {duration_s: 2}
+    - {duration_s: 3, forward: -0.25, note: "back off 1.5 m, the pole kept in view"}
+    - {duration_s: 5}
     - {duration_s: 14, forward: 1.0, right: 0.2, note: "second attempt"}
     - {duration_s: 3}
     - {duration_s: 14, forward: -1.0, note: "retreat"}
