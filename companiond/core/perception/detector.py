@@ -22,6 +22,13 @@ Beyond the paper (docs/perception.md):
   ``min_points`` supporting voxels and ``min_extent_m`` of height; a wall (no curvature), a blob
   (radius changing with height) or ground fail. Of the credible candidates the nearest wins (it is
   the one the vehicle can hit).
+- Ground first (speed; ``refine`` cylinder or centroid): the ground test runs first on the voxels
+  of a coarse sample of the pixels (about ``_COARSE_POINTS`` per camera), asking for a ground at
+  least ``_COARSE_SPAN_BINS`` bins wide both ways. When it finds one, the full pass leaves out
+  every point lower than ``ground - (ground_clearance_m - outlier_radius_m - voxel_m)``: no hash
+  lookup, no radius query for the ground. The voxels above the clearance, and every voxel within
+  the outlier radius of them, are then exactly the full cloud's; only the ground height comes
+  from the coarse voxels. Otherwise the full cloud and the voxel ground test as before.
 
 Bad input never raises: a None frame, an unknown camera index, a wrong shape or dtype, NaN, 0
 or out-of-range depth are skipped (``DetectionDetail.rejected`` says why) and the answer is
@@ -47,6 +54,14 @@ _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside th
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
 _FX_REFERENCE_PX = 554.256  # the paper camera (640 px, +-30 deg)
 _MAX_FIT_POINTS = 400  # voxels fed to the cylinder fit (evenly subsampled above this)
+_COARSE_POINTS = 2000  # pixels per camera sampled to find the ground before the full pass
+_MIN_COARSE_STEP = 3  # ... every n-th strided pixel each way; a denser sample is not worth it
+_GROUND_SHARE = 0.15  # a ground slab holds at least this share of the points (voxels)
+_GROUND_SPAN_BINS = 4  # ... and spans this many bin_m cells both ways
+# The coarse test asks for more: skipping needs a ground beyond doubt (a pole's top cap or a
+# crossarm seen from close above holds many pixels but few voxels), anything less takes the
+# full cloud and the voxel test.
+_COARSE_SPAN_BINS = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +76,11 @@ class _Camera:
     depth_scale_m: float
     min_range_m: float
     max_range_m: float
+
+
+# Per usable frame: the camera, its depth image and the optical -> levelled body rotation and
+# offset for this frame's attitude.
+_Rig = list[tuple[_Camera, NDArray, NDArray[np.float64], NDArray[np.float64]]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +100,8 @@ class Candidate:
 @dataclass(frozen=True, slots=True)
 class DetectionDetail:
     """Everything one detection computed: our observation, the paper's raw peak-bin output on
-    the same cloud, cloud sizes and the examined candidates."""
+    the full cloud (ground included, even when our pass left the ground out), the full cloud's
+    sizes and the examined candidates."""
 
     observation: PoleObservation
     paper: PoleObservation
@@ -143,6 +164,25 @@ class Detector:
         reach = min(reach, 20.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
         self._scratch = k.VoxelScratch()
+        # Ground skipping (docs/perception.md, "Ground first"): a coarse sample of the pixels
+        # (about _COARSE_POINTS per camera) finds the ground before the full pass, which then
+        # leaves everything lower than ``ground - _skip_margin`` out of the voxel grid. The
+        # margin keeps every voxel above the ground clearance, and its radius neighbourhood,
+        # exactly as the full cloud has it.
+        self._coarse_rays: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]] = []
+        for cam in cams:
+            h, w = cam.ray_y.size, cam.ray_x.size
+            step = max(1, math.isqrt(max(1, h * w // _COARSE_POINTS)))
+            self._coarse_rays.append((step, cam.ray_x[::step].copy(), cam.ray_y[::step].copy()))
+        self._skip_margin = (
+            self.det.ground_clearance_m - self.det.outlier_radius_m - self.det.voxel_m - 1e-3
+        )
+        # A small image (the campaign's binned rig) has no coarse sample worth the extra pass.
+        self._skip_ground = (
+            self.det.refine != "none"
+            and self._skip_margin > 0.0
+            and min(step for step, _, _ in self._coarse_rays) >= _MIN_COARSE_STEP
+        )
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -159,7 +199,7 @@ class Detector:
         extrinsic. ``roll_rad``/``pitch_rad`` (ATTITUDE) level the cloud when
         ``perception.level_with_attitude``. ``time_s`` defaults to the newest frame's time.
         """
-        return self.detect_detail(frames, roll_rad, pitch_rad, time_s).observation
+        return self._run(frames, roll_rad, pitch_rad, time_s, False).observation
 
     def detect_detail(
         self,
@@ -168,65 +208,62 @@ class Detector:
         pitch_rad: float = 0.0,
         time_s: float | None = None,
     ) -> DetectionDetail:
-        """As :meth:`detect`, with the paper's raw output and the diagnostics beside it."""
+        """As :meth:`detect`, with the paper's raw output and the diagnostics beside it.
+
+        The observation is exactly :meth:`detect`'s. When the ground was left out of the voxel
+        grid, the paper's answer and the cloud sizes come from a second, full pass (the paper's
+        pipeline sees the ground), which :meth:`detect` does not run.
+        """
+        return self._run(frames, roll_rad, pitch_rad, time_s, True)
+
+    def _run(
+        self,
+        frames: Sequence[DepthFrame | None],
+        roll_rad: float,
+        pitch_rad: float,
+        time_s: float | None,
+        want_paper: bool,
+    ) -> DetectionDetail:
         det = self.det
         rejected: list[str] = []
         level = self._level(roll_rad, pitch_rad, rejected)
         usable, newest = self._usable(frames, rejected)
         t_obs = float(time_s) if time_s is not None else newest
-        sc = self._scratch
-        stamp = sc.next_stamp()
-        n_slots = 0
-        n_points = 0
-        inv_voxel = 1.0 / det.voxel_m
-        for cam, depth in usable:
-            m = level @ cam.r_cb
-            t = level @ cam.t_cb
-            n_slots, n_pts = k.accumulate_voxels(
-                depth,
-                det.pixel_stride,
-                cam.depth_scale_m,
-                cam.min_range_m,
-                cam.max_range_m,
-                cam.ray_x,
-                cam.ray_y,
-                m,
-                t,
-                inv_voxel,
-                sc.vtag,
-                sc.vacc,
-                sc.slots,
-                n_slots,
-                stamp,
-                sc.mask,
-            )
-            n_points += n_pts
-        if n_slots >= sc.max_voxels:
-            rejected.append("voxel table full: cloud truncated")
-        pts, wts = k.voxel_centroids(sc.vacc, n_slots)
-        keep = k.radius_filter(
-            pts,
-            det.outlier_radius_m,
-            det.outlier_min_neighbours,
-            sc.ctab,
-            sc.stab,
-            stamp,
-            sc.mask,
-        )
-        n_kept = int(keep.sum())
-        none = PoleObservation.none(t_obs, n_kept)
-        if n_kept < det.min_points:
+        # Each camera's optical -> levelled body transform for this attitude.
+        rig: _Rig = [(cam, depth, level @ cam.r_cb, level @ cam.t_cb) for cam, depth in usable]
+        ground_z = self._coarse_ground(rig) if self._skip_ground else math.nan
+        skipped = math.isfinite(ground_z)
+        z_skip = ground_z - self._skip_margin if skipped else math.inf
+        pts, wts, keep, n_points, n_slots = self._cloud(rig, z_skip, rejected)
+        n_used = int(keep.sum())
+        n_kept = n_used
+        none = PoleObservation.none(t_obs, n_used)
+        paper = none
+        if want_paper or det.refine == "none":
+            if skipped:
+                # The paper's pipeline on the full cloud (ground included), as before skipping.
+                f_pts, _, f_keep, n_points, n_slots = self._cloud(rig, math.inf, [])
+                n_full = int(f_keep.sum())
+                paper = PoleObservation.none(t_obs, n_full)
+                if n_full >= det.min_points:
+                    paper = self._paper(k.xy_counts(f_pts, f_keep, det.bin_m, self._half_m), t_obs)
+                n_kept = n_full
+            elif n_used >= det.min_points:
+                paper = self._paper(k.xy_counts(pts, keep, det.bin_m, self._half_m), t_obs)
+        if n_used < det.min_points:
             return DetectionDetail(
-                none, none, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
+                none, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
         z0 = -0.5 * k.N_SLICES * det.slice_m
-        paper = self._paper(k.xy_counts(pts, keep, det.bin_m, self._half_m), t_obs)
         if det.refine == "none":
             obs = paper
             return DetectionDetail(
                 obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
             )
-        above = self._above_ground(pts, keep)
+        if skipped:
+            above = keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
+        else:
+            above = self._above_ground(pts, keep)
         counts, occ = k.column_histogram(pts, above, det.bin_m, self._half_m, det.slice_m, z0)
         extent = k.block_extent(occ, counts)
         best, cands = self._examine(pts, wts, above, counts, extent, level)
@@ -247,6 +284,104 @@ class Detector:
         return DetectionDetail(obs, paper, n_points, n_slots, n_kept, r, cands, tuple(rejected))
 
     # -- steps ------------------------------------------------------------------------------
+
+    def _cloud(
+        self,
+        rig: _Rig,
+        z_skip: float,
+        rejected: list[str],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], int, int]:
+        """Voxel centroids, their point counts and the radius filter's keep-mask of the merged
+        cameras (points lower than ``z_skip`` left out), with the point and voxel counts."""
+        det = self.det
+        sc = self._scratch
+        stamp = sc.next_stamp()
+        n_slots = 0
+        n_points = 0
+        inv_voxel = 1.0 / det.voxel_m
+        for cam, depth, m, t in rig:
+            n_slots, n_pts = k.accumulate_voxels(
+                depth,
+                det.pixel_stride,
+                cam.depth_scale_m,
+                cam.min_range_m,
+                cam.max_range_m,
+                cam.ray_x,
+                cam.ray_y,
+                m,
+                t,
+                inv_voxel,
+                sc.vtag,
+                sc.vacc,
+                sc.slots,
+                n_slots,
+                stamp,
+                sc.mask,
+                z_skip,
+            )
+            n_points += n_pts
+        if n_slots >= sc.max_voxels:
+            rejected.append("voxel table full: cloud truncated")
+        pts, wts = k.voxel_centroids(sc.vacc, n_slots)
+        keep = k.radius_filter(
+            pts,
+            det.outlier_radius_m,
+            det.outlier_min_neighbours,
+            sc.ctab,
+            sc.stab,
+            stamp,
+            sc.mask,
+        )
+        return pts, wts, keep, n_points, n_slots
+
+    def _coarse_ground(self, rig: _Rig) -> float:
+        """Ground height (levelled z, down) from a coarse sample of the pixels, or nan.
+
+        Every ``step``-th strided pixel each way (about ``_COARSE_POINTS`` per camera) through
+        the same voxel pass, then the ground test of :meth:`_above_ground`
+        (:func:`kernels.ground_level`) on those voxels, asking for a wider ground. Voxels, not
+        pixels: a surface close to the cameras (a pole's top cap, wires seen from above) has
+        many pixels per voxel and would outweigh the rest.
+        """
+        det = self.det
+        sc = self._scratch
+        stamp = sc.next_stamp()
+        n_slots = 0
+        for cam, depth, m, t in rig:
+            step, ray_x, ray_y = self._coarse_rays[cam.cfg_index]
+            n_slots, _ = k.accumulate_voxels(
+                depth,
+                det.pixel_stride * step,
+                cam.depth_scale_m,
+                cam.min_range_m,
+                cam.max_range_m,
+                ray_x,
+                ray_y,
+                m,
+                t,
+                1.0 / det.voxel_m,
+                sc.vtag,
+                sc.vacc,
+                sc.slots,
+                n_slots,
+                stamp,
+                sc.mask,
+            )
+        if n_slots == 0:
+            return math.nan
+        pts, _ = k.voxel_centroids(sc.vacc, n_slots)
+        return float(
+            k.ground_level(
+                pts,
+                np.ones(n_slots, dtype=np.bool_),
+                det.slice_m,
+                0.3,
+                max(det.min_points, _GROUND_SHARE * n_slots),
+                det.bin_m,
+                _COARSE_SPAN_BINS,
+                0.3,
+            )
+        )
 
     def _level(self, roll: float, pitch: float, rejected: list[str]) -> NDArray[np.float64]:
         if not self.cfg.level_with_attitude:
@@ -302,7 +437,14 @@ class Detector:
         det = self.det
         n_keep = int(keep.sum())
         ground_z = k.ground_level(
-            pts, keep, det.slice_m, 0.3, max(det.min_points, 0.15 * n_keep), det.bin_m, 4, 0.3
+            pts,
+            keep,
+            det.slice_m,
+            0.3,
+            max(det.min_points, _GROUND_SHARE * n_keep),
+            det.bin_m,
+            4,
+            0.3,
         )
         if not math.isfinite(ground_z):
             return keep

@@ -7,13 +7,16 @@ The detector (:mod:`companiond.core.perception.detector`) calls, per frame pair:
 
 1. :func:`accumulate_voxels` once per camera: a fused pass over the strided depth image that
    validates each pixel, deprojects it, moves it to the levelled body frame and adds it to a voxel
-   grid indexed by an open-addressing hash table (no point cloud is ever materialised).
+   grid indexed by an open-addressing hash table (no point cloud is ever materialised). It runs
+   first on a coarse sample of the pixels (the ground test), then on all strided pixels, leaving
+   out the points below ``z_skip`` (the ground) when the coarse pass found one.
 2. :func:`radius_filter`: radius outlier removal on the voxel centroids (a voxel with fewer than
    ``min_neighbours`` other centroids within ``radius`` is dropped), through a coarse grid of
-   cell size ``radius`` (points counting-sorted by cell, so a cell's points are contiguous),
-   stopping as soon as enough neighbours are found.
+   cell size ``radius`` (points counting-sorted by cell, so a cell's points are contiguous; a
+   dense grid over the bounding box, hashed when that is too large), stopping as soon as enough
+   neighbours are found.
 3. :func:`column_histogram`: the paper's x-y histogram (counts) plus, per bin, which height slices
-   are occupied (vertical structure).
+   are occupied (vertical structure, a bitmask).
 4. :func:`fit_tilted_cylinder`: Gauss-Newton fit of a cylinder with a small tilt to a candidate's
    points, with trimming, giving the centreline at the vehicle's height and the radius.
 
@@ -28,6 +31,10 @@ import math
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 KEY_BITS = 11  # voxel index bits per axis: +-1024 voxels
@@ -64,6 +71,41 @@ class VoxelScratch:
 
 
 STAMP_SHIFT = 3 * KEY_BITS + 1
+PREFETCH_ROWS = 2  # the voxel pass prefetches the strided row this far ahead
+
+
+@intrinsic
+def _prefetch(typingctx, arr, idx):
+    """``llvm.prefetch`` of ``arr[idx]`` (1-D; read, keep in all cache levels): a hint, no
+    load, so an index past the end is harmless. The voxel pass is branchy (pixels valid or not,
+    voxel changed or not); its mispredictions cut the loads in flight, and the depth image of a
+    new frame comes from memory, not cache."""
+    if not isinstance(arr, types.Array) or arr.ndim != 1 or not isinstance(idx, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(
+            context, builder, aryty, ary, [args[1]], wraparound=False, boundscheck=False
+        )
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [i8p], fnty)
+        # rw = 0 (read), locality = 3 (all levels), cache type = 1 (data)
+        builder.call(
+            fn,
+            [
+                builder.bitcast(ptr, i8p),
+                ir.Constant(i32, 0),
+                ir.Constant(i32, 3),
+                ir.Constant(i32, 1),
+            ],
+        )
+        return context.get_dummy_value()
+
+    return types.void(arr, idx), codegen
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -101,13 +143,16 @@ def accumulate_voxels(
     n_slots,
     stamp,
     mask,
+    z_skip=math.inf,
 ):
     """Add the camera's valid strided pixels to the voxel table; returns (n_slots, n_points).
 
     ``ray_x`` / ``ray_y`` are the optical x/z and y/z of the strided columns / rows; ``m``, ``t``
     map the optical frame to the levelled body frame. Pixels that are 0, NaN, nearer than
     ``min_range`` or farther than ``max_range`` are skipped. When the table is full further new
-    voxels are dropped (the caller sees n_slots == len(vacc)).
+    voxels are dropped (the caller sees n_slots == len(vacc)). Points lower than ``z_skip``
+    (levelled z > z_skip: the ground, found beforehand on a coarse pass) are counted in
+    n_points but not added to the grid: no hash lookup.
     """
     h = ray_y.shape[0]
     w = ray_x.shape[0]
@@ -130,9 +175,14 @@ def accumulate_voxels(
     sy = 0.0
     sz = 0.0
     sc = 0.0
+    line = max(1, 64 // depth.itemsize)  # elements per cache line
     for j in range(h):
         row = depth[j * stride]
         yv = ray_y[j]
+        if j + PREFETCH_ROWS < h:
+            ahead = depth[(j + PREFETCH_ROWS) * stride]
+            for q in range(0, ahead.shape[0], line):
+                _prefetch(ahead, q)  # type: ignore[call-arg]
         # Partial products along the row: p = z * (x * m[:, 0] + (y * m[:, 1] + m[:, 2])) + t
         b0 = yv * m01 + m02
         b1 = yv * m11 + m12
@@ -146,6 +196,9 @@ def accumulate_voxels(
             px = z * (xu * m00 + b0) + t0
             py = z * (xu * m10 + b1) + t1
             pz = z * (xu * m20 + b2) + t2
+            if pz > z_skip:
+                n_points += 1
+                continue
             # Shifted so that truncation is floor: indices 0 .. 2 * lim - 1 on each axis.
             fx = px * inv_voxel + lim
             fy = py * inv_voxel + lim
@@ -377,19 +430,145 @@ def _radius_query(
     return False
 
 
+DENSE_MAX_CELLS = 1 << 20  # radius filter: a dense cell grid up to this many cells, else hashed
+
+
+@numba.njit(cache=True, nogil=True)
+def _radius_filter_dense(pts, radius, min_neighbours, keep):
+    """The radius filter on a dense grid of cells (edge ``radius``) over the points' bounding
+    box, padded by one cell: a neighbour cell is an index offset, no hashing. Returns False
+    (``keep`` untouched) when the grid would exceed ``DENSE_MAX_CELLS`` or a point is not
+    finite or out of the key range; the caller then uses the hashed grid."""
+    n = pts.shape[0]
+    if n == 0:
+        return True
+    inv = 1.0 / radius
+    r2 = radius * radius
+    lim = 1 << (KEY_BITS - 1)
+    cell = np.empty((n, 3), dtype=np.int64)
+    lo0 = lo1 = lo2 = lim
+    hi0 = hi1 = hi2 = -lim
+    for k in range(n):
+        fx = pts[k, 0] * inv
+        fy = pts[k, 1] * inv
+        fz = pts[k, 2] * inv
+        if not (abs(fx) < lim and abs(fy) < lim and abs(fz) < lim):  # also NaN
+            return False
+        ix = math.floor(fx)
+        iy = math.floor(fy)
+        iz = math.floor(fz)
+        cell[k, 0] = ix
+        cell[k, 1] = iy
+        cell[k, 2] = iz
+        lo0 = min(lo0, ix)
+        hi0 = max(hi0, ix)
+        lo1 = min(lo1, iy)
+        hi1 = max(hi1, iy)
+        lo2 = min(lo2, iz)
+        hi2 = max(hi2, iz)
+    ny = hi1 - lo1 + 3
+    nz = hi2 - lo2 + 3
+    n_cells = (hi0 - lo0 + 3) * ny * nz
+    if n_cells > DENSE_MAX_CELLS:
+        return False
+    sx = ny * nz
+    # Super-cells (edge 2 radius, aligned with the cells) with point counts, padded by two.
+    lo0s, lo1s, lo2s = (lo0 >> 1) - 2, (lo1 >> 1) - 2, (lo2 >> 1) - 2
+    mys = (hi1 >> 1) - lo1s + 3
+    mzs = (hi2 >> 1) - lo2s + 3
+    scount = np.zeros(((hi0 >> 1) - lo0s + 3) * mys * mzs, dtype=np.int32)
+    # Counting sort by cell: each cell's points contiguous in spts. Counts go to start[c + 2];
+    # after the prefix sum start[c + 1] is where cell c begins, and after the scatter (which
+    # advances it) where it ends, i.e. cell c is start[c] .. start[c + 1].
+    start = np.zeros(n_cells + 2, dtype=np.int32)
+    lin = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        ix, iy, iz = cell[k, 0], cell[k, 1], cell[k, 2]
+        c = ((ix - lo0 + 1) * ny + (iy - lo1 + 1)) * nz + (iz - lo2 + 1)
+        lin[k] = c
+        start[c + 2] += 1
+        scount[(((ix >> 1) - lo0s) * mys + ((iy >> 1) - lo1s)) * mzs + ((iz >> 1) - lo2s)] += 1
+    for c in range(n_cells):
+        start[c + 2] += start[c + 1]
+    spts = np.empty((n, 3), dtype=np.float64)
+    pos = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        c = lin[k]
+        q = start[c + 1]
+        start[c + 1] = q + 1
+        spts[q, 0] = pts[k, 0]
+        spts[q, 1] = pts[k, 1]
+        spts[q, 2] = pts[k, 2]
+        pos[k] = q
+    for k in range(n):
+        x, y, z = pts[k, 0], pts[k, 1], pts[k, 2]
+        me = pos[k]
+        c0 = lin[k]
+        # The point's own cell first: on a surface it nearly always holds enough neighbours.
+        found = 0
+        for q in range(start[c0], start[c0 + 1]):
+            ex = spts[q, 0] - x
+            ey = spts[q, 1] - y
+            ez = spts[q, 2] - z
+            if ex * ex + ey * ey + ez * ez <= r2 and q != me:
+                found += 1
+        if found >= min_neighbours:
+            keep[k] = True
+            continue
+        # The neighbourhood [p - r, p + r] lies in super-cells floor((p - r) / 2r) and the next
+        # one along each axis: their counts bound the neighbours (settles isolated points).
+        s0 = math.floor((x - radius) * inv * 0.5) - lo0s
+        s1 = math.floor((y - radius) * inv * 0.5) - lo1s
+        s2 = math.floor((z - radius) * inv * 0.5) - lo2s
+        b = (s0 * mys + s1) * mzs + s2
+        bound = (
+            scount[b]
+            + scount[b + 1]
+            + scount[b + mzs]
+            + scount[b + mzs + 1]
+            + scount[b + mys * mzs]
+            + scount[b + mys * mzs + 1]
+            + scount[b + mys * mzs + mzs]
+            + scount[b + mys * mzs + mzs + 1]
+            - 1  # the point itself
+        )
+        if bound < min_neighbours:
+            continue
+        # Then all 27 cells as 9 runs of 3 cells along z, which are contiguous in spts
+        # (the own cell is counted again, so the count restarts).
+        found = 0
+        for o in range(9):
+            oo = (o + 4) % 9  # (0, 0) first
+            c = c0 + (oo % 3 - 1) * sx + (oo // 3 - 1) * nz
+            for q in range(start[c - 1], start[c + 2]):
+                ex = spts[q, 0] - x
+                ey = spts[q, 1] - y
+                ez = spts[q, 2] - z
+                if ex * ex + ey * ey + ez * ez <= r2 and q != me:
+                    found += 1
+            if found >= min_neighbours:
+                keep[k] = True
+                break
+    return True
+
+
 @numba.njit(cache=True, nogil=True)
 def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp, mask):
     """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
 
-    The points are sorted by cell (edge ``radius``) so a cell's points are contiguous. A
-    point's own cell is searched first (on a surface it nearly always holds enough
-    neighbours); failing that, the counts of the 2 x 2 x 2 super-cells (edge 2 radius) that
-    contain its whole neighbourhood bound the answer, which settles isolated points (speckle)
-    without visiting all 27 cells."""
+    The points are sorted by cell (edge ``radius``) so a cell's points are contiguous; the
+    search visits the point's own cell first, then its neighbours, and stops as soon as enough
+    neighbours are found. Cells are a dense grid over the points' bounding box
+    (:func:`_radius_filter_dense`) when it has at most ``DENSE_MAX_CELLS`` cells; otherwise
+    they are hashed (``ctab``) and, when the own cell falls short, the counts of the 2 x 2 x 2
+    super-cells (edge 2 radius, ``stab``) that contain the whole neighbourhood bound the
+    answer, which settles isolated points (speckle) without visiting all 27 cells."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     if min_neighbours <= 0:
         keep[:] = True
+        return keep
+    if _radius_filter_dense(pts, radius, min_neighbours, keep):
         return keep
     cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
     for k in range(n):
@@ -414,13 +593,26 @@ def xy_counts(pts, keep, bin_m, half_extent_m):
     return counts
 
 
+N_WORDS = (N_SLICES + 63) // 64  # uint64 words of a bin's height-slice occupancy bitmask
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _popcount(x):
+    """Number of set bits of a uint64 (SWAR)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
 @numba.njit(cache=True, nogil=True)
 def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
     """The x-y histogram over [-half, half)^2 with ``bin_m`` bins: counts (nb, nb) and per-bin
-    height-slice occupancy (nb, nb, N_SLICES) for slices of ``slice_m`` from ``z0_m`` (z down)."""
+    height-slice occupancy for ``N_SLICES`` slices of ``slice_m`` from ``z0_m`` (z down), as a
+    bitmask (nb, nb, N_WORDS) of uint64 (slice s is bit s % 64 of word s // 64)."""
     nb = math.ceil(2.0 * half_extent_m / bin_m)
     counts = np.zeros((nb, nb), dtype=np.int64)
-    occ = np.zeros((nb, nb, N_SLICES), dtype=np.bool_)
+    occ = np.zeros((nb, nb, N_WORDS), dtype=np.uint64)
     inv = 1.0 / bin_m
     for k in range(pts.shape[0]):
         if not keep[k]:
@@ -432,7 +624,7 @@ def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
         counts[bx, by] += 1
         sz = math.floor((pts[k, 2] - z0_m) / slice_m)
         if 0 <= sz < N_SLICES:
-            occ[bx, by, sz] = True
+            occ[bx, by, sz >> 6] |= np.uint64(1) << np.uint64(sz & 63)
     return counts, occ
 
 
@@ -441,25 +633,29 @@ def block_extent(occ, counts):
     """Per bin: number of height slices occupied anywhere in its 3x3 block of bins."""
     nb = counts.shape[0]
     out = np.zeros((nb, nb), dtype=np.int64)
-    tmp = np.zeros(N_SLICES, dtype=np.bool_)
+    # The block's union is separable: OR over the 3 bins along y, then along x.
+    rows = np.zeros((nb, nb, N_WORDS), dtype=np.uint64)
     for bx in range(nb):
         for by in range(nb):
-            any_pts = False
-            for ax in range(max(0, bx - 1), min(nb, bx + 2)):
-                for ay in range(max(0, by - 1), min(nb, by + 2)):
-                    if counts[ax, ay] > 0:
-                        any_pts = True
-            if not any_pts:
-                continue
-            tmp[:] = False
-            for ax in range(max(0, bx - 1), min(nb, bx + 2)):
-                for ay in range(max(0, by - 1), min(nb, by + 2)):
-                    if counts[ax, ay] == 0:
-                        continue
-                    for s in range(N_SLICES):
-                        if occ[ax, ay, s]:
-                            tmp[s] = True
-            out[bx, by] = np.sum(tmp)
+            for w in range(N_WORDS):
+                acc = occ[bx, by, w]
+                if by > 0:
+                    acc |= occ[bx, by - 1, w]
+                if by + 1 < nb:
+                    acc |= occ[bx, by + 1, w]
+                rows[bx, by, w] = acc
+    for bx in range(nb):
+        for by in range(nb):
+            n = 0
+            for w in range(N_WORDS):
+                acc = rows[bx, by, w]
+                if bx > 0:
+                    acc |= rows[bx - 1, by, w]
+                if bx + 1 < nb:
+                    acc |= rows[bx + 1, by, w]
+                if acc:
+                    n += _popcount(acc)
+            out[bx, by] = n
     return out
 
 
@@ -470,7 +666,7 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
     crossarm or wires)."""
     n = pts.shape[0]
     nc = math.ceil(2.0 * gather_m / cell_m) + 1
-    occ = np.zeros((nc, nc, N_SLICES), dtype=np.bool_)
+    occ = np.zeros((nc, nc, N_WORDS), dtype=np.uint64)
     cand = np.empty(n, dtype=np.int64)
     ccell = np.empty((n, 2), dtype=np.int64)
     nk = 0
@@ -495,7 +691,7 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
         if i < 0 or j < 0 or i >= nc or j >= nc:
             continue
         if 0 <= s < N_SLICES:
-            occ[i, j, s] = True
+            occ[i, j, s >> 6] |= np.uint64(1) << np.uint64(s & 63)
         cand[nk] = k
         ccell[nk, 0] = i
         ccell[nk, 1] = j
@@ -503,7 +699,8 @@ def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
     ncount = np.zeros((nc, nc), dtype=np.int64)
     for i in range(nc):
         for j in range(nc):
-            ncount[i, j] = np.sum(occ[i, j])
+            for w in range(N_WORDS):
+                ncount[i, j] += _popcount(occ[i, j, w])
     out = np.empty(nk, dtype=np.int64)
     m = 0
     for q in range(nk):

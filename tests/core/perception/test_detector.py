@@ -202,6 +202,26 @@ def test_clutter_without_a_pole_is_not_a_pole(det, renderers, scene) -> None:  #
     assert not det.detect(frames).detected
 
 
+def test_ground_first_matches_the_full_cloud(renderers) -> None:  # type: ignore[no-untyped-def]
+    """Ground 2 m below and speckle: leaving the ground out of the voxel pass (found on the
+    coarse pass first) gives the full cloud's answer; the paper's answer and the cloud sizes are
+    still the full cloud's, and detect and detect_detail agree."""
+    frames = _frames(POLE, renderers, -2.0, 0.3, alt=2.0, noise=DepthNoise(speckle_fraction=0.01))
+    fast = Detector(CFG)
+    full = Detector(CFG)
+    full._skip_ground = False  # the full cloud and the voxel ground test
+    rig = [(c, f.depth, c.r_cb, c.t_cb) for c, f in zip(fast._cams, frames, strict=True)]
+    assert math.isfinite(fast._coarse_ground(rig))  # the ground-first path is taken
+    a = fast.detect_detail(frames)
+    b = full.detect_detail(frames)
+    assert a.observation == fast.detect(frames)
+    assert a.observation.detected and b.observation.detected
+    assert a.observation.range_m == pytest.approx(b.observation.range_m, abs=0.005)
+    assert abs(a.observation.bearing_rad - b.observation.bearing_rad) < math.radians(0.1)
+    assert a.paper == b.paper
+    assert (a.n_points, a.n_voxels, a.n_kept) == (b.n_points, b.n_voxels, b.n_kept)
+
+
 def test_pole_in_front_of_a_wall(det, renderers) -> None:  # type: ignore[no-untyped-def]
     """A wall 1.5 m behind the pole does not pull the answer off the pole."""
     scene = Scene(

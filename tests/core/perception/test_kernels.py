@@ -128,6 +128,46 @@ def test_radius_filter_matches_brute_force(seed: int) -> None:
     np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_radius_filter_hashed_grid_matches_brute_force(seed: int) -> None:
+    """Points spread too wide for the dense cell grid go through the hashed one: same answer."""
+    rng = np.random.default_rng(seed)
+    radius = 0.1
+    centres = rng.uniform(-60.0, 60.0, (6, 3))
+    pts = np.vstack([c + rng.normal(0.0, 0.08, (40, 3)) for c in centres])
+    pts = np.vstack([pts, rng.uniform(-60.0, 60.0, (30, 3))])
+    lo, hi = np.floor(pts.min(axis=0) / radius), np.floor(pts.max(axis=0) / radius)
+    assert np.prod(hi - lo + 3) > k.DENSE_MAX_CELLS
+    sc = k.VoxelScratch(12)
+    got = k.radius_filter(pts, radius, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    np.testing.assert_array_equal(got, _brute_keep(pts, radius, 4))
+
+
+def test_voxel_pass_leaves_out_points_below_z_skip() -> None:
+    """Points lower than z_skip (z down) are counted but not added to the grid."""
+    sc = k.VoxelScratch(10)
+    depth = np.array([[1000, 1200, 1800, 2500]], np.uint16)  # z = depth: identity transform
+    args = (np.array([0.0, 0.1, 0.2, 0.3]), np.array([0.0]), np.eye(3), np.zeros(3), 20.0)
+    n, n_pts = k.accumulate_voxels(
+        depth,
+        1,
+        0.001,
+        0.2,
+        4.0,
+        *args,
+        sc.vtag,
+        sc.vacc,
+        sc.slots,
+        0,
+        sc.next_stamp(),
+        sc.mask,
+        1.5,
+    )
+    assert n == 2 and n_pts == 4
+    cen, _ = k.voxel_centroids(sc.vacc, n)
+    assert (cen[:, 2] <= 1.5).all()
+
+
 def _cylinder_points(cx: float, cy: float, r: float, lean: tuple[float, float], n: int = 2000):  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(1)
     z = rng.uniform(-2.0, 2.0, n)
