@@ -118,7 +118,7 @@ def update_tracker(
             ]
             pending = (*agree, (seen_s, x, y))
             if len(pending) < cfg.confirm_detections:
-                return TrackerState(pending=pending[-cfg.confirm_detections :]), None
+                return TrackerState(pending=pending), None
         est = PoleEstimate(observation.range_m, bearing, seen_s, False)
         return TrackerState(est, anchor, observation.range_m), est
 

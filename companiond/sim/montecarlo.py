@@ -33,7 +33,7 @@ from companiond.config import Config, load_config
 from companiond.sim.pilots import AdversarialPilot
 from companiond.sim.scenario import REPO_ROOT, Scenario, SensorSpec
 from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
-from companiond.sim.vehicle import VehicleParams, WindParams
+from companiond.sim.vehicle import VehicleParams, WindParams, segment_distance_m
 
 BASE_CONFIG = REPO_ROOT / "config" / "sitl.yaml"
 PILOT_KINDS = (
@@ -49,25 +49,20 @@ PILOT_KINDS = (
 DISTRACTOR_CLEARANCE_M = 2.0
 
 
-def _seg_point_m(p: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Horizontal distance from point p to the segment a-b."""
-    ax, ay, bx, by = a[0], a[1], b[0], b[1]
-    dx, dy = bx - ax, by - ay
-    L2 = dx * dx + dy * dy
-    t = 0.0 if L2 <= 0.0 else max(0.0, min(1.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / L2))
-    return math.hypot(p[0] - ax - t * dx, p[1] - ay - t * dy)
-
-
 def _footprint_gap_m(kind: str, a: float, d: float, start: tuple[float, float, float]) -> float:
     """Horizontal gap between a distractor's footprint and the start -> pole segment."""
     c = (d * math.cos(a), d * math.sin(a))
-    seg = ((start[0], start[1]), (0.0, 0.0))
+    length = math.hypot(start[0], start[1])
+    axis = (-start[0] / length, -start[1] / length, 0.0)  # start -> pole, at z 0
+
+    def gap(x: float, y: float) -> float:
+        return segment_distance_m((x, y, 0.0), (start[0], start[1], 0.0), axis, length)
+
     if kind == "wall":  # 6 m wide, facing the pole: sample its footprint every 0.25 m
         e1 = (-math.sin(a), math.cos(a))
-        pts = [(c[0] + s * e1[0], c[1] + s * e1[1]) for s in np.linspace(-3.0, 3.0, 25)]
-        return min(_seg_point_m(p, *seg) for p in pts)
+        return min(gap(c[0] + s * e1[0], c[1] + s * e1[1]) for s in np.linspace(-3.0, 3.0, 25))
     radius = 1.5 if kind == "blob" else 0.15
-    return _seg_point_m(c, *seg) - radius
+    return gap(*c) - radius
 
 
 def random_scenario(

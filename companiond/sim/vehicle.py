@@ -316,15 +316,11 @@ class Vehicle:
         self.wind = wind
         self.time_s = time_s
         self._dt = 1.0 / PHYSICS_RATE_HZ
-        self._req = (0.0, 0.0, 0.0)
-        self._req_yaw_rate = 0.0
-        # shaped velocity target and its acceleration (per axis)
-        self._vt = [0.0, 0.0, 0.0]
-        self._at = [0.0, 0.0, 0.0]
-        self._pt = list(start_ned_m)  # position target integrated from the velocity target
-        self._vi = [0.0, 0.0]  # velocity PI integrator (horizontal)
         self.wind_ned = (0.0, 0.0, 0.0)
+        # The truth is copied in and out around each integration (callers read and replace
+        # it); the shaper, position target, integrator and request live only here.
         self._x = np.zeros(_NSTATE)
+        self._x[19:22] = start_ned_m  # position target integrated from the velocity target
         self._prm = _param_vector(params)
 
     def set_velocity_request(
@@ -334,8 +330,7 @@ class Vehicle:
         vals = (vn_m_s, ve_m_s, vd_m_s, yaw_rate_rad_s)
         if not all(math.isfinite(v) for v in vals):
             vals = (0.0, 0.0, 0.0, 0.0)
-        self._req = (vals[0], vals[1], vals[2])
-        self._req_yaw_rate = vals[3]
+        self._x[24:28] = vals
 
     def advance(self, until_s: float) -> None:
         """Integrate at 400 Hz up to ``until_s`` (whole substeps; the remainder carries over).
@@ -356,12 +351,6 @@ class Vehicle:
         x[3:6] = st.vel
         x[6:9] = st.acc_thrust
         x[9], x[10], x[11], x[12] = st.yaw_rad, st.yaw_rate_rad_s, st.roll_rad, st.pitch_rad
-        x[13:16] = self._vt
-        x[16:19] = self._at
-        x[19:22] = self._pt
-        x[22:24] = self._vi
-        x[24:27] = self._req
-        x[27] = self._req_yaw_rate
         x[28:31] = self.wind_ned
         _integrate(x, self._prm, n, self._dt)
         st.pos = x[0:3].tolist()
@@ -373,10 +362,6 @@ class Vehicle:
             float(x[11]),
             float(x[12]),
         )
-        self._vt = x[13:16].tolist()
-        self._at = x[16:19].tolist()
-        self._pt = x[19:22].tolist()
-        self._vi = x[22:24].tolist()
         self.time_s = t
 
     def state(self) -> VehicleState:
@@ -400,10 +385,8 @@ class Vehicle:
         """Place the vehicle at rest (scenario start)."""
         self.truth = replace(self.truth, pos=list(pos_ned_m), vel=[0.0, 0.0, 0.0])
         self.truth.yaw_rad = wrap_pi(yaw_rad)
-        self._pt = list(pos_ned_m)
-        self._vt = [0.0, 0.0, 0.0]
-        self._at = [0.0, 0.0, 0.0]
-        self._vi = [0.0, 0.0]
+        self._x[13:24] = 0.0  # shaped velocity, its acceleration, integrator: at rest
+        self._x[19:22] = pos_ned_m
 
 
 # --- scene geometry: distances from a point to the objects the vehicle can hit --------------------
@@ -418,7 +401,7 @@ def _dot(a: Vec, b: Vec) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _seg_dist(p: Vec, a: Vec, axis: Vec, length: float) -> float:
+def segment_distance_m(p: Vec, a: Vec, axis: Vec, length: float) -> float:
     """Distance from p to the segment a + s axis, s in [0, length] (axis a unit vector)."""
     w = (p[0] - a[0], p[1] - a[1], p[2] - a[2])
     u = _clamp(_dot(w, axis), 0.0, length)
@@ -460,7 +443,9 @@ class SceneGeometry:
             if kind == r.PLANE:
                 out[name] = q[3] - _dot((q[0], q[1], q[2]), p)  # ground: n . p = c, n down
             elif kind == r.CYLINDER:
-                out[name] = _seg_dist(p, (q[0], q[1], q[2]), (q[3], q[4], q[5]), q[7]) - q[6]
+                out[name] = (
+                    segment_distance_m(p, (q[0], q[1], q[2]), (q[3], q[4], q[5]), q[7]) - q[6]
+                )
             elif kind == r.BOX:
                 axes = ((q[3], q[4], q[5]), (q[6], q[7], q[8]), (q[9], q[10], q[11]))
                 out[name] = _box_dist(p, (q[0], q[1], q[2]), axes, (q[12], q[13], q[14]))

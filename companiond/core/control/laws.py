@@ -47,6 +47,11 @@ def v_max_m_s(cfg: ControlConfig, distance_m: float, extra_delay_s: float = 0.0)
     return max(0.0, min(v_brake, v_lin))
 
 
+def barrier_edge_m(cfg: ControlConfig) -> float:
+    """Where the barrier stops an approach: r_z + ``standoff_margin_m`` (State 4 stays at r_z)."""
+    return cfg.protection_radius_m + cfg.standoff_margin_m
+
+
 def barrier_distance_m(cfg: ControlConfig, range_m: float, measured_approach_m_s: float) -> float:
     """d the barrier uses: r_q - r_z - margin, less what the measured approach covers in T.
 
@@ -57,8 +62,7 @@ def barrier_distance_m(cfg: ControlConfig, range_m: float, measured_approach_m_s
     measured retreat (negative) is not credited. Non-finite measurements count as 0.
     """
     v = measured_approach_m_s if math.isfinite(measured_approach_m_s) else 0.0
-    edge_m = cfg.protection_radius_m + cfg.standoff_margin_m
-    return range_m - edge_m - max(0.0, v) * cfg.delay_s
+    return range_m - barrier_edge_m(cfg) - max(0.0, v) * cfg.delay_s
 
 
 def pushout_speed_m_s(cfg: ControlConfig, range_m: float) -> float:
@@ -159,8 +163,7 @@ def approach_excess_m_s(cfg: ControlConfig, range_m: float, measured_approach_m_
     v = measured_approach_m_s
     if cfg.law != "barrier" or not math.isfinite(v) or v <= 0.0:
         return 0.0
-    edge_m = cfg.protection_radius_m + cfg.standoff_margin_m
-    return max(0.0, v - v_max_m_s(cfg, range_m - edge_m))
+    return max(0.0, v - v_max_m_s(cfg, range_m - barrier_edge_m(cfg)))
 
 
 def no_detection_speed_m_s(cfg: ControlConfig) -> float:
@@ -171,8 +174,7 @@ def no_detection_speed_m_s(cfg: ControlConfig) -> float:
     r_z + ``standoff_margin_m``: v_max(horizon - r_z - margin) with the budget added to T.
     """
     guard = cfg.no_detection
-    room_m = guard.sensor_horizon_m - cfg.protection_radius_m - cfg.standoff_margin_m
-    return v_max_m_s(cfg, room_m, guard.blind_budget_s)
+    return v_max_m_s(cfg, guard.sensor_horizon_m - barrier_edge_m(cfg), guard.blind_budget_s)
 
 
 def no_detection_guard(

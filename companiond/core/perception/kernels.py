@@ -119,6 +119,22 @@ def _hash(key, mask):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _probe(tags, key, stamp_bits, stamp, mask):
+    """Open addressing with linear probing: ``(slot, True)`` where ``key`` sits under this stamp,
+    else ``(slot, False)`` for the first slot free under it (a tag of an older stamp is free, so
+    scratch tables are reused without clearing)."""
+    tag = stamp_bits | key
+    s = _hash(key, mask)
+    while True:
+        v = tags[s]
+        if v == tag:
+            return s, True
+        if (v >> STAMP_SHIFT) != stamp:
+            return s, False
+        s = (s + 1) & mask
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _voxel_key(ix, iy, iz):
     return (
         ((ix + KEY_OFFSET) << (2 * KEY_BITS)) | ((iy + KEY_OFFSET) << KEY_BITS) | (iz + KEY_OFFSET)
@@ -217,27 +233,20 @@ def accumulate_voxels(
                 sz = 0.0
                 sc = 0.0
                 cur_key = key
-                tag = stamp_bits | key
-                h_s = _hash(key, mask)
-                while True:
-                    v = vtag[h_s]
-                    if v == tag:
-                        s = slots[h_s]
-                        break
-                    if (v >> STAMP_SHIFT) != stamp:
-                        if n_slots >= max_slots:
-                            s = -1
-                            break
-                        vtag[h_s] = tag
-                        s = n_slots
-                        slots[h_s] = s
-                        vacc[s, 0] = 0.0
-                        vacc[s, 1] = 0.0
-                        vacc[s, 2] = 0.0
-                        vacc[s, 3] = 0.0
-                        n_slots += 1
-                        break
-                    h_s = (h_s + 1) & mask
+                h_s, hit = _probe(vtag, key, stamp_bits, stamp, mask)
+                if hit:
+                    s = slots[h_s]
+                elif n_slots >= max_slots:
+                    s = -1
+                else:
+                    vtag[h_s] = stamp_bits | key
+                    s = n_slots
+                    slots[h_s] = s
+                    vacc[s, 0] = 0.0
+                    vacc[s, 1] = 0.0
+                    vacc[s, 2] = 0.0
+                    vacc[s, 3] = 0.0
+                    n_slots += 1
             if s < 0:
                 continue  # table full: this voxel is dropped
             sx += px
@@ -291,33 +300,21 @@ def _radius_build(pts, radius, ctab, stab, stamp, mask):
         if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
             continue
         key = _voxel_key(ix, iy, iz)
-        tag = stamp_bits | key
-        s = _hash(key, mask)
-        while True:
-            v = ctab[s, 0]
-            if v == tag:
-                cid[k] = ctab[s, 1]
-                break
-            if (v >> STAMP_SHIFT) != stamp:
-                ctab[s, 0] = tag
-                ctab[s, 1] = n_cells
-                cid[k] = n_cells
-                n_cells += 1
-                break
-            s = (s + 1) & mask
+        s, hit = _probe(ctab[:, 0], key, stamp_bits, stamp, mask)
+        if hit:
+            cid[k] = ctab[s, 1]
+        else:
+            ctab[s, 0] = stamp_bits | key
+            ctab[s, 1] = n_cells
+            cid[k] = n_cells
+            n_cells += 1
         key = _voxel_key(ix >> 1, iy >> 1, iz >> 1)  # super-cell: edge 2 radius
-        tag = stamp_bits | key
-        s = _hash(key, mask)
-        while True:
-            v = stab[s, 0]
-            if v == tag:
-                stab[s, 1] += 1
-                break
-            if (v >> STAMP_SHIFT) != stamp:
-                stab[s, 0] = tag
-                stab[s, 1] = 1
-                break
-            s = (s + 1) & mask
+        s, hit = _probe(stab[:, 0], key, stamp_bits, stamp, mask)
+        if hit:
+            stab[s, 1] += 1
+        else:
+            stab[s, 0] = stamp_bits | key
+            stab[s, 1] = 1
     # Counting sort by cell: each cell's points contiguous (no pointer chasing in the queries).
     start = np.zeros(n_cells + 1, dtype=np.int64)
     for k in range(n):
@@ -380,17 +377,9 @@ def _radius_query(
             iz = cz + oz
             if abs(ix) >= lim or abs(iy) >= lim or abs(iz) >= lim:
                 continue
-            key = _voxel_key(ix, iy, iz)
-            tag = stamp_bits | key
-            s = _hash(key, mask)
-            while True:
-                v = ctab[s, 0]
-                if v == tag:
-                    c = ctab[s, 1]
-                    break
-                if (v >> STAMP_SHIFT) != stamp:
-                    break
-                s = (s + 1) & mask
+            s, hit = _probe(ctab[:, 0], _voxel_key(ix, iy, iz), stamp_bits, stamp, mask)
+            if hit:
+                c = ctab[s, 1]
         if c >= 0:
             for q in range(start[c], start[c + 1]):
                 if q != me:
@@ -414,17 +403,9 @@ def _radius_query(
                 sz = sz0 + (q8 >> 2)
                 if abs(sx) >= lim or abs(sy) >= lim or abs(sz) >= lim:
                     continue
-                key = _voxel_key(sx, sy, sz)
-                tag = stamp_bits | key
-                s = _hash(key, mask)
-                while True:
-                    v = stab[s, 0]
-                    if v == tag:
-                        bound += stab[s, 1]
-                        break
-                    if (v >> STAMP_SHIFT) != stamp:
-                        break
-                    s = (s + 1) & mask
+                s, hit = _probe(stab[:, 0], _voxel_key(sx, sy, sz), stamp_bits, stamp, mask)
+                if hit:
+                    bound += stab[s, 1]
             if bound < min_neighbours:
                 return False
     return False
