@@ -3,7 +3,9 @@
 Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
 ``main(args) -> int``.
 Command modules keep heavy imports (open3d, numba, matplotlib) inside ``main`` so that
-``companiond --help`` stays fast.
+``companiond --help`` stays fast. A command reports its own operator errors by raising a
+:class:`~companiond.errors.CompaniondError`: :func:`main` prints its lines once on stderr and exits
+with its code (2 for bad input, 1 for failed work).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import sys
 from collections.abc import Sequence
 
 from companiond import __version__
+from companiond.adapters import console
+from companiond.errors import CompaniondError
 
 # name on the command line -> module in companiond.commands
 COMMANDS: dict[str, str] = {
@@ -37,12 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"companiond {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name in COMMANDS.items():
-        try:
-            module = importlib.import_module(f"companiond.commands.{module_name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"companiond.commands.{module_name}":
-                continue  # not built yet
-            raise
+        module = importlib.import_module(f"companiond.commands.{module_name}")
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_main=module.main)
@@ -58,6 +57,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args._main(args))
+    except CompaniondError as exc:
+        for line in exc.report_lines():
+            if exc.names_its_subject:
+                console.warn_bare(line)  # already "<file>: <key>: <problem>"
+            else:
+                console.warn(args.command, line)
+        return exc.exit_code
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

@@ -143,7 +143,7 @@ def _perception(args: argparse.Namespace) -> int:
             return 2
         # OpenMP reads this when Open3D loads.
         os.environ["OMP_NUM_THREADS"] = str(args.reference_threads)
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_config
     from companiond.config.perception import PerceptionConfig
     from companiond.tools import bench_perception as bp
 
@@ -152,12 +152,7 @@ def _perception(args: argparse.Namespace) -> int:
         return 2
     cfg = PerceptionConfig()
     if args.config:
-        try:
-            cfg = load_config(args.config).perception
-        except ConfigError as exc:
-            for line in exc.errors:
-                print(f"{exc.source}: {line}", file=sys.stderr)
-            return 2
+        cfg = load_config(args.config).perception
     progress = not args.no_progress
     latency = bp.latency_benchmark(
         cfg, repeats=args.repeats, n_pairs=args.pairs, seed=args.seed, progress=progress

@@ -64,7 +64,7 @@ def main(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_config
     from companiond.sim.metrics import aggregate
     from companiond.sim.montecarlo import BASE_CONFIG, Job, default_workers, fly_job, laws_of
 
@@ -75,11 +75,7 @@ def main(args: argparse.Namespace) -> int:
         print("campaign: --duration must be in [1, 3600] s", file=sys.stderr)
         return 2
     base = args.config or str(BASE_CONFIG)
-    try:
-        load_config(base)
-    except ConfigError as exc:
-        print(str(exc), file=sys.stderr)
-        return 2
+    load_config(base)  # a broken base config: cli.main reports it (exit 2) before any flight
     laws = laws_of(args.law)
     jobs = [
         Job(args.seed, run, law, args.duration, base, args.logs)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
+
+from companiond.adapters import console
 
 HELP = "validate a config file: print 'ok' (exit 0) or every error with its key (exit 2)"
 
@@ -15,13 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Load the file; print ok or the errors."""
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_config
 
-    try:
-        load_config(args.file)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"{exc.source}: {line}", file=sys.stderr)
-        return 2
-    print("ok")
+    load_config(args.file)  # a ConfigError is reported by cli.main: every problem, exit 2
+    console.out("ok")
     return 0

@@ -69,7 +69,6 @@ def main(args: argparse.Namespace) -> int:
     """Compute, draw, write, print."""
     from pathlib import Path
 
-    from companiond.config import ConfigError
     from companiond.tools.coverage import report
     from companiond.tools.coverage.analysis import (
         Grid,
@@ -126,10 +125,6 @@ def main(args: argparse.Namespace) -> int:
         grid = Grid(r_step_m=args.step_rq, dh_step_m=args.step_dh)
         maps = [compute_maps(rig, scenario, grid, args.pitch, args.range_model) for rig in rigs]
         recs = [recommend(m, args.threshold) for m in maps]
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"{exc.source}: {line}", file=sys.stderr)
-        return 2
     except ValueError as exc:
         print(f"coverage: {exc}", file=sys.stderr)
         return 2

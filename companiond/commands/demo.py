@@ -36,7 +36,7 @@ def main(args: argparse.Namespace) -> int:
     import math
     import sys
 
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_config
     from companiond.config.control import ControlConfig
     from companiond.core.types import InspectState, StickRequest
     from companiond.testing.kinematic import (
@@ -47,12 +47,7 @@ def main(args: argparse.Namespace) -> int:
     )
 
     if args.config:
-        try:
-            base = load_config(args.config).control
-        except ConfigError as exc:
-            for line in exc.errors:
-                print(f"{exc.source}: {line}", file=sys.stderr)
-            return 2
+        base = load_config(args.config).control
     else:
         base = ControlConfig(protection_radius_m=3.0)
     if args.protection_radius is not None:

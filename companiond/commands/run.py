@@ -26,16 +26,11 @@ def main(args: argparse.Namespace) -> int:
     from companiond.config import ConfigError, load_config
     from companiond.service.daemon import Daemon
 
+    cfg = load_config(args.config)  # a ConfigError is reported by cli.main (exit 2)
     try:
-        cfg = load_config(args.config)
         parse_connection(cfg.mavlink.connection)
-    except ConfigError as exc:
-        for line in exc.errors:
-            print(f"{exc.source}: {line}", file=sys.stderr)
-        return 2
     except ValueError as exc:
-        print(f"{args.config}: mavlink.connection: {exc}", file=sys.stderr)
-        return 2
+        raise ConfigError(str(args.config), [f"mavlink.connection: {exc}"]) from None
     log_dir = Path(args.log_dir) if args.log_dir else None
     # the perception thread runs Python between its kernels; by default the event loop thread
     # may then wait up to 5 ms for the GIL, which shows as setpoint jitter: hand it over sooner

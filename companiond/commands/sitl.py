@@ -46,17 +46,14 @@ def main(args: argparse.Namespace) -> int:
     import asyncio
     from pathlib import Path
 
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_config
     from companiond.sim.metrics import format_summary
-    from companiond.sim.scenario import REPO_ROOT, ScenarioError, load_scenario, resolve_scenario
+    from companiond.sim.scenario import REPO_ROOT, load_scenario, resolve_scenario
 
-    try:
-        scn = load_scenario(args.scenario)
-        base = load_config(args.config or REPO_ROOT / "config" / "sitl.yaml")
-        cfg = scn.config(base, args.law)
-    except (ScenarioError, ConfigError) as exc:
-        print(f"sitl: {exc}", file=sys.stderr)
-        return 2
+    # a ScenarioError or ConfigError is reported by cli.main (exit 2)
+    scn = load_scenario(args.scenario)
+    base = load_config(args.config or REPO_ROOT / "config" / "sitl.yaml")
+    cfg = scn.config(base, args.law)
     if not 0.1 <= args.speedup <= 50.0:
         print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)
         return 2

@@ -10,15 +10,21 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from companiond.config.schema import Config
+from companiond.errors import UsageError
 
 
-class ConfigError(Exception):
-    """A config that cannot be used; ``errors`` holds one line per problem, each naming the key."""
+class ConfigError(UsageError):
+    """A config that cannot be used; ``errors`` holds one line per problem, each naming the key.
+
+    Reported by ``cli.main`` as one line per problem, ``<file>: <key>: <problem>`` (exit 2).
+    """
+
+    names_its_subject = True
 
     def __init__(self, source: str, errors: Sequence[str]) -> None:
         self.source = source
         self.errors = list(errors)
-        super().__init__("\n".join(f"{source}: {e}" for e in self.errors))
+        super().__init__(lines=[f"{source}: {e}" for e in self.errors])
 
 
 def _field_range(model: type[BaseModel], loc: tuple[int | str, ...]) -> str | None:

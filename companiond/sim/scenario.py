@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from companiond.config import Config, config_from_dict
+from companiond.errors import UsageError
 from companiond.sim.pilots import AdversarialPilot, PilotFn, ScriptedPilot, Segment, parse_segments
 from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
 from companiond.sim.vehicle import VehicleParams, WindParams
@@ -30,7 +31,7 @@ SCENARIOS_DIR = FIXTURES / "scenarios"
 SCENES_DIR = FIXTURES / "scenes"
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UsageError, ValueError):
     """A scenario or scene file that cannot be used; the message names the file and key."""
 
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from companiond.config.perception import CameraConfig, DetectorConfig
+from companiond.errors import CompaniondError
 from companiond.tools.coverage.analysis import Grid, Scenario
 from companiond.tools.coverage.report import EmpiricalMaps
 from companiond.tools.coverage.rigs import Rig
@@ -27,7 +28,7 @@ from companiond.tools.coverage.rigs import Rig
 DEFAULT_GRID = Grid(r_step_m=0.5, dh_step_m=0.5)
 
 
-class EmpiricalError(RuntimeError):
+class EmpiricalError(CompaniondError, RuntimeError):
     """The renderer or the detector failed on a cell (a bug there: the detector must not raise)."""
 
 

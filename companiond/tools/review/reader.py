@@ -24,6 +24,8 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
+from companiond.errors import UsageError
+
 SCHEMA = 1
 LOG_EVENTS = frozenset(
     {
@@ -50,7 +52,7 @@ MAX_CLOCK_RATE = 100.0  # log seconds per wall second beyond which t jumped rath
 _MAX_T_S = 1e11  # ``t`` may be a UNIX-like clock; NaN and inf are not JSON, but 1e308 is
 
 
-class ReviewError(Exception):
+class ReviewError(UsageError):
     """The input cannot be reviewed at all (missing, empty or not a companiond log)."""
 
 
