@@ -7,40 +7,32 @@ bad data: a frame that cannot be produced is skipped and counted in ``errors``.
 
 - :class:`SyntheticCameraSource`: frames from a render callable, paced at ``rate_hz``; the
   factory pre-renders a few noisy variants of a static scene at a fixed pose (bench, tests).
-- ``scene``: :func:`companiond.sim.scene_camera.make_scene_source` renders every frame from the
-  pose the autopilot reports (the ``pose_provider`` callable; SITL against any autopilot).
 - :class:`ReplayCameraSource`: frames from a ``.npz`` recording (:func:`write_recording`), at the
   recorded pacing, re-stamped on the service clock.
 
-:func:`make_camera_source` builds the configured one; it is the only place that imports the
-simulator's renderer (lazily), so the flight path never loads it.
+The configured source is built where the program is composed (:mod:`companiond.commands.compose`);
+sources that render (synthetic frames of a scene, the simulator's scene source) come from the
+simulator there, so nothing here imports it.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import importlib
 import math
 from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 
 from companiond.core.types import DepthFrame, VehicleState
 
-if TYPE_CHECKING:
-    from companiond.config import Config
-
 Clock = Callable[[], float]
 PoseProvider = Callable[[], VehicleState | None]
 # frame_number -> one depth image per camera (config order)
 RenderFn = Callable[[int], Sequence[npt.NDArray[np.uint16]]]
-
-# the synthetic source's fixed pose: 3 m south of the default scene's pole, facing it, 3 m up
-SYNTHETIC_POSE = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @runtime_checkable
@@ -206,78 +198,3 @@ class ReplayCameraSource:
 
     async def close(self) -> None:
         self._closed.set()
-
-
-def make_camera_source(
-    cfg: Config, clock: Clock, pose_provider: PoseProvider | None = None
-) -> CameraSource:
-    """The camera source ``service.camera_source`` names (imports the renderer only when needed)."""
-    src = cfg.service.camera_source
-    n = len(cfg.perception.cameras)
-    if src.kind == "replay":
-        if src.path is None:
-            raise ValueError("service.camera_source.path: a replay source needs a recording")
-        return ReplayCameraSource(src.path, n, clock)
-    if src.kind == "realsense":
-        # the RealSense source is its own adapter module (optional: needs pyrealsense2)
-        try:
-            mod = importlib.import_module("companiond.adapters.realsense")
-        except ImportError as exc:
-            raise ValueError(
-                f"service.camera_source.kind: realsense is not available here ({exc}); "
-                "use synthetic, replay or scene"
-            ) from None
-        factory = getattr(mod, "make_source", None)
-        if factory is None:
-            raise ValueError("companiond.adapters.realsense has no make_source(cfg, clock)")
-        source: CameraSource = factory(cfg, clock)
-        return source
-
-    if src.kind == "scene":
-        # SITL (issue 5): the simulator's scene source, paced on the service clock so a sped-up
-        # autopilot gets frames at rate_hz of simulated time; reads scene or scenario files
-        if pose_provider is None:
-            raise ValueError("service.camera_source.kind scene needs the autopilot's pose")
-        from companiond.sim.scene_camera import make_scene_source
-
-        scene_source: CameraSource = make_scene_source(cfg, clock, pose_provider)
-        return scene_source
-
-    from companiond.sim import render as simrender  # the simulator only behind this factory
-    from companiond.sim.scene import Scene
-
-    scene = Scene()
-    if src.path is not None:
-        from companiond.sim.scenario import load_scene
-
-        scene = load_scene(Path(src.path))
-    renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
-    noise = simrender.DepthNoise()
-    rng = np.random.default_rng(src.seed)
-    v = SYNTHETIC_POSE
-
-    def render_variant(k: int) -> list[npt.NDArray[np.uint16]]:
-        frames = simrender.render_rig(
-            scene,
-            cfg.perception,
-            v.north_m,
-            v.east_m,
-            v.down_m,
-            v.roll_rad,
-            v.pitch_rad,
-            v.yaw_rad,
-            0.0,
-            rng,
-            noise,
-            renderers,
-            k,
-        )
-        return [f.depth for f in frames]
-
-    variants = [render_variant(k) for k in range(SYNTHETIC_VARIANTS)]
-    return SyntheticCameraSource(
-        n, lambda k: variants[k % len(variants)], clock, src.rate_hz, src.latency_s
-    )
-
-
-SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cycles through

@@ -36,7 +36,7 @@ def main(args: argparse.Namespace) -> int:
     import math
     import sys
 
-    from companiond.config import load_config
+    from companiond.config import load_config, with_overrides
     from companiond.config.control import ControlConfig
     from companiond.core.types import InspectState, StickRequest
     from companiond.testing.kinematic import (
@@ -51,9 +51,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         base = ControlConfig(protection_radius_m=3.0)
     if args.protection_radius is not None:
-        base = ControlConfig.model_validate(
-            {**base.model_dump(), "protection_radius_m": args.protection_radius}
-        )
+        base = with_overrides(base, {"protection_radius_m": args.protection_radius})
     if not (
         args.tau >= 0
         and args.delay >= 0
@@ -92,7 +90,7 @@ def main(args: argparse.Namespace) -> int:
     half_step = 0.5 / args.rate
     summary = []
     for law in laws:
-        cfg = ControlConfig.model_validate({**base.model_dump(), "law": law})
+        cfg = with_overrides(base, {"law": law})
         v = KinematicVehicle(
             north_m=-args.start, tau_s=args.tau, yaw_tau_s=args.tau, delay_s=args.delay
         )

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 HELP = "run the flight daemon (MAVLink link, cameras, perception, assisted control)"
-GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,16 +13,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--log-dir", default=None, help="override service.log.directory (one log per run)"
     )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="perceive, decide and log everything, but never send a setpoint (the bench check "
+        "with the props off)",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
-    """Load the config and run the daemon until SIGTERM/SIGINT."""
+    """Load the config and run the daemon until SIGTERM, SIGINT or SIGHUP."""
     import asyncio
     from pathlib import Path
 
     from companiond.adapters.mavlink import parse_connection
+    from companiond.commands.compose import camera_source
     from companiond.config import ConfigError, load_config
+    from companiond.errors import CompaniondError
     from companiond.service.daemon import Daemon
+    from companiond.service.runtime import fast_gil_handover
 
     cfg = load_config(args.config)  # a ConfigError is reported by cli.main (exit 2)
     try:
@@ -32,12 +39,15 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ConfigError(str(args.config), [f"mavlink.connection: {exc}"]) from None
     log_dir = Path(args.log_dir) if args.log_dir else None
-    # the perception thread runs Python between its kernels; by default the event loop thread
-    # may then wait up to 5 ms for the GIL, which shows as setpoint jitter: hand it over sooner
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     try:
-        daemon = Daemon(cfg, config_path=str(args.config), log_directory=log_dir)
-        return asyncio.run(daemon.run())
+        daemon = Daemon(
+            cfg,
+            config_path=str(args.config),
+            camera_source_factory=camera_source,
+            log_directory=log_dir,
+            dry_run=args.dry_run,
+        )
+        with fast_gil_handover():
+            return asyncio.run(daemon.run())
     except OSError as exc:
-        print(f"companiond: cannot start: {exc}", file=sys.stderr)
-        return 1
+        raise CompaniondError(f"cannot start: {exc}") from None

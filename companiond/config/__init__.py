@@ -5,6 +5,7 @@ Each section lives in its own module; :class:`Config` composes them. Load with
 """
 
 from companiond.config.load import ConfigError, config_from_dict, load_config
+from companiond.config.overrides import with_overrides
 from companiond.config.schema import Config
 
-__all__ = ["Config", "ConfigError", "config_from_dict", "load_config"]
+__all__ = ["Config", "ConfigError", "config_from_dict", "load_config", "with_overrides"]

@@ -67,7 +67,8 @@ def _short(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _format(exc: ValidationError) -> list[str]:
+def format_validation_error(exc: ValidationError, model: type[BaseModel] = Config) -> list[str]:
+    """One line per problem: ``<key path>: <problem>; allowed range [..] (got <value>)``."""
     lines = []
     for err in exc.errors(include_url=False):
         loc = tuple(err["loc"])
@@ -77,7 +78,7 @@ def _format(exc: ValidationError) -> list[str]:
             msg = "unknown key"
         elif err["type"] == "missing":
             msg = "required key is missing"
-        rng = _field_range(Config, loc)
+        rng = _field_range(model, loc)
         extra = f"; allowed range {rng}" if rng and err["type"] not in ("missing",) else ""
         got = "" if err["type"] == "missing" else f" (got {_short(err.get('input'))})"
         lines.append(f"{path}: {msg}{extra}{got}")
@@ -91,7 +92,7 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Config:
     try:
         return Config.model_validate(dict(data))
     except ValidationError as exc:
-        raise ConfigError(source, _format(exc)) from None
+        raise ConfigError(source, format_validation_error(exc)) from None
 
 
 def load_config(path: str | Path) -> Config:

@@ -1,8 +1,11 @@
 """The simulated ArduPilot-Copter-like autopilot: sans-I/O logic plus a MAVLink peer on UDP.
 
 :class:`AutopilotCore` is the autopilot's logic with no sockets and no clock: it is advanced in
-simulated time by its caller (the lockstep runner calls it directly; :class:`AutopilotPeer` wraps it
-in a MAVLink endpoint for ``companiond sitl``). What it simulates, as ArduCopter does it:
+simulated time by its caller and speaks pymavlink message objects both ways (:meth:`handle` takes
+one, :meth:`advance` returns the telemetry due), each stamped with the autopilot's sysid/compid.
+The lockstep runner hands those objects to the daemon's codec in memory; :class:`AutopilotPeer`
+packs them onto a real MAVLink endpoint for ``companiond sitl``. What it simulates, as ArduCopter
+does it:
 
 - Modes from the flight-mode switch (FLTMODE_CH, default channel 5, six PWM bands as ArduPilot's
   ``read_mode_switch``: <=1230, <=1360, <=1490, <=1620, <=1749, above), acting only on a change of
@@ -26,50 +29,48 @@ in a MAVLink endpoint for ``companiond sitl``). What it simulates, as ArduCopter
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from companiond.adapters.mavlink.codec import RC_CHANNELS_COUNT, stamp_source
 from companiond.core.geometry import heading_to_ned_xy
 from companiond.sim.vehicle import Vehicle
 
-# ArduCopter custom_mode numbers (field-notes): 0 STABILIZE, 2 ALT_HOLD, 4 GUIDED, 5 LOITER,
-# 6 RTL, 9 LAND.
-GUIDED = 4
-LOITER = 5
-ALT_HOLD = 2
-LAND = 9
-MODE_NAMES = {0: "STABILIZE", 2: "ALT_HOLD", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND"}
-
-MAV_STATE_STANDBY = 3
-MAV_STATE_ACTIVE = 4
-MAV_STATE_CRITICAL = 5
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_STABILIZE_ENABLED = 16
-MAV_MODE_FLAG_GUIDED_ENABLED = 8
-
-MAV_FRAME_LOCAL_NED = 1
-MAV_FRAME_LOCAL_OFFSET_NED = 7
-MAV_FRAME_BODY_NED = 8
-MAV_FRAME_BODY_OFFSET_NED = 9
-
-# MAVLink message ids used for stream intervals
-MSG_HEARTBEAT = 0
-MSG_ATTITUDE = 30
-MSG_LOCAL_POSITION_NED = 32
-MSG_RC_CHANNELS = 65
-
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_DENIED = 2
-MAV_RESULT_FAILED = 4
-MAV_RESULT_UNSUPPORTED = 3
+# ArduCopter custom_mode numbers, as pymavlink names them
+GUIDED = mavlink2.COPTER_MODE_GUIDED
+LOITER = mavlink2.COPTER_MODE_LOITER
+ALT_HOLD = mavlink2.COPTER_MODE_ALT_HOLD
+LAND = mavlink2.COPTER_MODE_LAND
+MODE_NAMES = {
+    mavlink2.COPTER_MODE_STABILIZE: "STABILIZE",
+    ALT_HOLD: "ALT_HOLD",
+    GUIDED: "GUIDED",
+    LOITER: "LOITER",
+    mavlink2.COPTER_MODE_RTL: "RTL",
+    LAND: "LAND",
+}
+STREAMED = (
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    mavlink2.MAVLINK_MSG_ID_RC_CHANNELS,
+)
+FORCE_ARM_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: arm without the checks
+_POS_IGNORE = (
+    mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE
+)
+_VEL_IGNORE = (
+    mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+)
 
 UNUSED_US = 65535  # RC_CHANNELS: UINT16_MAX marks an unused channel
 
@@ -103,68 +104,7 @@ class AutopilotParams:
     default_rate_hz: float = 4.0  # stream rate before a SET_MESSAGE_INTERVAL (SRx_ default-ish)
 
 
-@dataclass(frozen=True, slots=True)
-class Heartbeat:
-    """HEARTBEAT (#0) of the autopilot."""
-
-    custom_mode: int
-    base_mode: int
-    system_status: int
-
-
-@dataclass(frozen=True, slots=True)
-class RcChannels:
-    """RC_CHANNELS (#65): 18 channels in us (UINT16_MAX unused), rssi 0-254 (255 unknown)."""
-
-    time_boot_ms: int
-    chancount: int
-    channels_us: tuple[int, ...]
-    rssi: int
-
-
-@dataclass(frozen=True, slots=True)
-class Attitude:
-    """ATTITUDE (#30)."""
-
-    time_boot_ms: int
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
-    rollspeed: float
-    pitchspeed: float
-    yawspeed: float
-
-
-@dataclass(frozen=True, slots=True)
-class LocalPositionNed:
-    """LOCAL_POSITION_NED (#32)."""
-
-    time_boot_ms: int
-    x: float
-    y: float
-    z: float
-    vx: float
-    vy: float
-    vz: float
-
-
-@dataclass(frozen=True, slots=True)
-class StatusText:
-    """STATUSTEXT (#253)."""
-
-    severity: int
-    text: str
-
-
-@dataclass(frozen=True, slots=True)
-class CommandAck:
-    """COMMAND_ACK (#77)."""
-
-    command: int
-    result: int
-
-
-Telemetry = Heartbeat | RcChannels | Attitude | LocalPositionNed | StatusText | CommandAck
+Message = Any  # a pymavlink message object (``mavlink2.MAVLink_message``)
 
 
 def _band(pwm: int) -> int:
@@ -222,11 +162,12 @@ class AutopilotCore:
         self._band: int | None = None
         self._guided = _Guided()
         self._failsafe = False
-        self._out: list[Telemetry] = []
+        self.setpoints = 0  # SET_POSITION_TARGET_LOCAL_NED received
+        self._out: list[Message] = []
         r = self.params.default_rate_hz
-        for msg in (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_RC_CHANNELS):
-            self.streams.setdefault(msg, _Stream(1.0 / r, self.time_s))
-        self.streams.setdefault(MSG_HEARTBEAT, _Stream(1.0, self.time_s))
+        for msg_id in STREAMED:
+            period = 1.0 if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT else 1.0 / r
+            self.streams.setdefault(msg_id, _Stream(period, self.time_s))
 
     # --- inputs ------------------------------------------------------------------------------
 
@@ -245,14 +186,14 @@ class AutopilotCore:
 
     def set_message_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: <0 disables, 0 default rate; returns a MAV_RESULT."""
-        if msg_id not in (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_RC_CHANNELS, MSG_HEARTBEAT):
-            return MAV_RESULT_UNSUPPORTED
+        if msg_id not in STREAMED:
+            return mavlink2.MAV_RESULT_UNSUPPORTED
         if interval_us < 0:
             self.streams[msg_id] = _Stream(math.inf, math.inf)
         else:
             iv = 1.0 / self.params.default_rate_hz if interval_us == 0 else interval_us * 1e-6
             self.streams[msg_id] = _Stream(max(iv, 1.0 / 400.0), self.time_s)
-        return MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_ACCEPTED
 
     def set_mode(self, custom_mode: int, reason: str = "command") -> bool:
         """Change mode (as a GCS/companion DO_SET_MODE); False for modes we do not simulate."""
@@ -284,22 +225,23 @@ class AutopilotCore:
         """SET_POSITION_TARGET_LOCAL_NED (#84): velocity + yaw rate targets in GUIDED only."""
         if self.mode != GUIDED or not self.armed:
             return
-        ignore_pos = type_mask & 0x7 == 0x7
-        ignore_vel = type_mask & 0x38 == 0x38
+        ignore_pos = type_mask & _POS_IGNORE == _POS_IGNORE
+        ignore_vel = type_mask & _VEL_IGNORE == _VEL_IGNORE
         if not ignore_pos or ignore_vel:
             return  # position targets are not simulated: ignored, the last target stays
         vals = (vx, vy, vz, yaw_rate)
         if not all(math.isfinite(v) for v in vals):
             return  # ArduPilot rejects NaN targets
-        if coordinate_frame in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED):
+        if coordinate_frame in (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED):
             vel = (vx, vy, vz)
-        elif coordinate_frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+        elif coordinate_frame in (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED):
             vn, ve = heading_to_ned_xy(vx, vy, self.vehicle.truth.yaw_rad)
             vel = (vn, ve, vz)
         else:
             vel = (0.0, 0.0, 0.0)  # unsupported frame stops the vehicle (field-notes)
         self._guided.vel_ned = vel
-        self._guided.yaw_rate = 0.0 if type_mask & 0x800 else yaw_rate
+        ignore_yaw_rate = type_mask & mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        self._guided.yaw_rate = 0.0 if ignore_yaw_rate else yaw_rate
         self._guided.last_s = self.time_s
         self._guided.takeoff_alt_m = None
 
@@ -312,30 +254,34 @@ class AutopilotCore:
     def on_command_long(self, command: int, params: Sequence[float]) -> int:
         """COMMAND_LONG: arming, mode, takeoff, message intervals; returns a MAV_RESULT."""
         p = list(params) + [0.0] * (7 - len(params))
-        if command == MAV_CMD_COMPONENT_ARM_DISARM:
+        if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] >= 0.5:
                 thr = self.channels()[self.params.rcmap[2] - 1]
-                forced = abs(p[1] - 21196.0) < 0.5
+                forced = abs(p[1] - FORCE_ARM_MAGIC) < 0.5
                 if not forced and _valid_us(thr) and thr > 1100 and self._landed():
                     self._status(3, "Arm: Throttle too high")
-                    return MAV_RESULT_FAILED
+                    return mavlink2.MAV_RESULT_FAILED
                 self.armed = True
             else:
                 self.armed = False
-            return MAV_RESULT_ACCEPTED
-        if command == MAV_CMD_DO_SET_MODE:
-            return MAV_RESULT_ACCEPTED if self.set_mode(int(p[1])) else MAV_RESULT_UNSUPPORTED
-        if command == MAV_CMD_NAV_TAKEOFF:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if command == mavlink2.MAV_CMD_DO_SET_MODE:
+            return (
+                mavlink2.MAV_RESULT_ACCEPTED
+                if self.set_mode(int(p[1]))
+                else mavlink2.MAV_RESULT_UNSUPPORTED
+            )
+        if command == mavlink2.MAV_CMD_NAV_TAKEOFF:
             if self.mode != GUIDED or not self.armed:
-                return MAV_RESULT_FAILED
+                return mavlink2.MAV_RESULT_FAILED
             self._guided.takeoff_alt_m = float(p[6])
             self._guided.vel_ned = None
-            return MAV_RESULT_ACCEPTED
-        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self.set_message_interval(int(p[0]), p[1])
-        if command == MAV_CMD_REQUEST_MESSAGE:
-            return MAV_RESULT_ACCEPTED
-        return MAV_RESULT_UNSUPPORTED
+        if command == mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_UNSUPPORTED
 
     # --- outputs -----------------------------------------------------------------------------
 
@@ -348,36 +294,82 @@ class AutopilotCore:
                     base[i] = v
         return base
 
+    def _stamp(self, msg: Message) -> Message:
+        return stamp_source(msg, self.params.sysid, self.params.compid)
+
     def _status(self, severity: int, text: str) -> None:
-        self._out.append(StatusText(severity, text))
+        self._out.append(
+            self._stamp(mavlink2.MAVLink_statustext_message(severity, text.encode()[:50]))
+        )
 
-    def heartbeat(self) -> Heartbeat:
-        """The HEARTBEAT the autopilot would send now."""
-        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED
+    def heartbeat(self) -> Message:
+        """The HEARTBEAT the autopilot would send now (a quadrotor running ArduPilot)."""
+        base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
         if self.mode == GUIDED:
-            base |= MAV_MODE_FLAG_GUIDED_ENABLED
+            base |= mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
         if self.armed:
-            base |= MAV_MODE_FLAG_SAFETY_ARMED
+            base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
         if self._failsafe:
-            status = MAV_STATE_CRITICAL
+            status = mavlink2.MAV_STATE_CRITICAL
         else:
-            status = MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY
-        return Heartbeat(self.mode, base, status)
+            status = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
+        return self._stamp(
+            mavlink2.MAVLink_heartbeat_message(
+                type=mavlink2.MAV_TYPE_QUADROTOR,
+                autopilot=mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                base_mode=base,
+                custom_mode=self.mode,
+                system_status=status,
+                mavlink_version=3,
+            )
+        )
 
-    def _telemetry(self, msg: int) -> Telemetry:
+    def _telemetry(self, msg_id: int) -> Message:
         ms = self.time_boot_ms
         s = self.vehicle.truth
-        if msg == MSG_HEARTBEAT:
+        if msg_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
-        if msg == MSG_ATTITUDE:
-            return Attitude(ms, s.roll_rad, s.pitch_rad, s.yaw_rad, 0.0, 0.0, s.yaw_rate_rad_s)
-        if msg == MSG_LOCAL_POSITION_NED:
-            return LocalPositionNed(ms, *s.pos, *s.vel)
+        if msg_id == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
+            return self._stamp(
+                mavlink2.MAVLink_attitude_message(
+                    ms, s.roll_rad, s.pitch_rad, s.yaw_rad, 0.0, 0.0, s.yaw_rate_rad_s
+                )
+            )
+        if msg_id == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return self._stamp(mavlink2.MAVLink_local_position_ned_message(ms, *s.pos, *s.vel))
         ch = self.channels()
         lost = self._radio is None
         n = 0 if lost and self.time_s - self._override_s > self.params.rc_override_time_s else 18
         n = min(n, self.params.chancount) if not lost else n
-        return RcChannels(ms, n, tuple(ch), 0 if lost else 255)
+        return self._stamp(
+            mavlink2.MAVLink_rc_channels_message(ms, n, *ch[:RC_CHANNELS_COUNT], 0 if lost else 255)
+        )
+
+    def handle(self, msg: Message) -> list[Message]:
+        """One message from the companion or a GCS; returns the replies (COMMAND_ACK).
+
+        SET_POSITION_TARGET_LOCAL_NED, COMMAND_LONG, SET_MODE and RC_CHANNELS_OVERRIDE are
+        understood; messages addressed to another system are ignored, as ArduPilot does.
+        """
+        target = getattr(msg, "target_system", self.params.sysid)
+        if target not in (0, self.params.sysid):
+            return []
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            self.setpoints += 1
+            self.on_set_position_target_local_ned(
+                msg.coordinate_frame, msg.type_mask, msg.vx, msg.vy, msg.vz, msg.yaw_rate
+            )
+        elif kind == "COMMAND_LONG":
+            res = self.on_command_long(
+                msg.command, [getattr(msg, f"param{i}") for i in range(1, 8)]
+            )
+            return [self._stamp(mavlink2.MAVLink_command_ack_message(msg.command, res))]
+        elif kind == "SET_MODE":
+            self.set_mode(int(msg.custom_mode))
+        elif kind == "RC_CHANNELS_OVERRIDE":
+            self.on_rc_override([getattr(msg, f"chan{i}_raw") for i in range(1, 19)])
+        return []
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -460,7 +452,7 @@ class AutopilotCore:
             return
         veh.set_velocity_request(0.0, 0.0, 0.0, 0.0)
 
-    def advance(self, until_s: float, control_period_s: float = 1.0 / 100.0) -> list[Telemetry]:
+    def advance(self, until_s: float, control_period_s: float = 1.0 / 100.0) -> list[Message]:
         """Run the autopilot and the vehicle up to ``until_s``; return the telemetry due meanwhile.
 
         The mode logic (stick and target -> velocity request) runs every ``control_period_s``
@@ -503,8 +495,12 @@ class AutopilotPeer:
         self.endpoint = MavlinkEndpoint(
             connection, core.params.sysid, core.params.compid, on_message=self._dispatch
         )
-        self.setpoints = 0
         self.on_message: Callable[[Any], None] | None = None
+
+    @property
+    def setpoints(self) -> int:
+        """SET_POSITION_TARGET_LOCAL_NED received so far."""
+        return self.core.setpoints
 
     async def start(self) -> None:
         """Open the endpoint."""
@@ -523,63 +519,20 @@ class AutopilotPeer:
         return f"udpout:127.0.0.1:{addr[1]}"
 
     def _dispatch(self, msg: Any) -> None:
-        core = self.core
-        kind = msg.get_type()
-        target = getattr(msg, "target_system", core.params.sysid)
-        if target not in (0, core.params.sysid):
-            return
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            self.setpoints += 1
-            core.on_set_position_target_local_ned(
-                msg.coordinate_frame, msg.type_mask, msg.vx, msg.vy, msg.vz, msg.yaw_rate
-            )
-        elif kind == "COMMAND_LONG":
-            res = core.on_command_long(
-                msg.command, [getattr(msg, f"param{i}") for i in range(1, 8)]
-            )
-            self.send(CommandAck(msg.command, res))
-        elif kind == "SET_MODE":
-            core.set_mode(int(msg.custom_mode))
-        elif kind == "RC_CHANNELS_OVERRIDE":
-            core.on_rc_override([getattr(msg, f"chan{i}_raw") for i in range(1, 19)])
+        self.flush(self.core.handle(msg))
         if self.on_message is not None:
             self.on_message(msg)
 
-    def send(self, tel: Telemetry) -> None:
-        """Encode and send one telemetry value (dropped until the daemon has spoken on udpin)."""
-        mav = self.endpoint.mav
-        try:
-            if isinstance(tel, Heartbeat):
-                # MAV_TYPE_QUADROTOR (2), MAV_AUTOPILOT_ARDUPILOTMEGA (3)
-                mav.heartbeat_send(2, 3, tel.base_mode, tel.custom_mode, tel.system_status)
-            elif isinstance(tel, RcChannels):
-                ch = (list(tel.channels_us) + [UNUSED_US] * 18)[:18]
-                mav.rc_channels_send(tel.time_boot_ms, tel.chancount, *ch, tel.rssi)
-            elif isinstance(tel, Attitude):
-                mav.attitude_send(
-                    tel.time_boot_ms,
-                    tel.roll_rad,
-                    tel.pitch_rad,
-                    tel.yaw_rad,
-                    tel.rollspeed,
-                    tel.pitchspeed,
-                    tel.yawspeed,
-                )
-            elif isinstance(tel, LocalPositionNed):
-                mav.local_position_ned_send(
-                    tel.time_boot_ms, tel.x, tel.y, tel.z, tel.vx, tel.vy, tel.vz
-                )
-            elif isinstance(tel, StatusText):
-                mav.statustext_send(tel.severity, tel.text.encode()[:50])
-            else:
-                mav.command_ack_send(tel.command, tel.result)
-        except OSError:
-            pass  # no peer yet / loopback hiccup: telemetry is periodic, the next one follows
+    def send(self, msg: Message) -> None:
+        """Send one message (dropped until the daemon has spoken on udpin)."""
+        # no peer yet / loopback hiccup: telemetry is periodic, the next one follows
+        with contextlib.suppress(OSError):
+            self.endpoint.send(msg)
 
-    def flush(self, tels: Sequence[Telemetry]) -> None:
+    def flush(self, msgs: Sequence[Message]) -> None:
         """Send a batch."""
-        for tel in tels:
-            self.send(tel)
+        for msg in msgs:
+            self.send(msg)
 
 
 async def run_paced(

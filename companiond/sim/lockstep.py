@@ -1,18 +1,19 @@
 """In-process lockstep SITL on simulated time: no sockets, no wall clock, the daemon's own code.
 
-One flight drives the SAME :class:`companiond.service.controller.Controller` (the daemon's sans-I/O
-heart), :class:`companiond.core.perception.detector.Detector` and renderer
-(:func:`companiond.sim.render.render_rig`) as ``companiond run`` / ``companiond sitl``, against the
-:class:`~companiond.sim.autopilot.AutopilotCore` (the simulated autopilot's logic without its
-MAVLink endpoint). Time advances in 5 ms steps; inside each the autopilot and vehicle run at
-400 Hz. Delays modelled: camera capture-to-detection latency (``sensor.latency_s``, frames
-delivered then) and the MAVLink link delay both ways (``link_delay_s``).
+One flight drives the SAME :class:`~companiond.adapters.mavlink.codec.ControllerLink` (the
+controller behind the MAVLink codec), :class:`companiond.core.perception.detector.Detector` and
+renderer (:func:`companiond.sim.render.render_rig`) as ``companiond run`` / ``companiond sitl``,
+against the :class:`~companiond.sim.autopilot.AutopilotCore` (the simulated autopilot's logic
+without its MAVLink endpoint). The two exchange pymavlink message objects in memory instead of
+bytes; everything else is what flies. Time advances in 5 ms steps; inside each the autopilot and
+vehicle run at 400 Hz. Delays modelled: camera capture-to-detection latency (``sensor.latency_s``,
+frames delivered then) and the MAVLink link delay both ways (``link_delay_s``).
 
-Per step: the pilot's sticks -> the receiver channels; due setpoints -> the autopilot; the
-autopilot's telemetry -> ``Controller.on_*`` (after the link delay); camera captures at
-``sensor.rate_hz`` rendered from the true pose, delivered after the latency to the detector and
-``Controller.on_observation``; ``Controller.tick`` at ``service.control_rate_hz`` and on every fresh
-detection; truth (range, clearance, contacts) sampled at 100 Hz, logged at 20 Hz.
+Per step: the pilot's sticks -> the receiver channels; due messages from the daemon -> the
+autopilot; the autopilot's telemetry -> the daemon's codec (after the link delay); camera captures
+at ``sensor.rate_hz`` rendered from the true pose, delivered after the latency to the detector; a
+control tick at ``service.control_rate_hz`` and whenever the controller's next scheduled setpoint
+is due, as the daemon's timer does; truth (range, clearance, contacts) sampled at 100 Hz.
 """
 
 from __future__ import annotations
@@ -27,17 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.config import Config
+from companiond.controller.events import CameraFrame, Detection, Event, Tick
 from companiond.core.types import DepthFrame, PoleObservation
-from companiond.sim.autopilot import (
-    Attitude,
-    AutopilotCore,
-    AutopilotParams,
-    Heartbeat,
-    LocalPositionNed,
-    RcChannels,
-    StatusText,
-)
+from companiond.sim.autopilot import AutopilotCore, AutopilotParams
 from companiond.sim.metrics import sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
@@ -100,6 +95,23 @@ def breach_causes(
     }
 
 
+class LockstepLink:
+    """The daemon as the lockstep runner drives it: message objects and events in, what the
+    daemon would send and log out. Simulated seconds are the service clock and its uptime."""
+
+    def __init__(self, cfg: Config) -> None:
+        self.link = ControllerLink(cfg)
+        self.controller = self.link.controller
+
+    def message(self, msg: Any, t_s: float) -> Emission:
+        """A message from the autopilot arriving at ``t_s``."""
+        return self.link.on_message(msg, t_s, int(t_s * 1000.0))
+
+    def event(self, event: Event) -> Emission:
+        """A camera frame, a detection or a tick."""
+        return self.link.on_event(event, int(event.time_s * 1000.0))
+
+
 def sensor_noise(scn: Scenario) -> Any:
     """The scenario's depth noise. A reduced render resolution stands in for the flight camera
     (``sensor.flight_width`` px wide), so the disparity noise is the flight camera's:
@@ -129,7 +141,6 @@ def fly(
     """Fly one scenario in lockstep with the daemon config ``cfg`` (already the scenario's, see
     :meth:`Scenario.config`); return the summary and the logs (``record`` False keeps only what
     the summary needs)."""
-    from companiond.service.controller import Controller
     from companiond.sim.render import DepthRenderer, render_rig
 
     if detect is None:
@@ -149,12 +160,8 @@ def fly(
     vehicle = Vehicle(scn.vehicle, scn.start_ned_m, scn.start_yaw_rad, wind)
     ap = ap_params or AutopilotParams()
     core = AutopilotCore(vehicle, ap)
-    # the daemon asks for its streams with SET_MESSAGE_INTERVAL (mavlink.streams)
-    st = cfg.mavlink.streams
-    for msg, hz in ((65, st.rc_channels_hz), (30, st.attitude_hz), (32, st.local_position_ned_hz)):
-        if hz > 0:
-            core.set_message_interval(msg, 1e6 / hz)
-    ctl = Controller(cfg)
+    link = LockstepLink(cfg)
+    ctl = link.controller
     enc = RcEncoder(cfg.rc, ap)
     pilot = scn.make_pilot(r_z)
     renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
@@ -165,9 +172,9 @@ def fly(
     max_range = max(c.max_range_m for c in cfg.perception.cameras)
     n_cams = len(cfg.perception.cameras)
     log = FlightLog()
-    link = scn.link_delay_s
+    link_delay = scn.link_delay_s
     to_daemon: deque[tuple[float, Any]] = deque()
-    to_ap: deque[tuple[float, tuple[float, float, float, float]]] = deque()
+    to_ap: deque[tuple[float, Any]] = deque()
     frames_due: deque[tuple[float, float, list[DepthFrame]]] = deque()
     cam_period = 1.0 / scn.sensor.rate_hz
     latency = scn.sensor.latency_s
@@ -190,7 +197,6 @@ def fly(
     cap_range: dict[float, float] = {}
     setpoints = 0
     frame_no = 0
-    last_att = (0.0, 0.0)
 
     if record:
         log.sim.append(
@@ -219,18 +225,18 @@ def fly(
             }
         )
 
-    def do_tick(t: float) -> None:
+    def route(t: float, em: Emission) -> None:
+        """What the daemon would put on the link and in its log, after one input."""
         nonlocal setpoints
-        out = ctl.tick(t)
-        tick_t.append(t)
-        tick_s.append(int(out.state))
-        if out.setpoint_ned is not None:
-            to_ap.append((t + link, out.setpoint_ned))
-            setpoints += 1
-        if record:
-            for ev in out.events:
-                log.daemon.append({"t": t, **ev})
-            log.daemon.append(out.record)
+        for msg in em.messages:
+            to_ap.append((t + link_delay, msg))
+        setpoints += len(em.setpoints)
+        for rec in em.records:
+            if rec.event == "tick":
+                tick_t.append(rec.time_s)
+                tick_s.append(int(rec.fields["state"]))
+            if record:
+                log.daemon.append(rec.as_dict())
 
     t = 0.0
     end = scn.duration_s
@@ -239,27 +245,17 @@ def fly(
         if t + 1e-9 >= next_radio:
             next_radio += RADIO_PERIOD_S
             core.set_radio(enc.channels(pilot(t, vehicle.state())))
-        # setpoints arriving at the autopilot
+        # the daemon's messages arriving at the autopilot (its replies go back with the delay)
         while to_ap and to_ap[0][0] <= t + 1e-9:
-            vn, ve, vd, yr = to_ap.popleft()[1]
-            core.on_set_position_target_local_ned(1, 0x05C7, vn, ve, vd, yr)
+            for reply in core.handle(to_ap.popleft()[1]):
+                to_daemon.append((t + link_delay, reply))
         t_next = min(end, t + STEP_S)
         for tel in core.advance(t_next):
-            to_daemon.append((core.time_s + link, tel))
+            to_daemon.append((core.time_s + link_delay, tel))
         # telemetry arriving at the daemon (service clock = autopilot clock)
         while to_daemon and to_daemon[0][0] <= t_next + 1e-9:
             ta, tel = to_daemon.popleft()
-            if isinstance(tel, Heartbeat):
-                ctl.on_heartbeat(ta, tel.custom_mode, tel.base_mode, tel.system_status)
-            elif isinstance(tel, RcChannels):
-                ctl.on_rc_channels(ta, tel.chancount, tel.channels_us, tel.rssi)
-            elif isinstance(tel, Attitude):
-                ctl.on_attitude(ta, tel.roll_rad, tel.pitch_rad, tel.yaw_rad, tel.yawspeed)
-                last_att = (tel.roll_rad, tel.pitch_rad)
-            elif isinstance(tel, LocalPositionNed):
-                ctl.on_local_position(ta, tel.x, tel.y, tel.z, tel.vx, tel.vy, tel.vz)
-            elif isinstance(tel, StatusText) and "Radio Failsafe" in tel.text:
-                ctl.on_rc_failsafe(ta, "Cleared" not in tel.text)
+            route(ta, link.message(tel, ta))
         t = t_next
         pos = tuple(vehicle.truth.pos)
         # camera capture from the true pose
@@ -293,22 +289,23 @@ def fly(
             frame_no += 1
             frames_due.append((tc + latency, tc, frames))
         # frames arriving at the detector
-        fresh_obs = False
         while frames_due and frames_due[0][0] <= t + 1e-9:
             _, tc, frames = frames_due.popleft()
             for f in frames:
-                ctl.on_camera_frame(tc, f.camera)
+                route(t, link.event(CameraFrame(t, f.camera, tc)))
             ok = ctl.cameras_ok(t)
             use = [f if ok[f.camera] else None for f in frames]
-            obs = detect(use, last_att[0], last_att[1], tc)
-            ctl.on_observation(t, obs, (t - tc) * 1000.0)
+            pose = ctl.vehicle(t)
+            roll, pitch = (0.0, 0.0) if pose is None else (pose.roll_rad, pose.pitch_rad)
+            obs = detect(use, roll, pitch, tc)
+            route(t, link.event(Detection(t, obs, tc)))
             det_t.append(tc)
             det_hit.append(bool(obs.detected))
             det_in.append(bool(cap_range.pop(tc, math.inf) <= max_range))
-            fresh_obs = True
-        # control
-        if t + 1e-9 >= next_tick or fresh_obs:
-            do_tick(t)
+        # control: the daemon's timer, and the controller's scheduled setpoint
+        due = ctl.next_wakeup_s
+        if t + 1e-9 >= next_tick or (due is not None and t + 1e-9 >= due):
+            route(t, link.event(Tick(t)))
             if t + 1e-9 >= next_tick:
                 next_tick += ctl_period
         # truth

@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from companiond.config import Config
+from companiond.config import Config, with_overrides
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams, AutopilotPeer, run_paced
 from companiond.sim.metrics import read_jsonl, sim_state_record, summarize_logs
 from companiond.sim.pilots import RcEncoder
@@ -65,15 +65,20 @@ def daemon_config(
 ) -> dict[str, Any]:
     """The daemon's config mapping: ``cfg`` (already the scenario's) wired to the loopback peer and
     the scene camera source on the scenario file."""
-    d = cfg.model_dump(mode="json")
-    d["mavlink"]["connection"] = connection
-    d["mavlink"]["clock"] = "autopilot"
-    d["service"]["camera_source"]["kind"] = "scene"
-    d["service"]["camera_source"]["path"] = str(scenario_path.resolve())
-    d["service"]["camera_source"]["seed"] = scn.seed
-    d["service"]["systemd_notify"] = False
-    d["service"]["log"]["directory"] = str(log_dir.resolve())
-    return d
+    wired = with_overrides(
+        cfg,
+        {
+            "mavlink.connection": connection,
+            "mavlink.clock": "autopilot",
+            "service.camera_source.kind": "scene",
+            "service.camera_source.path": str(scenario_path.resolve()),
+            "service.camera_source.seed": scn.seed,
+            "service.systemd_notify": False,
+            "service.log.directory": str(log_dir.resolve()),
+        },
+        source="the SITL daemon config",
+    )
+    return wired.model_dump(mode="json")
 
 
 def _die_with_parent() -> None:

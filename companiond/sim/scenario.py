@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from companiond.config import Config, config_from_dict
+from companiond.config import Config, with_overrides
 from companiond.errors import UsageError
 from companiond.sim.pilots import AdversarialPilot, PilotFn, ScriptedPilot, Segment, parse_segments
 from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
@@ -215,31 +215,29 @@ class Scenario:
     def config(self, base: Config, law: str | None = None) -> Config:
         """The daemon config for this scenario: ``base`` with the scenario's control overrides, the
         law, and the cameras at the scenario's render resolution (intrinsics scaled)."""
-        d = base.model_dump(mode="python")
-        d["control"].update(dict(self.control))
+        over: dict[str, Any] = {f"control.{k}": v for k, v in self.control.items()}
         if law is not None:
-            d["control"]["law"] = law
+            over["control.law"] = law
         s = self.sensor
         if s.width is not None and s.height is not None:
-            cams = []
-            for cam in d["perception"]["cameras"]:
-                kx, ky = s.width / cam["width"], s.height / cam["height"]
-                cam = dict(cam)
-                cam.update(
-                    width=s.width,
-                    height=s.height,
-                    fx=cam["fx"] * kx,
-                    fy=cam["fy"] * ky,
-                    cx=(cam["cx"] + 0.5) * kx - 0.5,
-                    cy=(cam["cy"] + 0.5) * ky - 0.5,
-                )
-                cams.append(cam)
-            d["perception"]["cameras"] = tuple(cams)
+            over["perception.cameras"] = tuple(
+                cam.model_copy(
+                    update={
+                        "width": s.width,
+                        "height": s.height,
+                        "fx": cam.fx * s.width / cam.width,
+                        "fy": cam.fy * s.height / cam.height,
+                        "cx": (cam.cx + 0.5) * s.width / cam.width - 0.5,
+                        "cy": (cam.cy + 0.5) * s.height / cam.height - 0.5,
+                    }
+                ).model_dump()
+                for cam in base.perception.cameras
+            )
         if s.pixel_stride is not None:
-            d["perception"]["detector"]["pixel_stride"] = s.pixel_stride
-        d["service"]["camera_source"]["rate_hz"] = s.rate_hz
-        d["service"]["camera_source"]["latency_s"] = s.latency_s
-        return config_from_dict(d, source=f"{self.source} over the base config")
+            over["perception.detector.pixel_stride"] = s.pixel_stride
+        over["service.camera_source.rate_hz"] = s.rate_hz
+        over["service.camera_source.latency_s"] = s.latency_s
+        return with_overrides(base, over, source=f"{self.source} over the base config")
 
 
 def _num(d: Mapping[str, Any], key: str, where: str, default: float | None = None) -> float:

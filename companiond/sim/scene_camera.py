@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from companiond.core.types import DepthFrame, VehicleState
+from companiond.errors import UsageError
 
 if TYPE_CHECKING:
     from companiond.config import Config
@@ -185,7 +186,7 @@ def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) ->
 
     src = cfg.service.camera_source
     if src.path is None:
-        raise ValueError("service.camera_source.path: the scene source needs a scene file")
+        raise UsageError("service.camera_source.path: the scene source needs a scene file")
     path = Path(src.path)
     data = _read_yaml(path)
     dropouts: tuple[Dropout, ...] = ()

@@ -11,9 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from companiond.adapters.cameras import SyntheticCameraSource
+from companiond.adapters.cameras import Clock, SyntheticCameraSource
 from companiond.core.types import DepthFrame, PoleObservation
-from companiond.service.clock import ServiceClock
 
 
 class FixedDetector:
@@ -55,7 +54,7 @@ class FailingDetector(FixedDetector):
 
 
 def blank_source(
-    n_cameras: int, clock: ServiceClock, rate_hz: float = 30.0, shape: tuple[int, int] = (16, 16)
+    n_cameras: int, clock: Clock, rate_hz: float = 30.0, shape: tuple[int, int] = (16, 16)
 ) -> SyntheticCameraSource:
     """A synthetic source of tiny empty depth images (frames for staleness, no rendering)."""
     img = np.zeros(shape, dtype=np.uint16)

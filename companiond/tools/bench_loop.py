@@ -1,9 +1,11 @@
 """``companiond bench loop``: the daemon's end-to-end timing over loopback.
 
-The real :class:`~companiond.service.daemon.Daemon` (real Detector on the synthetic source at
-30 Hz, the default control law) runs against the :class:`~companiond.testing.FakeAutopilot` over
-UDP loopback in the same process; everything is timed at the fake autopilot with
-``time.monotonic``. Three phases of equal length:
+The real :class:`~companiond.service.daemon.Daemon` (real Detector on rendered frames at 30 Hz,
+the default control law) runs against the :class:`~companiond.testing.FakeAutopilot` over UDP
+loopback in the same process; everything is timed at the fake autopilot with ``time.monotonic``.
+The frames alternate between two renders with the pole 3.0 m and 2.75 m ahead, so that in the
+threat cone each detection changes the command: the latency of a frame that matters. Three phases
+of equal length:
 
 1. ``steady``: sticks centred, the pole 3 m ahead (State 2);
 2. ``rc``: the bench sends RC_CHANNELS itself at 50 Hz and toggles the roll stick every 5th
@@ -15,12 +17,12 @@ Over all three phases: the setpoint period jitter is ``|interval - 1/rate|`` bet
 received setpoints of the fixed-rate 20 Hz stream (the daemon reports the MAVLink sequence number
 of each scheduled setpoint; the extra setpoints sent at once after a detection or a stick change
 are told apart by it, and their own latencies are the other two figures); depth frame -> setpoint
-= a frame's capture time -> the setpoint sent right after its detection (the daemon measures it
-on the service clock, after the send returns).
+= a frame's capture time -> the first setpoint whose command that detection changed (the daemon
+measures it on the service clock, after the send returns).
 
-The synthetic source's simulated capture latency is set to 0 here: the bench measures the
-daemon's own pipeline. The config is the flight default with ``protection_radius_m: 2`` so that
-the synthetic pole (3 m ahead, camera range 4 m) sits outside the zone.
+The frames' simulated capture latency is 0 here: the bench measures the daemon's own pipeline.
+The config is the flight default with ``protection_radius_m: 2`` so that the pole (3 m ahead,
+camera range 4 m) sits outside the zone.
 """
 
 from __future__ import annotations
@@ -72,9 +74,36 @@ def _r(x: float | None) -> float | None:
     return None if x is None else round(x, 3)
 
 
+POLE_AHEAD_M = (3.0, 2.75)  # the two renders the frames alternate between
+VARIANTS_PER_POSE = 3
+
+
+def _alternating_source(cfg: Any, clock: Any) -> Any:
+    """Rendered frame sets, the pole :data:`POLE_AHEAD_M` ahead in turn (noisy variants)."""
+    import numpy as np
+
+    from companiond.adapters.cameras import SyntheticCameraSource
+    from companiond.sim import render
+    from companiond.sim.scene import Scene
+
+    renderers = [render.DepthRenderer(c) for c in cfg.perception.cameras]
+    rng = np.random.default_rng(0)
+    sets = []
+    for k in range(VARIANTS_PER_POSE):
+        for ahead in POLE_AHEAD_M:
+            frames = render.render_rig(
+                Scene(), cfg.perception, -ahead, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, rng,
+                render.DepthNoise(), renderers, k,
+            )  # fmt: skip
+            sets.append([f.depth for f in frames])
+    src = cfg.service.camera_source
+    n = len(cfg.perception.cameras)
+    return SyntheticCameraSource(n, lambda k: sets[k % len(sets)], clock, src.rate_hz, 0.0)
+
+
 async def _bench(seconds: float) -> dict[str, Any]:
+    from companiond.adapters.clock import ServiceClock
     from companiond.config import config_from_dict
-    from companiond.service.clock import ServiceClock
     from companiond.service.daemon import Daemon
     from companiond.testing import FakeAutopilot
 
@@ -108,13 +137,18 @@ async def _bench(seconds: float) -> dict[str, Any]:
             }
         )
         clock = ServiceClock(cfg.mavlink.clock)
-        daemon = Daemon(cfg, clock=clock, log_directory=Path(tmp))
+        daemon = Daemon(
+            cfg,
+            clock=clock,
+            camera_source=_alternating_source(cfg, clock),
+            log_directory=Path(tmp),
+        )
         sched_arrivals: list[float] = []
         counts = {"scheduled_sent": 0, "scheduled_matched": 0}
 
-        def on_sent(out: Any, _t_sent: float, seq: int) -> None:
-            if out.setpoint_scheduled:
-                scheduled.append((seq, _t_sent))
+        def on_sent(sp: Any, _t_sent: float, seq: int) -> None:
+            if sp.scheduled:
+                scheduled.append((seq, time.monotonic()))
 
         def collect_scheduled() -> None:
             # match each scheduled send to its arrival by seq; sends younger than 50 ms may not
@@ -138,13 +172,13 @@ async def _bench(seconds: float) -> dict[str, Any]:
             await asyncio.wait_for(daemon.ready.wait(), 30.0)
             # warm up: streams requested, Inspect entered, detector compiled
             t_end = time.monotonic() + 30.0
-            while daemon.detections < 10 or len(setpoints) < 10:
+            while daemon.metrics.detections < 10 or len(setpoints) < 10:
                 if time.monotonic() > t_end or task.done():
                     raise RuntimeError("bench: the daemon did not reach Inspect with detections")
                 await asyncio.sleep(0.05)
-            det0 = daemon.detections
+            det0 = daemon.metrics.detections
             scheduled.clear()
-            daemon.frame_to_setpoint_ms.clear()
+            daemon.metrics.frame_to_setpoint_ms.clear()
 
             # phase 1: steady
             t1 = time.monotonic()
@@ -192,20 +226,20 @@ async def _bench(seconds: float) -> dict[str, Any]:
 
             # phase 3: frame -> setpoint with full stick into the threat cone
             peer.state.set_channel(2, 1000)  # full forward (pitch reversed)
-            n_det = daemon.detections
+            n_det = daemon.metrics.detections
             t3 = time.monotonic()
             while time.monotonic() < t3 + phase_s:
                 await asyncio.sleep(0.1)
                 collect_scheduled()
-            frame_lat = list(daemon.frame_to_setpoint_ms)
-            det_rate = (daemon.detections - n_det) / (time.monotonic() - t3)
+            frame_lat = list(daemon.metrics.frame_to_setpoint_ms)
+            det_rate = (daemon.metrics.detections - n_det) / (time.monotonic() - t3)
             period = 1.0 / cfg.mavlink.setpoint_rate_hz
             intervals = [b - a for a, b in itertools.pairwise(sched_arrivals)]
             jitter = [abs(dt - period) * 1000.0 for dt in intervals]
             peer.state.set_channel(2, 1500)
-            loop_ms = list(daemon.loop_ms)
-            errors = dict(daemon.errors)
-            det_total = daemon.detections - det0
+            loop_ms = list(daemon.metrics.loop_ms)
+            errors = dict(daemon.errors.counts)
+            det_total = daemon.metrics.detections - det0
         finally:
             daemon.request_stop("bench end")
             code = await asyncio.wait_for(task, 30.0)
@@ -241,16 +275,10 @@ async def _bench(seconds: float) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark; print a table or one JSON object. Exit 0 even when a target is missed."""
-    import sys
+    from companiond.service.runtime import fast_gil_handover
 
-    from companiond.commands.run import GIL_SWITCH_INTERVAL_S
-
-    previous = sys.getswitchinterval()
-    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)  # as ``companiond run`` does
-    try:
+    with fast_gil_handover():  # as ``companiond run`` does
         res = asyncio.run(_bench(float(args.seconds)))
-    finally:
-        sys.setswitchinterval(previous)
     if args.json:
         print(json.dumps(res))
         return 0

@@ -1,4 +1,4 @@
-"""Camera sources: synthetic pacing and stamping, replay recordings, bad recordings, factory."""
+"""Camera sources: synthetic pacing and stamping, replay recordings, bad recordings."""
 
 from __future__ import annotations
 
@@ -13,12 +13,10 @@ from companiond.adapters.cameras import (
     CameraSource,
     ReplayCameraSource,
     SyntheticCameraSource,
-    make_camera_source,
     write_recording,
 )
 from companiond.core.types import DepthFrame
 from companiond.testing import FakeClock
-from tests.service.conftest import make_config
 
 
 def run(coro: Any) -> Any:
@@ -102,16 +100,3 @@ def test_replay_bad_recording_is_a_clear_error(tmp_path: Path) -> None:
     write_recording(rec, [DepthFrame(5, 0.0, np.zeros((2, 2), dtype=np.uint16))])
     with pytest.raises(ValueError, match="camera index"):
         run(ReplayCameraSource(rec, 2, FakeClock()).start())
-
-
-def test_factory_kinds(tmp_path: Path) -> None:
-    """The factory builds synthetic/replay sources and refuses what it cannot build."""
-    clock = FakeClock()
-    syn = make_camera_source(make_config(tmp_path), clock)
-    assert isinstance(syn, SyntheticCameraSource)
-    imgs = syn.render(0)
-    assert len(imgs) == 2 and imgs[0].dtype == np.uint16 and imgs[0].shape == (480, 640)
-    with pytest.raises(ValueError, match="needs a recording"):
-        make_camera_source(make_config(tmp_path, service__camera_source={"kind": "replay"}), clock)
-    with pytest.raises(ValueError, match="pose"):
-        make_camera_source(make_config(tmp_path, service__camera_source={"kind": "scene"}), clock)

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from companiond.config import Config, config_from_dict
+from companiond.config.overrides import set_dotted
 
 
 def make_config(tmp_path: Path | None = None, **overrides: Any) -> Config:
@@ -25,14 +26,5 @@ def make_config(tmp_path: Path | None = None, **overrides: Any) -> Config:
         },
     }
     for key, value in overrides.items():
-        section, _, name = key.partition("__")
-        if name:
-            d.setdefault(section, {})
-            sub = d[section]
-            parts = name.split("__")
-            for p in parts[:-1]:
-                sub = sub.setdefault(p, {})
-            sub[parts[-1]] = value
-        else:
-            d[section] = value
+        set_dotted(d, key.replace("__", "."), value)
     return config_from_dict(d)

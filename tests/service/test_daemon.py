@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
+from companiond.adapters.clock import ServiceClock
 from companiond.config import Config
-from companiond.service.clock import ServiceClock
 from companiond.service.daemon import Daemon
 from companiond.testing import FakeAutopilot
 from companiond.testing.detectors import FailingDetector, FixedDetector, blank_source
@@ -209,7 +209,7 @@ def test_perception_exception_contained(tmp_path: Path) -> None:
 
     async def body() -> None:
         async with service(tmp_path, detector=FailingDetector()) as (d, peer):
-            await wait_condition(lambda: d.errors.get("perception", 0) >= 3)
+            await wait_condition(lambda: d.errors.counts.get("perception", 0) >= 3)
             for _ in range(5):
                 await peer.wait_for(sp(peer), timeout=TIMEOUT)
 
@@ -346,32 +346,6 @@ def _decoded(sysid: int, compid: int, build: Callable[[Any], Any]) -> Any:
     return msgs[0]
 
 
-def test_only_the_configured_autopilot_sets_the_mode(tmp_path: Path) -> None:
-    """HEARTBEATs of a GCS, another component or an INVALID autopilot never change the mode."""
-    d = Daemon(make_config(tmp_path), detector=FixedDetector())
-    c = d.controller
-    own = _decoded(1, 1, lambda e: e.heartbeat_encode(2, 3, 129, 5, 4))
-    d._on_message(own)
-    assert c._custom_mode == 5
-    for sysid, compid, autopilot in ((255, 190, 8), (1, 191, 8), (2, 1, 3), (1, 1, 8), (1, 2, 3)):
-        hb = _decoded(sysid, compid, lambda e, a=autopilot: e.heartbeat_encode(2, a, 129, 4, 4))
-        d._on_message(hb)
-        assert c._custom_mode == 5, (sysid, compid, autopilot)
-
-
-def test_rc_failsafe_statustext_parsing(tmp_path: Path) -> None:
-    """STATUSTEXT "Radio Failsafe" sets, "Radio Failsafe Cleared" clears; other texts do not."""
-    d = Daemon(make_config(tmp_path), detector=FixedDetector())
-    c = d.controller
-    for text, expect in (
-        (b"Radio Failsafe", True),
-        (b"PreArm: something", True),
-        (b"Radio Failsafe Cleared", False),
-    ):
-        d._on_message(_decoded(1, 1, lambda e, x=text: e.statustext_encode(2, x)))
-        assert c._rc_failsafe_reported is expect
-
-
 def test_autopilot_clock_follows_a_sped_up_autopilot(tmp_path: Path) -> None:
     """Against a 5x sped-up autopilot the service clock runs 5x and the timeouts with it."""
 
@@ -406,27 +380,8 @@ def test_logging_exception_contained(tmp_path: Path) -> None:
                 raise OSError(28, "No space left on device")
 
             d.log.write = broken  # type: ignore[method-assign]
-            await wait_condition(lambda: d.errors.get("logging", 0) >= 5)
+            await wait_condition(lambda: d.errors.counts.get("logging", 0) >= 5)
             for _ in range(5):
                 await peer.wait_for(sp(peer), timeout=TIMEOUT)
 
     run(body())
-
-
-def test_reported_rc_failsafe_clears_on_healthy_offboard_reentry(tmp_path: Path) -> None:
-    """A "Radio Failsafe" with a lost "Cleared" ends on re-entering GUIDED while not CRITICAL."""
-    d = Daemon(make_config(tmp_path), detector=FixedDetector())
-    c = d.controller
-
-    def hb(mode: int, status: int) -> Any:
-        return _decoded(1, 1, lambda e: e.heartbeat_encode(2, 3, 129, mode, status))
-
-    d._on_message(hb(4, 4))
-    d._on_message(_decoded(1, 1, lambda e: e.statustext_encode(2, b"Radio Failsafe")))
-    d._on_message(hb(9, 5))  # LAND, CRITICAL
-    d._on_message(hb(4, 5))  # back to GUIDED but still CRITICAL: the report stands
-    assert c.rc_failsafe_reported
-    d._on_message(hb(5, 4))
-    assert c.rc_failsafe_reported  # LOITER: not an offboard mode
-    d._on_message(hb(4, 4))  # GUIDED again, healthy
-    assert not c.rc_failsafe_reported

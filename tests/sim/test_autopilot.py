@@ -6,22 +6,17 @@ import asyncio
 import math
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from companiond.sim.autopilot import (
-    GUIDED,
-    LAND,
-    LOITER,
-    MAV_RESULT_ACCEPTED,
-    MAV_RESULT_FAILED,
-    Attitude,
-    AutopilotCore,
-    AutopilotPeer,
-    Heartbeat,
-    LocalPositionNed,
-    RcChannels,
-    StatusText,
-)
+from companiond.sim.autopilot import GUIDED, LAND, LOITER, AutopilotCore, AutopilotPeer
 from companiond.sim.vehicle import Vehicle, VehicleParams
+
+MAV_RESULT_ACCEPTED = mavlink2.MAV_RESULT_ACCEPTED
+MAV_RESULT_FAILED = mavlink2.MAV_RESULT_FAILED
+
+
+def _of(out: list[object], name: str) -> list[object]:
+    return [m for m in out if m.get_type() == name]  # type: ignore[attr-defined]
 
 
 def _core(**kw: object) -> AutopilotCore:
@@ -127,12 +122,12 @@ def test_radio_loss_is_an_rc_failsafe() -> None:
     core.advance(0.1)
     core.set_radio(None)
     out = core.advance(1.0)
-    texts = [t.text for t in out if isinstance(t, StatusText)]
+    texts = [t.text for t in _of(out, "STATUSTEXT")]  # type: ignore[attr-defined]
     assert "Radio Failsafe" in texts
     assert core.mode == LAND
     assert core.heartbeat().system_status == 5
-    rc = [t for t in out if isinstance(t, RcChannels)]
-    assert rc and rc[-1].chancount == 0
+    rc = _of(out, "RC_CHANNELS")
+    assert rc and rc[-1].chancount == 0  # type: ignore[attr-defined]
 
 
 def test_streams_follow_set_message_interval_on_simulated_time() -> None:
@@ -140,8 +135,8 @@ def test_streams_follow_set_message_interval_on_simulated_time() -> None:
     core = _core(time_s=10.0)
     assert core.on_command_long(511, [30.0, 20000.0]) == MAV_RESULT_ACCEPTED
     out = core.advance(12.0)
-    att = [t for t in out if isinstance(t, Attitude)]
-    hb = [t for t in out if isinstance(t, Heartbeat)]
+    att: list = _of(out, "ATTITUDE")
+    hb = _of(out, "HEARTBEAT")
     assert len(att) == pytest.approx(100, abs=2)
     assert len(hb) == pytest.approx(2, abs=1)
     assert att[0].time_boot_ms >= 10_000 and att[-1].time_boot_ms <= 12_000
@@ -175,4 +170,16 @@ def test_peer_speaks_mavlink_over_loopback() -> None:
     names, times = asyncio.run(run())
     assert "HEARTBEAT" in names and "COMMAND_ACK" in names
     assert len(times) >= 15 and all(100_000 <= t <= 100_200 for t in times)
-    assert LocalPositionNed is not None
+
+
+def test_messages_are_stamped_with_the_autopilots_ids_and_handled() -> None:
+    """Telemetry carries the autopilot's sysid/compid (as on a link); a COMMAND_LONG in gets a
+    COMMAND_ACK back, a message for another system is ignored."""
+    core = _core()
+    out = core.advance(1.0)
+    assert out and all((m.get_srcSystem(), m.get_srcComponent()) == (1, 1) for m in out)
+    ask = mavlink2.MAVLink_command_long_message(1, 1, 511, 0, 30.0, 20000.0, 0, 0, 0, 0, 0)
+    (ack,) = core.handle(ask)
+    assert ack.get_type() == "COMMAND_ACK" and ack.result == MAV_RESULT_ACCEPTED
+    other = mavlink2.MAVLink_command_long_message(7, 1, 511, 0, 30.0, 20000.0, 0, 0, 0, 0, 0)
+    assert core.handle(other) == []

@@ -6,8 +6,8 @@ import asyncio
 import dataclasses
 import math
 
-from companiond.adapters.cameras import make_camera_source
-from companiond.config import load_config
+from companiond.commands.compose import camera_source
+from companiond.config import load_config, with_overrides
 from companiond.core.types import DepthFrame, VehicleState
 from companiond.sim.render import DepthNoise
 from companiond.sim.scenario import REPO_ROOT, Dropout, load_scenario
@@ -117,12 +117,8 @@ def test_no_pose_no_frames_and_the_factory_hook() -> None:
         "sitl_fixtures/scenarios/dropout-near-pole.yaml",
         "sitl_fixtures/scenes/paper-sim.yaml",
     ):
-        d = cfg.model_dump(mode="python")
-        d["service"]["camera_source"]["path"] = str(REPO_ROOT / path)
-        from companiond.config import config_from_dict
-
-        c2 = config_from_dict(d)
-        made = make_camera_source(c2, lambda: 0.0, lambda: _pose(0.0))
+        c2 = with_overrides(cfg, {"service.camera_source.path": str(REPO_ROOT / path)})
+        made = camera_source(c2, lambda: 0.0, lambda: _pose(0.0))
         assert isinstance(made, SceneCameraSource)
     assert isinstance(made, SceneCameraSource) and made.dropouts == ()
     assert dataclasses.is_dataclass(scn)

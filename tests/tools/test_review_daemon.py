@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from companiond.adapters.clock import ServiceClock
 from companiond.cli import main
 from companiond.config import config_from_dict
-from companiond.service.clock import ServiceClock
 from companiond.service.daemon import Daemon
 from companiond.testing import FakeAutopilot
 from companiond.testing.detectors import FixedDetector, blank_source

@@ -2,7 +2,9 @@
 
 With ``mavlink.clock: autopilot`` every staleness timeout and the setpoint rate follow the
 autopilot's own clock, so the daemon behaves the same against a sped-up SITL autopilot
-(field-notes: ArduPilot's GUID_TIMEOUT runs on simulated time). Between samples the clock is
+(ArduPilot's GUID_TIMEOUT runs on simulated time). It is the daemon's only clock: service time
+for decisions (:meth:`ServiceClock.now`), its own uptime for the time_boot_ms of what it sends
+and for measuring durations (:meth:`ServiceClock.uptime_s`). Between samples the clock is
 extrapolated with the measured rate of the autopilot clock against ``time.monotonic`` (1.0 for a
 real autopilot, the speed-up for SITL). The output never runs backwards: a reboot of the autopilot
 (time_boot_ms jumping back) shifts an offset instead.
@@ -38,6 +40,14 @@ class ServiceClock:
         self._ap_mono = 0.0  # monotonic time of that sample
         self._rate = 1.0
         self._rate_ref: tuple[float, float] | None = None  # (ap_s, mono) at the window start
+
+    def uptime_s(self) -> float:
+        """Monotonic seconds since this clock was made (our own time since boot)."""
+        return self._mono() - self._mono0
+
+    def boot_ms(self) -> int:
+        """Our uptime in milliseconds, wrapped to 32 bits (the time_boot_ms we send)."""
+        return int(self.uptime_s() * 1000.0) & 0xFFFFFFFF
 
     @property
     def rate(self) -> float:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from companiond.service.clock import ServiceClock
+from companiond.adapters.clock import ServiceClock
 from companiond.testing import FakeClock
 
 

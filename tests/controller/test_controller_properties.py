@@ -4,8 +4,9 @@ Hypothesis drives a :class:`Controller` with streams of HEARTBEAT, RC_CHANNELS (
 0 / 65535 / out-of-range PWM), RC failsafe reports, ATTITUDE / LOCAL_POSITION_NED (NaN, inf,
 1e308), camera frames (any index) and detector results (NaN / inf / negative range, any bearing,
 any capture time), mixed with healthy inputs so that every state is reached, and checks every
-``tick``. The oracles (manual, hold, attitude-stale) are computed here from the inputs alone, from
-the rules of interfaces.md C and docs/control.md, not from the Controller's internals.
+control step (every event that ran one). The oracles (manual, hold, attitude-stale) are computed
+here from the inputs alone, from the rules of docs/daemon.md and docs/control.md, not from the
+Controller's internals.
 """
 
 from __future__ import annotations
@@ -18,13 +19,27 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from companiond.config import Config
+from companiond.controller import (
+    Attitude,
+    AutopilotHeartbeat,
+    AutopilotText,
+    CameraFrame,
+    Controller,
+    Decision,
+    Detection,
+    Event,
+    LocalPosition,
+    LogRecord,
+    RcInput,
+    Setpoint,
+    Tick,
+)
 from companiond.core.types import InspectState, PoleObservation
-from companiond.service.controller import Controller, TickOutput
 from tests.service.conftest import make_config
 
 GUIDED, LOITER = 4, 5
 MAV_STATE_CRITICAL = 5
-ATTITUDE_STALE_S = 0.5  # interfaces: the body command cannot be rotated without a fresh yaw
+ATTITUDE_STALE_S = 0.5  # the heading-frame command cannot be rotated without a fresh yaw
 EPS = 1e-9  # m/s, rad/s: float slack on the bounds (the law's outputs are a few ulps off)
 
 INF, NAN = math.inf, math.nan
@@ -153,7 +168,7 @@ dt_any = st.one_of(dt_forward, st.floats(-5.0, 5.0))
 
 
 class Oracle:
-    """What the inputs alone imply, from interfaces.md C / docs/control.md (no Controller state)."""
+    """What the inputs alone imply, from docs/daemon.md / docs/control.md (no Controller state)."""
 
     def __init__(self, cfg: Config) -> None:
         self.cfg = cfg
@@ -187,6 +202,15 @@ class Oracle:
                 pwm = self._pwm(chancount, channels, sw.channel)
                 self.switch_on = pwm is not None and pwm >= sw.on_above_us
 
+    def heartbeat(self, t: float, mode: int, status: int) -> None:
+        """A HEARTBEAT; switching into an offboard mode, healthy, ends a reported RC failsafe."""
+        into_offboard = (self.hb_t is None or mode != self.mode) and (
+            mode in self.cfg.mavlink.offboard_modes
+        )
+        if into_offboard and status != MAV_STATE_CRITICAL:
+            self.rc_failsafe = False
+        self.hb_t, self.mode, self.status = t, mode, status
+
     def hb_fresh(self, t: float) -> bool:
         return self.hb_t is not None and t - self.hb_t <= self.cfg.mavlink.heartbeat_timeout_s
 
@@ -209,8 +233,10 @@ def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
 
 
-def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: bool) -> None:
-    """Every invariant of one tick; ``oracles`` False skips those that need a forward clock."""
+def check_step(
+    cfg: Config, out: Decision, sent: list[Setpoint], oracle: Oracle, t: float, oracles: bool
+) -> None:
+    """Every invariant of one step; ``oracles`` False skips those that need a forward clock."""
     c = cfg.control
     h_bound = c.max_horizontal_speed_m_s + c.pushout_max_m_s + EPS
     v_bound = c.max_vertical_speed_m_s + EPS
@@ -218,15 +244,16 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
 
     assert out.mode in ("manual", "inspect")
     assert (out.mode == "manual") == (out.state is InspectState.MANUAL)
+    assert len(sent) <= 1
+    sp = sent[0].values if sent else None
     if out.mode == "manual":
-        assert out.command is None and out.setpoint_ned is None
+        assert out.command is None and sp is None
     cmd = out.command
     if cmd is not None:
         assert _finite(cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s), cmd
         assert math.hypot(cmd.vx_m_s, cmd.vy_m_s) <= h_bound, cmd
         assert abs(cmd.vz_m_s) <= v_bound, cmd
         assert abs(cmd.yaw_rate_rad_s) <= w_bound, cmd
-    sp = out.setpoint_ned
     if sp is not None:
         assert cmd is not None
         vn, ve, vd, w = sp
@@ -242,7 +269,7 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
     event(f"state {out.state.short}, sent {sp is not None}")  # --hypothesis-show-statistics
 
     if oracle.must_be_manual(t):
-        assert out.mode == "manual" and out.setpoint_ned is None and cmd is None
+        assert out.mode == "manual" and sp is None and cmd is None
     if cmd is not None and oracle.attitude_stale(t):
         assert (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s) == (0.0, 0.0, 0.0, 0.0)
     if cmd is not None and oracle.rc_hold(t):
@@ -255,7 +282,7 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
                 # only the push-out remains: outward along the pole direction, within its limits
                 assert min(c.pushout_min_m_s, c.pushout_max_m_s) - EPS <= speed
                 assert speed <= c.pushout_max_m_s + EPS
-                pole = out.core.pole if out.core is not None else None
+                pole = out.pole
                 assert pole is not None
                 px, py = math.cos(pole.bearing_rad), math.sin(pole.bearing_rad)
                 radial = cmd.vx_m_s * px + cmd.vy_m_s * py
@@ -268,42 +295,53 @@ def check_tick(cfg: Config, out: TickOutput, oracle: Oracle, t: float, oracles: 
 
 def run_stream(
     cfg: Config, stream: list[Step], oracles: bool, pole: tuple[float, float] = (4.0, 0.0)
-) -> list[TickOutput]:
-    """Feed ``stream`` to a fresh Controller, checking every tick (``pole``: the stream's pole)."""
+) -> list[Decision]:
+    """Feed ``stream`` to a fresh Controller, checking every step (``pole``: the stream's pole);
+    returns the decision after each batch's tick."""
     ctl = Controller(cfg)
     oracle = Oracle(cfg)
     t = 1000.0
-    outs = []
+    decisions = []
+
+    def feed(ev: Event) -> None:
+        outs = ctl.handle(ev)
+        if any(isinstance(o, LogRecord) and o.event == "tick" for o in outs):
+            assert ctl.last_decision is not None
+            sent = [o for o in outs if isinstance(o, Setpoint)]
+            check_step(cfg, ctl.last_decision, sent, oracle, ev.time_s, oracles)
+
     for s in stream:
         t += s.dt_s
         if s.hb is not None:
-            ctl.on_heartbeat(t, s.hb[0], 129, s.hb[1])
-            oracle.hb_t, oracle.mode, oracle.status = t, s.hb[0], s.hb[1]
+            oracle.heartbeat(t, s.hb[0], s.hb[1])
+            feed(AutopilotHeartbeat(t, s.hb[0], True, s.hb[1] == MAV_STATE_CRITICAL))
         if s.rc is not None:
-            ctl.on_rc_channels(t, s.rc[0], s.rc[1], 255)
             oracle.rc(t, s.rc[0], s.rc[1])
+            feed(RcInput(t, s.rc[0], tuple(s.rc[1]), 255))
         if s.rc_failsafe is not None:
-            ctl.on_rc_failsafe(t, s.rc_failsafe)
             oracle.rc_failsafe = s.rc_failsafe
+            text = "Radio Failsafe" if s.rc_failsafe else "Radio Failsafe Cleared"
+            feed(AutopilotText(t, 2, text))
         if s.att is not None:
-            ctl.on_attitude(t, *s.att)
             if _finite(*s.att):
                 oracle.att_t = t
+            feed(Attitude(t, *s.att))
         if s.lpos is not None:
-            ctl.on_local_position(t, *s.lpos)
+            feed(LocalPosition(t, *s.lpos))
         for cam in s.cams:
-            ctl.on_camera_frame(t, cam)
+            feed(CameraFrame(t, cam, t))
         if s.obs is not None:
             when, detected, range_m, bearing_rad = s.obs
             obs_t = t if when in ("now", "pole") else float(when)  # type: ignore[arg-type]
             if when == "pole":
                 range_m, bearing_rad = pole[0] + range_m, pole[1] + bearing_rad
             obs = PoleObservation(obs_t, detected, range_m, bearing_rad, None, 400, 0.9)
-            ctl.on_observation(t, obs, s.latency_ms)
-        out = ctl.tick(t)
-        check_tick(cfg, out, oracle, t, oracles)
-        outs.append(out)
-    return outs
+            frame_t = t - s.latency_ms / 1000.0 if math.isfinite(s.latency_ms) else s.latency_ms
+            feed(Detection(t, obs, frame_t))
+        feed(Tick(t))
+        assert ctl.last_decision is not None
+        decisions.append(ctl.last_decision)
+    return decisions
 
 
 FAST = settings(

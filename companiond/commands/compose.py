@@ -1,0 +1,91 @@
+"""Where the program is composed: the configured camera source (and what it needs) is built here.
+
+``service.camera_source.kind`` picks the source:
+
+- ``realsense``: the flight cameras (:mod:`companiond.adapters.realsense`, the optional
+  ``companiond[realsense]`` extra);
+- ``replay``: a recording, at its recorded pacing;
+- ``scene``: the simulator renders every frame from the pose the autopilot reports (SITL against
+  any autopilot, simulated or ArduPilot's);
+- ``synthetic``: a few pre-rendered noisy frame sets of a static scene at a fixed pose (bench,
+  tests).
+
+The flight path loads the simulator only for the two kinds that render.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from companiond.adapters.cameras import (
+    CameraSource,
+    Clock,
+    PoseProvider,
+    ReplayCameraSource,
+    SyntheticCameraSource,
+)
+from companiond.config import Config
+from companiond.core.types import VehicleState
+from companiond.errors import UsageError
+
+# the synthetic source's fixed pose: 3 m south of the default scene's pole, facing it, 3 m up
+SYNTHETIC_POSE = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cycles through
+KEY = "service.camera_source"
+
+
+def camera_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) -> CameraSource:
+    """The camera source the config names; a :class:`UsageError` names the key when it cannot."""
+    src = cfg.service.camera_source
+    n = len(cfg.perception.cameras)
+    if src.kind == "replay":
+        if src.path is None:
+            raise UsageError(f"{KEY}.path: a replay source needs a recording")
+        return ReplayCameraSource(src.path, n, clock)
+    if src.kind == "realsense":
+        try:
+            mod = importlib.import_module("companiond.adapters.realsense")
+        except ImportError as exc:
+            raise UsageError(
+                f"{KEY}.kind: realsense is not available here ({exc}); install "
+                "companiond[realsense], or use synthetic, replay or scene"
+            ) from None
+        source: CameraSource = mod.make_source(cfg, clock)
+        return source
+    if src.kind == "scene":
+        from companiond.sim.scene_camera import make_scene_source
+
+        scene_source: CameraSource = make_scene_source(cfg, clock, pose_provider)
+        return scene_source
+    return synthetic_source(cfg, clock)
+
+
+def synthetic_source(cfg: Config, clock: Clock) -> SyntheticCameraSource:
+    """Noisy renders of the configured scene (or the default one) at :data:`SYNTHETIC_POSE`."""
+    from companiond.sim import render as simrender
+    from companiond.sim.scenario import load_scene
+    from companiond.sim.scene import Scene
+
+    src = cfg.service.camera_source
+    scene = Scene() if src.path is None else load_scene(Path(src.path))
+    renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
+    noise = simrender.DepthNoise()
+    rng = np.random.default_rng(src.seed)
+    v = SYNTHETIC_POSE
+
+    def render_variant(k: int) -> list[npt.NDArray[np.uint16]]:
+        frames = simrender.render_rig(
+            scene, cfg.perception, v.north_m, v.east_m, v.down_m, v.roll_rad, v.pitch_rad,
+            v.yaw_rad, 0.0, rng, noise, renderers, k,
+        )  # fmt: skip
+        return [f.depth for f in frames]
+
+    variants = [render_variant(k) for k in range(SYNTHETIC_VARIANTS)]
+    n = len(cfg.perception.cameras)
+    return SyntheticCameraSource(
+        n, lambda k: variants[k % len(variants)], clock, src.rate_hz, src.latency_s
+    )
