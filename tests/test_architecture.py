@@ -1,26 +1,28 @@
-"""The package layering (house rule 1), checked on the source with ``ast``, never by importing it.
+"""The package layering, checked on the source with ``ast``, never by importing it.
 
-Rules, each a test below:
+Each package of ``companiond`` may import only the packages below it (any scope: module level,
+inside functions, under ``if TYPE_CHECKING:``, or through ``importlib.import_module("...")`` /
+``__import__("...")`` with a literal name). :data:`ALLOWED` is the table, one row per package;
+docs/architecture.md draws it:
 
-1. ``companiond/core`` and ``companiond/config`` import nothing from ``companiond.adapters``,
-   ``companiond.service``, ``companiond.sim``, ``companiond.tools``, ``companiond.commands`` or
-   ``companiond.testing``, at any scope (module level, inside functions, under
-   ``if TYPE_CHECKING:``, or through ``importlib.import_module("...")`` / ``__import__("...")``
-   with a literal name).
-2. ``companiond/core`` and ``companiond/config`` are pure: they do not import ``asyncio``,
-   ``socket``, ``selectors``, ``ssl``, ``subprocess`` or ``threading``, and do not reference a
-   clock: ``time.time``, ``time.monotonic``, ``time.perf_counter``, ``time.process_time`` (and
-   their ``_ns`` forms), ``time.clock_gettime``, ``time.sleep``, ``datetime.now``,
-   ``datetime.utcnow``, ``datetime.today``, ``date.today``. Aliases are followed (``import time
-   as t; t.monotonic()``, ``from datetime import datetime as D; D.now()``), importing such a
-   function by name (``from time import monotonic``) is itself a violation, and a bare reference
-   (``clock=time.monotonic``) counts as much as a call: time is passed in.
-3. ``companiond/adapters`` does not import ``companiond.service``, ``companiond.commands`` or
-   ``companiond.tools`` (any scope).
-4. ``companiond/service`` does not import ``companiond.commands`` or ``companiond.tools`` (any
-   scope). It may import ``companiond.sim`` only lazily, i.e. inside a function body (the
-   camera-source factory that builds the scene-rendering source), never at module or class level;
-   an ``if TYPE_CHECKING:`` import at module level is module level and is not allowed either.
+    cli         -> commands and everything below
+    commands    -> tools, service, sim, testing, adapters, controller, core, config, errors
+    tools       -> service, sim, testing, adapters, controller, core, config, errors
+    service     -> adapters, controller, core, config, errors
+    sim         -> testing, adapters, controller, core, config, errors
+    testing     -> adapters, controller, core, config, errors
+    adapters    -> controller, core, config, errors
+    controller  -> core, config, errors
+    core        -> config, errors
+    config      -> errors
+    errors      -> nothing
+
+The pure layers (``core``, ``config``, ``controller``) also import no I/O or concurrency module
+(``asyncio``, ``socket``, ``selectors``, ``ssl``, ``subprocess``, ``threading``) and reference no
+clock (``time.time``, ``time.monotonic``, ``time.perf_counter``, ..., ``datetime.now``,
+``date.today``; aliases followed, a by-name import counts, a bare reference counts as a call):
+time is passed in. MAVLink is encoded and decoded only in ``adapters/mavlink``: nowhere else calls
+a pymavlink ``*_send``/``*_encode`` method or writes a SET_POSITION_TARGET type mask as a literal.
 
 Relative imports are resolved against the importing module. The checker itself is tested on
 synthetic sources so that a rule that can never fire would fail here.
@@ -230,64 +232,128 @@ def _report(refs: list[ImportRef]) -> str:
 
 # -- the rules on the real tree --------------------------------------------------------------------
 
+_BASE = ("errors", "config")
+ALLOWED: dict[str, tuple[str, ...]] = {
+    "errors": (),
+    "config": ("errors",),
+    "core": _BASE,
+    "controller": ("core", *_BASE),
+    "adapters": ("controller", "core", *_BASE),
+    "testing": ("adapters", "controller", "core", *_BASE),
+    "sim": ("testing", "adapters", "controller", "core", *_BASE),
+    "service": ("adapters", "controller", "core", *_BASE),
+    "tools": ("service", "sim", "testing", "adapters", "controller", "core", *_BASE),
+    "commands": ("tools", "service", "sim", "testing", "adapters", "controller", "core", *_BASE),
+    "cli": ("commands", "tools", "service", "sim", "testing", "adapters", "controller", "core",
+            *_BASE),
+}  # fmt: skip
+PURE = ("core", "config", "controller")
+_ROOT_MODULES = {"__init__": "cli", "__main__": "cli", "cli": "cli", "errors": "errors"}
+
+
+def package_of(path: Path) -> str:
+    """The row of :data:`ALLOWED` a file belongs to (its first folder, or its root module)."""
+    rel = path.relative_to(PKG)
+    if len(rel.parts) == 1:
+        return _ROOT_MODULES[rel.stem]
+    return rel.parts[0]
+
+
+def every_module() -> list[Path]:
+    """Every ``.py`` file of the package."""
+    return sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def layer_violations(path: Path, refs: list[ImportRef]) -> list[ImportRef]:
+    """Imports of ``companiond`` packages that the file's row does not allow."""
+    own = package_of(path)
+    allowed = {own, *ALLOWED[own]}
+    bad = []
+    for r in refs:
+        parts = r.target.split(".")
+        if parts[0] != "companiond" or len(parts) == 1:
+            continue
+        target = parts[1]
+        if target in ("__version__",):
+            continue  # the version lives in the package root
+        if target not in allowed:
+            bad.append(r)
+    return bad
+
 
 def test_tree_is_found() -> None:
-    """The walker sees the layers' modules (an empty glob would make every rule pass vacuously)."""
-    for sub, must in (
-        ("core", "core/flight.py"),
-        ("config", "config/schema.py"),
-        ("adapters", "adapters/cameras.py"),
-        ("service", "service/controller.py"),
-    ):
-        assert PKG / must in package_files(sub)
+    """The walker sees every package of the table (an empty glob would pass vacuously)."""
+    found = {package_of(p) for p in every_module()}
+    assert found == set(ALLOWED), f"packages without a row, or rows without a package: {found}"
     assert len(package_files("core", "config")) >= 10
 
 
-@pytest.mark.parametrize("sub", ["core", "config"])
-def test_pure_layers_import_no_upper_layer(sub: str) -> None:
-    """core and config import nothing from adapters/service/sim/tools/commands/testing."""
-    bad = [r for r in imports_of(sub) if _matches(r.target, UPPER_LAYERS)]
-    assert not bad, "upward imports:\n" + _report(bad)
+def test_every_package_imports_only_what_is_below_it() -> None:
+    """Every module of every package imports only the packages its row of ALLOWED names."""
+    bad: list[ImportRef] = []
+    for path in every_module():
+        mod, is_pkg = module_name(path)
+        refs = collect_imports(path.read_text(encoding="utf-8"), path, mod, is_pkg)
+        bad.extend(layer_violations(path, refs))
+    assert not bad, "imports against the layering:\n" + _report(bad)
 
 
-@pytest.mark.parametrize("sub", ["core", "config"])
+@pytest.mark.parametrize("sub", PURE)
 def test_pure_layers_import_no_io_modules(sub: str) -> None:
-    """core and config import no asyncio, socket or other I/O and concurrency modules."""
+    """core, config and controller import no asyncio, socket or other I/O/concurrency modules."""
     bad = [r for r in imports_of(sub) if _matches(r.target, IMPURE_MODULES)]
     assert not bad, "I/O imports in a pure layer:\n" + _report(bad)
 
 
-@pytest.mark.parametrize("sub", ["core", "config"])
+@pytest.mark.parametrize("sub", PURE)
 def test_pure_layers_read_no_clock(sub: str) -> None:
-    """core and config never reference time.time/monotonic/..., datetime.now or date.today."""
+    """core, config and controller never reference time.time/monotonic/..., datetime.now."""
     bad: list[str] = []
     for path in package_files(sub):
         bad.extend(clock_reads(path.read_text(encoding="utf-8"), path))
     assert not bad, "clock reads in a pure layer:\n" + "\n".join(bad)
 
 
-def test_adapters_do_not_import_service_commands_tools() -> None:
-    """adapters import nothing from service, commands or tools, at any scope."""
-    forbidden = ("companiond.service", "companiond.commands", "companiond.tools")
-    bad = [r for r in imports_of("adapters") if _matches(r.target, forbidden)]
-    assert not bad, "adapters import upward:\n" + _report(bad)
+_MAVLINK_HOME = PKG / "adapters" / "mavlink"
+# SET_POSITION_TARGET_LOCAL_NED type masks people copy by hand (velocity + yaw rate and friends)
+_MASK_LITERALS = {0x05C7, 0x0DC7, 0x0DF8, 0x09F8, 0x0FF8, 0x0BC7}
 
 
-def test_service_does_not_import_commands_tools() -> None:
-    """service imports nothing from commands or tools, at any scope."""
-    forbidden = ("companiond.commands", "companiond.tools")
-    bad = [r for r in imports_of("service") if _matches(r.target, forbidden)]
-    assert not bad, "service imports upward:\n" + _report(bad)
+def mavlink_by_hand(source: str, path: Path) -> list[str]:
+    """Hand-made MAVLink in ``source``: a pymavlink ``*_send``/``*_encode`` call, or a literal
+    SET_POSITION_TARGET type mask written in hexadecimal."""
+    tree = ast.parse(source, filename=str(path))
+    rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            name = node.func.attr
+            base = node.func.value
+            on_mav = (isinstance(base, ast.Attribute) and base.attr == "mav") or (
+                isinstance(base, ast.Name) and base.id in ("mav", "mavlink2", "mavutil")
+            )
+            if on_mav and (name.endswith("_send") or name.endswith("_encode")):
+                found.append(f"{rel}:{node.lineno}: {ast.unparse(node.func)}")
+        if (
+            isinstance(node, ast.Constant)
+            and type(node.value) is int
+            and node.value in _MASK_LITERALS
+        ):
+            seg = ast.get_source_segment(source, node) or ""
+            if seg.lower().startswith("0x"):
+                found.append(f"{rel}:{node.lineno}: {seg}")
+    return found
 
 
-def test_service_imports_sim_only_lazily() -> None:
-    """service imports companiond.sim only inside a function (the camera-source factory)."""
-    bad = [
-        r
-        for r in imports_of("service")
-        if _matches(r.target, ("companiond.sim",)) and not r.in_function
-    ]
-    assert not bad, "module-level sim imports in service:\n" + _report(bad)
+def test_mavlink_is_encoded_only_in_the_mavlink_adapter() -> None:
+    """Outside adapters/mavlink no module encodes MAVLink by hand (``mav.x_send(...)``,
+    ``mav.x_encode(...)``) or writes a type mask as a literal: the codec and pymavlink do."""
+    bad: list[str] = []
+    for path in every_module():
+        if path.is_relative_to(_MAVLINK_HOME):
+            continue
+        bad.extend(mavlink_by_hand(path.read_text(encoding="utf-8"), path))
+    assert not bad, "MAVLink by hand outside adapters/mavlink:\n" + "\n".join(bad)
 
 
 # -- the checker can fail ------------------------------------------------------------------------
@@ -295,8 +361,9 @@ def test_service_imports_sim_only_lazily() -> None:
 _FAKE = ROOT / "companiond" / "service" / "fake.py"
 
 
-def test_checker_flags_module_level_and_allows_function_level_sim_import() -> None:
-    """A module-level sim import is flagged at module level; one inside a def is function level."""
+def test_checker_sees_every_scope_of_an_import() -> None:
+    """Module-level, TYPE_CHECKING and function-level imports are all collected, with their scope,
+    and each is a violation where the table forbids it."""
     src = (
         "from typing import TYPE_CHECKING\n"
         "from companiond.sim.scene import Scene\n"
@@ -312,6 +379,7 @@ def test_checker_flags_module_level_and_allows_function_level_sim_import() -> No
         if _matches(r.target, ("companiond.sim",))
     ]
     assert [(r.lineno, r.in_function) for r in refs] == [(2, False), (4, False), (6, True)]
+    assert len(layer_violations(_FAKE, refs)) == 3  # service may not import sim at any scope
 
 
 def test_checker_resolves_relative_and_dynamic_imports() -> None:
@@ -337,8 +405,9 @@ def test_checker_resolves_relative_and_dynamic_imports() -> None:
     # from the core package itself one level up is companiond
     refs2 = collect_imports("from ..service import x\n", _FAKE, "companiond.core", is_pkg=True)
     assert [r.target for r in refs2] == ["companiond.service.x"]
-    assert _matches("companiond.service.x", UPPER_LAYERS)
     assert not _matches("companiond.services_extra", ("companiond.service",))
+    core_file = PKG / "core" / "x.py"
+    assert [r.target for r in layer_violations(core_file, refs2)] == ["companiond.service.x"]
 
 
 def test_checker_flags_clock_reads_through_aliases() -> None:
@@ -360,3 +429,18 @@ def test_checker_flags_clock_reads_through_aliases() -> None:
     found = clock_reads(src, _FAKE)
     lines = sorted(int(s.split(":")[1]) for s in found)
     assert lines == [5, 6, 7, 8, 9, 10]
+
+
+def test_checker_flags_mavlink_by_hand() -> None:
+    """``mav.heartbeat_send``, ``self.endpoint.mav.x_send`` and a hex type mask are flagged; a
+    decimal 1479 elsewhere (a count, not a mask) and a codec call are not."""
+    src = (
+        "def f(self, mav, codec):\n"
+        "    mav.heartbeat_send(18, 8, 0, 0, 4)\n"
+        "    self.endpoint.mav.statustext_send(4, b'x')\n"
+        "    mask = 0x05C7\n"
+        "    n = 1479\n"
+        "    codec.message(1, 2)\n"
+    )
+    found = mavlink_by_hand(src, _FAKE)
+    assert [int(x.split(":")[1]) for x in found] == [2, 3, 4]

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companiond.config import Config
 from companiond.core.types import VehicleState
@@ -46,6 +47,16 @@ from companiond.sim.scenario import Scenario
 from companiond.sim.vehicle import ContactMonitor, horizontal_range_m
 
 GCS_SYSID = 255
+# position and yaw only: ignore velocity, acceleration and yaw rate
+TYPE_MASK_POSITION_YAW = (
+    mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
 GCS_COMPID = 190
 ARM_TIMEOUT_S = 180.0  # of autopilot time
 FORCE_ARM_MAGIC = 0.0  # a plain arm request (ArduPilot's 21196 would skip its checks: never)
@@ -107,22 +118,57 @@ class GcsLink:
     def command(self, command: int, *params: float) -> None:
         """COMMAND_LONG to the autopilot."""
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        self.endpoint.mav.command_long_send(*self.target, command, 0, *p)
+        fields = {f"param{i + 1}": float(v) for i, v in enumerate(p)}
+        self.endpoint.send(
+            mavlink2.MAVLink_command_long_message(
+                target_system=self.target[0],
+                target_component=self.target[1],
+                command=command,
+                confirmation=0,
+                **fields,
+            )
+        )
 
     def request_streams(self, hz: float = 20.0) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL for what the GCS needs, on this port."""
-        for msg_id in (32, 30, 65):  # LOCAL_POSITION_NED, ATTITUDE, RC_CHANNELS
-            self.command(511, float(msg_id), 1.0e6 / hz)
+        for msg_id in (
+            mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+            mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+            mavlink2.MAVLINK_MSG_ID_RC_CHANNELS,
+        ):
+            self.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1.0e6 / hz)
 
     def override(self, channels: list[int]) -> None:
         """RC_CHANNELS_OVERRIDE with 18 channels (0 = release)."""
         ch = (list(channels) + [0] * 18)[:18]
-        self.endpoint.mav.rc_channels_override_send(*self.target, *ch)
+        fields = {f"chan{i + 1}_raw": v for i, v in enumerate(ch)}
+        self.endpoint.send(
+            mavlink2.MAVLink_rc_channels_override_message(
+                target_system=self.target[0], target_component=self.target[1], **fields
+            )
+        )
 
     def position_target(self, n: float, e: float, d: float, yaw: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED with position and yaw (type_mask 0x09F8)."""
-        self.endpoint.mav.set_position_target_local_ned_send(
-            0, *self.target, 1, 0x09F8, n, e, d, 0, 0, 0, 0, 0, 0, yaw, 0
+        """SET_POSITION_TARGET_LOCAL_NED with position and yaw only."""
+        self.endpoint.send(
+            mavlink2.MAVLink_set_position_target_local_ned_message(
+                time_boot_ms=0,
+                target_system=self.target[0],
+                target_component=self.target[1],
+                coordinate_frame=mavlink2.MAV_FRAME_LOCAL_NED,
+                type_mask=TYPE_MASK_POSITION_YAW,
+                x=n,
+                y=e,
+                z=d,
+                vx=0.0,
+                vy=0.0,
+                vz=0.0,
+                afx=0.0,
+                afy=0.0,
+                afz=0.0,
+                yaw=yaw,
+                yaw_rate=0.0,
+            )
         )
 
 

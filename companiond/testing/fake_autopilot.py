@@ -169,11 +169,13 @@ class FakeAutopilot:
                 self.ignore_interval_requests -= 1
                 return
             self._set_interval(int(msg.param1), float(msg.param2))
-            self.endpoint.mav.command_ack_send(
-                msg.command,
-                mavlink2.MAV_RESULT_ACCEPTED,
-                target_system=msg.get_srcSystem(),
-                target_component=msg.get_srcComponent(),
+            self.endpoint.send(
+                mavlink2.MAVLink_command_ack_message(
+                    command=msg.command,
+                    result=mavlink2.MAV_RESULT_ACCEPTED,
+                    target_system=msg.get_srcSystem(),
+                    target_component=msg.get_srcComponent(),
+                )
             )
         if self.on_message is not None:
             self.on_message(msg)
@@ -221,39 +223,56 @@ class FakeAutopilot:
     def send_heartbeat(self) -> None:
         """One HEARTBEAT from ``state``."""
         s = self.state
-        self.endpoint.mav.heartbeat_send(
-            self.vehicle_type, self.autopilot_type, s.base_mode, s.custom_mode, s.system_status
+        self.endpoint.send(
+            mavlink2.MAVLink_heartbeat_message(
+                type=self.vehicle_type,
+                autopilot=self.autopilot_type,
+                base_mode=s.base_mode,
+                custom_mode=s.custom_mode,
+                system_status=s.system_status,
+                mavlink_version=3,
+            )
         )
 
     def send_rc_channels(self) -> None:
         """One RC_CHANNELS from ``state``."""
-        s = self.state
-        ch = (list(s.channels_us) + [0] * 18)[:18]
-        self.endpoint.mav.rc_channels_send(self.time_boot_ms(), s.chancount, *ch, s.rssi)
+        self.endpoint.send(self._rc_channels())
 
     def send_attitude(self) -> None:
         """One ATTITUDE from ``state``."""
         s = self.state
-        self.endpoint.mav.attitude_send(
-            self.time_boot_ms(),
-            s.roll_rad,
-            s.pitch_rad,
-            s.yaw_rad,
-            s.rollspeed_rad_s,
-            s.pitchspeed_rad_s,
-            s.yawspeed_rad_s,
+        self.endpoint.send(
+            mavlink2.MAVLink_attitude_message(
+                time_boot_ms=self.time_boot_ms(),
+                roll=s.roll_rad,
+                pitch=s.pitch_rad,
+                yaw=s.yaw_rad,
+                rollspeed=s.rollspeed_rad_s,
+                pitchspeed=s.pitchspeed_rad_s,
+                yawspeed=s.yawspeed_rad_s,
+            )
         )
 
     def send_local_position(self) -> None:
         """One LOCAL_POSITION_NED from ``state``."""
         s = self.state
-        self.endpoint.mav.local_position_ned_send(
-            self.time_boot_ms(), s.north_m, s.east_m, s.down_m, s.vn_m_s, s.ve_m_s, s.vd_m_s
+        self.endpoint.send(
+            mavlink2.MAVLink_local_position_ned_message(
+                time_boot_ms=self.time_boot_ms(),
+                x=s.north_m,
+                y=s.east_m,
+                z=s.down_m,
+                vx=s.vn_m_s,
+                vy=s.ve_m_s,
+                vz=s.vd_m_s,
+            )
         )
 
     def send_statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_CRITICAL) -> None:
         """One STATUSTEXT (e.g. ArduPilot's "Radio Failsafe")."""
-        self.endpoint.mav.statustext_send(severity, text.encode()[:50])
+        self.endpoint.send(
+            mavlink2.MAVLink_statustext_message(severity=severity, text=text.encode()[:50])
+        )
 
     def send_raw(self, data: bytes) -> None:
         """Bytes as they are: garbage, truncated or corrupted packets."""
@@ -261,10 +280,15 @@ class FakeAutopilot:
 
     def encode_rc_channels(self) -> bytes:
         """RC_CHANNELS from ``state`` packed (not sent), e.g. to corrupt it before send_raw."""
+        return bytes(self._rc_channels().pack(self.endpoint.mav))
+
+    def _rc_channels(self) -> Any:
         s = self.state
         ch = (list(s.channels_us) + [0] * 18)[:18]
-        msg = self.endpoint.mav.rc_channels_encode(self.time_boot_ms(), s.chancount, *ch, s.rssi)
-        return bytes(msg.pack(self.endpoint.mav))
+        fields = {f"chan{i + 1}_raw": v for i, v in enumerate(ch)}
+        return mavlink2.MAVLink_rc_channels_message(
+            time_boot_ms=self.time_boot_ms(), chancount=s.chancount, rssi=s.rssi, **fields
+        )
 
     def _send_stream(self, name: str) -> None:
         if name == "HEARTBEAT":

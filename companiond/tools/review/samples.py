@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from companiond.adapters.mavlink.codec import TYPE_MASK_VELOCITY_YAW_RATE
 from companiond.adapters.mavlink.tlog import TlogWriter
 from companiond.core import flight_metrics as fm
 from companiond.core.geometry import heading_to_ned_xy, wrap_pi
@@ -298,7 +299,7 @@ class _Run:
                         1,
                         1,
                         1,
-                        0x05C7,
+                        TYPE_MASK_VELOCITY_YAW_RATE,
                         0.0,
                         0.0,
                         0.0,
