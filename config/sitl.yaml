@@ -141,7 +141,7 @@ mavlink:
   own_component: 191             # our component id (MAV_COMP_ID_ONBOARD_COMPUTER) [1, 255]
   offboard_modes: [4]            # custom_mode values in which Inspect may run (ArduCopter GUIDED = 4;
                                  # PX4 OFFBOARD = 393216, main mode 6 << 16)
-  setpoint_rate_hz: 20.0         # SET_POSITION_TARGET_LOCAL_NED rate while in Inspect, Hz [2, 100]
+  setpoint_rate_hz: 20.0         # SET_POSITION_TARGET_LOCAL_NED stream in Inspect, Hz [2, 100]; extra ones only when the command changes by >= 0.05 m/s or 3 deg/s
   heartbeat_timeout_s: 2.0       # autopilot HEARTBEAT silence -> stop streaming, s (0, 30]
   clock: autopilot               # autopilot: pace timeouts on time_boot_ms (sped-up SITL); wall: wall clock
   streams:                       # requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz (0 = do not request)

@@ -41,7 +41,12 @@ class MavlinkConfig(Section):
         strict=False,
         description="custom_mode values that allow Inspect (Copter GUIDED = 4)",
     )
-    setpoint_rate_hz: float = Field(20.0, ge=2.0, le=100.0)
+    setpoint_rate_hz: float = Field(
+        20.0,
+        ge=2.0,
+        le=100.0,
+        description="setpoint stream in Inspect; extra ones only on a change that matters",
+    )
     heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=30.0)
     clock: Literal["autopilot", "wall"] = Field(
         "autopilot", description="pace timeouts on time_boot_ms (works with sped-up SITL) or wall"
