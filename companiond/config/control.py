@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -127,9 +128,79 @@ class SwitchConfig(Section):
     on_above_us: int = Field(1700, ge=800, le=2200)
 
 
-class RcConfig(Section):
-    """Secondary transmitter mapping (RC_CHANNELS -> StickRequest)."""
+RC_SOURCE_CHANNELS = {"crsf": 16, "sbus": 18}  # channels each serial protocol carries
 
+
+class JoystickButtonConfig(Section):
+    """One joystick button read as a channel: 2000 us pressed, 1000 us released."""
+
+    channel: int = Field(ge=1, le=18, description="1-based channel the button becomes")
+    button: str = Field(pattern=r"^(BTN|KEY)_[A-Z0-9_]+$", description="evdev key code, BTN_...")
+
+
+class JoystickConfig(Section):
+    """A radio in USB joystick mode (EdgeTX/OpenTX), read through evdev.
+
+    Channel i (1-based) is ``axes[i-1]``, scaled from the axis' own min..max to 1000..2000 us;
+    ``buttons`` add switch channels. Check the radio's axes with ``evtest``.
+    """
+
+    name: str | None = Field(
+        None, min_length=1, description="use the input device whose name contains this"
+    )
+    axes: tuple[str, ...] = Field(
+        ("ABS_X", "ABS_Y", "ABS_Z", "ABS_RX", "ABS_RY", "ABS_RZ", "ABS_THROTTLE", "ABS_RUDDER"),
+        min_length=1,
+        max_length=18,
+        strict=False,
+        description="evdev axis codes, channel 1 first",
+    )
+    buttons: tuple[JoystickButtonConfig, ...] = Field((), max_length=18, strict=False)
+    rate_hz: float = Field(
+        50.0, ge=5.0, le=500.0, description="frames per second while the sticks rest, Hz"
+    )
+
+    @model_validator(mode="after")
+    def _names(self) -> JoystickConfig:
+        for i, axis in enumerate(self.axes):
+            if not re.fullmatch(r"ABS_[A-Z0-9_]+", axis):
+                raise ValueError(f"axes[{i}]: {axis!r} is not an evdev axis code (ABS_...)")
+        chans = [b.channel for b in self.buttons]
+        dup = sorted({c for c in chans if chans.count(c) > 1})
+        if dup:
+            raise ValueError(f"buttons: channel(s) {dup} given more than once")
+        clash = sorted(c for c in chans if c <= len(self.axes))
+        if clash:
+            raise ValueError(
+                f"buttons: channel(s) {clash} are already axes (axes give channels "
+                f"1-{len(self.axes)})"
+            )
+        return self
+
+
+class RcConfig(Section):
+    """The secondary (inspect) transmitter: where its channels come from and how they map.
+
+    ``source: mavlink`` reads the autopilot's RC_CHANNELS (the inspect transmitter bound to the
+    autopilot's receiver). ``crsf``/``sbus`` read a receiver wired to the companion's serial port
+    ``device``; ``joystick`` reads a radio in USB joystick mode. With a companion-side source the
+    autopilot's RC_CHANNELS belong to the master transmitter and are not used for sticks.
+    """
+
+    source: Literal["mavlink", "crsf", "sbus", "joystick"] = "mavlink"
+    device: str | None = Field(
+        None, min_length=1, description="serial port (crsf, sbus) or evdev node (joystick)"
+    )
+    baud: int | None = Field(
+        None, ge=9600, le=4_000_000, description="serial baud; null: 420000 crsf, 100000 sbus"
+    )
+    reopen_backoff_s: float = Field(
+        0.5, gt=0.0, le=10.0, description="first retry after the device fails or vanishes, s"
+    )
+    reopen_backoff_max_s: float = Field(
+        5.0, gt=0.0, le=60.0, description="retries double up to this, s"
+    )
+    joystick: JoystickConfig = JoystickConfig()
     roll: ChannelConfig = ChannelConfig(channel=1)
     pitch: ChannelConfig = ChannelConfig(channel=2, reversed=True)
     throttle: ChannelConfig = ChannelConfig(channel=3)
@@ -137,3 +208,47 @@ class RcConfig(Section):
     inspect_switch: SwitchConfig | None = SwitchConfig(channel=7)
     stick_deadband: float = Field(0.05, ge=0.0, le=0.5, description="fraction of half-travel")
     stale_timeout_s: float = Field(0.5, gt=0.0, le=5.0)
+
+    def mapped_channels(self) -> dict[str, int]:
+        """The channel each mapped function reads, e.g. {"roll": 1, ..., "inspect_switch": 7}."""
+        out = {n: getattr(self, n).channel for n in ("roll", "pitch", "throttle", "yaw")}
+        if self.inspect_switch is not None:
+            out["inspect_switch"] = self.inspect_switch.channel
+        return out
+
+    @model_validator(mode="after")
+    def _source_fits(self) -> RcConfig:
+        src = self.source
+        if src in ("crsf", "sbus", "joystick") and self.device is None:
+            if src != "joystick":
+                raise ValueError(
+                    f"source {src} needs device: the receiver's serial port "
+                    "(e.g. /dev/ttyAMA0 or /dev/serial/by-id/...)"
+                )
+            if self.joystick.name is None:
+                raise ValueError(
+                    "source joystick needs device (/dev/input/by-id/...-event-joystick) "
+                    "or joystick.name"
+                )
+        if self.reopen_backoff_max_s < self.reopen_backoff_s:
+            raise ValueError(
+                f"reopen_backoff_max_s ({self.reopen_backoff_max_s}) must be >= "
+                f"reopen_backoff_s ({self.reopen_backoff_s})"
+            )
+        if src in RC_SOURCE_CHANNELS:
+            n = RC_SOURCE_CHANNELS[src]
+            for name, ch in self.mapped_channels().items():
+                if ch > n:
+                    raise ValueError(
+                        f"{name}.channel {ch} is beyond the {n} channels of source {src}"
+                    )
+        elif src == "joystick":
+            have = set(range(1, len(self.joystick.axes) + 1))
+            have |= {b.channel for b in self.joystick.buttons}
+            for name, ch in self.mapped_channels().items():
+                if ch not in have:
+                    raise ValueError(
+                        f"{name}.channel {ch} is neither a joystick axis (joystick.axes give "
+                        f"channels 1-{len(self.joystick.axes)}) nor in joystick.buttons"
+                    )
+        return self
