@@ -422,7 +422,7 @@ class UinputJoystick:
         ec = evdev.ecodes
         self._axis_codes = [int(ec.ecodes[a]) for a in axes]
         self._button_codes = {ch: int(ec.ecodes[b]) for ch, b in buttons}
-        caps = {
+        caps: dict[int, Any] = {
             ec.EV_ABS: [(c, evdev.AbsInfo(1024, 0, 2047, 0, 0, 0)) for c in self._axis_codes],
             ec.EV_KEY: list(self._button_codes.values()) or [ec.BTN_TRIGGER],
         }
