@@ -356,11 +356,14 @@ class FakeJoystick:
         with contextlib.suppress(OSError):
             os.write(self._pipe[1], b"!")
 
-    def push(self, events: Iterable[tuple[int, int, int]]) -> None:
-        """Queue raw (type, code, value) events (applied to the device state as they are)."""
+    def push(self, events: Iterable[tuple[int, int, int]], apply: bool = True) -> None:
+        """Queue raw (type, code, value) events; ``apply`` also moves the device state to them
+        (False: events that no longer tell the truth, as after a buffer overrun)."""
         ec = _ecodes()
         for t, c, v in events:
-            if t == ec.EV_ABS and c in self._values:
+            if not apply:
+                pass
+            elif t == ec.EV_ABS and c in self._values:
                 self._values[c] = v
             elif t == ec.EV_KEY:
                 (self._keys.add if v else self._keys.discard)(c)

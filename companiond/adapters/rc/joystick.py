@@ -155,7 +155,8 @@ class JoystickRcSource:
         self._values: dict[int, int] = {}
         self._pressed: set[int] = set()
         self._dropping = False
-        self._lost: BaseException | None = None
+        self._lost = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
         self._wake = asyncio.Event()
         self._closed = asyncio.Event()
         self._backoff_s = reopen_backoff_s
@@ -241,7 +242,6 @@ class JoystickRcSource:
             )
             return False
         self._dev = dev
-        self._lost = None
         self._dropping = False
         self.opens += 1
         self._event("rc_source_open", "info", path=dev.path, name=dev.name, axes=len(ranges))
@@ -285,9 +285,12 @@ class JoystickRcSource:
         except BlockingIOError:
             return
         except OSError as exc:  # ENODEV: unplugged
-            self._lost = exc
-            with contextlib.suppress(Exception):
-                asyncio.get_running_loop().remove_reader(dev.fileno())
+            self.counters.disconnects += 1
+            self._drop_device()
+            self._event(
+                "rc_source_lost", "warning", error=str(exc), retry_in_s=round(self._backoff_s, 3)
+            )
+            self._lost.set()
             self._wake.set()
 
     def frame(self) -> RcFrame:
@@ -306,18 +309,10 @@ class JoystickRcSource:
             await asyncio.wait_for(event.wait(), timeout_s)
 
     # -- RcSource ------------------------------------------------------------------------------
-    async def start(self) -> None:
-        """Resolve the axis and button names (a bad name raises) and try to open the device."""
-        self._ev = evdev_module().ecodes
-        self._axis_codes, self._button_channel = resolve_codes(self.axis_names, self.buttons)
-        self._closed.clear()
-        if self._dev is None:
-            self._open()
-
-    async def frames(self) -> AsyncIterator[RcFrame]:
-        """A frame per SYN_REPORT and at least every 1/rate_hz while the device is there."""
-        if self._ev is None:
-            raise RuntimeError("JoystickRcSource.frames() before start()")
+    async def _keep_open(self, retry_first: bool) -> None:
+        """Open the device, and reopen it with back-off whenever it is lost, until close()."""
+        if retry_first:  # start() just failed to open it
+            await self._wait(self._closed, self._backoff_s)
         while not self._closed.is_set():
             if self._dev is None:
                 if not self._open():
@@ -325,22 +320,37 @@ class JoystickRcSource:
                     self._backoff_s = min(2.0 * self._backoff_s, self.backoff_max_s)
                     continue
                 self._backoff_s = self.backoff_min_s
+            self._lost.clear()
+            closing = asyncio.ensure_future(self._closed.wait())
+            lost = asyncio.ensure_future(self._lost.wait())
+            try:
+                await asyncio.wait({closing, lost}, return_when=asyncio.FIRST_COMPLETED)
+            finally:
+                closing.cancel()
+                lost.cancel()
+            if not self._closed.is_set():
+                await self._wait(self._closed, self._backoff_s)
+
+    # -- RcSource ------------------------------------------------------------------------------
+    async def start(self) -> None:
+        """Resolve the axis and button names (a bad name raises) and start keeping the device
+        open (a missing device is retried and logged, never raised)."""
+        self._ev = evdev_module().ecodes
+        self._axis_codes, self._button_channel = resolve_codes(self.axis_names, self.buttons)
+        self._closed.clear()
+        failed = self._dev is None and not self._open()
+        if self._task is None:
+            self._task = asyncio.ensure_future(self._keep_open(failed))
+
+    async def frames(self) -> AsyncIterator[RcFrame]:
+        """A frame per SYN_REPORT and at least every 1/rate_hz while the device is there."""
+        if self._ev is None:
+            raise RuntimeError("JoystickRcSource.frames() before start()")
+        while not self._closed.is_set():
             await self._wait(self._wake, self.period_s)
             self._wake.clear()  # set again by an event while the consumer holds this frame
             if self._closed.is_set():
                 return
-            if self._lost is not None:
-                exc, self._lost = self._lost, None
-                self.counters.disconnects += 1
-                self._drop_device()
-                self._event(
-                    "rc_source_lost",
-                    "warning",
-                    error=str(exc),
-                    retry_in_s=round(self._backoff_s, 3),
-                )
-                await self._wait(self._closed, self._backoff_s)
-                continue
             if self._dev is not None:
                 yield self.frame()
 
@@ -348,4 +358,8 @@ class JoystickRcSource:
         """Release the device and end frames(); idempotent."""
         self._closed.set()
         self._wake.set()
+        if self._task is not None:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self._task
+            self._task = None
         self._drop_device()
