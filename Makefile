@@ -9,6 +9,7 @@ STAMP   := $(VENV)/.installed
 .PHONY: setup sysdeps sitl test lint typecheck pytest clean
 
 # open3d's wheel links against libusb and libgomp (Debian packages); install them when missing.
+# python-evdev (the rc extra) has no wheel: it builds against the kernel's input headers with gcc.
 sysdeps:
 	@if ! ldconfig -p | grep -q 'libusb-1.0.so.0' || ! ldconfig -p | grep -q 'libgomp.so.1'; then \
 	  if [ "$$(id -u)" = 0 ]; then \
@@ -17,12 +18,19 @@ sysdeps:
 	    echo "missing libusb-1.0-0/libgomp1: run 'sudo apt-get install libusb-1.0-0 libgomp1'" >&2; exit 1; \
 	  fi; \
 	fi
+	@if [ ! -f /usr/include/linux/input.h ] || ! command -v gcc >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq linux-libc-dev gcc; \
+	  else \
+	    echo "missing linux-libc-dev/gcc: run 'sudo apt-get install linux-libc-dev gcc'" >&2; exit 1; \
+	  fi; \
+	fi
 
 $(STAMP): pyproject.toml
 	$(MAKE) sysdeps
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -e '.[dev,rc]'
 	touch $(STAMP)
 
 setup: $(STAMP)

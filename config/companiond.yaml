@@ -41,9 +41,23 @@ control:
     sector_half_angle_deg: 25.0  # State 1 moves only within +-this of the nose (the rig sees +-30 deg),
                                  # other directions are held; deg [0, 180]
 
-rc:                              # the secondary (pilot's inspect) transmitter, read from RC_CHANNELS
+rc:                              # the secondary (pilot's inspect) transmitter
+  source: mavlink                # where its channels come from: mavlink (the autopilot's RC_CHANNELS) |
+                                 # crsf | sbus (a receiver on the companion's serial port `device`) |
+                                 # joystick (a radio in USB joystick mode). With crsf/sbus/joystick the
+                                 # autopilot's RC_CHANNELS are the master transmitter's, not used for sticks
+  device: null                   # crsf/sbus: serial port, e.g. /dev/serial/by-id/usb-FTDI_..-if00-port0;
+                                 # joystick: /dev/input/by-id/usb-..-event-joystick (or joystick.name)
+  baud: null                     # serial baud; null = 420000 (crsf, 8N1) / 100000 (sbus, 8E2), [9600, 4000000]
+  reopen_backoff_s: 0.5          # first retry after the device is missing, fails or vanishes, s (0, 10]
+  reopen_backoff_max_s: 5.0      # retries double up to this, s (0, 60], >= reopen_backoff_s
+  joystick:                      # source joystick: channel i = axes[i-1], axis min..max -> 1000..2000 us
+    name: null                   # with device null: the first input device whose name contains this
+    axes: [ABS_X, ABS_Y, ABS_Z, ABS_RX, ABS_RY, ABS_RZ, ABS_THROTTLE, ABS_RUDDER]  # evdev codes, 1-18 of them
+    buttons: []                  # extra switch channels: [{channel: 9, button: BTN_TRIGGER}], 2000 us pressed
+    rate_hz: 50.0                # frames per second while the sticks rest (events come only on change), Hz [5, 500]
   roll:                          # lateral stick -> body y velocity
-    channel: 1                   # 1-based RC_CHANNELS channel [1, 18]
+    channel: 1                   # 1-based channel [1, 18] (crsf: [1, 16])
     pwm_min: 1000                # PWM at full left/down, us [800, 2200]
     pwm_trim: 1500               # PWM at centre, us
     pwm_max: 2000                # PWM at full right/up, us
@@ -70,7 +84,7 @@ rc:                              # the secondary (pilot's inspect) transmitter, 
     channel: 7                   # [1, 18]
     on_above_us: 1700            # us [800, 2200]
   stick_deadband: 0.05           # fraction of half-travel around trim that reads as centred [0, 0.5]
-  stale_timeout_s: 0.5           # RC_CHANNELS older than this -> hold failsafe, s (0, 5]
+  stale_timeout_s: 0.5           # no RC frame (RC_CHANNELS or the receiver's) this long -> hold failsafe, s (0, 5]
 
 perception:
   camera_stale_timeout_s: 0.3    # a camera's newest frame older than this counts as no data, s (0, 5]
