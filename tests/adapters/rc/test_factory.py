@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from companiond.adapters.rc import make_rc_source
+from companiond.adapters.rc import RcSource, make_rc_source
 from companiond.adapters.rc.joystick import JoystickRcSource
 from companiond.adapters.rc.serial_source import SerialRcSource
 from companiond.config import Config, ConfigError, config_from_dict
@@ -48,6 +48,7 @@ def test_serial_sources_default_baud() -> None:
     assert isinstance(sbus, SerialRcSource) and sbus.baud == 100000
     assert isinstance(fast, SerialRcSource) and fast.baud == 921600
     assert crsf.description == "crsf /dev/ttyAMA0 420000 baud"
+    assert isinstance(crsf, RcSource)
 
 
 def test_joystick_source_from_config() -> None:
@@ -65,6 +66,7 @@ def test_joystick_source_from_config() -> None:
     assert isinstance(src, JoystickRcSource)
     assert src.name == "TX16S" and src.device is None and src.chancount == 7
     assert src.period_s == pytest.approx(0.01, abs=1e-12)
+    assert isinstance(src, RcSource)
 
 
 @pytest.mark.parametrize(
@@ -75,7 +77,10 @@ def test_joystick_source_from_config() -> None:
         ({"source": "joystick"}, "source joystick needs device"),
         ({"source": "ibus", "device": "/dev/x"}, "rc.source: Input should be"),
         ({"source": "crsf", "device": "/dev/x", "baud": 300}, "rc.baud"),
-        ({"source": "crsf", "device": "/dev/x", "yaw": {"channel": 17}}, "yaw.channel 17 is beyond"),
+        (
+            {"source": "crsf", "device": "/dev/x", "yaw": {"channel": 17}},
+            "yaw.channel 17 is beyond",
+        ),
         (
             {"source": "crsf", "device": "/dev/x", "inspect_switch": {"channel": 18}},
             "inspect_switch.channel 18 is beyond the 16 channels of source crsf",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import array
 import fcntl
 import os
+import platform
 import sys
 import termios
 from pathlib import Path
@@ -57,7 +58,10 @@ def test_crsf_frames_through_a_pty(tmp_path: Path) -> None:
     run(main())
 
 
-@pytest.mark.skipif(sys.platform != "linux", reason="termios2 read-back is Linux-only")
+@pytest.mark.skipif(
+    sys.platform != "linux" or platform.machine() not in ("x86_64", "aarch64"),
+    reason="the TCGETS2 ioctl number here is Linux x86-64/arm64's",
+)
 def test_crsf_port_really_runs_at_420000(tmp_path: Path) -> None:
     """The non-standard 420000 baud reaches the port (termios2 BOTHER read back)."""
 
