@@ -27,6 +27,7 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from companiond.adapters.mavlink import parse_connection
+    from companiond.adapters.rc import make_rc_source
     from companiond.commands.compose import camera_source
     from companiond.config import ConfigError, load_config
     from companiond.errors import CompaniondError
@@ -44,6 +45,7 @@ def main(args: argparse.Namespace) -> int:
             cfg,
             config_path=str(args.config),
             camera_source_factory=camera_source,
+            rc_source_factory=make_rc_source,
             log_directory=log_dir,
             dry_run=args.dry_run,
         )

@@ -9,7 +9,9 @@ socket: every event carries the service time. What it decides (docs/daemon.md):
 - **Mode gating.** Inspect is enabled while the autopilot's HEARTBEAT is fresh, its custom_mode is
   one of ``mavlink.offboard_modes`` and the inspect switch (if mapped) is on. The switch value is
   latched while RC is failed, so an RC failure inside Inspect holds instead of dropping out.
-- **RC** through :func:`companiond.core.rc.map_rc`. Failsafes ``rc_stale`` (no RC for
+- **RC** from the transmitter ``rc.source`` names (the autopilot's RC_CHANNELS, or a CRSF, SBUS
+  or joystick receiver on the companion) through :func:`companiond.core.rc.map_rc`. Failsafes
+  ``rc_stale`` (no RC for
   ``rc.stale_timeout_s``), ``rc_invalid`` (chancount 0 or a mapped channel invalid) and
   ``rc_failsafe`` (the autopilot's STATUSTEXT "Radio Failsafe", its HEARTBEAT critical, or the
   receiver's own failsafe) hold: a zero request goes through the law. A reported RC failsafe lasts
@@ -171,7 +173,9 @@ class Controller:
         self._rc: RcResult | None = None
         self._receiver_failsafe = False
         self._switch_latched = cfg.rc.inspect_switch is None
-        self._rc_origin: RcOrigin = "autopilot"
+        # rc.source picks the inspect transmitter: the autopilot's RC_CHANNELS, or a receiver on
+        # the companion (then RC_CHANNELS carry the master transmitter and fly nothing here)
+        self._rc_origin: RcOrigin = "autopilot" if cfg.rc.source == "mavlink" else "receiver"
         self._rc_failsafe_reported = False
         # the vehicle
         self._att: Attitude | None = None

@@ -14,6 +14,8 @@ simulator drives it) and does only I/O around it, under one ``asyncio.TaskGroup`
   frame per camera is kept;
 - **perception**: the detector in one executor thread on the newest frame set only (frames that
   arrive while it works replace each other); a stale camera is passed as None;
+- **rc**: with ``rc.source`` a receiver on the companion, its frames (the inspect transmitter);
+  the autopilot's RC_CHANNELS then carry only the master transmitter;
 - **stats**: ``link_stats`` every :data:`LINK_STATS_PERIOD_S` and a log flush.
 
 Exceptions in perception, cameras, control and logging are contained (counted, logged: see
@@ -39,9 +41,10 @@ from companiond.adapters.clock import ServiceClock
 from companiond.adapters.logs import SCHEMA, RunLog
 from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter, load_signing_key
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
+from companiond.adapters.rc import RcSource
 from companiond.adapters.systemd import SdNotifier
 from companiond.config import Config
-from companiond.controller.events import CameraFrame, Detection, Event, Tick
+from companiond.controller.events import CameraFrame, Detection, Event, RcInput, Tick
 from companiond.controller.outputs import LogRecord, Setpoint
 from companiond.core.types import DepthFrame, PoleObservation
 from companiond.service.containment import Containment
@@ -67,6 +70,8 @@ class DetectorLike(Protocol):
 
 # (config, service clock, the pose the autopilot reports) -> the configured camera source
 CameraSourceFactory = Callable[[Config, ServiceClock, PoseProvider], CameraSource]
+# (config, service clock, a log sink) -> the companion-side RC receiver, or None (rc.source mavlink)
+RcSourceFactory = Callable[[Config, ServiceClock, Callable[..., None]], RcSource | None]
 SetpointObserver = Callable[[Setpoint, float, int], None]
 
 
@@ -96,6 +101,8 @@ class Daemon:
         detector: DetectorLike | None = None,
         camera_source: CameraSource | None = None,
         camera_source_factory: CameraSourceFactory | None = None,
+        rc_source: RcSource | None = None,
+        rc_source_factory: RcSourceFactory | None = None,
         clock: ServiceClock | None = None,
         notifier: SdNotifier | None = None,
         log_directory: Path | None = None,
@@ -120,6 +127,8 @@ class Daemon:
         self._detector = detector
         self._camera_source = camera_source
         self._camera_source_factory = camera_source_factory
+        self._rc_source = rc_source
+        self._rc_source_factory = rc_source_factory
         self._log_directory = log_directory or cfg.service.log.directory
         self._force_exit = force_exit
         self._stop = asyncio.Event()
@@ -283,7 +292,32 @@ class Daemon:
             self._write(lambda log: log.flush())
 
     def _log_link_stats(self) -> None:
-        self._log("link_stats", **self.metrics.link_stats(self.endpoint, self.errors.counts))
+        fields = self.metrics.link_stats(self.endpoint, self.errors.counts)
+        if self._rc_source is not None:
+            fields["rc_receiver"] = self._rc_source.counters.as_dict()
+        self._log("link_stats", **fields)
+
+    def _rc_event(self, event: str, level: str, fields: Any) -> None:
+        """A receiver's own log events (rc_source_open, rc_source_lost, rc_link, ...)."""
+        self._log(event, level=level, **dict(fields))
+
+    async def _rc_loop(self, source: RcSource) -> None:
+        try:
+            async for fr in source.frames():
+                if self._stop.is_set():
+                    return
+                ev = RcInput(
+                    fr.t_s,
+                    fr.chancount,
+                    fr.channels_us,
+                    fr.rssi,
+                    origin="receiver",
+                    receiver_failsafe=fr.failsafe,
+                )
+                self._on_event(ev)
+        except Exception as exc:
+            # a receiver that dies: RC goes stale and the controller holds
+            self.errors.exception("rc", exc)
 
     async def _camera_loop(self, source: CameraSource) -> None:
         try:
@@ -377,7 +411,21 @@ class Daemon:
             except Exception as exc:
                 self.errors.exception("camera", exc)
                 source = None
+        await self._start_rc()
         return source
+
+    async def _start_rc(self) -> None:
+        if self._rc_source is None and self._rc_source_factory is not None:
+            try:
+                self._rc_source = self._rc_source_factory(self.cfg, self.clock, self._rc_event)
+            except Exception as exc:
+                self.errors.exception("rc", exc)  # no sticks: rc_stale holds in Inspect
+        if self._rc_source is not None:
+            try:
+                await self._rc_source.start()
+            except Exception as exc:
+                self.errors.exception("rc", exc)
+                self._rc_source = None
 
     def _detector_for(self, source: CameraSource | None) -> DetectorLike | None:
         if self._detector is not None or source is None:
@@ -417,9 +465,10 @@ class Daemon:
         finally:
             for sig in installed:
                 loop.remove_signal_handler(sig)
-            if source is not None:
-                with contextlib.suppress(Exception):
-                    await source.close()
+            for closing in (source, self._rc_source):
+                if closing is not None:
+                    with contextlib.suppress(Exception):
+                        await closing.close()
             self._log_link_stats()
             self._log(
                 "run_end",
@@ -447,6 +496,8 @@ class Daemon:
                 tg.create_task(self._control_loop(), name="control"),
                 tg.create_task(self._stats_loop(), name="stats"),
             ]
+            if self._rc_source is not None:
+                tasks.append(tg.create_task(self._rc_loop(self._rc_source), name="rc"))
             if source is not None:
                 tasks.append(tg.create_task(self._camera_loop(source), name="cameras"))
                 if detector is not None:
@@ -454,7 +505,8 @@ class Daemon:
             await self._stop.wait()
             self.notifier.stopping()
             self._frames_event.set()
-            if source is not None:
-                await source.close()
+            for closing in (source, self._rc_source):
+                if closing is not None:
+                    await closing.close()
             for task in tasks:
                 task.cancel()

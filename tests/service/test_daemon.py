@@ -14,6 +14,7 @@ import pytest
 from pymavlink import mavutil
 
 from companiond.adapters.clock import ServiceClock
+from companiond.adapters.rc import make_rc_source
 from companiond.config import Config
 from companiond.service.daemon import Daemon
 from companiond.testing import FakeAutopilot
@@ -51,7 +52,9 @@ async def service(
     clock = ServiceClock(cfg.mavlink.clock)
     det = detector if detector is not None else FixedDetector()
     source = blank_source(len(cfg.perception.cameras), clock)
-    daemon = Daemon(cfg, detector=det, camera_source=source, clock=clock)
+    daemon = Daemon(
+        cfg, detector=det, camera_source=source, clock=clock, rc_source_factory=make_rc_source
+    )
     task = asyncio.create_task(daemon.run())
     try:
         await asyncio.wait_for(daemon.ready.wait(), TIMEOUT)
@@ -383,5 +386,43 @@ def test_logging_exception_contained(tmp_path: Path) -> None:
             await wait_condition(lambda: d.errors.counts.get("logging", 0) >= 5)
             for _ in range(5):
                 await peer.wait_for(sp(peer), timeout=TIMEOUT)
+
+    run(body())
+
+
+def test_a_receiver_on_the_companion_flies_and_its_failsafe_holds(tmp_path: Path) -> None:
+    """rc.source crsf: the sticks come from the CRSF receiver, not the autopilot's RC_CHANNELS
+    (the master transmitter, centred here); the receiver's own failsafe holds at once."""
+    from companiond.testing.rc_encoders import PtyReceiver
+
+    rx = PtyReceiver("crsf", link=tmp_path / "ttyRC")
+    fwd = [1500, 1000, 1500, 1500, 1000, 1000, 2000, 1000]  # full forward, switch on
+    state = {"channels": fwd}
+
+    async def body() -> None:
+        stop = asyncio.Event()
+        sender = asyncio.create_task(rx.run(lambda: state["channels"], stop))
+        try:
+            async with service(
+                tmp_path,
+                rc__source="crsf",
+                rc__device=rx.device,
+                rc__yaw={"channel": 4},
+                rc__inspect_switch={"channel": 7},
+            ) as (d, peer):
+                peer.state.set_channel(2, 1500)  # the master's sticks: centred
+                vmax = d.cfg.control.max_horizontal_speed_m_s
+                await peer.wait_for(sp(peer), lambda m: m.vx > 0.9 * vmax, timeout=TIMEOUT)
+                state["channels"] = None  # type: ignore[assignment]  # the radio link is lost
+                await peer.wait_for(
+                    "STATUSTEXT", lambda m: "RC failsafe" in m.text, timeout=TIMEOUT
+                )
+                m = await peer.wait_for(sp(peer), timeout=TIMEOUT)
+                assert (m.vx, m.vy) == (0.0, 0.0)
+                assert "rc_failsafe" in d.controller.active_failsafes
+        finally:
+            stop.set()
+            await sender
+            rx.close()
 
     run(body())

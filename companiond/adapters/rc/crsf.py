@@ -9,8 +9,10 @@ over type and payload. A receiver talking to a flight controller starts its fram
   and maps to 988..2012 us (:func:`companiond.adapters.rc.base.ticks_to_us`).
 - LINK_STATISTICS (0x14): uplink RSSI ant. 1/2 (-dBm), uplink link quality (%), SNR, active
   antenna, RF mode, TX power, downlink RSSI/LQ/SNR. An uplink link quality of 0 means the receiver
-  has lost the transmitter (ExpressLRS sends it when the link drops): from then on channel frames
-  are yielded with ``failsafe=True`` until a LINK_STATISTICS shows the link back.
+  has lost the transmitter (ExpressLRS sends it when the link drops, then usually no more channel
+  frames): the link going down yields one ``failsafe=True`` frame at once (so the consumer holds
+  without waiting for its stale timeout), and channel frames are yielded with ``failsafe=True``
+  until a LINK_STATISTICS shows the link back.
 
 The parser has no clock and no I/O: bytes in, frames out, in any chunking. A frame is only ever
 produced from bytes that carry a matching CRC; anything else is counted and skipped one byte at a
@@ -184,6 +186,7 @@ class CrsfDecoder:
         self.link_up: bool | None = None
         self.rssi = RSSI_UNKNOWN
         self.link_stats: LinkStatistics | None = None
+        self._last_channels: tuple[int, ...] | None = None
 
     def reset(self) -> None:
         """A new byte stream: drop the partial frame and the link state."""
@@ -198,14 +201,20 @@ class CrsfDecoder:
         for f in self.parser.feed(data):
             if f.type == TYPE_LINK_STATISTICS:
                 stats = LinkStatistics.from_payload(f.payload)
+                went_down = self.link_up is not False and not stats.link_up
                 self.link_stats = stats
                 self.link_up = stats.link_up
                 self.rssi = stats.rssi if stats.link_up else 0
+                if went_down and self._last_channels is not None:
+                    # the receiver lost the transmitter: say so now, with the last channels
+                    self.counters.failsafe_frames += 1
+                    out.append(RcFrame(self._last_channels, CHANNELS, 0, True, t_s))
             elif f.type == TYPE_RC_CHANNELS_PACKED:
                 failsafe = self.link_up is False
                 if failsafe:
                     self.counters.failsafe_frames += 1
                 channels = tuple(ticks_to_us(v) for v in unpack_11bit(f.payload, CHANNELS))
+                self._last_channels = channels
                 out.append(RcFrame(channels, CHANNELS, self.rssi, failsafe, t_s))
             else:
                 self.counters.other_frames += 1

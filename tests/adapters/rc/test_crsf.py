@@ -195,8 +195,11 @@ def test_link_quality_zero_makes_failsafe_frames() -> None:
     up = dec.feed(crsf_link_statistics_frame(100, -70) + crsf_rc_channels_frame([1600] * 4), 0.0)
     assert len(up) == 1 and not up[0].failsafe and 0 < up[0].rssi < 254
     down = dec.feed(crsf_link_statistics_frame(0, -130) + crsf_rc_channels_frame([1600] * 4), 1.0)
-    assert len(down) == 1 and down[0].failsafe and down[0].rssi == 0
-    assert dec.counters.failsafe_frames == 1
+    # the link going down is reported at once (the last channels, failsafe), then every channel
+    # frame while it stays down
+    assert len(down) == 2 and all(f.failsafe and f.rssi == 0 for f in down)
+    assert down[0].channels_us == up[0].channels_us
+    assert dec.counters.failsafe_frames == 2
     back = dec.feed(crsf_link_statistics_frame(90) + crsf_rc_channels_frame([1600] * 4), 2.0)
     assert not back[0].failsafe
 

@@ -16,6 +16,7 @@ from companiond.adapters.rc.crsf import (
     ADDRESSES,
     PAYLOAD_SIZES,
     TYPE_RC_CHANNELS_PACKED,
+    TYPE_LINK_STATISTICS,
     CrsfDecoder,
     CrsfParser,
     crc8,
@@ -104,7 +105,17 @@ def _check_crsf(data: bytes, chunks: list[bytes]) -> None:
             assert len(f.payload) == PAYLOAD_SIZES[f.type]
     dec = CrsfDecoder()
     rc = [r for c in chunks for r in dec.feed(c, 0.0)]
-    assert len(rc) == sum(f.type == TYPE_RC_CHANNELS_PACKED for f in frames)
+    # one frame per channel frame, plus one failsafe frame each time the link goes down after
+    # channels were seen (LINK_STATISTICS with uplink link quality 0)
+    expected, link_up, seen = 0, None, False
+    for f in frames:
+        if f.type == TYPE_RC_CHANNELS_PACKED:
+            expected, seen = expected + 1, True
+        elif f.type == TYPE_LINK_STATISTICS and len(f.payload) == PAYLOAD_SIZES[f.type]:
+            up = f.payload[2] > 0
+            expected += int(seen and link_up is not False and not up)
+            link_up = up
+    assert len(rc) == expected
     assert all(r.chancount == 16 and all(880 <= v <= 2159 for v in r.channels_us) for r in rc)
     c = parser.counters
     assert c.bytes_in == len(data)

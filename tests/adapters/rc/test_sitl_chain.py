@@ -72,9 +72,9 @@ def test_serial_receiver_matches_mavlink_rc(protocol: str, tmp_path: Path) -> No
         assert lost is None
         for _ in range(3):
             rx.send(lost)
-        if protocol == "sbus":
-            f, _ = await take_until(frames, lambda f: f.failsafe)
-        else:
+        # both say so with a failsafe frame at once (CRSF: the link-down LINK_STATISTICS)
+        f, _ = await take_until(frames, lambda f: f.failsafe)
+        if protocol == "crsf":
             await ev.wait("rc_link")
             assert ev.last("rc_link")["up"] is False
             assert src.decoder.link_up is False
