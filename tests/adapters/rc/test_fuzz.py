@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from companiond.adapters.rc.crsf import (
     ADDRESSES,
     PAYLOAD_SIZES,
-    TYPE_RC_CHANNELS_PACKED,
     TYPE_LINK_STATISTICS,
+    TYPE_RC_CHANNELS_PACKED,
     CrsfDecoder,
     CrsfParser,
     crc8,
