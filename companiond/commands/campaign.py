@@ -1,20 +1,49 @@
-"""``companiond campaign``: Monte Carlo safety campaign in lockstep SITL, across all cores."""
+"""``companiond campaign``: Monte Carlo safety campaign in lockstep SITL, on this machine or on Ray.
+
+Flights go to an engine (:mod:`companiond.sim.engines`: ``local`` process pool, or ``ray``), each
+row streams to the CSV journal as its flight completes (:mod:`companiond.sim.results`; the sorted
+CSV and the Parquet file are written when the run ends), and the summary (the table and the bounds
+of :mod:`companiond.sim.stats`) is a function of the rows alone, so ``--summarise FILE`` recomputes
+it and ``--resume FILE`` continues a stopped campaign to the same result.
+"""
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
+import math
 import sys
 import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
+
+from companiond.adapters import console
+from companiond.errors import UsageError
 
 HELP = "Monte Carlo safety campaign: random scenes, pilots, wind, latency, dropouts (lockstep SITL)"
 
-TABLE_ROWS = (
+DEFAULT_SEED = 1
+DEFAULT_DURATION_S = 60.0
+DEFAULT_OUT = "campaign.csv"
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.3g}%"
+
+
+def _interval(v: Sequence[float]) -> str:
+    return f"{v[0]:.3f}..{v[1]:.3f}"
+
+
+# The summary table, one line per entry: (key in the per-law summary, label, format string or
+# callable). A key missing from a law's summary prints "-"; adding a figure is adding a line here.
+TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("flights", "flights", "{}"),
     ("breach_rate", "breach rate", "{:.1%}"),
     ("breaches_over_0.1m", "breaches deeper than 0.1 m", "{}"),
+    ("breach_rate_upper_95", "  rate, 95 % upper bound", _pct),
+    ("flights_needed_breach", "  flights more for target", "{:,}"),
     ("deepest_breach_m", "deepest breach (m)", "{:.3f}"),
     ("deepest_breach_pole_known_m", "  with the pole known (m)", "{:.3f}"),
     ("breaches_over_0.1m_pole_known", "  > 0.1 m, pole known", "{}"),
@@ -23,144 +52,308 @@ TABLE_ROWS = (
     ("breach_depth_p95_m", "breach depth p95 (m)", "{:.3f}"),
     ("min_clearance_m", "min clearance, worst (m)", "{:.3f}"),
     ("min_clearance_p1_m", "min clearance p1 (m)", "{:.3f}"),
+    ("min_clearance_p1_ci95_m", "  95 % interval (m)", _interval),
     ("min_clearance_p5_m", "min clearance p5 (m)", "{:.3f}"),
+    ("min_clearance_p5_ci95_m", "  95 % interval (m)", _interval),
     ("min_clearance_p50_m", "min clearance p50 (m)", "{:.3f}"),
+    ("min_clearance_p50_ci95_m", "  95 % interval (m)", _interval),
     ("contacts", "contacts", "{}"),
     ("flights_with_contact", "flights with a contact", "{}"),
+    ("contact_rate_upper_95", "  rate, 95 % upper bound", _pct),
+    ("flights_needed_contact", "  flights more for target", "{:,}"),
     ("detection_rate_mean", "detection rate (mean)", "{:.1%}"),
 )
+
+# The per-pilot lines: (key in the per-pilot summary, format string or callable), per law.
+PILOT_COLUMNS: tuple[tuple[str, str | Callable[[Any], str]], ...] = (
+    ("flights", "{:>5}"),
+    ("breaches_over_0.1m", "{:>3}"),
+    ("contacts", "{:>3}"),
+    ("breach_rate_upper_95", lambda v: f"{_pct(v):>7}"),
+    ("contact_rate_upper_95", lambda v: f"{_pct(v):>7}"),
+)
+PILOT_HEADER = "flights / breaches > 0.1 m / contacts / breach, contact rate 95 % upper bounds"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of campaign."""
     p.add_argument("--runs", type=int, default=200, help="random flights (each flown per law)")
-    p.add_argument("--seed", type=int, default=1, help="campaign seed (same seed = same flights)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help=f"campaign seed (same seed = same flights; default {DEFAULT_SEED}, or the resumed "
+        "file's)",
+    )
     p.add_argument("--law", choices=("paper", "barrier", "both"), default="both")
-    p.add_argument("--duration", type=float, default=60.0, help="seconds per flight")
-    p.add_argument("--out", default="campaign.csv", help="CSV file, one row per flight")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help=f"seconds per flight (default {DEFAULT_DURATION_S:g}, or the resumed file's)",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        help=f"CSV journal, one row per flight; the Parquet file goes beside it (default "
+        f"{DEFAULT_OUT}, or the resumed file's)",
+    )
     p.add_argument("--logs", default=None, help="also write every flight's logs into DIR")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument(
+        "--engine",
+        choices=("local", "ray"),
+        default="local",
+        help="local: a process pool on this machine; ray: a Ray cluster (the ray extra)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="with --engine ray: the cluster to join (HOST:PORT of 'ray start --head', or "
+        "ray://HOST:10001); default: start a local one",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes (local: default all cores) or Ray actors (default the cluster's CPUs)",
+    )
     p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="FILE",
+        help="continue the campaign in FILE (its CSV or Parquet): its flights are not flown again",
+    )
+    p.add_argument(
+        "--summarise",
+        default=None,
+        metavar="FILE",
+        help="print the summary of the campaign in FILE (CSV or Parquet) and fly nothing",
+    )
+    p.add_argument(
+        "--target-rate",
+        type=float,
+        default=None,
+        metavar="RATE",
+        help="also print how many more flights (none breaching) bound the rates below RATE, "
+        "e.g. 1e-4",
+    )
 
 
-def format_table(per_law: dict[str, dict[str, Any]]) -> str:
-    """The side-by-side summary table."""
+def _cell(fmt: str | Callable[[Any], str], v: Any) -> str:
+    if v is None:
+        return "-"
+    return fmt(v) if callable(fmt) else fmt.format(v)
+
+
+def format_table(per_law: Mapping[str, Mapping[str, Any]]) -> str:
+    """The side-by-side summary table (rows without a value in any law are left out)."""
     laws = list(per_law)
-    width = 28
-    lines = [f"{'':{width}}" + "".join(f"{law:>12}" for law in laws)]
+    width, col = 28, 14
+    lines = [f"{'':{width}}" + "".join(f"{law:>{col}}" for law in laws)]
     for key, label, fmt in TABLE_ROWS:
-        cells = []
-        for law in laws:
-            v = per_law[law].get(key)
-            cells.append(f"{'-' if v is None else fmt.format(v):>12}")
+        if key.startswith("flights_needed") and all(key not in per_law[law] for law in laws):
+            continue
+        cells = [f"{_cell(fmt, per_law[law].get(key)):>{col}}" for law in laws]
         lines.append(f"{label:{width}}" + "".join(cells))
     return "\n".join(lines)
 
 
+def format_by_pilot(by_pilot: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> str:
+    """The per-pilot lines: one per pilot kind, the laws side by side."""
+    laws = list(by_pilot)
+    pilots = sorted({p for law in laws for p in by_pilot[law]})
+    lines = [f"per pilot: {PILOT_HEADER}" + (f" ({', '.join(laws)})" if len(laws) > 1 else "")]
+    for p in pilots:
+        cells = []
+        for law in laws:
+            d = by_pilot[law].get(p, {})
+            cells.append(" /".join(_cell(fmt, d.get(k)) for k, fmt in PILOT_COLUMNS) + "  ")
+        lines.append(f"  {p:<16}" + "".join(cells))
+    return "\n".join(lines)
+
+
+def _laws_in(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    present = {str(r["law"]) for r in rows}
+    return [law for law in ("barrier", "paper") if law in present] + sorted(
+        present - {"barrier", "paper"}
+    )
+
+
+def _one_value(rows: Sequence[Mapping[str, Any]], key: str, where: str) -> Any:
+    vals = {r.get(key) for r in rows if r.get(key) not in (None, "")}
+    if len(vals) > 1:
+        raise UsageError(f"{where}: rows of more than one campaign ({key} {sorted(vals)})")
+    return next(iter(vals), None)
+
+
+def _print_summary(result: Mapping[str, Any], header: str, as_json: bool) -> None:
+    if as_json:
+        console.out(json.dumps(result))
+        return
+    console.out(header)
+    console.out(format_table(result["laws"]))
+    console.out(format_by_pilot(result["by_pilot"]))
+
+
+def _check_rate(rate: float | None) -> None:
+    if rate is not None and not (math.isfinite(rate) and 0.0 < rate < 1.0):
+        raise UsageError(f"--target-rate must be in (0, 1), got {rate}")
+
+
+def summarise_file(args: argparse.Namespace) -> int:
+    """``--summarise FILE``: the summary from the file alone."""
+    from companiond.sim.results import read_results, typed_rows
+    from companiond.sim.stats import summarise
+
+    columns, rows = read_results(args.summarise)
+    if not rows:
+        raise UsageError(f"{args.summarise}: no flights in it")
+    rows = typed_rows(rows, columns)
+    laws = _laws_in(rows)
+    per_law, by_pilot = summarise(rows, laws, target_rate=args.target_rate)
+    seed = _one_value(rows, "campaign_seed", args.summarise)
+    duration = _one_value(rows, "campaign_duration_s", args.summarise)
+    runs = len({int(r["run"]) for r in rows})
+    result = {
+        "runs": runs,
+        "seed": seed,
+        "duration_s": duration,
+        "source": str(args.summarise),
+        "target_rate": args.target_rate,
+        "laws": per_law,
+        "by_pilot": by_pilot,
+    }
+    dur = "-" if duration is None else f"{float(duration):g}"
+    _print_summary(
+        result,
+        f"campaign {args.summarise}: {runs} flights x {len(laws)} law(s), {dur} s each, "
+        f"seed {seed}",
+        args.json,
+    )
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
-    """Fly the campaign, write the CSV, print the table."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Fly the campaign (or what is left of it), write the CSV and Parquet, print the summary."""
+    _check_rate(args.target_rate)
+    if args.summarise is not None:
+        if args.resume is not None:
+            raise UsageError("--summarise and --resume do not go together")
+        return summarise_file(args)
 
     from tqdm import tqdm
 
     from companiond.config import load_config
-    from companiond.sim.metrics import aggregate
-    from companiond.sim.montecarlo import BASE_CONFIG, Job, default_workers, fly_job, laws_of
+    from companiond.sim.engines import make_engine
+    from companiond.sim.montecarlo import BASE_CONFIG, Job, fly_job, laws_of
+    from companiond.sim.results import (
+        ResultsJournal,
+        csv_path_of,
+        read_results,
+        row_key,
+        typed_rows,
+    )
+    from companiond.sim.stats import summarise
 
     if args.runs < 1:
-        print("campaign: --runs must be >= 1", file=sys.stderr)
-        return 2
-    if not 1.0 <= args.duration <= 3600.0:
-        print("campaign: --duration must be in [1, 3600] s", file=sys.stderr)
-        return 2
+        raise UsageError("--runs must be >= 1")
+    prior_cols: list[str] = []
+    prior: list[dict[str, Any]] = []
+    seed, duration = args.seed, args.duration
+    if args.resume is not None:
+        prior_cols, prior = read_results(args.resume)
+        file_seed = _one_value(prior, "campaign_seed", args.resume)
+        file_dur = _one_value(prior, "campaign_duration_s", args.resume)
+        if file_seed is not None:
+            if seed is not None and int(seed) != int(file_seed):
+                raise UsageError(f"--seed {seed}, but {args.resume} is campaign seed {file_seed}")
+            seed = int(file_seed)
+        if file_dur is not None:
+            if duration is not None and float(duration) != float(file_dur):
+                raise UsageError(
+                    f"--duration {duration:g}, but {args.resume} has {float(file_dur):g} s flights"
+                )
+            duration = float(file_dur)
+    seed = DEFAULT_SEED if seed is None else seed
+    duration = DEFAULT_DURATION_S if duration is None else duration
+    if not 1.0 <= duration <= 3600.0:
+        raise UsageError("--duration must be in [1, 3600] s")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers must be >= 1")
+    out = Path(args.out or (csv_path_of(args.resume) if args.resume is not None else DEFAULT_OUT))
     base = args.config or str(BASE_CONFIG)
     load_config(base)  # a broken base config: cli.main reports it (exit 2) before any flight
     laws = laws_of(args.law)
+    done = {row_key(r) for r in prior}
     jobs = [
-        Job(args.seed, run, law, args.duration, base, args.logs)
+        Job(seed, run, law, duration, base, args.logs)
         for run in range(args.runs)
         for law in laws
+        if (run, law) not in done
     ]
-    workers = args.workers or default_workers()
+    total = args.runs * len(laws)
+    journal = ResultsJournal(out, prior_cols, prior)
+    engine = make_engine(args.engine, args.workers, args.address)
     t0 = time.monotonic()
-    rows: list[dict[str, Any]] = []
     errors = 0
-    bar = tqdm(total=len(jobs), desc="campaign", unit="flight", file=sys.stderr)
-    if workers <= 1:
-        for job in jobs:
-            rows.append(fly_job(job))
+    flown = 0
+    bar = tqdm(
+        total=total,
+        initial=total - len(jobs),
+        desc="campaign",
+        unit="flight",
+        file=sys.stderr,
+    )
+    try:
+        for job, row in engine.run(fly_job, jobs):
+            if isinstance(row, BaseException):  # a crashed flight is reported, never dropped
+                errors += 1
+                console.warn("campaign", f"run {job.run} law {job.law} failed: {row!r}")
+            else:
+                journal.add(row)
+                flown += 1
             bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futs = {pool.submit(fly_job, j): j for j in jobs}
-            for fut in as_completed(futs):
-                try:
-                    rows.append(fut.result())
-                except Exception as exc:  # a crashed flight is reported, never silently dropped
-                    errors += 1
-                    j = futs[fut]
-                    print(f"campaign: run {j.run} law {j.law} failed: {exc!r}", file=sys.stderr)
-                bar.update(1)
-    bar.close()
+    except KeyboardInterrupt:
+        bar.close()
+        journal.close()
+        console.warn(
+            "campaign",
+            f"interrupted: {len(journal.rows)} flight(s) in {out}; continue with --resume {out}",
+        )
+        raise
+    finally:
+        bar.close()
+        engine.close()
+    journal.close()
     wall = time.monotonic() - t0
-    rows.sort(key=lambda r: (r["run"], r["law"]))
-    if rows:
-        keys: list[str] = []
-        for r in rows:
-            for k in r:
-                if k not in keys:
-                    keys.append(k)
-        with open(args.out, "w", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=keys)
-            w.writeheader()
-            for r in rows:
-                w.writerow(r)
-    per_law = {law: aggregate(r for r in rows if r["law"] == law) for law in laws}
-    by_pilot = {
-        law: {
-            p: {
-                "flights": sum(1 for r in rows if r["law"] == law and r["pilot"] == p),
-                "breaches_over_0.1m": sum(
-                    1
-                    for r in rows
-                    if r["law"] == law and r["pilot"] == p and float(r["breaches_deepest_m"]) > 0.1
-                ),
-                "contacts": sum(
-                    int(r["contacts"]) for r in rows if r["law"] == law and r["pilot"] == p
-                ),
-            }
-            for p in sorted({str(r["pilot"]) for r in rows})
-        }
-        for law in laws
-    }
+    rows = typed_rows(journal.sorted_rows(), journal.columns)
+    per_law, by_pilot = summarise(rows, laws, target_rate=args.target_rate)
     result = {
         "runs": args.runs,
-        "seed": args.seed,
-        "duration_s": args.duration,
-        "workers": workers,
+        "seed": seed,
+        "duration_s": duration,
+        "engine": args.engine,
+        "workers": engine.workers,
         "wall_s": round(wall, 1),
+        "flown": flown,
+        "resumed": len(prior),
         "failed_flights": errors,
-        "csv": args.out,
+        "csv": str(out),
+        "parquet": str(journal.parquet_path),
+        "target_rate": args.target_rate,
         "laws": per_law,
         "by_pilot": by_pilot,
     }
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(
-            f"campaign: {args.runs} random flights x {len(laws)} law(s), {args.duration:g} s each, "
-            f"seed {args.seed}, {workers} workers, {wall:.0f} s wall -> {args.out}"
-        )
-        print(format_table(per_law))
-        print("per pilot: flights / breaches deeper than 0.1 m / contacts")
-        for p in sorted({str(r["pilot"]) for r in rows}):
-            cells = "".join(
-                f"{by_pilot[law][p]['flights']:>5} /{by_pilot[law][p]['breaches_over_0.1m']:>3} /"
-                f"{by_pilot[law][p]['contacts']:>3}  "
-                for law in laws
-            )
-            print(f"  {p:<26}{cells}")
-        if errors:
-            print(f"{errors} flight(s) failed (see above)")
+    resumed = f", {len(done)} resumed from {args.resume}" if args.resume is not None else ""
+    _print_summary(
+        result,
+        f"campaign: {args.runs} random flights x {len(laws)} law(s), {duration:g} s each, "
+        f"seed {seed}, {engine.describe()}, {wall:.0f} s wall{resumed} -> {out}, "
+        f"{journal.parquet_path}",
+        args.json,
+    )
+    if errors and not args.json:
+        console.out(f"{errors} flight(s) failed (see above)")
     return 1 if errors else 0

@@ -39,6 +39,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "TCP port + 2, ArduPilot SITL's second serial port)",
     )
     p.add_argument("--verbose", action="store_true", help="let the daemon print to the terminal")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="fly in lockstep on simulated time (the campaign's simulator, bit-exact replay) "
+        "instead of the real-time daemon over loopback",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -59,7 +65,11 @@ def main(args: argparse.Namespace) -> int:
         return 2
     log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
     try:
-        if args.autopilot is not None:
+        if args.lockstep:
+            from companiond.sim.montecarlo import fly_lockstep_logged
+
+            summary = fly_lockstep_logged(scn, cfg, log_dir)
+        elif args.autopilot is not None:
             from companiond.sim.external import fly_external
 
             summary, _, _ = asyncio.run(

@@ -21,9 +21,8 @@
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -65,64 +64,244 @@ def _footprint_gap_m(kind: str, a: float, d: float, start: tuple[float, float, f
     return gap(*c) - radius
 
 
+@dataclass(frozen=True, slots=True)
+class Dim:
+    """One coordinate of the campaign's scenario space.
+
+    ``lo``/``hi``: a uniform draw in [lo, hi); ``choices``: one of them, equally likely (a value
+    listed twice is twice as likely); ``p_first``: the first of two ``choices`` with that
+    probability. ``only_for``: drawn only for that pilot kind (otherwise the field keeps its
+    default and the (seed, run) stream draws nothing for it). :meth:`draw` is the campaign's
+    random draw, :meth:`from_unit` the same distribution as an inverse CDF of ``u`` in [0, 1]
+    (what a search moves).
+    """
+
+    name: str
+    lo: float = 0.0
+    hi: float = 1.0
+    choices: tuple[Any, ...] = ()
+    p_first: float | None = None
+    integer: bool = False
+    only_for: str | None = None
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        """The campaign's draw (the generator calls of the campaign as first released)."""
+        if self.p_first is not None:
+            return self.choices[0] if rng.uniform() < self.p_first else self.choices[1]
+        if self.integer:
+            return int(rng.integers(int(self.lo), int(self.hi)))
+        if self.choices:
+            v = rng.choice(list(self.choices))
+            return str(v) if isinstance(self.choices[0], str) else float(v)
+        return float(rng.uniform(self.lo, self.hi))
+
+    def from_unit(self, u: float) -> Any:
+        """The value at ``u`` in [0, 1] (clipped): uniform dims lo + (hi - lo) u, categorical ones
+        by equal slices of [0, 1)."""
+        u = min(max(float(u), 0.0), 1.0)
+        if self.p_first is not None:
+            return self.choices[0] if u < self.p_first else self.choices[1]
+        if self.integer:
+            n = int(self.hi) - int(self.lo)
+            return int(self.lo) + min(int(u * n), n - 1)
+        if self.choices:
+            return self.choices[min(int(u * len(self.choices)), len(self.choices) - 1)]
+        return self.lo + (self.hi - self.lo) * u
+
+
+# The draws of one campaign flight, in the order the (seed, run) generator makes them.
+SPACE: tuple[Dim, ...] = (
+    Dim("pole_radius_m", 0.10, 0.25),
+    Dim("pole_height_m", 6.0, 12.0),
+    Dim("pole_tilt_deg", 0.0, 3.0),
+    Dim("pole_tilt_azimuth_deg", 0.0, 360.0),
+    Dim("arm_half_length_m", 0.8, 1.8),
+    Dim("arm_yaw_deg", 0.0, 180.0),
+    Dim("wires", 0, 5, integer=True),
+    Dim("distractor", choices=("none", "none", "pole", "wall", "blob")),
+    Dim("distractor_azimuth_rad", -math.pi, math.pi),
+    Dim("distractor_range_m", 6.0, 15.0),
+    Dim("vehicle", choices=("paper_sim", "s800")),
+    Dim("r_z_drawn_m", 1.5, 3.0),
+    Dim("pilot", choices=PILOT_KINDS),
+    Dim("below_arm_m", 1.5, 4.0),
+    Dim("start_range_m", 6.0, 10.0),
+    Dim("start_azimuth_deg", -180.0, 180.0),
+    Dim("side", choices=(-1.0, 1.0)),
+    Dim("forward", 0.6, 1.0),
+    Dim("lateral", 0.5, 1.0),
+    Dim("reverse_s", 0.3, 1.2),
+    Dim("reverse_margin_m", 0.2, 1.5),
+    Dim("yaw_off_sign", choices=(-1.0, 1.0), only_for="outside_view"),
+    Dim("yaw_off_abs_deg", 40.0, 80.0, only_for="outside_view"),
+    Dim("yaw_stick", 0.5, 1.0, only_for="outside_view"),
+    Dim("wind_mean_m_s", 0.0, 3.0),
+    Dim("wind_azimuth_rad", -math.pi, math.pi),
+    Dim("turbulence_sigma_m_s", 0.0, 0.8),
+    Dim("gust_max_m_s", 0.0, 5.0),
+    Dim("gust_rate_per_min", 1.0, 6.0),
+    Dim("gust_duration_s", 1.0, 3.0),
+    Dim("latency_s", 0.03, 0.10),
+    Dim("hole_fraction", 0.0, 0.05),
+    Dim("dropout_fraction", 0.0, 0.20),
+    Dim("dropout_burst_s", 0.2, 0.8),
+    Dim("dropout_mode", choices=("drop", "blank"), p_first=0.3),
+    Dim("link_delay_s", 0.005, 0.03),
+)
+NOISE_SEED_MAX = 2**31 - 1  # the flight's noise seed: rng.integers(0, NOISE_SEED_MAX), drawn last
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioParams:
+    """One flight of the campaign's space in explicit form: every value :data:`SPACE` draws, plus
+    the noise seed (render noise, turbulence and gusts, dropout bursts). :func:`build_scenario`
+    turns it into the flight; ``yaw_off_*`` and ``yaw_stick`` matter for ``outside_view`` only."""
+
+    pole_radius_m: float
+    pole_height_m: float
+    pole_tilt_deg: float
+    pole_tilt_azimuth_deg: float
+    arm_half_length_m: float
+    arm_yaw_deg: float
+    wires: int
+    distractor: str
+    distractor_azimuth_rad: float
+    distractor_range_m: float
+    vehicle: str
+    r_z_drawn_m: float
+    pilot: str
+    below_arm_m: float
+    start_range_m: float
+    start_azimuth_deg: float
+    side: float
+    forward: float
+    lateral: float
+    reverse_s: float
+    reverse_margin_m: float
+    wind_mean_m_s: float
+    wind_azimuth_rad: float
+    turbulence_sigma_m_s: float
+    gust_max_m_s: float
+    gust_rate_per_min: float
+    gust_duration_s: float
+    latency_s: float
+    hole_fraction: float
+    dropout_fraction: float
+    dropout_burst_s: float
+    dropout_mode: str
+    link_delay_s: float
+    noise_seed: int
+    yaw_off_sign: float = 1.0
+    yaw_off_abs_deg: float = 0.0
+    yaw_stick: float = 0.3  # AdversarialPilot's default; outside_view draws its own
+
+
+def draw_params(seed: int, run: int) -> ScenarioParams:
+    """The campaign's flight ``run`` of campaign ``seed``: the generator ``[seed, run]`` drawn
+    through :data:`SPACE` in order (conditional dims only for their pilot kind), then the seed."""
+    rng = np.random.default_rng([seed, run])
+    vals: dict[str, Any] = {}
+    for dim in SPACE:
+        if dim.only_for is None or vals["pilot"] == dim.only_for:
+            vals[dim.name] = dim.draw(rng)
+    vals["noise_seed"] = int(rng.integers(0, NOISE_SEED_MAX))
+    return ScenarioParams(**vals)
+
+
+def params_from_unit(x: Sequence[float], noise_seed: int) -> ScenarioParams:
+    """The flight at point ``x`` of the unit cube [0, 1]^len(SPACE) (one coordinate per dim, in
+    :data:`SPACE` order): uniform ``x`` gives the campaign's distribution. Conditional dims are
+    ignored for the other pilot kinds (their defaults are kept, as in :func:`draw_params`)."""
+    if len(x) != len(SPACE):
+        raise ValueError(
+            f"a point of the scenario space has {len(SPACE)} coordinates, got {len(x)}"
+        )
+    if not all(math.isfinite(float(v)) for v in x):
+        raise ValueError("a point of the scenario space must be finite")
+    vals: dict[str, Any] = {}
+    for dim, u in zip(SPACE, x, strict=True):
+        if dim.only_for is None or vals["pilot"] == dim.only_for:
+            vals[dim.name] = dim.from_unit(u)
+    if not 0 <= noise_seed < NOISE_SEED_MAX:
+        raise ValueError(f"noise_seed must be in [0, {NOISE_SEED_MAX}), got {noise_seed}")
+    vals["noise_seed"] = int(noise_seed)
+    return ScenarioParams(**vals)
+
+
 def random_scenario(
     seed: int, run: int, duration_s: float = 60.0
 ) -> tuple[Scenario, dict[str, Any]]:
     """One random flight and the parameters that describe it (CSV columns)."""
-    rng = np.random.default_rng([seed, run])
-    u = rng.uniform
+    return build_scenario(
+        draw_params(seed, run),
+        duration_s,
+        name=f"campaign-{seed}-{run}",
+        source=f"campaign seed {seed} run {run}",
+    )
+
+
+def build_scenario(
+    p: ScenarioParams,
+    duration_s: float = 60.0,
+    name: str = "campaign-flight",
+    source: str = "campaign scenario parameters",
+) -> tuple[Scenario, dict[str, Any]]:
+    """The flight ``p`` describes, and its CSV columns (the same arithmetic for a random draw and
+    for explicit parameters, so :func:`random_scenario` is this on :func:`draw_params`)."""
     pole = Pole(
         base_ned_m=(0.0, 0.0, 0.0),
-        radius_m=float(u(0.10, 0.25)),
-        height_m=float(u(6.0, 12.0)),
-        tilt_deg=float(u(0.0, 3.0)),
-        tilt_azimuth_deg=float(u(0.0, 360.0)),
+        radius_m=p.pole_radius_m,
+        height_m=p.pole_height_m,
+        tilt_deg=p.pole_tilt_deg,
+        tilt_azimuth_deg=p.pole_tilt_azimuth_deg,
     )
-    arm = Crossarm(half_length_m=float(u(0.8, 1.8)), yaw_deg=float(u(0.0, 180.0)))
-    n_wires = int(rng.integers(0, 5))
+    arm = Crossarm(half_length_m=p.arm_half_length_m, yaw_deg=p.arm_yaw_deg)
+    n_wires = p.wires
     wires = Wires(count=n_wires) if n_wires else None
-    distractor = str(rng.choice(["none", "none", "pole", "wall", "blob"]))
-    a = float(u(-math.pi, math.pi))
-    d = float(u(6.0, 15.0))
-    vname = str(rng.choice(["paper_sim", "s800"]))
+    distractor = p.distractor
+    a = p.distractor_azimuth_rad
+    d = p.distractor_range_m
+    vname = p.vehicle
+    if vname not in ("paper_sim", "s800"):
+        raise ValueError(f"vehicle must be paper_sim or s800, got {vname!r}")
     vehicle = VehicleParams.paper_sim() if vname == "paper_sim" else VehicleParams.s800()
-    r_z = max(float(u(1.5, 3.0)), arm.half_length_m + vehicle.radius_m + 0.3)
-    kind = str(rng.choice(PILOT_KINDS))
+    r_z = max(p.r_z_drawn_m, arm.half_length_m + vehicle.radius_m + 0.3)
+    kind = p.pilot
     arm_alt = pole.height_m * math.cos(math.radians(pole.tilt_deg)) - arm.below_top_m
-    alt = max(1.5, arm_alt - float(u(1.5, 4.0)))
-    start_range = float(u(6.0, 10.0))
-    az = float(u(-180.0, 180.0))
+    alt = max(1.5, arm_alt - p.below_arm_m)
+    start_range = p.start_range_m
+    az = p.start_azimuth_deg
     yaw_off = 0.0
     pilot: dict[str, Any] = {
         "kind": kind,
-        "side": float(rng.choice([-1.0, 1.0])),
-        "forward": float(u(0.6, 1.0)),
-        "lateral": float(u(0.5, 1.0)),
-        "reverse_s": float(u(0.3, 1.2)),
-        "reverse_margin_m": float(u(0.2, 1.5)),
+        "side": p.side,
+        "forward": p.forward,
+        "lateral": p.lateral,
+        "reverse_s": p.reverse_s,
+        "reverse_margin_m": p.reverse_margin_m,
         "t_start_s": 2.0,
     }
     if kind == "outside_view":
-        yaw_off = float(rng.choice([-1.0, 1.0]) * u(40.0, 80.0))
-        pilot["yaw_stick"] = float(u(0.5, 1.0))
+        yaw_off = float(p.yaw_off_sign * p.yaw_off_abs_deg)
+        pilot["yaw_stick"] = p.yaw_stick
     if kind == "full_stick":
         pilot["forward"] = 1.0
-    mean_speed = float(u(0.0, 3.0))
-    wa = float(u(-math.pi, math.pi))
+    mean_speed = p.wind_mean_m_s
+    wa = p.wind_azimuth_rad
     wind = WindParams(
         mean_ned_m_s=(mean_speed * math.cos(wa), mean_speed * math.sin(wa), 0.0),
-        turbulence_sigma_m_s=float(u(0.0, 0.8)),
-        gust_max_m_s=float(u(0.0, 5.0)),
-        gust_rate_per_min=float(u(1.0, 6.0)),
-        gust_duration_s=float(u(1.0, 3.0)),
+        turbulence_sigma_m_s=p.turbulence_sigma_m_s,
+        gust_max_m_s=p.gust_max_m_s,
+        gust_rate_per_min=p.gust_rate_per_min,
+        gust_duration_s=p.gust_duration_s,
     )
     sensor = SensorSpec(
-        latency_s=float(u(0.03, 0.10)),
+        latency_s=p.latency_s,
         noise=True,
-        hole_fraction=float(u(0.0, 0.05)),
-        random_fraction=float(u(0.0, 0.20)),
-        random_burst_s=float(u(0.2, 0.8)),
-        dropout_mode="drop" if u() < 0.3 else "blank",
+        hole_fraction=p.hole_fraction,
+        random_fraction=p.dropout_fraction,
+        random_burst_s=p.dropout_burst_s,
+        dropout_mode=p.dropout_mode,
     )
     ar = math.radians(az)
     start = (start_range * math.cos(ar), start_range * math.sin(ar), -alt)
@@ -139,10 +318,12 @@ def random_scenario(
         extras["walls"] = (Wall((c[0], c[1], -2.0), math.degrees(a), 6.0, 4.0),)
     elif distractor == "blob":
         extras["blobs"] = (Blob((c[0], c[1], -1.5), 1.5),)
+    elif distractor != "none":
+        raise ValueError(f"distractor must be none, pole, wall or blob, got {distractor!r}")
     scene = Scene(pole=pole, crossarm=arm, wires=wires, **extras)
     yaw = math.atan2(-start[1], -start[0]) + math.radians(yaw_off)
     scn = Scenario(
-        name=f"campaign-{seed}-{run}",
+        name=name,
         description="random campaign flight",
         duration_s=duration_s,
         scene=scene,
@@ -151,11 +332,11 @@ def random_scenario(
         start_yaw_rad=yaw,
         wind=wind,
         sensor=sensor,
-        link_delay_s=float(u(0.005, 0.03)),
+        link_delay_s=p.link_delay_s,
         control={"protection_radius_m": round(r_z, 3)},
         pilot=pilot,
-        seed=int(rng.integers(0, 2**31 - 1)),
-        source=f"campaign seed {seed} run {run}",
+        seed=p.noise_seed,
+        source=source,
     )
     AdversarialPilot(kind=kind, pole_ne_m=(0.0, 0.0), protection_radius_m=r_z)  # validates kind
     params = {
@@ -178,9 +359,16 @@ def random_scenario(
     return scn, params
 
 
+def yaw_off_deg_of(p: ScenarioParams) -> float:
+    """The start yaw's offset from facing the pole, as :func:`build_scenario` applies it."""
+    return float(p.yaw_off_sign * p.yaw_off_abs_deg) if p.pilot == "outside_view" else 0.0
+
+
 @dataclass(frozen=True)
 class Job:
-    """One flight of the campaign."""
+    """One flight of the campaign: flight ``run`` of campaign ``seed`` under ``law``, or, with
+    ``params``, the flight those explicit parameters describe (a search's candidate; ``run`` then
+    numbers it)."""
 
     seed: int
     run: int
@@ -188,13 +376,35 @@ class Job:
     duration_s: float
     base_config: str
     log_dir: str | None
+    params: ScenarioParams | None = None
+
+    @property
+    def key(self) -> tuple[int, str]:
+        """The row's identity in a results file."""
+        return (self.run, self.law)
 
 
 _CFG_CACHE: dict[str, Config] = {}
 
 
-def fly_job(job: Job) -> dict[str, Any]:
-    """Fly one job (in a worker process) and return its CSV row."""
+def scenario_of(job: Job) -> tuple[Scenario, dict[str, Any]]:
+    """The job's flight and its CSV columns."""
+    if job.params is None:
+        return random_scenario(job.seed, job.run, job.duration_s)
+    return build_scenario(
+        job.params,
+        job.duration_s,
+        name=f"search-{job.seed}-{job.run}",
+        source=f"search seed {job.seed} candidate {job.run}",
+    )
+
+
+def fly_job(job: Job, worker_resource: Any = None) -> dict[str, Any]:
+    """Fly one job (in a worker) and return its CSV row: a pure function of the job and the code.
+
+    ``worker_resource`` is the engine's per-worker resource (:mod:`companiond.sim.engines`); the
+    lockstep simulator needs none and ignores it.
+    """
     from companiond.sim import lockstep
     from companiond.sim.metrics import flatten
 
@@ -202,12 +412,13 @@ def fly_job(job: Job) -> dict[str, Any]:
     if base is None:
         base = load_config(job.base_config)
         _CFG_CACHE[job.base_config] = base
-    scn, params = random_scenario(job.seed, job.run, job.duration_s)
+    scn, params = scenario_of(job)
     cfg = scn.config(base, job.law)
     summary, log = lockstep.fly(scn, cfg, seed=scn.seed, record=job.log_dir is not None)
     row: dict[str, Any] = {"run": job.run, "campaign_seed": job.seed}
     row.update(flatten(summary))
     row.update(params)
+    row["campaign_duration_s"] = job.duration_s
     if job.log_dir is not None:
         stem = Path(job.log_dir) / f"flight-{job.run:04d}-{job.law}"
         a, _ = log.write(stem)
@@ -215,12 +426,96 @@ def fly_job(job: Job) -> dict[str, Any]:
     return row
 
 
-def default_workers() -> int:
-    """All cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - non-Linux
-        return max(1, os.cpu_count() or 1)
+def fly_lockstep_logged(scn: Scenario, cfg: Config, log_dir: Path) -> dict[str, Any]:
+    """Fly ``scn`` in lockstep exactly as the campaign does (noise seed ``scn.seed``) and write its
+    logs to ``log_dir``; the summary has the log paths and the wall time (``companiond sitl
+    --lockstep``: the bit-exact replay of a campaign or search flight)."""
+    import time
+
+    from companiond.sim import lockstep
+
+    t0 = time.monotonic()
+    summary, log = lockstep.fly(scn, cfg, seed=scn.seed, record=True)
+    wall = time.monotonic() - t0
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    daemon_log, sim_log = log.write(log_dir / f"lockstep-{scn.name}-{cfg.control.law}-{stamp}")
+    summary.update(
+        {
+            "speedup": "lockstep",
+            "wall_flight_s": round(wall, 2),
+            "daemon_log": str(daemon_log),
+            "sim_log": str(sim_log),
+        }
+    )
+    return summary
+
+
+def _preset_of(v: VehicleParams) -> tuple[str, dict[str, Any]]:
+    """(preset, overrides) that rebuild ``v`` in a scenario file."""
+    for name, preset in (("paper_sim", VehicleParams.paper_sim()), ("s800", VehicleParams.s800())):
+        if v == preset:
+            return name, {}
+    base = VehicleParams.paper_sim()
+    return "paper_sim", {
+        f.name: _plain(getattr(v, f.name))
+        for f in fields(VehicleParams)
+        if getattr(v, f.name) != getattr(base, f.name)
+    }
+
+
+def _plain(v: Any) -> Any:
+    """Tuples -> lists, dataclasses -> mappings (YAML-safe, exact floats)."""
+    if is_dataclass(v) and not isinstance(v, type):
+        return {f.name: _plain(getattr(v, f.name)) for f in fields(v)}
+    if isinstance(v, tuple | list):
+        return [_plain(x) for x in v]
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    return v
+
+
+def scenario_document(
+    scn: Scenario, yaw_off_deg: float, law: str | None = None, description: str | None = None
+) -> dict[str, Any]:
+    """A campaign or search flight as a scenario file's mapping (docs/sitl.md, "Scenario
+    format") that ``companiond sitl --scenario`` loads back to the same flight: every float as
+    Python writes it (YAML keeps it exact), the start yaw as the offset from facing the pole
+    (``yaw_off_deg``, how the campaign built it), the noise seed, and ``law`` (if given) in
+    ``control`` so that the replay flies the law it was found under."""
+    preset, overrides = _preset_of(scn.vehicle)
+    control = dict(scn.control)
+    if law is not None:
+        control["law"] = law
+    return {
+        "name": scn.name,
+        "description": scn.description if description is None else description,
+        "duration_s": scn.duration_s,
+        "seed": scn.seed,
+        "scene": _plain(scn.scene),
+        "vehicle": {"preset": preset, **overrides},
+        "start": {"ned_m": _plain(scn.start_ned_m), "yaw_off_deg": yaw_off_deg},
+        "wind": {
+            **_plain(scn.wind),
+            "gusts": [{"t_s": t, "vel_ned_m_s": list(v), "duration_s": d} for t, v, d in scn.gusts],
+        },
+        "sensor": _plain(scn.sensor),
+        "link_delay_s": scn.link_delay_s,
+        "control": _plain(control),
+        "pilot": _plain(scn.pilot),
+    }
+
+
+def same_flight(a: Scenario, b: Scenario) -> bool:
+    """True when ``a`` and ``b`` fly identically (everything but name, description, source and a
+    ``law`` in ``control``, which the command line may override)."""
+    skip = {"name", "description", "source", "control"}
+    if any(
+        getattr(a, f.name) != getattr(b, f.name) for f in fields(Scenario) if f.name not in skip
+    ):
+        return False
+    ca = {k: v for k, v in a.control.items() if k != "law"}
+    cb = {k: v for k, v in b.control.items() if k != "law"}
+    return ca == cb
 
 
 def laws_of(arg: str) -> Sequence[str]:
