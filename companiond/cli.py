@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "run": "run",
     "sitl": "sitl",
     "campaign": "campaign",
+    "falsify": "falsify",
     "review": "review",
     "coverage": "coverage",
     "bench": "bench",

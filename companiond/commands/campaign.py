@@ -184,7 +184,8 @@ def _laws_in(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 def _one_value(rows: Sequence[Mapping[str, Any]], key: str, where: str) -> Any:
     vals = {r.get(key) for r in rows if r.get(key) not in (None, "")}
     if len(vals) > 1:
-        raise UsageError(f"{where}: rows of more than one campaign ({key} {sorted(vals)})")
+        found = sorted(map(str, vals))
+        raise UsageError(f"{where}: rows of more than one campaign ({key} {found})")
     return next(iter(vals), None)
 
 

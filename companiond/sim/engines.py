@@ -16,6 +16,9 @@ them die with the worker (Linux ``PR_SET_PDEATHSIG``), since a worker that is ki
 clean-up. ``setup`` and ``flight`` must be picklable (module-level functions or instances of
 module-level classes). Without ``setup`` the resource is None.
 
+Workers (and their resources) stay up across :meth:`Engine.run` calls with the same flight function
+and set-up (a search flies one generation per call), until :meth:`Engine.close`.
+
 - :class:`LocalEngine`: a :class:`concurrent.futures.ProcessPoolExecutor` of ``workers`` processes
   (in-process, one flight after another, for ``workers == 1``).
 - :class:`RayEngine`: ``workers`` Ray actors (one CPU each), each holding its resource; at most
@@ -113,10 +116,28 @@ class LocalEngine(Engine):
     name = "local"
 
     def __init__(self, workers: int | None = None, in_flight_per_worker: int = 2) -> None:
-        self.workers = workers or default_workers()
+        self.workers = default_workers() if workers is None else workers
         if self.workers < 1:
             raise UsageError(f"workers must be >= 1, got {self.workers}")
         self.window = max(1, in_flight_per_worker) * self.workers
+        self._pool: ProcessPoolExecutor | None = None
+        self._pool_setup: WorkerSetup | None = None
+
+    def _pool_for(self, setup: WorkerSetup | None) -> ProcessPoolExecutor:
+        """The pool (kept across :meth:`run` calls with the same set-up: workers stay warm)."""
+        if self._pool is not None and self._pool_setup is setup:
+            return self._pool
+        self.close()
+        import multiprocessing as mp
+
+        indices = mp.get_context().SimpleQueue()
+        for i in range(self.workers):
+            indices.put(i)
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.workers, initializer=_local_init, initargs=(setup, indices)
+        )
+        self._pool_setup = setup
+        return self._pool
 
     def run(
         self, flight: FlightFn, jobs: Iterable[J], setup: WorkerSetup | None = None
@@ -125,14 +146,7 @@ class LocalEngine(Engine):
         if self.workers == 1:
             yield from self._run_here(flight, jobs, setup)
             return
-        import multiprocessing as mp
-
-        indices = mp.get_context().SimpleQueue()
-        for i in range(self.workers):
-            indices.put(i)
-        pool = ProcessPoolExecutor(
-            max_workers=self.workers, initializer=_local_init, initargs=(setup, indices)
-        )
+        pool = self._pool_for(setup)
         pending: dict[Future[Row], J] = {}
         it = iter(jobs)
         try:
@@ -149,8 +163,16 @@ class LocalEngine(Engine):
                     nxt = next(it, None)
                     if nxt is not None:
                         pending[pool.submit(_local_call, flight, nxt)] = nxt
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+        except BaseException:
+            self.close()  # interrupted: do not leave flights running
+            raise
+
+    def close(self) -> None:
+        """Shut the pool down (its workers' resources are closed as they exit)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+            self._pool_setup = None
 
     @staticmethod
     def _run_here(
@@ -212,6 +234,8 @@ class RayEngine(Engine):
             raise UsageError(
                 "--engine ray needs Ray: pip install 'companiond[ray]' (make setup installs it)"
             ) from None
+        if workers is not None and workers < 1:
+            raise UsageError(f"workers must be >= 1, got {workers}")
         self._ray = ray
         self._started = False
         if not ray.is_initialized():
@@ -226,9 +250,7 @@ class RayEngine(Engine):
                 raise CompaniondError(f"cannot start or join {where}: {exc}") from None
             self._started = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
-        self.workers = workers or max(1, cpus)
-        if self.workers < 1:
-            raise UsageError(f"workers must be >= 1, got {self.workers}")
+        self.workers = max(1, cpus) if workers is None else workers
         self.address = address
         self.per_worker = max(1, in_flight_per_worker)
         self.actor_options = {
@@ -237,6 +259,7 @@ class RayEngine(Engine):
             "max_task_retries": max_task_retries,
         }
         self.actors: list[Any] = []
+        self._bound: tuple[Any, Any] | None = None
 
     def describe(self) -> str:
         """Engine, workers and where the cluster is."""
@@ -250,8 +273,11 @@ class RayEngine(Engine):
         ray = self._ray
         from ray.exceptions import RayActorError, RayTaskError
 
-        actor_cls = ray.remote(**self.actor_options)(_FlightWorker)
-        self.actors = [actor_cls.remote(i, flight, setup) for i in range(self.workers)]
+        if not (self.actors and self._bound == (flight, setup)):
+            self._release()
+            actor_cls = ray.remote(**self.actor_options)(_FlightWorker)
+            self.actors = [actor_cls.remote(i, flight, setup) for i in range(self.workers)]
+            self._bound = (flight, setup)
         pending: dict[Any, tuple[J, int]] = {}
         alive = set(range(self.workers))
         it = iter(jobs)
@@ -287,8 +313,9 @@ class RayEngine(Engine):
                         raise CompaniondError(
                             f"every Ray worker died with {left} flight(s) left: see the Ray logs"
                         )
-        finally:
-            self._release()
+        except BaseException:
+            self._release()  # interrupted: cancel what is queued on the actors
+            raise
 
     def worker_pids(self) -> list[int]:
         """The process id of each live actor (for a fault-injection check)."""
@@ -302,6 +329,7 @@ class RayEngine(Engine):
             with contextlib.suppress(Exception):
                 ray.kill(a, no_restart=True)
         self.actors = []
+        self._bound = None
 
     def close(self) -> None:
         """Release the actors; shut down a local cluster this engine started."""
