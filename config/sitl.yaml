@@ -159,7 +159,7 @@ service:
   systemd_notify: true           # sd_notify READY/WATCHDOG when run by systemd (NOTIFY_SOCKET set)
   camera_source:
     kind: scene                  # realsense | synthetic | replay | scene (docs/configuration.md)
-    path: sitl_fixtures/scenes/paper-sim.yaml  # recording (replay) or scene file (scene)
+    path: paper-sim              # recording (replay); scene file or shipped scene's name (scene)
     rate_hz: 30.0                # frame rate of synthetic/scene sources, Hz
     latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
     seed: 0                      # noise seed of synthetic/scene sources

@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--logs", default=None, help="also write every flight's logs into DIR")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument("--config", default=None, help="base daemon config (default: shipped sitl.yaml)")
 
 
 def format_table(per_law: dict[str, dict[str, Any]]) -> str:

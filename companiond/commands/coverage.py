@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a companiond config YAML whose perception.cameras to analyse, or one of "
         f"{', '.join(_PAPER_RIGS)}; repeatable. Default: paper-single, paper-dual and "
-        "config/companiond.yaml",
+        "the shipped config/companiond.yaml",
     )
     p.add_argument("--out", default="coverage-out", metavar="DIR", help="output directory")
     p.add_argument("--json", action="store_true", help="print the bounds as JSON on stdout")
@@ -69,6 +69,10 @@ def main(args: argparse.Namespace) -> int:
     """Compute, draw, write, print."""
     from pathlib import Path
 
+    from companiond.resources import require_extra
+
+    require_extra("tools", "the coverage analysis", ("shapely", "matplotlib"))
+
     from companiond.tools.coverage import report
     from companiond.tools.coverage.analysis import (
         Grid,
@@ -102,12 +106,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         specs = args.rig
         if not specs:
-            specs = ["paper-single", "paper-dual"]
-            default = default_config_path()
-            if default is not None:
-                specs.append(str(default))
-            else:
-                print("config/companiond.yaml not found: configured rig skipped", file=sys.stderr)
+            specs = ["paper-single", "paper-dual", str(default_config_path())]
         for spec in specs:
             if spec in named:
                 rigs.append(named[spec]())

@@ -14,7 +14,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of review."""
     p.add_argument(
         "log",
-        help="the daemon's .jsonl log (or its .tlog / .sim.jsonl, or a directory: its newest log)",
+        help="the daemon's .jsonl log (or its .tlog / .sim.jsonl, or a directory: its newest log), "
+        "or a shipped sample's name (sample-breach, sample-truncated, sample-unknown)",
     )
     p.add_argument(
         "--out", type=Path, default=None, help="output directory (default: <log stem>.review/)"
@@ -45,6 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Read, summarise, draw; 2 when the input cannot be reviewed; never a traceback."""
+    from companiond import resources
     from companiond.tools.review.reader import ReviewError, read_flight, stem_of
     from companiond.tools.review.summary import format_summary, rounded, summarize
 
@@ -56,8 +58,11 @@ def main(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
+    if not args.no_plots:
+        resources.require_extra("tools", "plotting (or pass --no-plots)", ("matplotlib",))
+    log = resources.resolve(args.log, resources.logs_dir(), ".jsonl")  # a sample by its name
     try:
-        flight = read_flight(args.log)
+        flight = read_flight(log if log.exists() else args.log)
         for w in flight.warnings:
             print(f"companiond review: warning: {w}", file=sys.stderr)
         summary = summarize(
@@ -71,6 +76,8 @@ def main(args: argparse.Namespace) -> int:
             from companiond.tools.review.report import write_review
 
             out = args.out or flight.path.with_name(stem_of(flight.path) + ".review")
+            if args.out is None and resources.is_shipped(flight.path):
+                out = Path(out.name)  # a shipped sample: into the current folder, not the package
             files = write_review(flight, summary, out)
     except ReviewError as exc:
         print(f"companiond review: error: {exc}", file=sys.stderr)

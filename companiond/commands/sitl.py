@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--speedup", type=float, default=DEFAULT_SPEEDUP, help="simulated seconds per wall second"
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument("--config", default=None, help="base daemon config (default: shipped sitl.yaml)")
     p.add_argument("--log-dir", default=None, help="where the logs go (default: the config's)")
     p.add_argument(
         "--autopilot",
@@ -46,13 +46,14 @@ def main(args: argparse.Namespace) -> int:
     import asyncio
     from pathlib import Path
 
+    from companiond import resources
     from companiond.config import load_config
     from companiond.sim.metrics import format_summary
-    from companiond.sim.scenario import REPO_ROOT, load_scenario, resolve_scenario
+    from companiond.sim.scenario import load_scenario, resolve_scenario
 
     # a ScenarioError or ConfigError is reported by cli.main (exit 2)
     scn = load_scenario(args.scenario)
-    base = load_config(args.config or REPO_ROOT / "config" / "sitl.yaml")
+    base = load_config(args.config or resources.config_path("sitl.yaml"))
     cfg = scn.config(base, args.law)
     if not 0.1 <= args.speedup <= 50.0:
         print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)

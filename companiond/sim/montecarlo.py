@@ -29,13 +29,14 @@ from typing import Any
 
 import numpy as np
 
+from companiond import resources
 from companiond.config import Config, load_config
 from companiond.sim.pilots import AdversarialPilot
-from companiond.sim.scenario import REPO_ROOT, Scenario, SensorSpec
+from companiond.sim.scenario import Scenario, SensorSpec
 from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
 from companiond.sim.vehicle import VehicleParams, WindParams, segment_distance_m
 
-BASE_CONFIG = REPO_ROOT / "config" / "sitl.yaml"
+BASE_CONFIG = resources.config_path("sitl.yaml")
 PILOT_KINDS = (
     "full_stick",
     "diagonal",

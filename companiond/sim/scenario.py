@@ -5,7 +5,9 @@ A *scene file* (``sitl_fixtures/scenes/*.yaml``) describes a :class:`~companiond
 ``walls``, ``extra_poles``, ``blobs``. A *scenario* (``sitl_fixtures/scenarios/*.yaml``) adds the
 vehicle, its start, the wind, the sensors (latency, resolution, noise, dropout bursts), the link
 delay, the control overrides (e.g. ``protection_radius_m``) and the pilot. Every error names the
-file and the key. Scenario names resolve to ``sitl_fixtures/scenarios/<name>.yaml``.
+file and the key. A bare name (``paper-sim``) resolves to the shipped
+``sitl_fixtures/scenarios/<name>.yaml`` (scenes: ``sitl_fixtures/scenes/<name>.yaml``) through
+:mod:`companiond.resources`; a path is taken as it is.
 """
 
 from __future__ import annotations
@@ -19,16 +21,15 @@ from typing import Any
 import numpy as np
 import yaml
 
+from companiond import resources
 from companiond.config import Config, config_from_dict
 from companiond.errors import UsageError
 from companiond.sim.pilots import AdversarialPilot, PilotFn, ScriptedPilot, Segment, parse_segments
 from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
 from companiond.sim.vehicle import VehicleParams, WindParams
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-FIXTURES = REPO_ROOT / "sitl_fixtures"
-SCENARIOS_DIR = FIXTURES / "scenarios"
-SCENES_DIR = FIXTURES / "scenes"
+SCENARIOS_DIR = resources.scenarios_dir()
+SCENES_DIR = resources.scenes_dir()
 
 
 class ScenarioError(UsageError, ValueError):
@@ -92,9 +93,19 @@ def _read_yaml(path: Path) -> Any:
     return data
 
 
+def resolve_scene(name_or_path: str | Path) -> Path:
+    """``paper-sim`` -> the shipped sitl_fixtures/scenes/paper-sim.yaml; a path is taken as is."""
+    p = resources.resolve(name_or_path, SCENES_DIR, ".yaml")
+    if p != Path(name_or_path) and not p.exists():  # a name, not shipped (a path: _read_yaml says)
+        shipped = ", ".join(resources.shipped_names(SCENES_DIR, ".yaml"))
+        raise ScenarioError(f"scene {str(name_or_path)!r}: no such file {p}; shipped: {shipped}")
+    return p
+
+
 def load_scene(path: str | Path) -> Scene:
-    """A scene file, or the ``scene`` of a scenario file (so either can feed the camera source)."""
-    p = Path(path)
+    """A scene file (or a shipped scene's name), or the ``scene`` of a scenario file (so either can
+    feed the camera source)."""
+    p = resolve_scene(path)
     data = _read_yaml(p)
     if "pilot" in data or "duration_s" in data:
         return load_scenario(p).scene
@@ -402,16 +413,14 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
 
 
 def resolve_scenario(name_or_path: str) -> Path:
-    """``paper-sim`` -> sitl_fixtures/scenarios/paper-sim.yaml; a path is taken as it is."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
-        return p
-    return SCENARIOS_DIR / f"{name_or_path}.yaml"
+    """``paper-sim`` -> the shipped sitl_fixtures/scenarios/paper-sim.yaml; a path is taken as it
+    is."""
+    return resources.resolve(name_or_path, SCENARIOS_DIR, ".yaml")
 
 
 def available_scenarios() -> list[str]:
     """Names of the shipped scenarios."""
-    return sorted(p.stem for p in SCENARIOS_DIR.glob("*.yaml"))
+    return resources.shipped_names(SCENARIOS_DIR, ".yaml")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

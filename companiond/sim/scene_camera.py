@@ -25,7 +25,6 @@ import asyncio
 import contextlib
 from collections import deque
 from collections.abc import AsyncIterator, Callable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -181,12 +180,18 @@ def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) ->
     """The scene source for ``cfg.service.camera_source`` (kind ``scene``)."""
     from companiond.sim.lockstep import sensor_noise
     from companiond.sim.render import DepthNoise
-    from companiond.sim.scenario import _read_yaml, dropout_schedule, load_scenario, load_scene
+    from companiond.sim.scenario import (
+        _read_yaml,
+        dropout_schedule,
+        load_scenario,
+        load_scene,
+        resolve_scene,
+    )
 
     src = cfg.service.camera_source
     if src.path is None:
         raise ValueError("service.camera_source.path: the scene source needs a scene file")
-    path = Path(src.path)
+    path = resolve_scene(src.path)  # a shipped scene's name, or a scene or scenario file
     data = _read_yaml(path)
     dropouts: tuple[Dropout, ...] = ()
     mode = "blank"

@@ -69,14 +69,14 @@ def test_default_daemon_connection() -> None:
 def test_external_pilot_overrides_rc_on_the_autopilot_clock() -> None:
     """Against the fake autopilot (10x sped-up clock): the pilot's sticks go out as
     RC_CHANNELS_OVERRIDE from sysid 255 after LOCAL_POSITION_NED, timed by time_boot_ms."""
+    from companiond import resources
     from companiond.config import load_config
     from companiond.sim.autopilot import AutopilotParams
     from companiond.sim.external import GcsLink, play_pilot
     from companiond.sim.pilots import RcEncoder, ScriptedPilot, parse_segments
-    from companiond.sim.scenario import REPO_ROOT
     from companiond.testing.fake_autopilot import FakeAutopilot
 
-    cfg = load_config(REPO_ROOT / "config" / "sitl.yaml")
+    cfg = load_config(resources.config_path("sitl.yaml"))
     t0 = time.monotonic()
 
     async def run() -> tuple[float, list[object], int]:

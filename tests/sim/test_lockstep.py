@@ -8,12 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from companiond import resources
 from companiond.config import load_config
 from companiond.sim import lockstep
 from companiond.sim.metrics import summarize_logs
-from companiond.sim.scenario import REPO_ROOT, load_scenario
+from companiond.sim.scenario import load_scenario
 
-BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+BASE = load_config(resources.config_path("sitl.yaml"))
 
 
 def _fly(name: str, law: str) -> tuple[dict[str, object], lockstep.FlightLog]:

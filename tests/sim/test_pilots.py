@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from companiond import resources
 from companiond.config import load_config
 from companiond.core.rc import map_rc
 from companiond.core.types import VehicleState
@@ -17,9 +18,8 @@ from companiond.sim.pilots import (
     ScriptedPilot,
     parse_segments,
 )
-from companiond.sim.scenario import REPO_ROOT
 
-CFG = load_config(REPO_ROOT / "config" / "sitl.yaml")
+CFG = load_config(resources.config_path("sitl.yaml"))
 
 
 def _v(n: float = 0.0, e: float = -5.0, yaw: float = math.pi / 2) -> VehicleState:

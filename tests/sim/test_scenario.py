@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from companiond import resources
 from companiond.config import load_config
 from companiond.sim.scenario import (
-    REPO_ROOT,
     ScenarioError,
     SensorSpec,
     available_scenarios,
@@ -18,7 +18,7 @@ from companiond.sim.scenario import (
     load_scene,
 )
 
-BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+BASE = load_config(resources.config_path("sitl.yaml"))
 
 
 @pytest.mark.parametrize("name", available_scenarios())
@@ -92,8 +92,8 @@ def test_unknown_scenario_lists_the_available_ones() -> None:
 
 def test_scene_files_and_scenario_files_both_give_a_scene() -> None:
     """load_scene reads a scene file, and the scene of a scenario file (camera source path)."""
-    a = load_scene(REPO_ROOT / "sitl_fixtures" / "scenes" / "paper-flight.yaml")
-    b = load_scene(REPO_ROOT / "sitl_fixtures" / "scenarios" / "paper-flight.yaml")
+    a = load_scene(resources.scenes_dir() / "paper-flight.yaml")
+    b = load_scene(resources.scenarios_dir() / "paper-flight.yaml")
     assert a == b
 
 

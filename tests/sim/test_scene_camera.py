@@ -6,14 +6,15 @@ import asyncio
 import dataclasses
 import math
 
+from companiond import resources
 from companiond.adapters.cameras import make_camera_source
 from companiond.config import load_config
 from companiond.core.types import DepthFrame, VehicleState
 from companiond.sim.render import DepthNoise
-from companiond.sim.scenario import REPO_ROOT, Dropout, load_scenario
+from companiond.sim.scenario import Dropout, load_scenario
 from companiond.sim.scene_camera import SceneCameraSource
 
-BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+BASE = load_config(resources.config_path("sitl.yaml"))
 
 
 def _pose(t: float) -> VehicleState:
@@ -114,11 +115,12 @@ def test_no_pose_no_frames_and_the_factory_hook() -> None:
     src = SceneCameraSource(cfg, scn.scene, clock, lambda: None, DepthNoise.off(), poll_s=0.0)
     assert _collect(src, clock, 0.5) == []
     for path in (
-        "sitl_fixtures/scenarios/dropout-near-pole.yaml",
-        "sitl_fixtures/scenes/paper-sim.yaml",
+        str(resources.scenarios_dir() / "dropout-near-pole.yaml"),
+        str(resources.scenes_dir() / "paper-sim.yaml"),
+        "paper-sim",  # a shipped scene's name
     ):
         d = cfg.model_dump(mode="python")
-        d["service"]["camera_source"]["path"] = str(REPO_ROOT / path)
+        d["service"]["camera_source"]["path"] = path
         from companiond.config import config_from_dict
 
         c2 = config_from_dict(d)

@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from companiond import resources
 from companiond.cli import main
 from companiond.tools.review.reader import read_flight
 
@@ -236,6 +237,22 @@ def test_directory_and_sibling_paths_find_the_log(
         s = json.loads(out)
         assert s["log"] == "run.jsonl"
         assert s["range"]["source"] == "sim truth"
+
+
+def test_a_shipped_sample_by_name_reviews_into_the_current_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``review sample-breach`` reads the shipped sample (with its tlog and truth) and writes the
+    report into the current folder, never into the installed package; a name that is no sample
+    is still "no such file"."""
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in resources.logs_dir().iterdir())
+    rc, out, _ = _review(capsys, "sample-breach")
+    assert rc == 0 and "sample-breach.jsonl" in out
+    assert (tmp_path / "sample-breach.review" / "report.html").is_file()
+    assert sorted(p.name for p in resources.logs_dir().iterdir()) == before
+    rc, _, err = _review(capsys, "sample-nope", "--no-plots")
+    assert rc == 2 and "no such file" in err
 
 
 def test_tlog_is_aligned_to_a_sped_up_log_clock(tmp_path: Path) -> None:

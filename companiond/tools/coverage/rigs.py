@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from companiond import resources
 from companiond.config.perception import CameraConfig, DetectorConfig
 
 # The paper's analysis sensor (Section IV.A): +-60 deg H and V, range R_C = 4 m, origin at the CoM.
@@ -85,7 +86,6 @@ def config_rig(path: str | Path) -> Rig:
     return Rig(key, f"{p.name} rig ({names})", cfg.perception.cameras, cfg.perception.detector)
 
 
-def default_config_path() -> Path | None:
-    """``config/companiond.yaml`` of the source checkout, when present."""
-    p = Path(__file__).resolve().parents[3] / "config" / "companiond.yaml"
-    return p if p.is_file() else None
+def default_config_path() -> Path:
+    """The shipped flight config (``config/companiond.yaml``): the configured rig by default."""
+    return resources.config_path("companiond.yaml")
