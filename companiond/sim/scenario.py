@@ -286,8 +286,10 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
         raise ScenarioError(f"{where}.duration_s: must be in [1, 3600], got {duration}")
     sc = d.get("scene")
     if isinstance(sc, str):
-        sp = (base_dir / sc).resolve()
-        scene = load_scene(sp)
+        # a path relative to the scenario file, or a shipped scene's bare name (``paper-sim``)
+        local = base_dir / sc
+        named = not (Path(sc).suffix or "/" in sc or local.exists())
+        scene = load_scene(sc if named else local.resolve())
     elif isinstance(sc, Mapping):
         scene = scene_from_dict(sc, where=f"{where}.scene")
     else:

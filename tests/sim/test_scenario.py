@@ -97,6 +97,20 @@ def test_scene_files_and_scenario_files_both_give_a_scene() -> None:
     assert a == b
 
 
+def test_scenes_by_shipped_name(tmp_path: Path) -> None:
+    """A bare scene name is the shipped scene, in load_scene and in a scenario of one's own (a file
+    of that name beside the scenario wins); an unknown name lists the shipped scenes."""
+    shipped = load_scene(resources.scenes_dir() / "paper-sim.yaml")
+    assert load_scene("paper-sim") == shipped
+    d = _minimal()
+    d["scene"] = "paper-sim"
+    assert load_scenario(_write(tmp_path, d)).scene == shipped
+    (tmp_path / "paper-sim").write_text(yaml.safe_dump({"pole": {"radius_m": 0.3}}))
+    assert load_scenario(_write(tmp_path, d)).scene != shipped
+    with pytest.raises(ScenarioError, match="pole-crossarm-wires"):
+        load_scene("no-such-scene")
+
+
 def test_random_dropouts_cover_about_the_fraction() -> None:
     """random_fraction 0.2 loses about 20 % of a long flight, deterministically per seed."""
     spec = SensorSpec(random_fraction=0.2, random_burst_s=0.5)
