@@ -114,7 +114,8 @@ def installed() -> Iterator[Installed]:
         site = Path(_run([python, "-c", where], base, env).stdout.strip())
         # a path line, not "import site": this venv's .pth files (the editable install's among
         # them) are not run, so companiond comes from the wheel alone
-        (site / "dev-deps.pth").write_text(sysconfig.get_path("purelib") + "\n", encoding="utf-8")
+        dev = dict.fromkeys(sysconfig.get_path(k) for k in ("purelib", "platlib"))
+        (site / "dev-deps.pth").write_text("".join(f"{p}\n" for p in dev), encoding="utf-8")
         _run([*pip, "--python", python, "install", *offline, str(wheel)], base, env)
         _prime_numba_cache(site)
         work = base / "work"
