@@ -16,6 +16,7 @@ docs/architecture.md draws it:
     core        -> config, errors
     config      -> errors
     errors      -> nothing
+    resources   -> errors (the shipped data; every layer above controller may read it)
 
 The pure layers (``core``, ``config``, ``controller``) also import no I/O or concurrency module
 (``asyncio``, ``socket``, ``selectors``, ``ssl``, ``subprocess``, ``threading``) and reference no
@@ -233,22 +234,31 @@ def _report(refs: list[ImportRef]) -> str:
 # -- the rules on the real tree --------------------------------------------------------------------
 
 _BASE = ("errors", "config")
+_IO = ("resources", *_BASE)  # the shipped data (a filesystem read): not for the pure layers
 ALLOWED: dict[str, tuple[str, ...]] = {
+    "_data": (),
     "errors": (),
+    "resources": ("errors",),
     "config": ("errors",),
     "core": _BASE,
     "controller": ("core", *_BASE),
-    "adapters": ("controller", "core", *_BASE),
-    "testing": ("adapters", "controller", "core", *_BASE),
-    "sim": ("testing", "adapters", "controller", "core", *_BASE),
-    "service": ("adapters", "controller", "core", *_BASE),
-    "tools": ("service", "sim", "testing", "adapters", "controller", "core", *_BASE),
-    "commands": ("tools", "service", "sim", "testing", "adapters", "controller", "core", *_BASE),
+    "adapters": ("controller", "core", *_IO),
+    "testing": ("adapters", "controller", "core", *_IO),
+    "sim": ("testing", "adapters", "controller", "core", *_IO),
+    "service": ("adapters", "controller", "core", *_IO),
+    "tools": ("service", "sim", "testing", "adapters", "controller", "core", *_IO),
+    "commands": ("tools", "service", "sim", "testing", "adapters", "controller", "core", *_IO),
     "cli": ("commands", "tools", "service", "sim", "testing", "adapters", "controller", "core",
-            *_BASE),
+            *_IO),
 }  # fmt: skip
 PURE = ("core", "config", "controller")
-_ROOT_MODULES = {"__init__": "cli", "__main__": "cli", "cli": "cli", "errors": "errors"}
+_ROOT_MODULES = {
+    "__init__": "cli",
+    "__main__": "cli",
+    "cli": "cli",
+    "errors": "errors",
+    "resources": "resources",
+}
 
 
 def package_of(path: Path) -> str:

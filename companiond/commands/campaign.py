@@ -118,7 +118,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="processes (local: default all cores) or Ray actors (default the cluster's CPUs)",
     )
-    p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument("--config", default=None, help="base daemon config (default: shipped sitl.yaml)")
     p.add_argument(
         "--resume",
         default=None,

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companiond import resources
 from companiond.adapters.cameras import ReplayCameraSource, SyntheticCameraSource
 from companiond.commands.compose import camera_source
 from companiond.errors import UsageError
-from companiond.sim.scenario import REPO_ROOT
 from companiond.sim.scene_camera import SceneCameraSource
 from companiond.testing import FakeClock
 from tests.service.conftest import make_config
@@ -35,6 +35,6 @@ def test_camera_source_kinds(tmp_path: Path) -> None:
         camera_source(
             make_config(tmp_path, service__camera_source={"kind": "scene"}), clock, lambda: None
         )
-    scene = REPO_ROOT / "sitl_fixtures" / "scenes" / "paper-sim.yaml"
+    scene = resources.scenes_dir() / "paper-sim.yaml"
     scene_cfg = make_config(tmp_path, service__camera_source={"kind": "scene", "path": str(scene)})
     assert isinstance(camera_source(scene_cfg, clock, lambda: None), SceneCameraSource)

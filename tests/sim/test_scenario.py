@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from companiond import resources
 from companiond.config import load_config
 from companiond.sim.scenario import (
-    REPO_ROOT,
     ScenarioError,
     SensorSpec,
     available_scenarios,
@@ -18,7 +18,7 @@ from companiond.sim.scenario import (
     load_scene,
 )
 
-BASE = load_config(REPO_ROOT / "config" / "sitl.yaml")
+BASE = load_config(resources.config_path("sitl.yaml"))
 
 
 @pytest.mark.parametrize("name", available_scenarios())
@@ -92,9 +92,23 @@ def test_unknown_scenario_lists_the_available_ones() -> None:
 
 def test_scene_files_and_scenario_files_both_give_a_scene() -> None:
     """load_scene reads a scene file, and the scene of a scenario file (camera source path)."""
-    a = load_scene(REPO_ROOT / "sitl_fixtures" / "scenes" / "paper-flight.yaml")
-    b = load_scene(REPO_ROOT / "sitl_fixtures" / "scenarios" / "paper-flight.yaml")
+    a = load_scene(resources.scenes_dir() / "paper-flight.yaml")
+    b = load_scene(resources.scenarios_dir() / "paper-flight.yaml")
     assert a == b
+
+
+def test_scenes_by_shipped_name(tmp_path: Path) -> None:
+    """A bare scene name is the shipped scene, in load_scene and in a scenario of one's own (a file
+    of that name beside the scenario wins); an unknown name lists the shipped scenes."""
+    shipped = load_scene(resources.scenes_dir() / "paper-sim.yaml")
+    assert load_scene("paper-sim") == shipped
+    d = _minimal()
+    d["scene"] = "paper-sim"
+    assert load_scenario(_write(tmp_path, d)).scene == shipped
+    (tmp_path / "paper-sim").write_text(yaml.safe_dump({"pole": {"radius_m": 0.3}}))
+    assert load_scenario(_write(tmp_path, d)).scene != shipped
+    with pytest.raises(ScenarioError, match="pole-crossarm-wires"):
+        load_scene("no-such-scene")
 
 
 def test_random_dropouts_cover_about_the_fraction() -> None:
