@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml
 	$(MAKE) sysdeps
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -e '.[dev,realsense]'
 	touch $(STAMP)
 
 setup: $(STAMP)

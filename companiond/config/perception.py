@@ -16,11 +16,20 @@ _FY_PAPER = 240.0 / math.tan(math.radians(23.0))  # +-23 deg V at 480 px
 class CameraConfig(Section):
     """One depth camera: pinhole intrinsics and the static mount camera -> body (FRD).
 
-    The optical frame is x right, y down, z forward. ``mount_pitch_deg`` > 0 tilts the optical axis
-    up (nose-up rotation about body y), as the paper's +30 deg camera.
+    ``width``/``height``/``fx``/``fy``/``cx``/``cy``/``depth_scale_m`` describe the frames the
+    detector gets. For the RealSense source they are only checked against what the camera
+    reports (after decimation, when configured). The optical frame is x right, y down, z
+    forward. ``mount_pitch_deg`` > 0 tilts the optical axis up (nose-up rotation about body y),
+    as the paper's +30 deg camera.
     """
 
     name: str = Field(min_length=1, max_length=32)
+    serial: str | None = Field(
+        None,
+        pattern=r"^[A-Za-z0-9_-]{1,32}$",
+        description="the RealSense camera's serial number (companiond devices lists them); "
+        "null: the only camera found (a one-camera rig only)",
+    )
     width: int = Field(640, ge=16, le=4096)
     height: int = Field(480, ge=16, le=4096)
     fx: float = Field(_FX_PAPER, gt=0.0)
