@@ -29,6 +29,8 @@ COMMANDS: dict[str, str] = {
     "bench": "bench",
     "check-config": "check_config",
     "demo": "demo",
+    "record": "record",
+    "devices": "devices",
 }
 
 

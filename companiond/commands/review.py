@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 HELP = "review a flight log: the paper's four panels as PNG + one HTML page, and a summary"
 
@@ -14,7 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of review."""
     p.add_argument(
         "log",
-        help="the daemon's .jsonl log (or its .tlog / .sim.jsonl, or a directory: its newest log)",
+        nargs="?",
+        help="the daemon's .jsonl log (or its .tlog / .sim.jsonl, or a directory: its newest log); "
+        "may be left out with --recording",
     )
     p.add_argument(
         "--out", type=Path, default=None, help="output directory (default: <log stem>.review/)"
@@ -34,6 +37,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="pole radius for the clearance of a real flight",
+    )
+    p.add_argument(
+        "--recording",
+        type=Path,
+        default=None,
+        help="a .db3 depth recording of the flight: re-run the detector on it and report its "
+        "range/bearing beside the flight's own",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="with --recording: the YAML whose detector settings to use (default: built-in)",
     )
     p.add_argument(
         "--vehicle-radius-m",
@@ -56,6 +72,11 @@ def main(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
+    if args.log is None:
+        if args.recording is None:
+            print("companiond review: give a LOG, a --recording, or both", file=sys.stderr)
+            return 2
+        return _recording_only(args)
     try:
         flight = read_flight(args.log)
         for w in flight.warnings:
@@ -66,12 +87,18 @@ def main(args: argparse.Namespace) -> int:
             vehicle_radius_override_m=args.vehicle_radius_m,
             pole_radius_override_m=args.pole_radius_m,
         )
+        view = None
+        if args.recording is not None:
+            from companiond.tools.review import recording as rec
+
+            view = rec.redetect(args.recording, _perception(args))
+            summary["recording"] = rec.summarize_view(view, flight)
         files = None
         if not args.no_plots:
             from companiond.tools.review.report import write_review
 
             out = args.out or flight.path.with_name(stem_of(flight.path) + ".review")
-            files = write_review(flight, summary, out)
+            files = write_review(flight, summary, out, recording=view)
     except ReviewError as exc:
         print(f"companiond review: error: {exc}", file=sys.stderr)
         return 2
@@ -85,6 +112,47 @@ def main(args: argparse.Namespace) -> int:
         print(json.dumps(rounded(summary), indent=1))
     else:
         print(format_summary(summary))
+        if "recording" in summary:
+            from companiond.tools.review.recording import format_view
+
+            print("\n".join(format_view(summary["recording"])))
         if files is not None:
             print(f"  report: {files.html}")
+    return 0
+
+
+def _perception(args: argparse.Namespace) -> Any:
+    if args.config is None:
+        return None
+    from companiond.config import load_config
+
+    return load_config(args.config).perception
+
+
+def _recording_only(args: argparse.Namespace) -> int:
+    """``review --recording FILE`` without a log: the detector's view of the recording alone."""
+    from companiond.tools.review import recording as rec
+    from companiond.tools.review.reader import ReviewError
+    from companiond.tools.review.summary import rounded
+
+    try:
+        view = rec.redetect(args.recording, _perception(args))
+        summary = rec.summarize_view(view)
+        if not args.no_plots:
+            from companiond.tools.review.plots import save_png
+
+            out = args.out or args.recording.with_name(args.recording.name + ".review")
+            out.mkdir(parents=True, exist_ok=True)
+            save_png(rec.plot_recording(view), out / "recording.png")
+            (out / "summary.json").write_text(json.dumps(rounded(summary), indent=1) + "\n")
+            summary["report"] = str(out / "recording.png")
+    except (ReviewError, OSError) as exc:
+        print(f"companiond review: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(rounded(summary), indent=1))
+    else:
+        print("\n".join(rec.format_view(summary)))
+        if "report" in summary:
+            print(f"  plot: {summary['report']}")
     return 0

@@ -23,6 +23,7 @@ PANELS = (
     ("control", "Horizontal control: requested vs applied"),
     ("path", "Flight path from above"),
     ("range", "Range to the pole"),
+    ("recording", "Detector re-run on the depth recording"),
 )
 
 
@@ -36,8 +37,13 @@ class ReviewFiles:
     pngs: dict[str, Path]
 
 
-def write_review(flight: FlightLog, summary: dict[str, Any], out_dir: Path) -> ReviewFiles:
-    """Draw the panels and write the PNGs, ``summary.json`` and ``report.html`` into ``out_dir``."""
+def write_review(
+    flight: FlightLog, summary: dict[str, Any], out_dir: Path, recording: Any = None
+) -> ReviewFiles:
+    """Draw the panels and write the PNGs, ``summary.json`` and ``report.html`` into ``out_dir``.
+
+    ``recording`` (a :class:`~companiond.tools.review.recording.RecordingView`) adds the panel of
+    the detector re-run on the flight's depth recording."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -54,6 +60,10 @@ def write_review(flight: FlightLog, summary: dict[str, Any], out_dir: Path) -> R
         "path": plots.plot_path(flight, r_z, pole, r_v),
         "range": plots.plot_range(flight, r_z, contact),
     }
+    if recording is not None:
+        from companiond.tools.review.recording import plot_recording
+
+        figs["recording"] = plot_recording(recording, flight)
     pngs: dict[str, Path] = {}
     for name, fig in figs.items():
         p = out_dir / f"{name}.png"
