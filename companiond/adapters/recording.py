@@ -446,19 +446,14 @@ def read_recording_info(path: str | Path) -> RecordingInfo:
         dev = ctx.load_device(str(p))
     except RuntimeError as exc:
         raise RecordingError(f"{p}: pyrealsense2 cannot open it ({exc})") from None
-    try:
-        pb = dev.as_playback()
-        duration = pb.get_duration().total_seconds()
-        db_cams = _cameras_in_device(dev)
-        name = dev.get_info(rs.camera_info.name) if dev.supports(rs.camera_info.name) else ""
-        ser = (
-            dev.get_info(rs.camera_info.serial_number)
-            if dev.supports(rs.camera_info.serial_number)
-            else ""
-        )
-    finally:
-        with contextlib.suppress(Exception):
-            dev.as_playback().stop()
+    duration = dev.as_playback().get_duration().total_seconds()
+    db_cams = _cameras_in_device(dev)
+    name = dev.get_info(rs.camera_info.name) if dev.supports(rs.camera_info.name) else ""
+    ser = (
+        dev.get_info(rs.camera_info.serial_number)
+        if dev.supports(rs.camera_info.serial_number)
+        else ""
+    )
     cams = db_cams
     if header is not None:
         try:
