@@ -77,7 +77,10 @@ perception:
   level_with_attitude: true      # level the merged cloud with ATTITUDE roll/pitch before the histogram
   cameras:                       # the paper's rig (Remark 1): two cameras pitched +30 / -30 deg
     - name: up                   # label used in logs
-      width: 640                 # px
+      serial: "CHANGE-ME-up"     # the RealSense serial of this camera (companiond devices lists them);
+                                 # null: the only camera found (one-camera rigs only), string
+      width: 640                 # px (realsense: with fx..cy and depth_scale_m only checked against
+                                 # what the camera reports; companiond devices prints its values)
       height: 480                # px
       fx: 554.256                # focal length, px (+-30 deg horizontal at 640 px)
       fy: 565.437                # px (+-23 deg vertical at 480 px)
@@ -91,6 +94,7 @@ perception:
       mount_yaw_deg: 0.0
       position_body_m: [0.1, 0.0, -0.05]  # camera origin in the body frame (FRD), m
     - name: down
+      serial: "CHANGE-ME-down"
       width: 640
       height: 480
       fx: 554.256
@@ -159,10 +163,43 @@ service:
   systemd_notify: true           # sd_notify READY/WATCHDOG when run by systemd (NOTIFY_SOCKET set)
   camera_source:
     kind: realsense              # realsense | synthetic | replay | scene (docs/configuration.md)
-    path: null                   # recording (replay) or scene file (scene)
-    rate_hz: 30.0                # frame rate of synthetic/scene sources, Hz
+    path: null                   # recording (replay: a .db3 from companiond record) or scene file (scene)
+    rate_hz: 30.0                # depth frame rate, Hz (0, 120] (realsense: a rate the camera offers at
+                                 # this resolution: 6, 15, 30, 60 or 90)
     latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
     seed: 0                      # noise seed of synthetic/scene sources
+    realsense:                   # the RealSense cameras (kind: realsense; docs/hardware.md)
+      visual_preset: default     # default | high_accuracy | high_density | medium_density | hand |
+                                 # custom (custom: leave the camera's own settings alone)
+      emitter_enabled: true      # IR projector on (texture for stereo on plain wood), bool
+      global_time: true          # device timestamps in the host's time domain (librealsense global
+                                 # time), mapped onto the service clock, bool
+      intrinsics_tolerance_px: 0.5   # largest |config - device| of fx, fy, cx, cy, px (0, 50]
+      stall_timeout_s: 1.0       # a camera without a frame this long is reported and reopened, s (0, 30]
+      retry_interval_s: 2.0      # between attempts to find or open a missing camera, s (0, 60]
+      filters:                   # librealsense post-processing, in Intel's order; all off by default
+        decimation: 1            # decimation magnitude, 1 = off [1, 8]; the stream is then width x
+                                 # magnitude by height x magnitude and the cameras above describe the
+                                 # decimated frames (fx..cy divided by the magnitude)
+        disparity_domain: true   # run spatial/temporal on disparity (Intel's recommendation), bool
+        spatial:                 # edge-preserving smoothing
+          enabled: false
+          magnitude: 2           # iterations [1, 5]
+          smooth_alpha: 0.5      # 1 = no smoothing [0.25, 1]
+          smooth_delta: 20       # edge threshold, disparity steps [1, 50]
+          holes_fill: 0          # 0 off, 1..4 = 2/4/8/16 px, 5 unlimited [0, 5]
+        temporal:                # smoothing over past frames (lags a moving vehicle)
+          enabled: false
+          smooth_alpha: 0.4      # weight of the newest frame [0, 1]
+          smooth_delta: 20       # edge threshold, disparity steps [1, 100]
+          persistence: 3         # hole persistence: 0 off, 1 valid in 8/8 ... 8 indefinitely [0, 8]
+        hole_filling: "off"      # off | fill_from_left | farest_from_around | nearest_from_around
+                                 # (invents depth: off for obstacle detection unless measured)
+  recording:                     # depth recording during companiond run (librealsense .db3 + sidecar)
+    enabled: false               # bool
+    directory: null              # where recordings go; null: beside the run log
+    disk_budget_mib: 2048.0      # the recording stops before its files pass this, MiB (0, 1000000]
+    frame_divisor: 3             # record every n-th frame of each camera (3: 10 Hz of 30) [1, 1000]
   log:
     directory: /var/log/companiond  # one JSON-lines log (+ .tlog) per run, never overwritten
     tlog: true                   # also write a MAVLink .tlog of all traffic
