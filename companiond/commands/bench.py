@@ -61,6 +61,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "our detector is single-threaded",
     )
     pp.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    pp.add_argument(
+        "--filters",
+        action="store_true",
+        help="instead: time librealsense's filters (decimation, spatial, temporal, hole "
+        "filling, the configured chain) and their effect on detection (--pairs frame pairs)",
+    )
+    pp.add_argument(
+        "--recording", metavar="FILE", help="with --filters: the frames of this .db3 recording"
+    )
     pp.set_defaults(_bench=_perception)
     # bench_loop is imported only when run; its own parser reads everything after "loop" (no
     # option is this parser's own: prefix "+" so that "--json" or "--help" pass through).
@@ -93,6 +102,27 @@ def _loop(args: argparse.Namespace) -> int:
     parser = argparse.ArgumentParser(prog="companiond bench loop", description=mod.__doc__)
     mod.add_arguments(parser)
     return int(mod.main(parser.parse_args(args.loop_args)))
+
+
+def _filters(args: argparse.Namespace, cfg: Any) -> int:
+    from pathlib import Path
+
+    from companiond.config import load_config
+    from companiond.tools import bench_filters as bf
+
+    configured = (
+        load_config(args.config).service.camera_source.realsense.filters if args.config else None
+    )
+    rec = Path(args.recording) if args.recording else None
+    say = None if args.no_progress else (lambda name: print(f"  {name} ...", file=sys.stderr))
+    result = bf.filter_benchmark(
+        cfg, configured=configured, recording=rec, n_pairs=args.pairs, seed=args.seed, progress=say
+    )
+    if args.json:
+        print(json.dumps(_no_nan(result), indent=2, allow_nan=False))
+    else:
+        print(bf.format_filters(result))
+    return 0
 
 
 def _no_nan(v: Any) -> Any:
@@ -154,6 +184,8 @@ def _perception(args: argparse.Namespace) -> int:
     if args.config:
         cfg = load_config(args.config).perception
     progress = not args.no_progress
+    if args.filters:
+        return _filters(args, cfg)
     latency = bp.latency_benchmark(
         cfg, repeats=args.repeats, n_pairs=args.pairs, seed=args.seed, progress=progress
     )

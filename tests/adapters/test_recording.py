@@ -156,7 +156,7 @@ def test_writer_never_overwrites_and_wants_db3(tmp_path: Path) -> None:
         read_recording_info(tmp_path / "none.db3")
     bad = tmp_path / "bad.db3"
     bad.write_bytes(b"not sqlite at all" * 10)
-    with pytest.raises(RecordingError, match="bad.db3"):
+    with pytest.raises(RecordingError, match=r"bad\.db3"):
         read_recording_info(bad)
 
 
