@@ -31,6 +31,7 @@ import enum
 import math
 import threading
 import time
+import weakref
 from collections import deque
 from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
@@ -460,7 +461,17 @@ class RealSenseCameraSource:
         if self._provider is None:
             self._provider = await asyncio.to_thread(ContextDeviceProvider)
         provider = self._provider
-        provider.subscribe(self._devices_changed)
+        # through a weak reference: the provider outlives no source it was given (librealsense
+        # objects held in a reference cycle would be freed by whatever process next runs the GC,
+        # a forked child included, where their threads do not exist)
+        me = weakref.ref(self)
+
+        def changed() -> None:
+            src = me()
+            if src is not None:
+                src._devices_changed()
+
+        provider.subscribe(changed)
         found = await asyncio.to_thread(self._found_serials)
         names = ", ".join(f"{c.name}={c.serial or 'any'}" for c in self.cameras)
         self._emit(

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import gc
+import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -27,6 +29,16 @@ from companiond.testing import FakeClock
 from companiond.testing.realsense import SoftwareCamera, SoftwareCameraRig
 
 W, H = 64, 48
+
+
+@pytest.fixture(autouse=True)
+def _free_librealsense_objects() -> Iterator[None]:
+    """Free this test's software devices now, not in a later test's forked child (where
+    librealsense's threads do not exist and its destructors abort)."""
+    yield
+    gc.collect()
+
+
 SPEC = DepthStreamSpec("Stereo Module", W, H, 30, 50.0, 50.0, 31.5, 23.5)
 HOST_MS = 1_000_000.0
 TIMEOUT_S = 20.0
@@ -39,7 +51,8 @@ def cam_cfg(name: str, serial: str | None, **kw: Any) -> CameraConfig:
 
 
 def settings(**kw: Any) -> RealSenseConfig:
-    base: dict[str, Any] = dict(retry_interval_s=0.05, stall_timeout_s=5.0)
+    # no stall within a test unless it is the subject (a loaded machine may pause a test for s)
+    base: dict[str, Any] = dict(retry_interval_s=0.05, stall_timeout_s=30.0)
     base.update(kw)
     return RealSenseConfig(**base)
 
@@ -285,8 +298,20 @@ def test_silent_camera_is_reported_stalled_and_reopened() -> None:
         stalled = await h.event("camera_stalled", 0)
         assert "reopening" in stalled.message
         await h.event("camera_opened", 0)
-        cam.push(depth(0), HOST_MS)
-        assert (await h.frame()).camera == 0
+        # frames from now on (a thread, so a slow loop cannot make the camera stall again first)
+        stop = threading.Event()
+
+        def feed() -> None:
+            while not stop.wait(0.02):
+                cam.push(depth(0), HOST_MS)
+
+        feeder = threading.Thread(target=feed, daemon=True)
+        feeder.start()
+        try:
+            assert (await h.frame()).camera == 0
+        finally:
+            stop.set()
+            feeder.join(5.0)
         assert h.src.health()[0].reopens >= 1
         await h.src.close()
 
