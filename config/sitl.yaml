@@ -163,6 +163,38 @@ service:
     rate_hz: 30.0                # frame rate of synthetic/scene sources, Hz
     latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
     seed: 0                      # noise seed of synthetic/scene sources
+    realsense:                   # the RealSense cameras (kind: realsense; docs/hardware.md)
+      visual_preset: default     # default | high_accuracy | high_density | medium_density | hand |
+                                 # custom (custom: leave the camera's own settings alone)
+      emitter_enabled: true      # IR projector on (texture for stereo on plain wood), bool
+      global_time: true          # device timestamps in the host's time domain (librealsense global
+                                 # time), mapped onto the service clock, bool
+      intrinsics_tolerance_px: 0.5   # largest |config - device| of fx, fy, cx, cy, px (0, 50]
+      stall_timeout_s: 1.0       # a camera without a frame this long is reported and reopened, s (0, 30]
+      retry_interval_s: 2.0      # between attempts to find or open a missing camera, s (0, 60]
+      filters:                   # librealsense post-processing, in Intel's order; all off by default
+        decimation: 1            # decimation magnitude, 1 = off [1, 8]; the stream is then width x
+                                 # magnitude by height x magnitude and the cameras above describe the
+                                 # decimated frames (fx..cy divided by the magnitude)
+        disparity_domain: true   # run spatial/temporal on disparity (Intel's recommendation), bool
+        spatial:                 # edge-preserving smoothing
+          enabled: false
+          magnitude: 2           # iterations [1, 5]
+          smooth_alpha: 0.5      # 1 = no smoothing [0.25, 1]
+          smooth_delta: 20       # edge threshold, disparity steps [1, 50]
+          holes_fill: 0          # 0 off, 1..4 = 2/4/8/16 px, 5 unlimited [0, 5]
+        temporal:                # smoothing over past frames (lags a moving vehicle)
+          enabled: false
+          smooth_alpha: 0.4      # weight of the newest frame [0, 1]
+          smooth_delta: 20       # edge threshold, disparity steps [1, 100]
+          persistence: 3         # hole persistence: 0 off, 1 valid in 8/8 ... 8 indefinitely [0, 8]
+        hole_filling: "off"      # off | fill_from_left | farest_from_around | nearest_from_around
+                                 # (invents depth: off for obstacle detection unless measured)
+  recording:                     # depth recording during companiond run (librealsense .db3 + sidecar)
+    enabled: false               # bool
+    directory: null              # where recordings go; null: beside the run log
+    disk_budget_mib: 2048.0      # the recording stops before its files pass this, MiB (0, 1000000]
+    frame_divisor: 3             # record every n-th frame of each camera (3: 10 Hz of 30) [1, 1000]
   log:
     directory: logs             # one JSON-lines log (+ .tlog) per run, never overwritten
     tlog: true                   # also write a MAVLink .tlog of all traffic
