@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml
 	$(MAKE) sysdeps
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev,rc,ray,tools]'
+	$(BIN)/pip install -q -e '.[dev,rc,ray,tools,realsense]'
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -29,11 +29,8 @@ from companiond.adapters.cameras import (
     SyntheticCameraSource,
 )
 from companiond.config import Config
-from companiond.core.types import VehicleState
 from companiond.errors import UsageError
 
-# the synthetic source's fixed pose: 3 m south of the default scene's pole, facing it, 3 m up
-SYNTHETIC_POSE = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cycles through
 KEY = "service.camera_source"
 
@@ -68,7 +65,7 @@ def synthetic_source(cfg: Config, clock: Clock) -> SyntheticCameraSource:
     """Noisy renders of the configured scene (or the default one) at :data:`SYNTHETIC_POSE`."""
     from companiond.sim import render as simrender
     from companiond.sim.scenario import load_scene
-    from companiond.sim.scene import Scene
+    from companiond.sim.scene import SYNTHETIC_POSE, Scene
 
     src = cfg.service.camera_source
     scene = Scene() if src.path is None else load_scene(Path(src.path))

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from companiond.core.types import VehicleState
+
 
 @dataclass(frozen=True, slots=True)
 class Pole:
@@ -82,3 +84,8 @@ class Scene:
     walls: tuple[Wall, ...] = field(default_factory=tuple)
     extra_poles: tuple[Pole, ...] = field(default_factory=tuple)
     blobs: tuple[Blob, ...] = field(default_factory=tuple)
+
+
+# the synthetic camera source's fixed pose: 3 m south of the default scene's pole, facing it
+# (yaw 0 = north), 3 m up
+SYNTHETIC_POSE = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
