@@ -16,7 +16,9 @@ The flight path loads the simulator only for the two kinds that render.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -25,7 +27,6 @@ from companiond.adapters.cameras import (
     CameraSource,
     Clock,
     PoseProvider,
-    ReplayCameraSource,
     SyntheticCameraSource,
 )
 from companiond.config import Config
@@ -35,14 +36,29 @@ SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cyc
 KEY = "service.camera_source"
 
 
-def camera_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) -> CameraSource:
-    """The camera source the config names; a :class:`UsageError` names the key when it cannot."""
+def _no_notice(event: str, severity: str, text: str = "", **fields: Any) -> None:
+    pass
+
+
+def camera_source(
+    cfg: Config,
+    clock: Clock,
+    pose_provider: PoseProvider,
+    notice: Callable[..., None] = _no_notice,
+) -> CameraSource:
+    """The camera source the config names; a :class:`UsageError` names the key when it cannot.
+
+    ``notice(event, severity, text, **fields)`` hears what the source reports (a RealSense camera
+    missing, unplugged, back, or disagreeing with the config): the daemon logs it and tells the
+    GCS.
+    """
     src = cfg.service.camera_source
-    n = len(cfg.perception.cameras)
     if src.kind == "replay":
         if src.path is None:
-            raise UsageError(f"{KEY}.path: a replay source needs a recording")
-        return ReplayCameraSource(src.path, n, clock)
+            raise UsageError(f"{KEY}.path: a replay source needs a recording (a .db3)")
+        from companiond.adapters.recording import RecordingCameraSource
+
+        return RecordingCameraSource(src.path, clock, cfg.perception.cameras)
     if src.kind == "realsense":
         try:
             mod = importlib.import_module("companiond.adapters.realsense")
@@ -51,7 +67,15 @@ def camera_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) -> Cam
                 f"{KEY}.kind: realsense is not available here ({exc}); install "
                 "companiond[realsense], or use synthetic, replay or scene"
             ) from None
-        source: CameraSource = mod.make_source(cfg, clock)
+
+        def on_event(ev: Any) -> None:
+            text = ev.statustext if ev.severity != "debug" else ""
+            notice(
+                ev.event, ev.severity, text, camera=ev.camera, name=ev.name, serial=ev.serial,
+                message=ev.message, wanted=list(ev.wanted), found=list(ev.found),
+            )  # fmt: skip
+
+        source: CameraSource = mod.make_source(cfg, clock, on_event=on_event)
         return source
     if src.kind == "scene":
         from companiond.sim.scene_camera import make_scene_source

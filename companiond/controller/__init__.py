@@ -13,6 +13,7 @@ from companiond.controller.events import (
     Detection,
     Event,
     LocalPosition,
+    Notice,
     RcInput,
     Tick,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "LocalPosition",
     "LogRecord",
     "NamedValue",
+    "Notice",
     "ObstacleDistance",
     "Output",
     "RcInput",

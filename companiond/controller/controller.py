@@ -63,6 +63,7 @@ from companiond.controller.events import (
     Detection,
     Event,
     LocalPosition,
+    Notice,
     RcInput,
     RcOrigin,
     Tick,
@@ -236,6 +237,8 @@ class Controller:
             case Detection():
                 record = self._on_detection(event)
                 return (record, *self._step(event.time_s))
+            case Notice():
+                return self._on_notice(event)
             case Tick():
                 return self._step(event.time_s)
         raise TypeError(f"not a controller event: {event!r}")
@@ -377,6 +380,13 @@ class Controller:
                 }
             ),
         )
+
+    def _on_notice(self, n: Notice) -> tuple[Output, ...]:
+        """An adapter's report: logged, and told to the GCS when it has a text."""
+        rec = LogRecord(n.event, n.time_s, MappingProxyType(dict(n.fields)), n.severity)
+        if n.severity == "debug" or not n.text:
+            return (rec,)
+        return (rec, _text(n.severity, n.text))
 
     # -- one control step -------------------------------------------------------------------------
     def _step(self, t: float) -> tuple[Output, ...]:

@@ -8,8 +8,9 @@ clocks. ``time_s`` is always the service time at which the input arrived.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
 from companiond.core.types import PoleObservation
 
@@ -99,6 +100,20 @@ class Detection:
 
 
 @dataclass(frozen=True, slots=True)
+class Notice:
+    """An adapter reports something an operator should hear: a camera unplugged or mismatched, a
+    receiver's link down. ``event`` is its stable log event name, ``fields`` its log fields;
+    ``text`` (at most 50 characters) goes to the GCS as STATUSTEXT unless it is empty or the
+    severity is ``debug``."""
+
+    time_s: float
+    event: str
+    severity: Literal["debug", "info", "warning", "error"]
+    text: str = ""
+    fields: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
 class Tick:
     """Time has passed: the service's control timer (and wake-ups the controller asked for)."""
 
@@ -113,5 +128,6 @@ Event = (
     | LocalPosition
     | CameraFrame
     | Detection
+    | Notice
     | Tick
 )

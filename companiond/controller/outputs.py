@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-Severity = Literal["info", "notice", "warning", "critical"]
+Severity = Literal["info", "notice", "warning", "error", "critical"]
 Stream = Literal["RC_CHANNELS", "ATTITUDE", "LOCAL_POSITION_NED"]
 
 

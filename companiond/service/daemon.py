@@ -14,6 +14,8 @@ simulator drives it) and does only I/O around it, under one ``asyncio.TaskGroup`
   frame per camera is kept;
 - **perception**: the detector in one executor thread on the newest frame set only (frames that
   arrive while it works replace each other); a stale camera is passed as None;
+- **recording**: with ``service.recording.enabled``, every n-th frame of each camera (and the
+  pose) into a librealsense recording beside the run log, on the recorder's own thread;
 - **rc**: with ``rc.source`` a receiver on the companion, its frames (the inspect transmitter);
   the autopilot's RC_CHANNELS then carry only the master transmitter;
 - **stats**: ``link_stats`` every :data:`LINK_STATS_PERIOD_S` and a log flush.
@@ -44,7 +46,7 @@ from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.adapters.rc import RcSource
 from companiond.adapters.systemd import SdNotifier
 from companiond.config import Config
-from companiond.controller.events import CameraFrame, Detection, Event, RcInput, Tick
+from companiond.controller.events import CameraFrame, Detection, Event, Notice, RcInput, Tick
 from companiond.controller.outputs import LogRecord, Setpoint
 from companiond.core.types import DepthFrame, PoleObservation
 from companiond.service.containment import Containment
@@ -68,8 +70,10 @@ class DetectorLike(Protocol):
     ) -> PoleObservation: ...
 
 
-# (config, service clock, the pose the autopilot reports) -> the configured camera source
-CameraSourceFactory = Callable[[Config, ServiceClock, PoseProvider], CameraSource]
+# notice(event, severity, text, **fields): an adapter's report for the log and the GCS
+NoticeSink = Callable[..., None]
+# (config, service clock, the pose the autopilot reports, a notice sink) -> the camera source
+CameraSourceFactory = Callable[[Config, ServiceClock, PoseProvider, NoticeSink], CameraSource]
 # (config, service clock, a log sink) -> the companion-side RC receiver, or None (rc.source mavlink)
 RcSourceFactory = Callable[[Config, ServiceClock, Callable[..., None]], RcSource | None]
 SetpointObserver = Callable[[Setpoint, float, int], None]
@@ -138,6 +142,7 @@ class Daemon:
         self._frames: dict[int, DepthFrame] = {}
         self._frames_event = asyncio.Event()
         self._executor: ThreadPoolExecutor | None = None
+        self._recorder: Any = None  # a companiond.adapters.recording.FlightRecorder when enabled
         self._last_watchdog = -1e9
         self._status = ""
         self._log_error_reported = False
@@ -157,6 +162,11 @@ class Daemon:
             self._force_exit(128 + signum)
             return
         self.request_stop(signal.Signals(signum).name)
+
+    def notice(self, event: str, severity: str, text: str = "", **fields: Any) -> None:
+        """An adapter's report (camera, receiver): logged, and sent as STATUSTEXT with a text."""
+        sev = severity if severity in ("debug", "info", "warning", "error") else "info"
+        self._on_event(Notice(self.clock.now(), event, sev, text, fields))  # type: ignore[arg-type]
 
     def vehicle_pose(self) -> Any:
         """The newest pose the autopilot reported (for a camera source that renders from it)."""
@@ -298,8 +308,15 @@ class Daemon:
         self._log("link_stats", **fields)
 
     def _rc_event(self, event: str, level: str, fields: Any) -> None:
-        """A receiver's own log events (rc_source_open, rc_source_lost, rc_link, ...)."""
-        self._log(event, level=level, **dict(fields))
+        """A receiver's own events (rc_source_open, rc_source_lost, rc_link, ...): logged; the
+        ones a pilot must hear also go to the GCS."""
+        f = dict(fields)
+        text = ""
+        if event == "rc_link":
+            text = f"RC rx link {'up' if f.get('up') else 'DOWN'}"
+        elif event == "rc_source_lost":
+            text = "RC rx lost, reopening"
+        self.notice(event, level, text, **f)
 
     async def _rc_loop(self, source: RcSource) -> None:
         try:
@@ -326,6 +343,11 @@ class Daemon:
                     return
                 self.metrics.frames_in += 1
                 self._on_event(CameraFrame(self.clock.now(), frame.camera, frame.time_s))
+                if self._recorder is not None:
+                    self._recorder.add(frame)
+                    pose = self.vehicle_pose() if frame.camera == 0 else None
+                    if pose is not None:
+                        self._recorder.add_pose(pose)
                 if frame.camera in self._frames:
                     self.metrics.frames_dropped += 1  # replaced before perception took it
                 self._frames[frame.camera] = frame
@@ -401,7 +423,9 @@ class Daemon:
         source = self._camera_source
         if source is None and self._camera_source_factory is not None:
             try:
-                source = self._camera_source_factory(cfg, self.clock, self.vehicle_pose)
+                source = self._camera_source_factory(
+                    cfg, self.clock, self.vehicle_pose, self.notice
+                )
             except Exception as exc:
                 self.errors.exception("camera", exc)
                 source = None  # fly without perception: State 1 only, logged
@@ -412,7 +436,36 @@ class Daemon:
                 self.errors.exception("camera", exc)
                 source = None
         await self._start_rc()
+        if source is not None and cfg.service.recording.enabled:
+            self._start_recorder()
         return source
+
+    def _start_recorder(self) -> None:
+        """The flight recorder of ``service.recording`` (its failures are contained, logged)."""
+        from companiond.adapters.recording import FlightRecorder, RecordedCamera
+
+        cfg = self.cfg
+        rec_cfg = cfg.service.recording
+        assert self.log is not None
+        folder = Path(rec_cfg.directory) if rec_cfg.directory is not None else self.log.directory
+        loop = asyncio.get_running_loop()
+
+        def on_event(name: str, fields: Any) -> None:  # from the recorder's thread
+            loop.call_soon_threadsafe(lambda: self.notice(name, "info", "", **dict(fields)))
+
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            self._recorder = FlightRecorder(
+                folder / (self.log.path.stem + ".db3"),
+                [RecordedCamera.from_config(i, c) for i, c in enumerate(cfg.perception.cameras)],
+                disk_budget_bytes=int(rec_cfg.disk_budget_mib * 2**20),
+                frame_divisor=rec_cfg.frame_divisor,
+                rate_hz=cfg.service.camera_source.rate_hz,
+                source=cfg.service.camera_source.kind,
+                on_event=on_event,
+            )
+        except Exception as exc:
+            self.errors.exception("recording", exc)  # fly on without a recording
 
     async def _start_rc(self) -> None:
         if self._rc_source is None and self._rc_source_factory is not None:
@@ -469,6 +522,9 @@ class Daemon:
                 if closing is not None:
                     with contextlib.suppress(Exception):
                         await closing.close()
+            if self._recorder is not None:
+                with contextlib.suppress(Exception):
+                    await asyncio.to_thread(self._recorder.close)
             self._log_link_stats()
             self._log(
                 "run_end",

@@ -426,3 +426,64 @@ def test_a_receiver_on_the_companion_flies_and_its_failsafe_holds(tmp_path: Path
             rx.close()
 
     run(body())
+
+
+def test_adapter_notices_reach_the_log_and_the_gcs(tmp_path: Path) -> None:
+    """An adapter's notice (a camera unplugged) is logged under its event name and told to the
+    GCS as STATUSTEXT; a debug notice is never sent (and logged only at log level debug)."""
+
+    async def body() -> None:
+        async with service(tmp_path) as (d, peer):
+            d.notice("camera_removed", "warning", "CAM up unplugged", camera=0, name="up")
+            m = await peer.wait_for("STATUSTEXT", lambda m: "unplugged" in m.text, TIMEOUT)
+            assert m.severity == mavutil.mavlink.MAV_SEVERITY_WARNING
+            d.notice("camera_opened", "debug", "CAM up opened", camera=0)
+            for _ in range(3):
+                await peer.wait_for(sp(peer), timeout=TIMEOUT)
+            assert not [r for r in peer.messages("STATUSTEXT") if "opened" in r.msg.text]
+
+    run(body())
+    lines = [json.loads(x) for x in next(tmp_path.glob("*.jsonl")).read_text().splitlines()]
+    removed = [r for r in lines if r["event"] == "camera_removed"]
+    assert removed and removed[0]["level"] == "warning" and removed[0]["camera"] == 0
+    assert not any(r["event"] == "camera_opened" for r in lines)  # service.log.level info
+
+
+def test_flight_recording_writes_a_librealsense_recording(tmp_path: Path) -> None:
+    """service.recording.enabled: the frames of the flight land in a .db3 beside the run log that
+    pyrealsense2 playback reads back, with both cameras."""
+    from companiond.adapters.recording import iter_recording, read_recording_info
+
+    cams = [
+        {"name": "up", "width": 64, "height": 48, "fx": 55.4, "fy": 56.5, "cx": 31.5, "cy": 23.5,
+         "mount_pitch_deg": 30.0},
+        {"name": "down", "width": 64, "height": 48, "fx": 55.4, "fy": 56.5, "cx": 31.5, "cy": 23.5,
+         "mount_pitch_deg": -30.0},
+    ]  # fmt: skip
+
+    async def body() -> None:
+        peer = FakeAutopilot(heartbeat_hz=10.0)
+        await peer.start()
+        cfg = make_config(
+            tmp_path,
+            mavlink__connection=peer.connection_for_daemon,
+            perception__cameras=cams,
+            service__recording={"enabled": True, "frame_divisor": 1},
+        )
+        clock = ServiceClock(cfg.mavlink.clock)
+        src = blank_source(2, clock, shape=(48, 64))
+        daemon = Daemon(cfg, detector=FixedDetector(), camera_source=src, clock=clock)
+        task = asyncio.create_task(daemon.run())
+        await asyncio.wait_for(daemon.ready.wait(), TIMEOUT)
+        await wait_condition(lambda: daemon.metrics.frames_in >= 40)
+        daemon.request_stop("test end")
+        assert await asyncio.wait_for(task, TIMEOUT) == 0
+        await peer.close()
+
+    run(body())
+    (rec,) = tmp_path.glob("*.db3")
+    info = read_recording_info(rec)
+    assert [c.name for c in info.cameras] == ["up", "down"]
+    frames = list(iter_recording(rec))
+    assert len(frames) >= 20 and {f.camera for f in frames} == {0, 1}
+    assert frames[0].depth.shape == (48, 64)

@@ -66,6 +66,7 @@ SEVERITY: dict[Severity, int] = {
     "info": mavlink2.MAV_SEVERITY_INFO,
     "notice": mavlink2.MAV_SEVERITY_NOTICE,
     "warning": mavlink2.MAV_SEVERITY_WARNING,
+    "error": mavlink2.MAV_SEVERITY_ERROR,
     "critical": mavlink2.MAV_SEVERITY_CRITICAL,
 }
 STREAM_MESSAGE_ID = {
