@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+
+from companiond.adapters import console
+from companiond.errors import CompaniondError, UsageError
 
 HELP = "sensor-coverage heat maps and recommended protection-zone bounds for camera rigs"
 
@@ -100,8 +102,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f"coverage: cannot create {out}: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(f"cannot create {out}: {exc}") from None
     rigs: list[Rig] = []
     try:
         specs = args.rig
@@ -125,8 +126,7 @@ def main(args: argparse.Namespace) -> int:
         maps = [compute_maps(rig, scenario, grid, args.pitch, args.range_model) for rig in rigs]
         recs = [recommend(m, args.threshold) for m in maps]
     except ValueError as exc:
-        print(f"coverage: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from None
 
     empirical: list[report.EmpiricalMaps] = []
     if args.empirical:
@@ -146,11 +146,9 @@ def main(args: argparse.Namespace) -> int:
                 progress=not args.no_progress,
             )
         except ValueError as exc:
-            print(f"coverage --empirical: {exc}", file=sys.stderr)
-            return 2
+            raise UsageError(f"--empirical: {exc}") from None
         except EmpiricalError as exc:
-            print(f"coverage --empirical: renderer/detector failed: {exc}", file=sys.stderr)
-            return 1
+            raise CompaniondError(f"--empirical: renderer/detector failed: {exc}") from None
 
     sections = []
     emp_by_rig: list[report.EmpiricalMaps | None] = list(empirical) or [None] * len(maps)
@@ -190,10 +188,10 @@ def main(args: argparse.Namespace) -> int:
     }
     (out / "coverage.json").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     if args.json:
-        print(json.dumps(doc, indent=2))
+        console.out(json.dumps(doc, indent=2))
     else:
-        print(summary)
-        print(
+        console.out(summary)
+        console.out(
             f"wrote {out / 'coverage.html'}, {out / 'coverage.txt'} and {len(sections)} rigs' PNGs"
         )
     return 0

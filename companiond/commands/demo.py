@@ -34,11 +34,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run the scenario for each law and print what happened."""
     import math
-    import sys
 
+    from companiond.adapters import console
     from companiond.config import load_config, with_overrides
     from companiond.config.control import ControlConfig
     from companiond.core.types import InspectState, StickRequest
+    from companiond.errors import UsageError
     from companiond.testing.kinematic import (
         KinematicVehicle,
         TraceRow,
@@ -60,21 +61,19 @@ def main(args: argparse.Namespace) -> int:
         and args.start > 0
         and args.approach_s * args.rate >= 1  # at least one control step of approach
     ):
-        print(
-            "demo: --tau, --delay, --orbit-s >= 0 and --rate, --start, --approach-s > 0 "
-            "(at least one control period) required",
-            file=sys.stderr,
+        raise UsageError(
+            "--tau, --delay, --orbit-s >= 0 and --rate, --start, --approach-s > 0 "
+            "(at least one control period) required"
         )
-        return 2
     laws = ["barrier", "paper"] if args.law == "both" else [args.law]
     r_z = base.protection_radius_m
     full = base.max_horizontal_speed_m_s
     lateral = args.orbit_stick * full
-    print(
+    console.out(
         f"companiond demo: kinematic vehicle (velocity/yaw lag {args.tau:g} s, command delay "
         f"{args.delay:g} s), control {args.rate:g} Hz, perfect perception, r_z {r_z:g} m"
     )
-    print(
+    console.out(
         f"  approach: full stick ({full:g} m/s) at the pole from {args.start:g} m for "
         f"{args.approach_s:g} s; orbit: lateral stick {lateral:g} m/s for {args.orbit_s:g} s"
     )
@@ -114,27 +113,29 @@ def main(args: argparse.Namespace) -> int:
         a_min = min(approach, key=lambda r: r.range_m)
         o_rng = [r.range_m for r in orbit]
         arc = math.degrees(abs(swept_arc_rad(orbit)))
-        print(f"\nlaw {law}")
+        console.out(f"\nlaw {law}")
         seq = sequence(approach, None)
-        print(f"  approach states ({len(seq)} changes): " + " ".join(seq[:40]))
+        console.out(f"  approach states ({len(seq)} changes): " + " ".join(seq[:40]))
         if len(seq) > 40:
-            print(f"    ... {len(seq) - 40} more")
-        print(
+            console.out(f"    ... {len(seq) - 40} more")
+        console.out(
             f"  approach min range {a_min.range_m:.4f} m at t {a_min.time_s:.2f} s "
             f"(r_z {r_z:g} m, {a_min.range_m - r_z:+.4f} m), final {approach[-1].range_m:.3f} m"
         )
         overall = a_min.range_m
         if orbit:  # --orbit-s 0 skips the orbit
             seq = sequence(orbit, None)
-            print(f"  orbit states ({len(seq)} changes): " + " ".join(seq[:40]))
-            print(
+            console.out(f"  orbit states ({len(seq)} changes): " + " ".join(seq[:40]))
+            console.out(
                 f"  orbit arc {arc:.1f} deg, range {min(o_rng):.3f}..{max(o_rng):.3f} m "
                 f"(start {o_rng[0]:.3f} m), max |bearing| "
                 f"{math.degrees(max(abs(r.bearing_rad) for r in orbit)):.1f} deg"
             )
             overall = min(overall, min(o_rng))
         summary.append((law, overall))
-    print()
+    console.out()
     for law, r_min in summary:
-        print(f"minimum range, law {law}: {r_min:.4f} m (r_z {r_z:g} m, {r_min - r_z:+.4f} m)")
+        console.out(
+            f"minimum range, law {law}: {r_min:.4f} m (r_z {r_z:g} m, {r_min - r_z:+.4f} m)"
+        )
     return 0

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
+
+from companiond.adapters import console
+from companiond.errors import CompaniondError, UsageError
 
 HELP = "review a flight log: the paper's four panels as PNG + one HTML page, and a summary"
 
@@ -69,15 +71,10 @@ def main(args: argparse.Namespace) -> int:
     for name in ("protection_radius_m", "pole_radius_m", "vehicle_radius_m"):
         v = getattr(args, name)
         if v is not None and not (v > 0.0 and v < 1e3):
-            print(
-                f"companiond review: --{name.replace('_', '-')} must be in (0, 1000)",
-                file=sys.stderr,
-            )
-            return 2
+            raise UsageError(f"--{name.replace('_', '-')} must be in (0, 1000)")
     if args.log is None:
         if args.recording is None:
-            print("companiond review: give a LOG, a --recording, or both", file=sys.stderr)
-            return 2
+            raise UsageError("give a LOG, a --recording, or both")
         return _recording_only(args)
     if not args.no_plots:
         resources.require_extra("tools", "plotting (or pass --no-plots)", ("matplotlib",))
@@ -85,7 +82,7 @@ def main(args: argparse.Namespace) -> int:
     try:
         flight = read_flight(log if log.exists() else args.log)
         for w in flight.warnings:
-            print(f"companiond review: warning: {w}", file=sys.stderr)
+            console.warn("review", f"warning: {w}")
         summary = summarize(
             flight,
             protection_radius_override_m=args.protection_radius_m,
@@ -106,25 +103,22 @@ def main(args: argparse.Namespace) -> int:
             if args.out is None and resources.is_shipped(flight.path):
                 out = Path(out.name)  # a shipped sample: into the current folder, not the package
             files = write_review(flight, summary, out, recording=view)
-    except ReviewError as exc:
-        print(f"companiond review: error: {exc}", file=sys.stderr)
-        return 2
+    except ReviewError:
+        raise  # reported by cli.main (exit 2)
     except OSError as exc:
-        print(f"companiond review: error: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(f"error: {exc}") from None
     except Exception as exc:  # a bug, not bad input: still one line, never a traceback
-        print(f"companiond review: internal error ({type(exc).__name__}): {exc}", file=sys.stderr)
-        return 1
+        raise CompaniondError(f"internal error ({type(exc).__name__}): {exc}") from None
     if args.json:
-        print(json.dumps(rounded(summary), indent=1))
+        console.out(json.dumps(rounded(summary), indent=1))
     else:
-        print(format_summary(summary))
+        console.out(format_summary(summary))
         if "recording" in summary:
             from companiond.tools.review.recording import format_view
 
-            print("\n".join(format_view(summary["recording"])))
+            console.out("\n".join(format_view(summary["recording"])))
         if files is not None:
-            print(f"  report: {files.html}")
+            console.out(f"  report: {files.html}")
     return 0
 
 
@@ -153,13 +147,14 @@ def _recording_only(args: argparse.Namespace) -> int:
             save_png(rec.plot_recording(view), out / "recording.png")
             (out / "summary.json").write_text(json.dumps(rounded(summary), indent=1) + "\n")
             summary["report"] = str(out / "recording.png")
-    except (ReviewError, OSError) as exc:
-        print(f"companiond review: error: {exc}", file=sys.stderr)
-        return 2
+    except ReviewError:
+        raise
+    except OSError as exc:
+        raise UsageError(f"error: {exc}") from None
     if args.json:
-        print(json.dumps(rounded(summary), indent=1))
+        console.out(json.dumps(rounded(summary), indent=1))
     else:
-        print("\n".join(rec.format_view(summary)))
+        console.out("\n".join(rec.format_view(summary)))
         if "report" in summary:
-            print(f"  plot: {summary['report']}")
+            console.out(f"  plot: {summary['report']}")
     return 0

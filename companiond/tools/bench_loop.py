@@ -38,6 +38,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from companiond.adapters import console
+
 TARGETS = {
     "rc_to_setpoint_p50_ms": 2.0,
     "rc_to_setpoint_p99_ms": 10.0,
@@ -280,10 +282,10 @@ def main(args: argparse.Namespace) -> int:
     with fast_gil_handover():  # as ``companiond run`` does
         res = asyncio.run(_bench(float(args.seconds)))
     if args.json:
-        print(json.dumps(res))
+        console.out(json.dumps(res))
         return 0
-    print(f"companiond bench loop ({res['seconds_per_phase']:.1f} s per phase, loopback UDP)")
-    print(f"  perception rate          {res['perception_rate_hz']} Hz")
+    console.out(f"companiond bench loop ({res['seconds_per_phase']:.1f} s per phase, loopback UDP)")
+    console.out(f"  perception rate          {res['perception_rate_hz']} Hz")
     for key, label in (
         ("rc_to_setpoint_ms", "RC_CHANNELS -> setpoint"),
         ("setpoint_period_ms", "setpoint period"),
@@ -292,13 +294,13 @@ def main(args: argparse.Namespace) -> int:
         ("control_step_ms", "control step"),
     ):
         s = res[key]
-        print(
+        console.out(
             f"  {label:<24} p50 {s['p50']} ms  p99 {s['p99']} ms  max {s['max']} ms  (n={s['n']})"
         )
     missed = res["rc_to_setpoint_ms"]["missed"]
-    print(f"  RC changes without a matching setpoint within 100 ms: {missed}")
+    console.out(f"  RC changes without a matching setpoint within 100 ms: {missed}")
     for k, ok in res["met"].items():
-        print(f"  target {k} <= {TARGETS[k]} ms: {'met' if ok else 'NOT met'}")
+        console.out(f"  target {k} <= {TARGETS[k]} ms: {'met' if ok else 'NOT met'}")
     if res["daemon_errors"]:
-        print(f"  daemon errors: {res['daemon_errors']}")
+        console.out(f"  daemon errors: {res['daemon_errors']}")
     return 0

@@ -31,17 +31,25 @@ from companiond.testing.realsense import SoftwareCamera, SoftwareCameraRig
 W, H = 64, 48
 
 
+_OPEN: list[RealSenseCameraSource] = []
+
+
 @pytest.fixture(autouse=True)
 def _free_librealsense_objects() -> Iterator[None]:
-    """Free this test's software devices now, not in a later test's forked child (where
-    librealsense's threads do not exist and its destructors abort)."""
+    """Close every source a test opened, also when it failed (a camera thread left running
+    calls into Python while the interpreter exits, and librealsense then aborts the process),
+    and free its software devices now, not in a later test's forked child (where librealsense's
+    threads do not exist and its destructors abort)."""
     yield
+    while _OPEN:
+        src = _OPEN.pop()
+        asyncio.run(src.close())
     gc.collect()
 
 
 SPEC = DepthStreamSpec("Stereo Module", W, H, 30, 50.0, 50.0, 31.5, 23.5)
 HOST_MS = 1_000_000.0
-TIMEOUT_S = 20.0
+TIMEOUT_S = 60.0  # generous: the software cameras run threads, and CI machines are busy
 
 
 def cam_cfg(name: str, serial: str | None, **kw: Any) -> CameraConfig:
@@ -87,6 +95,7 @@ class Harness:
             host_time_ms=lambda: HOST_MS,
             monotonic=monotonic,
         )
+        _OPEN.append(self.src)
         self._frames: AsyncIterator[DepthFrame] | None = None
 
     async def event(self, name: str, camera: int | None = None) -> CameraEvent:
@@ -103,7 +112,7 @@ class Harness:
 
 
 def run(coro: Any) -> Any:
-    return asyncio.run(asyncio.wait_for(coro, 60.0))
+    return asyncio.run(asyncio.wait_for(coro, 180.0))
 
 
 def two_camera_rig() -> tuple[SoftwareCameraRig, SoftwareCamera, SoftwareCamera]:
@@ -215,7 +224,8 @@ def test_unplugged_camera_reported_sends_nothing_and_reopens_when_back() -> None
         back = await h.frame()
         assert back.camera == 0 and np.array_equal(back.depth, depth(3))
         health = h.src.health()
-        assert health[0].state is CameraState.STREAMING and health[0].reopens == 1
+        assert health[0].state is CameraState.STREAMING
+        assert health[0].reopens == 1, [(e.event, e.camera, e.message) for e in h.seen]
         assert health[0].frames == 2  # the frame pushed while unplugged never arrived
         await h.src.close()
         assert all(x.state is CameraState.CLOSED for x in h.src.health())

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from companiond import resources
-from companiond.adapters.cameras import ReplayCameraSource, SyntheticCameraSource
+from companiond.adapters.cameras import SyntheticCameraSource
+from companiond.adapters.recording import RecordingCameraSource
 from companiond.commands.compose import camera_source
 from companiond.errors import UsageError
 from companiond.sim.scene_camera import SceneCameraSource
@@ -28,9 +29,9 @@ def test_camera_source_kinds(tmp_path: Path) -> None:
         camera_source(
             make_config(tmp_path, service__camera_source={"kind": "replay"}), clock, lambda: None
         )
-    rec = tmp_path / "x.npz"
+    rec = tmp_path / "x.db3"
     replay_cfg = make_config(tmp_path, service__camera_source={"kind": "replay", "path": str(rec)})
-    assert isinstance(camera_source(replay_cfg, clock, lambda: None), ReplayCameraSource)
+    assert isinstance(camera_source(replay_cfg, clock, lambda: None), RecordingCameraSource)
     with pytest.raises(UsageError, match="needs a scene file"):
         camera_source(
             make_config(tmp_path, service__camera_source={"kind": "scene"}), clock, lambda: None

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from companiond.adapters import console
 from companiond.adapters.mavlink.codec import TYPE_MASK_VELOCITY_YAW_RATE
 from companiond.adapters.mavlink.tlog import TlogWriter
 from companiond.core import flight_metrics as fm
@@ -456,7 +457,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"directory ({DEFAULT_OUT})")
     args = ap.parse_args(argv)
     for p in write_samples(args.out):
-        print(f"{p}  {p.stat().st_size} bytes")
+        console.out(f"{p}  {p.stat().st_size} bytes")
     return 0
 
 
