@@ -133,14 +133,15 @@ perception:
     max_candidates: 4            # columns examined per frame pair, best score first
 
 mavlink:
-  connection: "udpin:127.0.0.1:14560"  # pymavlink-style: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT,
-                                     # /dev/ttyACM0,921600 (serial device and baud)
+  connection: "udpin:127.0.0.1:14560"  # pymavlink-style: udpin:HOST:PORT, udpout:HOST:PORT,
+                                     # tcp:HOST:PORT, /dev/ttyS1,921600 (serial device and baud)
   autopilot: ardupilot           # ardupilot | px4 (how modes are read, docs/autopilots.md)
   target_system: 1               # the vehicle's MAVLink system id [1, 255]
   target_component: 1            # the autopilot's component id [1, 255]
   own_component: 191             # our component id (MAV_COMP_ID_ONBOARD_COMPUTER) [1, 255]
-  offboard_modes: [4]            # custom_mode values in which Inspect may run (ArduCopter GUIDED = 4;
-                                 # PX4 OFFBOARD = 393216, main mode 6 << 16)
+  offboard_modes: [4]            # custom_mode values in which Inspect may run; only modes that follow
+                                 # velocity setpoints: ArduCopter GUIDED = 4, PX4 OFFBOARD = 393216
+                                 # (main mode 6 << 16)
   setpoint_rate_hz: 20.0         # SET_POSITION_TARGET_LOCAL_NED rate while in Inspect, Hz [2, 100]
   heartbeat_timeout_s: 2.0       # autopilot HEARTBEAT silence -> stop streaming, s (0, 30]
   clock: autopilot               # autopilot: pace timeouts on time_boot_ms (sped-up SITL); wall: wall clock
@@ -149,10 +150,17 @@ mavlink:
     attitude_hz: 50.0
     local_position_ned_hz: 50.0
   signing:
-    key_file: null               # path to a 32-byte MAVLink 2 signing key; null = no signing
+    key_file: null               # path to a 32-byte MAVLink 2 signing key (or 64 hex characters), not
+                                 # all zero, mode 0600 (owner only); null = no signing
     link_id: 0                   # signing link id [0, 255]
+    max_streams: 256             # signed (link, sysid, compid) streams remembered for replay
+                                 # protection, least recently used dropped first [1, 65536]
   obstacle_distance: true        # also send OBSTACLE_DISTANCE so ArduPilot AC_Avoid is a second layer
   named_value_rate_hz: 5.0       # NAMED_VALUE_FLOAT pole range/bearing for the GCS, Hz [0, 50]
+  pin_peer: true                 # udpin: after the first packet from the autopilot (parsed, signed if
+                                 # signing is on, its sysid/compid), answer only that address, bool
+  trusted_network: false         # true allows listening on a network address (udpin/tcpin off loopback)
+                                 # without signing: only on a closed network, bool
 
 service:
   control_rate_hz: 50.0          # control step rate (also stepped on every fresh input), Hz [5, 400]
@@ -167,3 +175,6 @@ service:
     directory: logs             # one JSON-lines log (+ .tlog) per run, never overwritten
     tlog: true                   # also write a MAVLink .tlog of all traffic
     level: info                  # debug | info | warning | error
+    max_total_mb: 4096           # disk budget of the folder's run logs (.jsonl + .tlog): the oldest
+                                 # runs are removed first, never the current one; null = no budget,
+                                 # MB [1, 10000000]

@@ -6,6 +6,10 @@ from pydantic import BaseModel, ConfigDict
 
 
 class Section(BaseModel):
-    """A frozen config section. Strict: ``"2"`` is not a number; unknown keys are errors."""
+    """A frozen config section. Strict: ``"2"`` is not a number; unknown keys are errors.
 
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+    NaN and infinity are refused everywhere (``.nan``/``.inf`` in YAML): a NaN bound compares
+    false with everything and would silently switch a check off.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)

@@ -100,6 +100,15 @@ class ControlConfig(Section):
                 )
         return self
 
+    @model_validator(mode="after")
+    def _pushout_ordered(self) -> ControlConfig:
+        if self.pushout_min_m_s > self.pushout_max_m_s:
+            raise ValueError(
+                f"pushout_min_m_s: {self.pushout_min_m_s} exceeds pushout_max_m_s "
+                f"{self.pushout_max_m_s}"
+            )
+        return self
+
 
 class ChannelConfig(Section):
     """One RC channel: 1-based index into RC_CHANNELS and its PWM calibration (microseconds)."""
@@ -137,3 +146,27 @@ class RcConfig(Section):
     inspect_switch: SwitchConfig | None = SwitchConfig(channel=7)
     stick_deadband: float = Field(0.05, ge=0.0, le=0.5, description="fraction of half-travel")
     stale_timeout_s: float = Field(0.5, gt=0.0, le=5.0)
+
+    @model_validator(mode="after")
+    def _channels_distinct(self) -> RcConfig:
+        # two sticks on one channel fly one with the other; a switch on a stick channel turns
+        # Inspect on and off with the stick
+        sticks = {
+            "roll": self.roll,
+            "pitch": self.pitch,
+            "throttle": self.throttle,
+            "yaw": self.yaw,
+        }
+        seen: dict[int, str] = {}
+        for name, ch in sticks.items():
+            if ch.channel in seen:
+                raise ValueError(
+                    f"{name}.channel: {ch.channel} is already {seen[ch.channel]}'s channel"
+                )
+            seen[ch.channel] = name
+        sw = self.inspect_switch
+        if sw is not None and sw.channel in seen:
+            raise ValueError(
+                f"inspect_switch.channel: {sw.channel} is the {seen[sw.channel]} stick's channel"
+            )
+        return self

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from companiond.config.base import Section
 
@@ -34,6 +34,18 @@ class CameraConfig(Section):
     mount_pitch_deg: float = Field(0.0, ge=-90.0, le=90.0)
     mount_yaw_deg: float = Field(0.0, ge=-180.0, le=180.0)
     position_body_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0), strict=False)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CameraConfig:
+        if not self.min_range_m < self.max_range_m:
+            raise ValueError(
+                f"min_range_m: {self.min_range_m} is not below max_range_m {self.max_range_m}"
+            )
+        if not self.cx < self.width:
+            raise ValueError(f"cx: {self.cx} is outside the image (width {self.width} px)")
+        if not self.cy < self.height:
+            raise ValueError(f"cy: {self.cy} is outside the image (height {self.height} px)")
+        return self
 
 
 def _paper_rig() -> tuple[CameraConfig, ...]:
@@ -85,6 +97,14 @@ class DetectorConfig(Section):
     )
     max_tilt_deg: float = Field(10.0, ge=0.0, le=45.0, description="max credible pole lean")
     max_candidates: int = Field(4, ge=1, le=32, description="columns examined per frame pair")
+
+    @model_validator(mode="after")
+    def _radii_ordered(self) -> DetectorConfig:
+        if not self.min_radius_m < self.max_radius_m:
+            raise ValueError(
+                f"min_radius_m: {self.min_radius_m} is not below max_radius_m {self.max_radius_m}"
+            )
+        return self
 
 
 class PerceptionConfig(Section):

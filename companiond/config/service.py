@@ -31,6 +31,12 @@ class LogConfig(Section):
     directory: Path = Field(Path("/var/log/companiond"), strict=False)
     tlog: bool = True
     level: Literal["debug", "info", "warning", "error"] = "info"
+    max_total_mb: int | None = Field(
+        4096,
+        ge=1,
+        le=10_000_000,
+        description="disk budget of the folder's run logs; oldest runs removed first; null = none",
+    )
 
 
 class ServiceConfig(Section):

@@ -151,25 +151,184 @@ def test_signing_accepts_signed_rejects_unsigned_and_wrong_key() -> None:
     signed.setup_signing(key, link_id=1)
     unsigned = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
     wrong = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1)
-    wrong.setup_signing(bytes(32), link_id=2)
+    wrong.setup_signing(bytes([7]) * 32, link_id=2)
     for ep in (unsigned, wrong, signed):
         rx._on_bytes(bytes(ep.mav.heartbeat_encode(2, 3, 0, 4, 4).pack(ep.mav)))
     assert len(got) == 1 and got[0].get_signed()
     assert rx.stats.rx_rejected == 2
 
 
+def _key_file(path: Path, data: bytes, mode: int = 0o600) -> Path:
+    path.write_bytes(data)
+    path.chmod(mode)
+    return path
+
+
 def test_signing_key_file_forms(tmp_path: Path) -> None:
-    """Key files: 32 raw bytes or 64 hex characters; anything else is a clear error."""
-    key = bytes(range(32))
-    (tmp_path / "raw").write_bytes(key)
-    (tmp_path / "hex").write_text(key.hex() + "\n")
-    (tmp_path / "short").write_bytes(b"abc")
-    assert load_signing_key(tmp_path / "raw") == key
-    assert load_signing_key(tmp_path / "hex") == key
-    with pytest.raises(ValueError, match="32 raw bytes"):
-        load_signing_key(tmp_path / "short")
+    """Key files: 32 raw bytes or 64 hex characters (mode 0600); anything else names the file."""
+    key = bytes(range(1, 33))
+    assert load_signing_key(_key_file(tmp_path / "raw", key)) == key
+    assert load_signing_key(_key_file(tmp_path / "hex", key.hex().encode() + b"\n")) == key
+    assert load_signing_key(_key_file(tmp_path / "ro", key, 0o400)) == key
+    short = _key_file(tmp_path / "short", b"abc")
+    with pytest.raises(ValueError, match=f"{short}: need 32 raw bytes"):
+        load_signing_key(short)
     with pytest.raises(ValueError, match="32 bytes"):
         MavlinkEndpoint("udpin:127.0.0.1:0", 1, 1).setup_signing(b"short")
+
+
+@pytest.mark.parametrize(
+    ("data", "mode", "problem"),
+    [
+        (bytes(range(1, 33)), 0o644, "mode 0644 lets group or others read"),
+        (bytes(range(1, 33)), 0o640, "mode 0640 lets group or others read"),
+        (bytes(range(1, 33)), 0o602, "mode 0602 lets group or others"),
+        (bytes(32), 0o600, "all 32 bytes are zero"),
+        (b"00" * 32, 0o600, "all 32 bytes are zero"),
+        (bytes(range(1, 34)), 0o600, "need 32 raw bytes or 64 hex characters, got 33"),
+        (b"zz" * 32, 0o600, "need 32 raw bytes or 64 hex characters"),
+        (b"", 0o600, "got 0 bytes"),
+    ],
+    ids=[
+        "world-readable",
+        "group-readable",
+        "other-writable",
+        "zero",
+        "zero-hex",
+        "33-bytes",
+        "not-hex",
+        "empty",
+    ],
+)
+def test_signing_key_file_refused(tmp_path: Path, data: bytes, mode: int, problem: str) -> None:
+    """A key file that is readable by others, all zero or the wrong size is refused by name."""
+    path = _key_file(tmp_path / "key", data, mode)
+    with pytest.raises(ValueError, match=problem) as info:
+        load_signing_key(path)
+    assert str(path) in str(info.value)
+
+
+def test_signing_key_missing_or_not_a_file(tmp_path: Path) -> None:
+    """A missing key file or a directory is a one-line error naming it."""
+    with pytest.raises(ValueError, match="nope: cannot read"):
+        load_signing_key(tmp_path / "nope")
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_signing_key(tmp_path)
+
+
+KEY = bytes(range(1, 33))
+WRONG = bytes(range(101, 133))
+
+
+def _encoder(key: bytes | None, sysid: int = 1, compid: int = 1, link_id: int = 1) -> Any:
+    ep = MavlinkEndpoint("udpin:127.0.0.1:0", sysid, compid)
+    if key is not None:
+        ep.setup_signing(key, link_id=link_id)
+    return ep
+
+
+def _hb(enc: Any, timestamp: int | None = None) -> bytes:
+    if timestamp is not None:
+        enc.mav.signing.timestamp = timestamp
+    return bytes(enc.mav.heartbeat_encode(2, 3, 0, 4, 4).pack(enc.mav))
+
+
+def _signed_rx() -> tuple[MavlinkEndpoint, list[Any]]:
+    rx = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191)
+    rx.setup_signing(KEY)
+    got: list[Any] = []
+    rx.on_message = got.append
+    return rx, got
+
+
+def test_forged_max_timestamp_does_not_lock_out_the_signed_autopilot() -> None:
+    """A wrong-key packet with the largest timestamp from the autopilot's (link, sysid, compid)
+    changes nothing: the autopilot's next genuine packets are still accepted."""
+    rx, got = _signed_rx()
+    autopilot = _encoder(KEY, link_id=1)
+    rx._on_bytes(_hb(autopilot))
+    assert len(got) == 1
+    forger = _encoder(WRONG, link_id=1)
+    rx._on_bytes(_hb(forger, timestamp=(1 << 48) - 2))
+    assert rx.stats.rx_rejected == 1
+    for _ in range(3):
+        rx._on_bytes(_hb(autopilot))
+    assert len(got) == 4 and all(m.get_signed() for m in got)
+
+
+def test_forged_packets_on_every_link_id_change_nothing() -> None:
+    """256 forged packets (every link id) before and after the autopilot's first packet do not
+    lock any stream; the stream table holds only the genuine stream."""
+    rx, got = _signed_rx()
+    for link_id in range(256):
+        forger = _encoder(WRONG, link_id=link_id)
+        rx._on_bytes(_hb(forger, timestamp=(1 << 48) - 2))
+    autopilot = _encoder(KEY, link_id=7)
+    rx._on_bytes(_hb(autopilot))
+    for link_id in range(256):
+        forger = _encoder(WRONG, link_id=link_id)
+        rx._on_bytes(_hb(forger, timestamp=(1 << 48) - 2))
+    rx._on_bytes(_hb(autopilot))
+    assert len(got) == 2
+    assert rx.stats.rx_rejected == 512
+    assert list(rx.mav.stream_table) == [(7, 1, 1)]
+
+
+def test_forged_streams_do_not_grow_the_table() -> None:
+    """70,000 forged packets from distinct (link, sysid, compid) streams add no table entry."""
+    rx, _ = _signed_rx()
+    forger = _encoder(WRONG)
+    for i in range(70_000):
+        forger.mav.srcSystem = 1 + i % 250
+        forger.mav.srcComponent = 1 + (i // 250) % 250
+        forger.mav.signing.link_id = i // 62_500
+        rx._on_bytes(_hb(forger))
+    assert rx.stats.rx_rejected == 70_000
+    assert len(rx.mav.stream_table) == 0
+    assert len(rx.mav.signing.stream_timestamps) == 0
+
+
+def test_genuine_streams_bounded_lru() -> None:
+    """Genuine streams beyond max_streams evict the least recently used; the newest stay."""
+    rx = MavlinkEndpoint("udpin:127.0.0.1:0", 1, 191, max_streams=8)
+    rx.setup_signing(KEY)
+    got: list[Any] = []
+    rx.on_message = got.append
+    for link_id in range(20):
+        rx._on_bytes(_hb(_encoder(KEY, link_id=link_id)))
+    assert len(got) == 20
+    assert list(rx.mav.stream_table) == [(i, 1, 1) for i in range(12, 20)]
+
+
+def test_replayed_packet_rejected() -> None:
+    """The signature check still refuses a replay (same timestamp twice) and an older one."""
+    rx, got = _signed_rx()
+    autopilot = _encoder(KEY)
+    first = _hb(autopilot)
+    second = _hb(autopilot)
+    rx._on_bytes(second)
+    rx._on_bytes(second)
+    rx._on_bytes(first)
+    assert len(got) == 1 and rx.stats.rx_rejected == 2
+
+
+def test_for_autopilot_reads_the_mavlink_section(tmp_path: Path) -> None:
+    """for_autopilot: our ids, the autopilot as the only peer, pinning, stream cap, signing."""
+    from tests.service.conftest import make_config
+
+    key_file = _key_file(tmp_path / "k", KEY)
+    cfg = make_config(
+        tmp_path,
+        mavlink__target_system=3,
+        mavlink__target_component=1,
+        mavlink__signing={"key_file": str(key_file), "link_id": 4, "max_streams": 9},
+    )
+    ep = MavlinkEndpoint.for_autopilot(cfg.mavlink)
+    assert (ep.mav.srcSystem, ep.mav.srcComponent) == (3, 191)
+    assert ep.peer_ids == (3, 1)
+    assert ep.link.pin is True  # type: ignore[attr-defined]
+    assert ep.mav.max_streams == 9
+    assert ep.mav.signing.secret_key == KEY and ep.mav.signing.link_id == 4
 
 
 def test_tlog_readable_by_pymavlink_and_never_overwritten(tmp_path: Path) -> None:

@@ -11,7 +11,17 @@ so ``endpoint.mav.heartbeat_send(...)`` (or :meth:`MavlinkEndpoint.send` with an
 packs, signs when signing is set up, writes to the transport and to the .tlog.
 
 Signing (MAVLink 2): :meth:`setup_signing` with a 32-byte key signs all outgoing packets and rejects
-every unsigned or wrongly signed incoming packet (counted in ``rx_rejected``).
+every unsigned or wrongly signed incoming packet (counted in ``rx_rejected``). pymavlink's own
+``check_signature`` (2.4.50) records a stream's timestamp before it checks the signature, so one
+forged packet with the largest timestamp from the autopilot's (link id, sysid, compid) would make
+every later genuine packet "old"; its stream table also grows with every forged stream. The codec
+here (:class:`VerifyFirstMAVLink`) checks the HMAC first and keeps the timestamps in a bounded LRU
+table (``max_streams``): a packet without the key changes no state at all.
+
+Who may steer a ``udpin`` link: after a datagram parsed, a packet in it passed signing (when on)
+and came from ``peer_ids`` (the autopilot's sysid/compid), the endpoint confirms the sender to the
+transport (:meth:`ByteLink.confirm_peer`); with ``pin_peer`` that address is kept until the link
+closes. Junk, foreign-sysid and badly signed datagrams never change where we send.
 
 The same class serves the daemon, the fake autopilot in :mod:`companiond.testing` and the simulated
 autopilot of SITL.
@@ -20,6 +30,10 @@ autopilot of SITL.
 from __future__ import annotations
 
 import asyncio
+import collections
+import hashlib
+import hmac
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,13 +44,69 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companiond.adapters.mavlink.connection import ConnectionSpec, parse_connection
 from companiond.adapters.mavlink.tlog import TlogWriter
-from companiond.adapters.mavlink.transport import ByteLink, make_link
+from companiond.adapters.mavlink.transport import ByteLink, LinkEventCallback, make_link
+from companiond.config.files import read_signing_key
+from companiond.config.link import MavlinkConfig
 
 MAVLinkMessage = mavlink2.MAVLink_message
 MessageCallback = Callable[[Any], None]
 
 # seconds between 1970-01-01 and 2015-01-01: MAVLink signing timestamps count from the latter
 _SIGNING_EPOCH_S = 1420070400
+# a new stream may start at most 60 s (in 10 us units) behind our own timestamp (MAVLink spec)
+_NEW_STREAM_SLACK = 6_000_000
+_SIGNATURE_BLOCK = 13  # link id (1), timestamp (6), signature (6)
+_TIMESTAMP = struct.Struct("<IH")
+DEFAULT_MAX_STREAMS = 256
+
+
+class VerifyFirstMAVLink(mavlink2.MAVLink):
+    """pymavlink's codec with a signature check that authenticates before it touches any state.
+
+    ``stream_table`` maps (link id, sysid, compid) to the newest accepted timestamp, least recently
+    used first; it holds at most ``max_streams`` entries (an evicted stream is treated as new
+    again: accepted if not older than 60 s before our own timestamp, as the MAVLink spec has it).
+    """
+
+    def __init__(
+        self, file: Any, src_system: int, src_component: int, max_streams: int = DEFAULT_MAX_STREAMS
+    ) -> None:
+        super().__init__(file, src_system, src_component)
+        if max_streams < 1:
+            raise ValueError("max_streams must be at least 1")
+        self.max_streams = max_streams
+        self.stream_table: collections.OrderedDict[tuple[int, int, int], int] = (
+            collections.OrderedDict()
+        )
+        self.signing.stream_timestamps = self.stream_table  # what pymavlink users look at
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        """True when ``msgbuf`` is signed with our key and is not a replay (then recorded)."""
+        key = self.signing.secret_key
+        if key is None or len(msgbuf) < _SIGNATURE_BLOCK + 1:
+            return False
+        # 1. authenticate: SHA-256(key + packet up to the signature), first 6 bytes
+        digest = hashlib.sha256(bytes(key) + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            return False
+        # 2. only now the replay check and the stream state
+        link_id = msgbuf[-_SIGNATURE_BLOCK]
+        tlow, thigh = _TIMESTAMP.unpack_from(bytes(msgbuf[-12:-6]))
+        timestamp = tlow + (thigh << 32)
+        stream = (link_id, srcSystem, srcComponent)
+        table = self.stream_table
+        last = table.get(stream)
+        if last is not None:
+            if timestamp <= last:
+                return False  # a replay, or older than what this stream already sent
+            table.move_to_end(stream)
+        elif timestamp + _NEW_STREAM_SLACK < self.signing.timestamp:
+            return False
+        table[stream] = timestamp
+        while len(table) > self.max_streams:
+            table.popitem(last=False)
+        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        return True
 
 
 @dataclass
@@ -48,22 +118,15 @@ class LinkStats:
     rx_rejected: int = 0  # unsigned or badly signed packets refused while signing is on
     tx_packets: int = 0
     rx_errors_callback: int = 0  # exceptions raised by on_message (contained, counted)
+    rx_not_peer: int = 0  # good packets from a sender other than peer_ids (never confirmed)
 
 
 def load_signing_key(path: str | Path) -> bytes:
-    """Read a signing key file: 32 raw bytes, or 64 hex characters (whitespace ignored)."""
-    data = Path(path).read_bytes()
-    if len(data) == 32:
-        return data
-    text = data.decode("ascii", errors="replace").strip()
-    if len(text) == 64:
-        try:
-            return bytes.fromhex(text)
-        except ValueError:
-            pass
-    raise ValueError(
-        f"signing key {path}: need 32 raw bytes or 64 hex characters, got {len(data)} bytes"
-    )
+    """Read a signing key file (32 raw bytes or 64 hex characters, not all zero, mode 0600).
+
+    ``ValueError`` naming the file otherwise; the same check ``check-config`` runs.
+    """
+    return read_signing_key(path)
 
 
 class MavlinkEndpoint:
@@ -76,20 +139,52 @@ class MavlinkEndpoint:
         source_component: int,
         on_message: MessageCallback | None = None,
         tlog: TlogWriter | None = None,
+        *,
+        peer_ids: tuple[int, int] | None = None,
+        pin_peer: bool = False,
+        max_streams: int = DEFAULT_MAX_STREAMS,
+        on_link_event: LinkEventCallback | None = None,
     ) -> None:
         self.spec = parse_connection(connection) if isinstance(connection, str) else connection
-        self.mav = mavlink2.MAVLink(self, source_system, source_component)
+        self.mav = VerifyFirstMAVLink(self, source_system, source_component, max_streams)
         self.mav.robust_parsing = True
         self.on_message = on_message
         self.tlog = tlog
         self.stats = LinkStats()
-        self.link: ByteLink = make_link(self.spec, self._on_bytes)
+        # whose packets may set a udpin link's peer: (sysid, compid), or None = any good packet
+        self.peer_ids = peer_ids
+        self.link: ByteLink = make_link(self.spec, self._on_bytes, on_link_event, pin_peer=pin_peer)
         self._waiters: list[tuple[Callable[[Any], bool], asyncio.Future[Any]]] = []
         self.last_rx_monotonic: float | None = None
         # MAVLink over UDP never splits a packet across datagrams: a partial packet left in the
         # parser when a new datagram arrives is junk (e.g. garbage ending in a magic byte), so it
         # is dropped instead of swallowing the good packet that follows
         self._datagram = self.spec.kind in ("udpin", "udpout")
+
+    @classmethod
+    def for_autopilot(
+        cls,
+        mcfg: MavlinkConfig,
+        on_message: MessageCallback | None = None,
+        tlog: TlogWriter | None = None,
+        on_link_event: LinkEventCallback | None = None,
+    ) -> MavlinkEndpoint:
+        """The daemon's endpoint from the ``mavlink:`` section: our ids, the autopilot as the only
+        peer that may steer, ``pin_peer``, the stream cap and signing (the key file checked)."""
+        ep = cls(
+            mcfg.connection,
+            mcfg.target_system,
+            mcfg.own_component,
+            on_message=on_message,
+            tlog=tlog,
+            peer_ids=(mcfg.target_system, mcfg.target_component),
+            pin_peer=mcfg.pin_peer,
+            max_streams=mcfg.signing.max_streams,
+            on_link_event=on_link_event,
+        )
+        if mcfg.signing.key_file is not None:
+            ep.setup_signing(load_signing_key(mcfg.signing.key_file), mcfg.signing.link_id)
+        return ep
 
     # -- lifecycle ------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -114,6 +209,8 @@ class MavlinkEndpoint:
         """Enable MAVLink 2 signing: sign outgoing, accept only correctly signed input."""
         if len(key) != 32:
             raise ValueError(f"a MAVLink signing key is 32 bytes, got {len(key)}")
+        if not any(key):
+            raise ValueError("a MAVLink signing key of all zero bytes is no secret")
         s = self.mav.signing
         s.secret_key = key
         s.sign_outgoing = sign_outgoing
@@ -123,7 +220,8 @@ class MavlinkEndpoint:
         s.timestamp = max(s.timestamp, int((time.time() - _SIGNING_EPOCH_S) * 100_000))
 
     # -- receive --------------------------------------------------------------------------------
-    def _on_bytes(self, data: bytes) -> None:
+    def _on_bytes(self, data: bytes, source: Any = None) -> None:
+        """Parse received bytes; ``source`` is the sender's address on a datagram link."""
         self.last_rx_monotonic = time.monotonic()
         if self._datagram and self.mav.buf_len() > 0:
             self.stats.rx_bad += 1
@@ -151,8 +249,21 @@ class MavlinkEndpoint:
                 continue
             self.stats.rx_packets += 1
             if self.tlog is not None:
-                self.tlog.write(bytes(msg.get_msgbuf()))
+                self.tlog.write(bytes(msg.get_msgbuf()))  # queued: never blocks, never raises
+            if source is not None:
+                # before dispatch, so that a reply to this very packet goes to its sender
+                self._confirm(msg, source)
             self._dispatch(msg)
+
+    def _confirm(self, msg: Any, source: Any) -> None:
+        """Tell the transport that ``source`` is the peer, if ``msg`` proves it is."""
+        ids = self.peer_ids
+        if ids is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != ids:
+            self.stats.rx_not_peer += 1
+            return
+        if self.mav.signing.secret_key is not None and not msg.get_signed():
+            return  # cannot happen while unsigned input is refused; never confirm it anyway
+        self.link.confirm_peer(source)
 
     def _reset_parser(self) -> None:
         mav = self.mav
