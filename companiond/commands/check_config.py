@@ -16,8 +16,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Load the file; print ok or the errors."""
-    from companiond.config import load_config
+    from companiond.config import load_flight_config
 
-    load_config(args.file)  # a ConfigError is reported by cli.main: every problem, exit 2
+    # the same validation `run` does; a ConfigError is reported by cli.main: every problem, exit 2
+    load_flight_config(args.file)
     console.out("ok")
     return 0

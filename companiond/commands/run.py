@@ -22,15 +22,11 @@ def main(args: argparse.Namespace) -> int:
     import asyncio
     from pathlib import Path
 
-    from companiond.adapters.mavlink import parse_connection
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_flight_config
     from companiond.service.daemon import Daemon
 
-    cfg = load_config(args.config)  # a ConfigError is reported by cli.main (exit 2)
-    try:
-        parse_connection(cfg.mavlink.connection)
-    except ValueError as exc:
-        raise ConfigError(str(args.config), [f"mavlink.connection: {exc}"]) from None
+    # exactly what check-config validates; a ConfigError is reported by cli.main (exit 2)
+    cfg = load_flight_config(args.config)
     log_dir = Path(args.log_dir) if args.log_dir else None
     # the perception thread runs Python between its kernels; by default the event loop thread
     # may then wait up to 5 ms for the GIL, which shows as setpoint jitter: hand it over sooner

@@ -190,7 +190,16 @@ def read_config_text(path: str | Path) -> str:
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, refusing a key that appears twice in one mapping."""
+    """PyYAML's safe loader, refusing a key that appears twice in one mapping and flow
+    collections (``[`` / ``{``) nested deeper than :data:`MAX_YAML_DEPTH` (the scanner's
+    look-ahead is quadratic in that depth: 100k brackets would take minutes)."""
+
+    def fetch_flow_collection_start(self, TokenClass: Any) -> None:
+        if self.flow_level >= MAX_YAML_DEPTH:
+            raise yaml.scanner.ScannerError(
+                None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", self.get_mark()
+            )
+        super().fetch_flow_collection_start(TokenClass)
 
     def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
@@ -257,8 +266,15 @@ def _check_expansion(root: yaml.Node) -> str | None:
     return None
 
 
-def _yaml_problem(exc: yaml.YAMLError) -> str:
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
     """One line for a PyYAML error: the problem and where."""
+    if isinstance(exc, yaml.reader.ReaderError):
+        line = text.count("\n", 0, exc.position) + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        return (
+            f"not valid YAML at line {line}, column {col}: character {exc.character!r} is not "
+            "allowed in YAML"
+        )
     if isinstance(exc, yaml.MarkedYAMLError):
         mark = exc.problem_mark or exc.context_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
@@ -270,8 +286,8 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
 
 def parse_yaml(text: str, source: str) -> Any:
     """Parse one YAML document with the strict loader and its limits; :class:`ConfigError`."""
-    loader = _StrictLoader(text)
     try:
+        loader = _StrictLoader(text)  # the reader checks every character here
         try:
             node = loader.get_single_node()
             if node is None:
@@ -283,7 +299,7 @@ def parse_yaml(text: str, source: str) -> Any:
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
-        raise ConfigError(source, [_yaml_problem(exc)]) from None
+        raise ConfigError(source, [_yaml_problem(exc, text)]) from None
     except RecursionError:
         raise ConfigError(source, ["not a usable config: nested too deeply"]) from None
 

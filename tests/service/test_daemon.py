@@ -45,6 +45,7 @@ async def service(
     if signing_key is not None:
         key_file = tmp_path / "key.bin"
         key_file.write_bytes(signing_key)
+        key_file.chmod(0o600)  # a key others can read is refused
         overrides["mavlink__signing__key_file"] = str(key_file)
     overrides.update(cfg_overrides)
     cfg: Config = make_config(tmp_path, **overrides)
