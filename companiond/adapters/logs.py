@@ -181,7 +181,8 @@ class LogWriter:
 
     :meth:`put` never blocks and never raises: it appends to a bounded queue (``max_queue``
     records) or drops and counts. The thread wakes every ``interval_s`` (or on :meth:`flush`),
-    writes everything queued in one go, and runs ``housekeeping`` every ``housekeeping_s``.
+    writes everything queued in one go, and runs ``housekeeping`` every ``housekeeping_s``
+    (``clock``: the monotonic clock of the retry and housekeeping periods; tests pass their own).
 
     Errors: the first failed open or write calls ``on_error(message)`` once (from the writer
     thread, or from the constructor when the file cannot be created; an owner on an asyncio loop
@@ -211,6 +212,7 @@ class LogWriter:
         housekeeping_s: float = 60.0,
         name: str = "log",
         initial_error: OSError | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if max_queue < 1 or interval_s <= 0.0 or retry_s <= 0.0:
             raise ValueError("LogWriter: max_queue >= 1, interval_s > 0 and retry_s > 0")
@@ -224,6 +226,7 @@ class LogWriter:
         self._on_recover = on_recover
         self._housekeeping = housekeeping
         self._housekeeping_s = housekeeping_s
+        self._clock = clock
         self._q: collections.deque[bytes] = collections.deque()
         self._wake = threading.Event()
         self._drained = threading.Event()
@@ -273,6 +276,10 @@ class LogWriter:
             return False
         self._q.append(record)
         return True
+
+    def put_from_writer(self, record: bytes) -> None:
+        """Queue a record from inside a writer callback (also while closing)."""
+        self._q.append(record)
 
     def flush(self) -> None:
         """Ask the thread to write what is queued now (does not wait)."""
@@ -325,7 +332,7 @@ class LogWriter:
                 self.errors += 1
                 self.last_error = repr(exc)
             if self._housekeeping is not None and not stopping:
-                now = time.monotonic()
+                now = self._clock()
                 if now >= next_hk:
                     next_hk = now + self._housekeeping_s
                     with contextlib.suppress(Exception):
@@ -345,7 +352,7 @@ class LogWriter:
         if n == 0 and not self._tail:
             return
         batch = [q.popleft() for _ in range(n)]
-        now = time.monotonic()
+        now = self._clock()
         if self.degraded and now < self._next_retry and not self._stopping:
             self._lose(len(batch))
             return
@@ -413,7 +420,7 @@ class LogWriter:
         self.errors += 1
         self.degraded = True
         self.last_error = _describe(exc)
-        self._next_retry = time.monotonic() + self._retry_s
+        self._next_retry = self._clock() + self._retry_s
         if not self._reported_error:
             self._reported_error = True
             self._report(
@@ -466,6 +473,7 @@ class RunLog:
         max_queue: int = 20_000,
         interval_s: float = 0.25,
         retry_s: float = 5.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.directory = Path(directory)
         self.min_level = _LEVELS[level]
@@ -515,6 +523,7 @@ class RunLog:
             # the folder or file cannot be created: fly anyway, report once, and let the writer
             # retry creating the file (a remount, a freed disk)
             initial_error=first_error if sink is None else None,
+            clock=clock,
         )
         self._log = structlog.wrap_logger(
             _QueueLogger(self._writer),
@@ -561,7 +570,10 @@ class RunLog:
         self._writer.close(timeout_s)
 
     def _recovered(self, lost: int, error: str) -> None:
-        self._log.msg("log_gap", t=None, level="warning", lost_lines=lost, error=error)
+        # from the writer thread, possibly while closing: bypass the producer's queue check
+        rec = {"event": "log_gap", "t": None, "level": "warning", "lost_lines": lost}
+        rec.update(error=error, wall=_wall_now())
+        self._writer.put_from_writer(_dumps(rec).encode("utf-8") + b"\n")
 
     def _prune(self) -> None:
         if self.max_total_bytes is None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from companiond.adapters.logs import ErrorCallback, LogWriter, Opener, WriterStats, open_exclusive
@@ -33,6 +34,7 @@ class TlogWriter:
         opener: Opener = open_exclusive,
         max_queue: int = 50_000,
         retry_s: float = 5.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = Path(path)
         self.packets = 0
@@ -44,6 +46,7 @@ class TlogWriter:
             retry_s=retry_s,
             on_error=on_error,
             name="tlog",
+            clock=clock,
         )
 
     def write(self, packet: bytes, unix_time_s: float | None = None) -> None:
