@@ -162,7 +162,7 @@ def test_write_error_reported_once_never_raised(tmp_path: Path, err: int) -> Non
     log.write("run_end", 100.0)
     log.close()
     recs = _lines(bytes(disk.files[log.path]))
-    assert [r["event"] for r in recs][0] == "run_start" and recs[-1]["event"] == "run_end"
+    assert recs[0]["event"] == "run_start" and recs[-1]["event"] == "run_end"
     assert [r["t"] for r in recs if r["event"] == "tick"] == [99.0]
     gap = next(r for r in recs if r["event"] == "log_gap")
     assert gap["lost_lines"] == 101 and os.strerror(err) in str(gap["error"])
