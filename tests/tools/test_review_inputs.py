@@ -396,3 +396,74 @@ def test_tlog_times_across_a_service_clock_jump() -> None:
     assert to_t is not None
     got = to_t(np.array([w0 + 0.25, w0 + 0.55, w0 + 1.1, w0 + 2.6]))
     np.testing.assert_allclose(got, [0.25, 0.55, 62.0, 65.0], atol=1e-6)
+
+
+def test_damaged_first_line_is_read_past(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A damaged first line (the run_start record on a bad SD block) is skipped with a warning;
+    the rest of the log is reviewed."""
+    lines = _lines(breach_copy)
+    n_ticks = sum(1 for ln in lines if b'"event": "tick"' in ln)
+    lines[0] = b"\x00\xffgarbage in the first block\xfe\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "skipped 1 damaged line(s): 1" in err
+    assert "no run_start record" in err
+    assert json.loads(out)["ticks"] == n_ticks
+
+
+def test_pathologically_nested_line_is_skipped(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A line of JSON nested 100k deep (json raises RecursionError) is skipped with a warning."""
+    lines = _lines(breach_copy)
+    lines.insert(5, b"[" * 100_000 + b"]" * 100_000 + b"\n")
+    lines.insert(0, b'{"event": "tick", "t": 0.0, "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}\n")
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "skipped 2 line(s) nested too deeply to read: 1, 7" in err
+    assert json.loads(out)["clean_shutdown"] is True
+
+
+def _tlog_packets(data: bytes) -> int:
+    """Records in an undamaged tlog, counted from the framing."""
+    n, i = 0, 0
+    while i + 10 < len(data):
+        magic, length = data[i + 8], data[i + 9]
+        sig = 13 if magic == 0xFD and data[i + 10] & 1 else 0
+        i += 8 + (6 if magic == 0xFE else 10) + length + 2 + sig
+        n += 1
+    return n
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["first-8-bytes", "first-stamp-and-magic", "junk-in-the-middle", "length-byte"],
+)
+def test_tlog_resynchronises_after_damage(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str], damage: str
+) -> None:
+    """Damage to a record (its time stamp, magic or length byte) or junk between records costs
+    only the damaged packets: the reader finds the next record and reads the rest."""
+    data = bytearray((LOGS / "sample-breach.tlog").read_bytes())
+    total = _tlog_packets(bytes(data))
+    if damage == "first-8-bytes":
+        data[0:8] = b"\xff" * 8
+    elif damage == "first-stamp-and-magic":
+        data[0:9] = bytes(9)
+    elif damage == "junk-in-the-middle":
+        mid = len(data) // 2
+        data[mid:mid] = bytes(range(256)) * 3 + b"\xfd\xfe" * 50
+    else:  # the first packet's payload length: the framing runs into the next record
+        data[9] = 0xF0
+    breach_copy.with_suffix(".tlog").write_bytes(bytes(data))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    t = json.loads(out)["tlog"]
+    assert t is not None
+    assert t["packets"] + t["bad_packets"] >= total - 3
+    assert t["packets"] >= total - 3
+    assert "resynchronised" in err

@@ -1,10 +1,11 @@
 """Read a companiond flight log (docs/log-format.md, schema 1) and its .tlog and SITL truth.
 
 Damage is expected, not exceptional: a log cut off by a power loss ends mid-line (often followed by
-NUL padding), an SD card can corrupt a block, a newer daemon writes records this reader does not
-know. All of these are read up to the damage and reported as warnings in ``FlightLog.warnings``.
-Only a file that holds no companiond record at all (empty, or some other format) raises
-:class:`ReviewError`.
+NUL padding), an SD card can corrupt a block (the first line included), a newer daemon writes
+records this reader does not know, a line can be pathological (JSON nested 100k deep). All of these
+are skipped and reported as warnings in ``FlightLog.warnings``. A .tlog whose framing is lost (a
+damaged timestamp or packet) is resynchronised at the next plausible record. Only a file that holds
+no companiond record at all (empty, or some other format) raises :class:`ReviewError`.
 """
 
 from __future__ import annotations
@@ -39,6 +40,13 @@ LOG_EVENTS = frozenset(
         "link_stats",
         "error",
         "run_end",
+        # link and log health (docs/log-format.md); read past, not reviewed
+        "link_up",
+        "link_down",
+        "link_waiting",
+        "peer_learned",
+        "peer_foreign",
+        "log_gap",
     }
 )
 SIM_EVENTS = frozenset({"sim_start", "sim_state", "contact", "sim_end"})
@@ -185,32 +193,33 @@ def _read_records(path: Path, known: frozenset[str], what: str) -> _Lines:
     records: list[dict[str, Any]] = []
     warnings: list[str] = []
     damaged: list[int] = []
+    too_deep: list[int] = []
     truncated_at: int | None = None
     unknown: Counter[str] = Counter()
-    first_content_seen = False
     for i, raw in enumerate(lines, start=1):
         text = raw.strip(b"\x00").strip()
         if not text:
             continue
-        rec = _parse_line(text)
+        try:
+            rec = _parse_line(text)
+        except RecursionError:
+            too_deep.append(i)  # e.g. 100k nested brackets: skipped, never a crash
+            continue
         if rec is None:
-            if not first_content_seen:
-                raise ReviewError(
-                    f"{path}: line {i} is not a companiond record (a JSON object with 'event' "
-                    f"and 't'): not a {what}"
-                )
-            if i == len(lines) and not ends_cleanly:
+            if i == len(lines) and not ends_cleanly and (records or unknown):
                 truncated_at = i
             else:
                 damaged.append(i)
             continue
-        first_content_seen = True
         if rec["event"] not in known:
             unknown[rec["event"]] += 1
             continue
         records.append(rec)
     if not records and not unknown:
-        raise ReviewError(f"{path}: no complete record, not a {what}")
+        raise ReviewError(
+            f"{path}: no line is a complete companiond record (a JSON object with 'event' and "
+            f"'t'): not a {what}"
+        )
     if truncated_at is not None:
         warnings.append(
             f"{path.name}: cut off mid-line at line {truncated_at} (power loss or crash?); "
@@ -220,6 +229,13 @@ def _read_records(path: Path, known: frozenset[str], what: str) -> _Lines:
         listed = ", ".join(str(n) for n in damaged[:_MAX_LISTED])
         more = f" and {len(damaged) - _MAX_LISTED} more" if len(damaged) > _MAX_LISTED else ""
         warnings.append(f"{path.name}: skipped {len(damaged)} damaged line(s): {listed}{more}")
+    if too_deep:
+        listed = ", ".join(str(n) for n in too_deep[:_MAX_LISTED])
+        more = f" and {len(too_deep) - _MAX_LISTED} more" if len(too_deep) > _MAX_LISTED else ""
+        warnings.append(
+            f"{path.name}: skipped {len(too_deep)} line(s) nested too deeply to read: "
+            f"{listed}{more}"
+        )
     if unknown:
         kinds = ", ".join(f"{k} x{n}" for k, n in sorted(unknown.items()))
         warnings.append(f"{path.name}: ignored {sum(unknown.values())} unknown record(s): {kinds}")
@@ -227,6 +243,7 @@ def _read_records(path: Path, known: frozenset[str], what: str) -> _Lines:
 
 
 def _parse_line(text: bytes) -> dict[str, Any] | None:
+    """The record on one line, or None; a RecursionError (absurd nesting) propagates."""
     try:
         rec = json.loads(text.decode("utf-8"))
     except (UnicodeDecodeError, ValueError):
@@ -530,31 +547,37 @@ def read_tlog(
     sp: list[tuple[float, float, float, float]] = []
     text: list[tuple[float, int, str]] = []
     damage: str | None = None
+    resyncs, skipped = 0, 0
     while i < n:
-        if i + 8 + 3 > n:
+        size = _tlog_frame(data, i)
+        if size is None or (size < 0 and i + 8 + 3 <= n):
+            # framing lost here (a damaged stamp, magic or length): find the next record
+            j = _tlog_resync(parser, data, i + 1)
+            if j is None:
+                if size is not None or n - i < 8 + 12:
+                    damage = f"cut off at byte {i} (a partial packet)"
+                else:
+                    damage = f"no packet framing from byte {i} to the end"
+                skipped += n - i
+                break
+            resyncs += 1
+            skipped += j - i
+            i = j
+            continue
+        if size < 0:
             damage = f"cut off at byte {i} (a partial packet)"
             break
         (us,) = struct.unpack_from(">Q", data, i)
-        magic = data[i + 8]
-        if not _TLOG_US_MIN <= us <= _TLOG_US_MAX or magic not in (0xFE, 0xFD):
-            damage = f"no packet framing at byte {i}"
-            break
-        length = data[i + 9]
-        # MAVLink 1: 6-byte header, payload, CRC; MAVLink 2: 10-byte header, payload, CRC and
-        # a 13-byte signature when incompat_flags has MAVLINK_IFLAG_SIGNED
-        signature = 13 if magic == 0xFD and data[i + 10] & 0x01 else 0
-        size = (6 if magic == 0xFE else 10) + length + 2 + signature
-        if i + 8 + size > n:
-            damage = f"cut off at byte {i} (a partial packet)"
-            break
         pkt = data[i + 8 : i + 8 + size]
-        i += 8 + size
+        _reset_parser(parser)
         msgs = parser.parse_buffer(pkt) or []
         t_unix = us * 1e-6
+        failed = False
         for m in msgs:
             kind = m.get_type()
             if kind == "BAD_DATA":
                 bad += 1
+                failed = True
                 continue
             packets += 1
             by_type[kind] += 1
@@ -568,11 +591,28 @@ def read_tlog(
                 raw = m.text
                 s = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
                 text.append((t_unix, int(m.severity), s.rstrip("\x00")))
+        nxt = i + 8 + size
+        if failed and nxt < n and _tlog_frame(data, nxt) is None:
+            # a bad packet whose length byte may itself be damaged: do not trust it to find
+            # the next record, look for one from just after this record's start
+            j = _tlog_resync(parser, data, i + 1)
+            if j is not None and j != nxt:
+                resyncs += 1
+                skipped += max(0, j - nxt)
+                i = j
+                continue
+        i = nxt
     if packets == 0 and bad == 0:
         warnings.append(f"{path.name}: not a MAVLink telemetry log ({damage}); tlog ignored")
         return None
+    if resyncs:
+        warnings.append(
+            f"{path.name}: packet framing lost {resyncs} time(s) ({skipped} bytes skipped); "
+            "resynchronised at the next good packet each time"
+        )
     if damage is not None:
-        warnings.append(f"{path.name}: {damage}; read the {packets} packets before it")
+        tail = f"read the {packets} packets before it" if not resyncs else f"read {packets} packets"
+        warnings.append(f"{path.name}: {damage}; {tail}")
     if bad:
         warnings.append(f"{path.name}: {bad} packet(s) failed to decode (bad CRC or unknown id)")
     first_us = min([p[0] for p in pos] + [a[0] for a in att] + [s[0] for s in sp], default=0.0)
@@ -601,6 +641,55 @@ def read_tlog(
         statustext=[(float(to_log_t(np.array([t]))[0]), sev, s) for t, sev, s in text],
         aligned=aligned,
     )
+
+
+def _tlog_frame(data: bytes, i: int) -> int | None:
+    """The packet size of a plausible tlog record at ``i``; -size when it runs past the end;
+    None when there is no record framing at ``i`` (implausible time, no MAVLink start byte)."""
+    n = len(data)
+    if i + 8 + 3 > n:
+        return -1 if i < n else None
+    (us,) = struct.unpack_from(">Q", data, i)
+    magic = data[i + 8]
+    if not _TLOG_US_MIN <= us <= _TLOG_US_MAX or magic not in (0xFE, 0xFD):
+        return None
+    length = data[i + 9]
+    # MAVLink 1: 6-byte header, payload, CRC; MAVLink 2: 10-byte header, payload, CRC and
+    # a 13-byte signature when incompat_flags has MAVLINK_IFLAG_SIGNED
+    signature = 13 if magic == 0xFD and data[i + 10] & 0x01 else 0
+    size = (6 if magic == 0xFE else 10) + length + 2 + signature
+    return -size if i + 8 + size > n else size
+
+
+def _reset_parser(parser: Any) -> None:
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = 8  # pymavlink's HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
+def _tlog_resync(parser: Any, data: bytes, start: int) -> int | None:
+    """The first offset >= ``start`` where a record with a plausible time holds a packet of a
+    known message with a good CRC (what a damaged byte cannot fake by chance), or None."""
+    n = len(data)
+    p = start + 8
+    while p < n:
+        a, b = data.find(b"\xfd", p), data.find(b"\xfe", p)
+        hits = [x for x in (a, b) if x >= 0]
+        if not hits:
+            return None
+        p = min(hits)
+        j = p - 8
+        size = _tlog_frame(data, j)
+        if size is not None and size > 0:
+            try:
+                msg = parser.decode(bytearray(data[j + 8 : j + 8 + size]))
+            except Exception:
+                msg = None
+            if msg is not None and not msg.get_type().startswith("UNKNOWN_"):
+                return j
+        p += 1
+    return None
 
 
 def read_sim(path: Path, warnings: list[str]) -> SimTruth:
