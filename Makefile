@@ -1,12 +1,13 @@
 # companiond: set-up and the two everyday jobs.
 #   make sitl   set up, then fly the default SITL scenario (the project's main job)
 #   make test   set up, then lint, type-check and run the test suite
+#   make fuzz   long fuzz runs of the input parsers (atheris; FUZZ_SECONDS per target, default 60)
 PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: setup sysdeps sitl test lint typecheck pytest clean
+.PHONY: setup sysdeps sitl test lint typecheck pytest fuzz clean
 
 # open3d's wheel links against libusb and libgomp (Debian packages); install them when missing.
 sysdeps:
@@ -41,6 +42,16 @@ pytest: setup
 	$(BIN)/pytest -q
 
 test: lint typecheck pytest
+
+# coverage-guided fuzzing (tests/fuzz): atheris comes from the optional 'fuzz' extra
+FUZZ_SECONDS ?= 60
+FUZZ_STAMP   := $(VENV)/.fuzz-installed
+$(FUZZ_STAMP): $(STAMP)
+	$(BIN)/pip install -q -e '.[dev,fuzz]'
+	touch $(FUZZ_STAMP)
+
+fuzz: $(FUZZ_STAMP)
+	$(BIN)/python -m tests.fuzz.run --seconds $(FUZZ_SECONDS) $(FUZZ_TARGETS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
