@@ -1,4 +1,4 @@
-"""Files a config refers to: the signing key and the camera recording or scene.
+"""Files a config refers to: the signing key, the camera recording or scene, the serial baud.
 
 ``check-config`` and ``run`` both check them through :func:`check_referenced_files` (called by
 :func:`companiond.config.load.load_flight_config`), so a key that would be refused at start is
@@ -12,6 +12,7 @@ import os
 import stat
 from pathlib import Path
 
+from companiond.config.connection import parse_connection
 from companiond.config.schema import Config
 
 SIGNING_KEY_BYTES = 32
@@ -85,9 +86,29 @@ def _readable_file(p: Path) -> str | None:
     return None
 
 
+def _serial_bauds() -> set[int]:
+    try:
+        import termios
+    except ImportError:  # not a POSIX system: nothing to check against
+        return set()
+    return {int(n[1:]) for n in dir(termios) if n.startswith("B") and n[1:].isdigit()}
+
+
 def check_referenced_files(cfg: Config) -> list[str]:
-    """Problems with the files ``cfg`` refers to, one line per problem naming its key."""
+    """Problems with the files ``cfg`` refers to, one line per problem naming its key.
+
+    The serial device itself is not required to exist (the link waits for it), but its baud must
+    be one this system's serial driver can set, or the link could never open.
+    """
     errors: list[str] = []
+    spec = parse_connection(cfg.mavlink.connection)
+    bauds = _serial_bauds()
+    if spec.kind == "serial" and bauds and spec.baud not in bauds:
+        near = sorted(bauds, key=lambda b: abs(b - spec.baud))[:3]
+        errors.append(
+            f"mavlink.connection: baud {spec.baud} is not a rate this system's serial driver "
+            f"can set (nearest: {', '.join(str(b) for b in sorted(near))})"
+        )
     key_file = cfg.mavlink.signing.key_file
     if key_file is not None:
         try:

@@ -98,3 +98,16 @@ def test_check_config_reports_key_file(tmp_path: Path, capsys: pytest.CaptureFix
     assert cli_main(["check-config", str(path)]) == 2
     err = capsys.readouterr().err
     assert f"{path}: mavlink.signing.key_file: signing key {key}: mode 0644" in err
+
+
+def test_unsupported_serial_baud_refused(tmp_path: Path) -> None:
+    """A baud the serial driver cannot set is refused at load (the link could never open); the
+    device itself need not exist yet (the link waits for it)."""
+    data = _config(tmp_path)
+    data["mavlink"]["connection"] = "/dev/ttyNOPE9,250000"
+    (err,) = _errors(tmp_path, data)
+    assert err.startswith("mavlink.connection: baud 250000 is not a rate")
+    data["mavlink"]["connection"] = "/dev/ttyNOPE9,921600"
+    path = tmp_path / "ok.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert load_flight_config(path).mavlink.connection == "/dev/ttyNOPE9,921600"
