@@ -39,6 +39,7 @@ from typing import Any, Protocol
 import structlog
 
 from companiond.adapters import console
+from companiond.config.service import LogConfig
 
 SCHEMA = 1
 _LEVELS = {"debug": 10, "info": 20, "warning": 30, "error": 40}
@@ -529,6 +530,23 @@ class RunLog:
             _QueueLogger(self._writer),
             processors=[_add_wall, structlog.processors.JSONRenderer(serializer=_dumps)],
             cache_logger_on_first_use=True,
+        )
+
+    @classmethod
+    def from_config(
+        cls,
+        log_cfg: LogConfig,
+        directory: str | Path | None = None,
+        on_error: ErrorCallback | None = None,
+    ) -> RunLog:
+        """The run log of ``service.log`` (``directory`` overrides ``log_cfg.directory``; the
+        budget ``max_total_mb`` is in MB of 10^6 bytes)."""
+        mb = log_cfg.max_total_mb
+        return cls(
+            log_cfg.directory if directory is None else directory,
+            log_cfg.level,
+            on_error=on_error,
+            max_total_bytes=None if mb is None else mb * 1_000_000,
         )
 
     @property

@@ -380,3 +380,16 @@ def test_runlog_applies_the_budget(tmp_path: Path) -> None:
     log.close()
     assert not (tmp_path / "companiond-20240101-000000-1.jsonl").exists()
     assert log.path.exists()
+
+
+def test_from_config_applies_the_budget_in_mb(tmp_path: Path) -> None:
+    """RunLog.from_config: the directory override, the level and max_total_mb (10^6 bytes)."""
+    from companiond.config.service import LogConfig
+
+    log = RunLog.from_config(LogConfig(max_total_mb=3, level="warning"), tmp_path)
+    assert log.max_total_bytes == 3_000_000 and log.min_level == 30
+    assert log.directory == tmp_path
+    log.close()
+    unbounded = RunLog.from_config(LogConfig(max_total_mb=None), tmp_path)
+    assert unbounded.max_total_bytes is None
+    unbounded.close()
