@@ -294,7 +294,7 @@ class LogWriter:
         self._wake.set()
         return self._drained.wait(timeout_s)
 
-    def close(self, timeout_s: float = 2.0) -> None:
+    def close(self, timeout_s: float = 4.0) -> None:
         """Write what is queued, stop the thread and close the file; never raises, idempotent.
 
         Waits at most ``timeout_s`` for a slow disk; the (daemon) thread is abandoned after it.
@@ -583,7 +583,7 @@ class RunLog:
         """Wait until the queued lines are written (tests and tools; not for the flight path)."""
         return self._writer.sync(timeout_s)
 
-    def close(self, timeout_s: float = 2.0) -> None:
+    def close(self, timeout_s: float = 4.0) -> None:
         """Write the queue out and close; idempotent, never raises."""
         self._writer.close(timeout_s)
 

@@ -72,6 +72,6 @@ class TlogWriter:
         """The writer's counters (written, dropped, errors, degraded)."""
         return self._writer.stats
 
-    def close(self, timeout_s: float = 2.0) -> None:
+    def close(self, timeout_s: float = 4.0) -> None:
         """Write the queue out and close; idempotent, never raises."""
         self._writer.close(timeout_s)
