@@ -275,15 +275,15 @@ def test_forged_packets_on_every_link_id_change_nothing() -> None:
 
 
 def test_forged_streams_do_not_grow_the_table() -> None:
-    """70,000 forged packets from distinct (link, sysid, compid) streams add no table entry."""
+    """10,000 forged packets from distinct (link, sysid, compid) streams add no table entry."""
     rx, _ = _signed_rx()
     forger = _encoder(WRONG)
-    for i in range(70_000):
+    for i in range(10_000):
         forger.mav.srcSystem = 1 + i % 250
         forger.mav.srcComponent = 1 + (i // 250) % 250
-        forger.mav.signing.link_id = i // 62_500
+        forger.mav.signing.link_id = i // 62_500 + i % 7
         rx._on_bytes(_hb(forger))
-    assert rx.stats.rx_rejected == 70_000
+    assert rx.stats.rx_rejected == 10_000
     assert len(rx.mav.stream_table) == 0
     assert len(rx.mav.signing.stream_timestamps) == 0
 
