@@ -26,19 +26,15 @@ def main(args: argparse.Namespace) -> int:
     import asyncio
     from pathlib import Path
 
-    from companiond.adapters.mavlink import parse_connection
     from companiond.adapters.rc import make_rc_source
     from companiond.commands.compose import camera_source
-    from companiond.config import ConfigError, load_config
+    from companiond.config import load_flight_config
     from companiond.errors import CompaniondError
     from companiond.service.daemon import Daemon
     from companiond.service.runtime import fast_gil_handover
 
-    cfg = load_config(args.config)  # a ConfigError is reported by cli.main (exit 2)
-    try:
-        parse_connection(cfg.mavlink.connection)
-    except ValueError as exc:
-        raise ConfigError(str(args.config), [f"mavlink.connection: {exc}"]) from None
+    # exactly what check-config validates; a ConfigError is reported by cli.main (exit 2)
+    cfg = load_flight_config(args.config)
     log_dir = Path(args.log_dir) if args.log_dir else None
     try:
         daemon = Daemon(

@@ -101,6 +101,15 @@ class ControlConfig(Section):
                 )
         return self
 
+    @model_validator(mode="after")
+    def _pushout_ordered(self) -> ControlConfig:
+        if self.pushout_min_m_s > self.pushout_max_m_s:
+            raise ValueError(
+                f"pushout_min_m_s: {self.pushout_min_m_s} exceeds pushout_max_m_s "
+                f"{self.pushout_max_m_s}"
+            )
+        return self
+
 
 class ChannelConfig(Section):
     """One RC channel: 1-based index into RC_CHANNELS and its PWM calibration (microseconds)."""
@@ -251,4 +260,28 @@ class RcConfig(Section):
                         f"{name}.channel {ch} is neither a joystick axis (joystick.axes give "
                         f"channels 1-{len(self.joystick.axes)}) nor in joystick.buttons"
                     )
+        return self
+
+    @model_validator(mode="after")
+    def _channels_distinct(self) -> RcConfig:
+        # two sticks on one channel fly one with the other; a switch on a stick channel turns
+        # Inspect on and off with the stick
+        sticks = {
+            "roll": self.roll,
+            "pitch": self.pitch,
+            "throttle": self.throttle,
+            "yaw": self.yaw,
+        }
+        seen: dict[int, str] = {}
+        for name, ch in sticks.items():
+            if ch.channel in seen:
+                raise ValueError(
+                    f"{name}.channel: {ch.channel} is already {seen[ch.channel]}'s channel"
+                )
+            seen[ch.channel] = name
+        sw = self.inspect_switch
+        if sw is not None and sw.channel in seen:
+            raise ValueError(
+                f"inspect_switch.channel: {sw.channel} is the {seen[sw.channel]} stick's channel"
+            )
         return self

@@ -41,7 +41,7 @@ from companiond.adapters import console
 from companiond.adapters.cameras import CameraSource, PoseProvider
 from companiond.adapters.clock import ServiceClock
 from companiond.adapters.logs import SCHEMA, RunLog
-from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter, load_signing_key
+from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.adapters.rc import RcSource
 from companiond.adapters.systemd import SdNotifier
@@ -303,6 +303,11 @@ class Daemon:
 
     def _log_link_stats(self) -> None:
         fields = self.metrics.link_stats(self.endpoint, self.errors.counts)
+        for name, writer in (("log", self.log), ("tlog", self.tlog)):
+            if writer is not None:
+                st = writer.stats
+                fields[f"{name}_dropped"] = st.dropped_full + st.dropped_error
+                fields[f"{name}_degraded"] = st.degraded
         if self._rc_source is not None:
             fields["rc_receiver"] = self._rc_source.counters.as_dict()
         self._log("link_stats", **fields)
@@ -390,22 +395,42 @@ class Daemon:
             self._on_event(Detection(self.clock.now(), obs, frame_t))
 
     # -- lifecycle ------------------------------------------------------------------------------
+    def _storage_error(self, what: str) -> Callable[[str], None]:
+        """A log writer's one-time error report (from its thread): a console line and a notice
+        (logged when the log works again, and told to the GCS). Setpoints never wait for it."""
+        loop = asyncio.get_running_loop()
+
+        def report(message: str) -> None:
+            def on_loop() -> None:
+                console.warn("run", f"{what}: {message}; flying on, logging degraded")
+                self.notice(f"{what}_degraded", "warning", f"companiond: {what} write failed",
+                            message=message)  # fmt: skip
+
+            with contextlib.suppress(RuntimeError):  # the loop has ended
+                loop.call_soon_threadsafe(on_loop)
+
+        return report
+
+    def _link_event(self, event: str, level: str, fields: dict[str, Any]) -> None:
+        """The link's own reports (waiting for a serial device, down, up again)."""
+        if level == "warning":
+            console.warn("run", f"{event}: {fields}")
+        self.notice(event, level, "", **fields)
+
     async def _start(self) -> CameraSource | None:
         cfg = self.cfg
         log_cfg = cfg.service.log
-        self.log = RunLog(self._log_directory, log_cfg.level)
+        self.log = RunLog.from_config(
+            log_cfg, self._log_directory, on_error=self._storage_error("log")
+        )
         if log_cfg.tlog:
-            self.tlog = TlogWriter(self.log.tlog_path)
-        self.endpoint = MavlinkEndpoint(
-            cfg.mavlink.connection,
-            cfg.mavlink.target_system,
-            cfg.mavlink.own_component,
+            self.tlog = TlogWriter(self.log.tlog_path, on_error=self._storage_error("tlog"))
+        self.endpoint = MavlinkEndpoint.for_autopilot(
+            cfg.mavlink,
             on_message=self._on_message,
             tlog=self.tlog,
+            on_link_event=self._link_event,
         )
-        if cfg.mavlink.signing.key_file is not None:
-            key = load_signing_key(cfg.mavlink.signing.key_file)
-            self.endpoint.setup_signing(key, cfg.mavlink.signing.link_id)
         self._log(
             "run_start",
             schema=SCHEMA,

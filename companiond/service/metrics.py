@@ -34,6 +34,8 @@ class DaemonMetrics:
                 rx_bad=s.rx_bad,
                 tx_packets=s.tx_packets,
                 unsigned_rejected=s.rx_rejected,
+                rx_not_peer=s.rx_not_peer,
+                rx_foreign=endpoint.link.rx_foreign,
                 tx_dropped=endpoint.link.tx_dropped,
             )
         fields.update(
