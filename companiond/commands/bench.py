@@ -12,7 +12,7 @@ from typing import Any
 
 HELP = "benchmarks: 'perception' (detector vs the Open3D reference) and 'loop' (daemon timing)"
 
-# Issue 3 targets, checked and printed by `bench perception`.
+# The perception targets, checked and printed by `bench perception`.
 TARGETS = {
     "A_median_ms": 2.0,
     "B_median_ms": 5.0,
@@ -235,7 +235,7 @@ def _perception(args: argparse.Namespace) -> int:
             )
             print(bp.format_accuracy(above))
     print()
-    print("Targets (issue 3):")
+    print("Targets:")
     for key, t in targets.items():
         mark = "met" if t["met"] else "NOT MET"
         print(f"  {key:24} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}")

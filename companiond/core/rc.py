@@ -28,7 +28,7 @@ class RcResult:
 
     ``stick`` is None when any stick channel (roll, pitch, throttle, yaw) is invalid or
     chancount == 0. ``invalid`` names the invalid channels, e.g. ("roll",) or ("chancount",).
-    ``inspect_switch`` (additive to docs/interfaces) is the switch state on its own, also when
+    ``inspect_switch`` is the switch state on its own, also when
     the sticks are invalid: None when no switch is mapped, False when its channel is invalid.
     """
 

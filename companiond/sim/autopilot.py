@@ -238,7 +238,7 @@ class AutopilotCore:
             vn, ve = heading_to_ned_xy(vx, vy, self.vehicle.truth.yaw_rad)
             vel = (vn, ve, vz)
         else:
-            vel = (0.0, 0.0, 0.0)  # unsupported frame stops the vehicle (field-notes)
+            vel = (0.0, 0.0, 0.0)  # ArduCopter stops the vehicle on a frame it does not take
         self._guided.vel_ned = vel
         ignore_yaw_rate = type_mask & mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
         self._guided.yaw_rate = 0.0 if ignore_yaw_rate else yaw_rate

@@ -75,7 +75,7 @@ def _pilot(t: float) -> tuple[float, float, float, float]:
 
 
 def _threat(stick: tuple[float, ...], r: float, bearing: float) -> bool:
-    """The paper's threat cone (paper-notes "Threat cone")."""
+    """The paper's threat cone (docs/control.md, "Threat cone")."""
     speed = math.hypot(stick[0], stick[1])
     if speed < 1e-6:
         return False
