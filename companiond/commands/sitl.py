@@ -40,6 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--verbose", action="store_true", help="let the daemon print to the terminal")
     p.add_argument(
+        "--rc",
+        choices=("mavlink", "crsf", "sbus"),
+        default="mavlink",
+        help="how the pilot's inspect transmitter reaches the daemon: the autopilot's RC_CHANNELS "
+        "(default), or a simulated CRSF/SBUS receiver on a pseudo-terminal (rc.source)",
+    )
+    p.add_argument(
         "--lockstep",
         action="store_true",
         help="fly in lockstep on simulated time (the campaign's simulator, bit-exact replay) "
@@ -95,6 +102,7 @@ def main(args: argparse.Namespace) -> int:
                     args.speedup,
                     log_dir,
                     quiet=not args.verbose,
+                    rc=args.rc,
                 )
             )
     except (RuntimeError, ValueError, OSError) as exc:

@@ -61,10 +61,15 @@ def warm_kernels(cfg: Config) -> None:
 
 
 def daemon_config(
-    scn: Scenario, cfg: Config, connection: str, scenario_path: Path, log_dir: Path
+    scn: Scenario,
+    cfg: Config,
+    connection: str,
+    scenario_path: Path,
+    log_dir: Path,
+    extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The daemon's config mapping: ``cfg`` (already the scenario's) wired to the loopback peer and
-    the scene camera source on the scenario file."""
+    the scene camera source on the scenario file (``extra``: more dotted overrides)."""
     wired = with_overrides(
         cfg,
         {
@@ -75,6 +80,7 @@ def daemon_config(
             "service.camera_source.seed": scn.seed,
             "service.systemd_notify": False,
             "service.log.directory": str(log_dir.resolve()),
+            **(extra or {}),
         },
         source="the SITL daemon config",
     )
@@ -112,10 +118,18 @@ async def fly_loopback(
     log_dir: Path,
     ap_params: AutopilotParams | None = None,
     quiet: bool = True,
+    rc: str = "mavlink",
 ) -> tuple[dict[str, Any], Path, Path]:
-    """Fly ``scn`` with the real daemon over loopback; return (summary, daemon log, truth log)."""
+    """Fly ``scn`` with the real daemon over loopback; return (summary, daemon log, truth log).
+
+    ``rc`` ``crsf`` or ``sbus``: the pilot's sticks also reach the daemon through a simulated
+    receiver on a pseudo-terminal (the protocol's frames at its rate), and the daemon flies from
+    it (``rc.source``); the autopilot's RC_CHANNELS then stand for the master transmitter.
+    """
     if not speedup > 0:
         raise ValueError(f"speedup must be > 0, got {speedup}")
+    if rc not in ("mavlink", "crsf", "sbus"):
+        raise ValueError(f"rc {rc!r}: mavlink, crsf or sbus")
     log_dir.mkdir(parents=True, exist_ok=True)
     warm_kernels(cfg)
     import numpy as np
@@ -135,7 +149,17 @@ async def fly_loopback(
             asked.append(int(msg.param1))
 
     peer.on_message = on_msg
-    d = daemon_config(scn, cfg, peer.connection_for_daemon, scenario_path, log_dir)
+    receiver = None
+    extra: dict[str, Any] = {}
+    if rc != "mavlink":
+        from companiond.testing.rc_encoders import PtyReceiver
+
+        receiver = PtyReceiver(rc, link=log_dir / f".sitl-rc-{os.getpid()}")  # type: ignore[arg-type]
+        extra = {"rc.source": rc, "rc.device": receiver.device}
+    last_channels: list[Any] = [None]  # the pilot's newest channels (None: radio off)
+    rx_stop = asyncio.Event()
+    rx_task: asyncio.Task[None] | None = None
+    d = daemon_config(scn, cfg, peer.connection_for_daemon, scenario_path, log_dir, extra)
     cfg_path = log_dir / f".sitl-{os.getpid()}.yaml"
     cfg_path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
     t_wall0 = time.time()
@@ -169,7 +193,9 @@ async def fly_loopback(
     next_log = [BOOT_S]
 
     def before_step(t: float) -> None:
-        core.set_radio(enc.channels(pilot(t - BOOT_S, vehicle.state())))
+        channels = enc.channels(pilot(t - BOOT_S, vehicle.state()))
+        core.set_radio(channels)
+        last_channels[0] = channels
         s = vehicle.truth
         pos = (s.pos[0], s.pos[1], s.pos[2])
         for c in contacts.check(t, pos):
@@ -195,10 +221,17 @@ async def fly_loopback(
             if settle_until is not None and time.monotonic() >= settle_until:
                 break
             await asyncio.sleep(0.2)
+        if receiver is not None:
+            rx_task = asyncio.create_task(receiver.run(lambda: last_channels[0], rx_stop))
         wall_start = time.monotonic()
         await run_paced(peer, BOOT_S + scn.duration_s, speedup, before_step)
         wall_flight = time.monotonic() - wall_start
     finally:
+        rx_stop.set()
+        if rx_task is not None:
+            await rx_task
+        if receiver is not None:
+            receiver.close()
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
             try:
