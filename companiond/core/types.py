@@ -70,6 +70,45 @@ class VehicleState:
     yaw_rate_rad_s: float = 0.0
 
 
+OBSTACLE_SECTORS = 72  # 5 degree sectors, clockwise from the heading-frame x axis
+OBSTACLE_SECTOR_DEG = 360.0 / OBSTACLE_SECTORS
+
+
+@dataclass(frozen=True, slots=True)
+class ColumnObservation:
+    """A vertical column the detector found (a pole, a trunk, a mast), heading frame.
+
+    ``range_m``/``bearing_rad`` as :class:`PoleObservation`'s (horizontal, to the column's axis);
+    ``radius_m`` its fitted radius; ``top_above_vehicle_m`` its highest point seen above the
+    vehicle (positive up) when its top is in view, else None; ``extent_m`` the vertical length
+    seen; ``confidence`` in [0, 1].
+    """
+
+    range_m: float
+    bearing_rad: float
+    radius_m: float
+    extent_m: float
+    confidence: float
+    top_above_vehicle_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CrossarmObservation:
+    """A horizontal bar across the top of the pole (the crossarm), heading frame.
+
+    ``height_above_vehicle_m`` is the bar's axis height above the vehicle (positive up);
+    ``azimuth_rad`` the direction of the bar's axis (the wires run along it), in [0, pi);
+    ``half_length_m`` half the length seen either side of the pole; ``wires_seen`` whether
+    wire returns along the axis confirm it; ``confidence`` in [0, 1].
+    """
+
+    height_above_vehicle_m: float
+    azimuth_rad: float
+    half_length_m: float
+    confidence: float
+    wires_seen: bool = False
+
+
 @dataclass(frozen=True, slots=True)
 class PoleObservation:
     """What the detector saw in one frame pair (or that it saw no credible pole).
@@ -78,6 +117,13 @@ class PoleObservation:
     ``bearing_rad`` the angle from heading-frame x to the pole centre (positive to the right).
     ``top_above_vehicle_m`` is the pole top's height above the vehicle (positive up) when seen.
     ``time_s`` is the capture time of the newer frame of the pair.
+
+    Beyond the pole: ``columns`` every vertical column confirmed in this frame pair (the pole
+    among them when detected; the tracker decides which is the pole over time); ``crossarm`` the
+    bar at the pole's top when seen; ``sectors_m`` the nearest horizontal distance to anything
+    above the ground per :data:`OBSTACLE_SECTORS` sector of the heading frame (sector i covers
+    bearings [i, i + 1) x 5 deg clockwise from the nose; inf = nothing within range, nan = not
+    seen by any camera), or None when the detector does not measure it.
     """
 
     time_s: float
@@ -87,6 +133,9 @@ class PoleObservation:
     top_above_vehicle_m: float | None = None
     n_points: int = 0
     confidence: float = 0.0
+    columns: tuple[ColumnObservation, ...] = ()
+    crossarm: CrossarmObservation | None = None
+    sectors_m: tuple[float, ...] | None = None
 
     @staticmethod
     def none(time_s: float, n_points: int = 0) -> PoleObservation:
