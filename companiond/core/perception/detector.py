@@ -1,10 +1,10 @@
 """The two-camera pole detector: depth frames -> :class:`PoleObservation` (heading frame).
 
-The paper's pipeline (Section IV.B; paper-notes "Perception"): deproject both depth images
-(every ``pixel_stride``-th pixel), move them to the body frame with the static extrinsics, level
-them with ATTITUDE roll/pitch, merge, voxel-grid filter, radius outlier removal, x-y histogram with
-``bin_m`` bins, the peak bin is the pole. The first steps run as one fused compiled pass per
-camera (:mod:`companiond.core.perception.kernels`).
+The paper's pipeline (Section IV.B): deproject both depth images (every ``pixel_stride``-th
+pixel), move them to the body frame with the static extrinsics, level them with ATTITUDE
+roll/pitch, merge, voxel-grid filter, radius outlier removal, x-y histogram with ``bin_m`` bins,
+the peak bin is the pole. The first steps run as one fused compiled pass per camera
+(:mod:`companiond.core.perception.kernels`).
 
 Beyond the paper (docs/perception.md):
 - Scoring: a bin's score is the vertical extent of what stands in its 3x3 block (the number of
@@ -34,6 +34,10 @@ Bad input never raises: a None frame, an unknown camera index, a wrong shape or 
 or out-of-range depth are skipped (``DetectionDetail.rejected`` says why) and the answer is
 ``PoleObservation.none`` when nothing credible is left. Pure: no I/O, no clock; not thread-safe
 (the detector owns preallocated scratch memory).
+
+Everything derived from the config and the rig (ray tables, pixel samples, histogram extent, the
+kernels' parameter record) is built once, in :class:`DetectorParams`; a frame pair only adds its
+attitude.
 """
 
 from __future__ import annotations
@@ -52,11 +56,23 @@ from companiond.core.types import DepthFrame, PoleObservation
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
+_TOP_ROW_RAYS = 97  # directions sampled along each image's top row (the view upward)
+_TOP_REACH_M = 0.1  # the top is the highest kept point within r + this of the axis
+_MIN_TOP_DIST_M = 1e-3  # horizontal distance floor of the top's elevation (vehicle over the top)
 _FX_REFERENCE_PX = 554.256  # the paper camera (640 px, +-30 deg)
+_MAX_REACH_M = 20.0  # longest ray the histogram must hold (the largest max_range_m allowed)
 _MAX_FIT_POINTS = 400  # voxels fed to the cylinder fit (evenly subsampled above this)
+_FIT_ITERATIONS = 14  # Gauss-Newton iterations of the cylinder fit at most
+_MIN_TILT_EXTENT_M = 0.5  # the fit estimates a lean only from this much height
+_CURVATURE_REACH = 1.5  # the curvature test uses points within this times r ...
+_CURVATURE_PAD_M = 0.05  # ... plus this of the fitted axis
+_FULL_CONFIDENCE = 3.0  # height and support at this multiple of their minimum count in full
 _COARSE_POINTS = 2000  # pixels per camera sampled to find the ground before the full pass
 _MIN_COARSE_STEP = 3  # ... every n-th strided pixel each way; a denser sample is not worth it
+_SKIP_SLACK_M = 1e-3  # the ground skip keeps this much more than the radius neighbourhood needs
+_GROUND_MIN_DEPTH_M = 0.3  # the ground lies at least this far below the vehicle (levelled z)
 _GROUND_SHARE = 0.15  # a ground slab holds at least this share of the points (voxels)
+_GROUND_MIN_FILL = 0.3  # ... fills at least this share of its x-y bounding box (a surface)
 _GROUND_SPAN_BINS = 4  # ... and spans this many bin_m cells both ways
 # The coarse test asks for more: skipping needs a ground beyond doubt (a pole's top cap or a
 # crossarm seen from close above holds many pixels but few voxels), anything less takes the
@@ -64,23 +80,157 @@ _GROUND_SPAN_BINS = 4  # ... and spans this many bin_m cells both ways
 _COARSE_SPAN_BINS = 8
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class RigCamera:
+    """One camera of the rig as the detector uses it (built once per detector)."""
+
+    index: int  # position in ``perception.cameras`` (DepthFrame.camera)
+    shape: tuple[int, int]  # (height, width) of its depth image
+    r_cb: NDArray[np.float64]  # optical -> body rotation
+    t_cb: NDArray[np.float64]  # camera origin in the body frame, m
+    top_rays_body: NDArray[np.float64]  # (_TOP_ROW_RAYS, 3) top-row directions, body frame
+    pixels: k.PixelSample  # every pixel_stride-th pixel each way: the full voxel pass
+    coarse: k.PixelSample  # every coarse_step-th of those: the ground-first pass
+    coarse_step: int
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class DetectorParams:
+    """What the detector derives from ``perception`` (detector parameters and camera rig), built
+    once by :meth:`from_config`, never per frame."""
+
+    cameras: tuple[RigCamera, ...]
+    half_extent_m: float  # the x-y histogram covers [-half, half)^2, a whole number of bins
+    rms_scale: float  # the RMS allowance's factor for a camera coarser than the paper's
+    cam_mean_body_m: NDArray[np.float64]  # where the camera rays start, on average (body frame)
+    min_slices: int  # height slices a candidate's block must occupy (min_extent_m)
+    push_m: float  # centroid refinement: (2/pi) r, a visible half-circle's arc centroid
+    skip_margin_m: float  # ground first: the full pass keeps points up to ground - this
+    skip_ground: bool  # ground first is worth a coarse pass on this rig
+    kernel: NDArray  # the kernels' :data:`kernels.DETECTOR_PARAMS` record
+
+    @classmethod
+    def from_config(cls, cfg: PerceptionConfig) -> DetectorParams:
+        """Ray tables, pixel samples, histogram extent and thresholds of ``cfg``."""
+        det = cfg.detector
+        s = det.pixel_stride
+        cams = []
+        for i, c in enumerate(cfg.cameras):
+            r, t = camera_to_body(c)
+            u = np.arange(0, c.width, s, dtype=np.float64)
+            v = np.arange(0, c.height, s, dtype=np.float64)
+            ray_x = (u - c.cx) / c.fx
+            ray_y = (v - c.cy) / c.fy
+            top_u = np.linspace(0.0, c.width - 1.0, _TOP_ROW_RAYS)
+            top = np.stack(
+                [(top_u - c.cx) / c.fx, np.full(top_u.size, -c.cy / c.fy), np.ones(top_u.size)],
+                axis=1,
+            )
+            # Ground first (docs/perception.md): about _COARSE_POINTS pixels of the strided ones.
+            step = max(1, math.isqrt(max(1, ray_y.size * ray_x.size // _COARSE_POINTS)))
+            ranges = {
+                "depth_scale_m": c.depth_scale_m,
+                "min_range_m": c.min_range_m,
+                "max_range_m": c.max_range_m,
+                "voxel_m": det.voxel_m,
+            }
+            cams.append(
+                RigCamera(
+                    index=i,
+                    shape=(c.height, c.width),
+                    r_cb=r,
+                    t_cb=t,
+                    top_rays_body=top @ r.T,
+                    pixels=k.PixelSample.build(ray_x, ray_y, stride=s, **ranges),
+                    coarse=k.PixelSample.build(
+                        ray_x[::step].copy(), ray_y[::step].copy(), stride=s * step, **ranges
+                    ),
+                    coarse_step=step,
+                )
+            )
+        # Histogram extent: every camera's farthest point plus its offset, rounded up to bins
+        # (the length of the longest ray, to an image corner at max range).
+        reach = max(
+            c.max_range_m
+            * math.hypot(
+                1.0,
+                max(c.cx + 0.5, c.width - 0.5 - c.cx) / c.fx,
+                max(c.cy + 0.5, c.height - 0.5 - c.cy) / c.fy,
+            )
+            for c in cfg.cameras
+        )
+        reach = min(reach, _MAX_REACH_M) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
+        half_m = math.ceil(reach / det.bin_m) * det.bin_m
+        # The full pass leaves out everything lower than ``ground - skip_margin``: every voxel
+        # above the ground clearance, and its radius neighbourhood, stays as the full cloud has
+        # it.
+        skip_margin = det.ground_clearance_m - det.outlier_radius_m - det.voxel_m - _SKIP_SLACK_M
+        kernel = k.detector_params(
+            bin_m=det.bin_m,
+            half_extent_m=half_m,
+            slice_m=det.slice_m,
+            z0_m=-0.5 * k.N_SLICES * det.slice_m,
+            gather_radius_m=det.gather_radius_m,
+            column_cell_m=det.column_cell_m,
+            column_min_slices=max(1, math.ceil(det.column_min_height_m / det.slice_m)),
+            pole_radius_m=det.pole_radius_m,
+            fit_iterations=_FIT_ITERATIONS,
+            trim_m=det.trim_m,
+            ground_min_depth_m=_GROUND_MIN_DEPTH_M,
+            ground_min_fill=_GROUND_MIN_FILL,
+        )
+        return cls(
+            cameras=tuple(cams),
+            half_extent_m=half_m,
+            # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper
+            # camera's 554 px focal length) grows for a lower-resolution camera.
+            rms_scale=max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras)),
+            cam_mean_body_m=np.mean([c.t_cb for c in cams], axis=0),
+            min_slices=max(1, math.ceil(det.min_extent_m / det.slice_m)),
+            push_m=(2.0 / math.pi) * det.pole_radius_m,
+            skip_margin_m=skip_margin,
+            # A small image (the campaign's binned rig) has no coarse sample worth the extra pass.
+            skip_ground=(
+                det.refine != "none"
+                and skip_margin > 0.0
+                and min(c.coarse_step for c in cams) >= _MIN_COARSE_STEP
+            ),
+            kernel=kernel,
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _View:
+    """One usable frame for this frame pair's attitude."""
+
+    camera: RigCamera
+    depth: NDArray
+    rot: NDArray[np.float64]  # optical -> levelled body
+    offset: NDArray[np.float64]  # camera origin, levelled body frame
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Cloud:
+    """The merged cameras' voxel centroids after the radius filter."""
+
+    pts: NDArray[np.float64]  # (n, 3) voxel centroids, levelled body frame
+    wts: NDArray[np.float64]  # (n,) points per voxel
+    keep: NDArray[np.bool_]  # (n,) survived the radius filter
+    n_points: int  # valid deprojected points
+    n_voxels: int
+    n_kept: int  # voxels after the radius filter
+
+
 @dataclass(frozen=True, slots=True)
-class _Camera:
-    cfg_index: int
-    shape: tuple[int, int]
-    r_cb: NDArray[np.float64]
-    t_cb: NDArray[np.float64]
-    ray_x: NDArray[np.float64]  # optical x / z of the strided columns
-    ray_y: NDArray[np.float64]  # optical y / z of the strided rows
-    top_rays_body: NDArray[np.float64]  # (w, 3) directions of the image's top row, body frame
-    depth_scale_m: float
-    min_range_m: float
-    max_range_m: float
+class _Pole:
+    """A credible column: where the pole is (heading frame) and how well it is supported."""
 
-
-# Per usable frame: the camera, its depth image and the optical -> levelled body rotation and
-# offset for this frame's attitude.
-_Rig = list[tuple[_Camera, NDArray, NDArray[np.float64], NDArray[np.float64]]]
+    x_m: float
+    y_m: float
+    radius_m: float
+    n_support: int  # supporting voxels
+    confidence: float
+    top_above_vehicle_m: float | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,75 +264,14 @@ class DetectionDetail:
 
 
 class Detector:
-    """The pole detector for one camera rig and parameter set (precomputes ray tables)."""
+    """The pole detector for one camera rig and parameter set (:class:`DetectorParams` built
+    once here)."""
 
     def __init__(self, cfg: PerceptionConfig) -> None:
         self.cfg = cfg
         self.det = cfg.detector
-        s = self.det.pixel_stride
-        cams = []
-        for i, c in enumerate(cfg.cameras):
-            r, t = camera_to_body(c)
-            u = np.arange(0, c.width, s, dtype=np.float64)
-            v = np.arange(0, c.height, s, dtype=np.float64)
-            top_u = np.linspace(0.0, c.width - 1.0, 97)
-            top = np.stack(
-                [(top_u - c.cx) / c.fx, np.full(top_u.size, -c.cy / c.fy), np.ones(top_u.size)],
-                axis=1,
-            )
-            cams.append(
-                _Camera(
-                    cfg_index=i,
-                    shape=(c.height, c.width),
-                    r_cb=r,
-                    t_cb=t,
-                    ray_x=(u - c.cx) / c.fx,
-                    ray_y=(v - c.cy) / c.fy,
-                    top_rays_body=top @ r.T,
-                    depth_scale_m=c.depth_scale_m,
-                    min_range_m=c.min_range_m,
-                    max_range_m=c.max_range_m,
-                )
-            )
-        self._cams = tuple(cams)
-        # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper camera's
-        # 554 px focal length) grows for a lower-resolution camera.
-        self._rms_scale = max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras))
-        # Where the camera rays start, on average (the fit measures residuals along them).
-        self._cam_mean_body = np.mean([c.t_cb for c in cams], axis=0)
-        # Histogram extent: every camera's farthest point plus its offset, rounded up to bins.
-        # (the length of the longest ray, to an image corner at max range).
-        reach = max(
-            c.max_range_m
-            * math.hypot(
-                1.0,
-                max(c.cx + 0.5, c.width - 0.5 - c.cx) / c.fx,
-                max(c.cy + 0.5, c.height - 0.5 - c.cy) / c.fy,
-            )
-            for c in cfg.cameras
-        )
-        reach = min(reach, 20.0) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
-        self._half_m = math.ceil(reach / self.det.bin_m) * self.det.bin_m
+        self.params = DetectorParams.from_config(cfg)
         self._scratch = k.VoxelScratch()
-        # Ground skipping (docs/perception.md, "Ground first"): a coarse sample of the pixels
-        # (about _COARSE_POINTS per camera) finds the ground before the full pass, which then
-        # leaves everything lower than ``ground - _skip_margin`` out of the voxel grid. The
-        # margin keeps every voxel above the ground clearance, and its radius neighbourhood,
-        # exactly as the full cloud has it.
-        self._coarse_rays: list[tuple[int, NDArray[np.float64], NDArray[np.float64]]] = []
-        for cam in cams:
-            h, w = cam.ray_y.size, cam.ray_x.size
-            step = max(1, math.isqrt(max(1, h * w // _COARSE_POINTS)))
-            self._coarse_rays.append((step, cam.ray_x[::step].copy(), cam.ray_y[::step].copy()))
-        self._skip_margin = (
-            self.det.ground_clearance_m - self.det.outlier_radius_m - self.det.voxel_m - 1e-3
-        )
-        # A small image (the campaign's binned rig) has no coarse sample worth the extra pass.
-        self._skip_ground = (
-            self.det.refine != "none"
-            and self._skip_margin > 0.0
-            and min(step for step, _, _ in self._coarse_rays) >= _MIN_COARSE_STEP
-        )
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -230,157 +319,102 @@ class Detector:
         usable, newest = self._usable(frames, rejected)
         t_obs = float(time_s) if time_s is not None else newest
         # Each camera's optical -> levelled body transform for this attitude.
-        rig: _Rig = [(cam, depth, level @ cam.r_cb, level @ cam.t_cb) for cam, depth in usable]
-        ground_z = self._coarse_ground(rig) if self._skip_ground else math.nan
+        views = [_View(cam, depth, level @ cam.r_cb, level @ cam.t_cb) for cam, depth in usable]
+        ground_z = self._coarse_ground(views) if self.params.skip_ground else math.nan
         skipped = math.isfinite(ground_z)
-        z_skip = ground_z - self._skip_margin if skipped else math.inf
-        pts, wts, keep, n_points, n_slots = self._cloud(rig, z_skip, rejected)
-        n_used = int(keep.sum())
-        n_kept = n_used
+        z_skip = ground_z - self.params.skip_margin_m if skipped else math.inf
+        cloud = self._cloud(views, z_skip, rejected)
+        n_used = cloud.n_kept
+        full = cloud  # the paper's cloud, ground included
         none = PoleObservation.none(t_obs, n_used)
         paper = none
         if want_paper or det.refine == "none":
             if skipped:
                 # The paper's pipeline on the full cloud (ground included), as before skipping.
-                f_pts, _, f_keep, n_points, n_slots = self._cloud(rig, math.inf, [])
-                n_full = int(f_keep.sum())
-                paper = PoleObservation.none(t_obs, n_full)
-                if n_full >= det.min_points:
-                    paper = self._paper(k.xy_counts(f_pts, f_keep, det.bin_m, self._half_m), t_obs)
-                n_kept = n_full
-            elif n_used >= det.min_points:
-                paper = self._paper(k.xy_counts(pts, keep, det.bin_m, self._half_m), t_obs)
+                full = self._cloud(views, math.inf, [])
+                paper = PoleObservation.none(t_obs, full.n_kept)
+            if full.n_kept >= det.min_points:
+                paper = self._paper(k.xy_counts(full.pts, full.keep, self.params.kernel), t_obs)
+
+        def detail(
+            obs: PoleObservation,
+            radius_m: float = math.nan,
+            candidates: tuple[Candidate, ...] = (),
+        ) -> DetectionDetail:
+            return DetectionDetail(
+                observation=obs,
+                paper=paper,
+                n_points=full.n_points,
+                n_voxels=full.n_voxels,
+                n_kept=full.n_kept,
+                radius_m=radius_m,
+                candidates=candidates,
+                rejected=tuple(rejected),
+            )
+
         if n_used < det.min_points:
-            return DetectionDetail(
-                none, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
-            )
-        z0 = -0.5 * k.N_SLICES * det.slice_m
+            return detail(none)
         if det.refine == "none":
-            obs = paper
-            return DetectionDetail(
-                obs, paper, n_points, n_slots, n_kept, math.nan, (), tuple(rejected)
-            )
+            return detail(paper)
+        pts, keep = cloud.pts, cloud.keep
         if skipped:
             above = keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
         else:
             above = self._above_ground(pts, keep)
-        counts, occ = k.column_histogram(pts, above, det.bin_m, self._half_m, det.slice_m, z0)
+        counts, occ = k.column_histogram(pts, above, self.params.kernel)
         extent = k.block_extent(occ, counts)
-        best, cands = self._examine(pts, wts, above, counts, extent, level)
+        best, cands = self._examine(cloud, above, counts, extent, level)
         if best is None:
-            return DetectionDetail(
-                none, paper, n_points, n_slots, n_kept, math.nan, cands, tuple(rejected)
-            )
-        cx, cy, r, n_sup, conf, top = best
+            return detail(none, candidates=cands)
         obs = PoleObservation(
             time_s=t_obs,
             detected=True,
-            range_m=math.hypot(cx, cy),
-            bearing_rad=math.atan2(cy, cx),
-            top_above_vehicle_m=top,
-            n_points=n_sup,
-            confidence=conf,
+            range_m=math.hypot(best.x_m, best.y_m),
+            bearing_rad=math.atan2(best.y_m, best.x_m),
+            top_above_vehicle_m=best.top_above_vehicle_m,
+            n_points=best.n_support,
+            confidence=best.confidence,
         )
-        return DetectionDetail(obs, paper, n_points, n_slots, n_kept, r, cands, tuple(rejected))
+        return detail(obs, best.radius_m, cands)
 
     # -- steps ------------------------------------------------------------------------------
 
-    def _cloud(
-        self,
-        rig: _Rig,
-        z_skip: float,
-        rejected: list[str],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], int, int]:
+    def _cloud(self, views: Sequence[_View], z_skip: float, rejected: list[str]) -> _Cloud:
         """Voxel centroids, their point counts and the radius filter's keep-mask of the merged
         cameras (points lower than ``z_skip`` left out), with the point and voxel counts."""
         det = self.det
         sc = self._scratch
-        stamp = sc.next_stamp()
-        n_slots = 0
+        sc.begin()
         n_points = 0
-        inv_voxel = 1.0 / det.voxel_m
-        for cam, depth, m, t in rig:
-            n_slots, n_pts = k.accumulate_voxels(
-                depth,
-                det.pixel_stride,
-                cam.depth_scale_m,
-                cam.min_range_m,
-                cam.max_range_m,
-                cam.ray_x,
-                cam.ray_y,
-                m,
-                t,
-                inv_voxel,
-                sc.vtag,
-                sc.vacc,
-                sc.slots,
-                n_slots,
-                stamp,
-                sc.mask,
-                z_skip,
-            )
-            n_points += n_pts
-        if n_slots >= sc.max_voxels:
+        for v in views:
+            n_points += sc.add_pixels(v.depth, v.camera.pixels, v.rot, v.offset, z_skip)
+        if sc.full:
             rejected.append("voxel table full: cloud truncated")
-        pts, wts = k.voxel_centroids(sc.vacc, n_slots)
-        keep = k.radius_filter(
-            pts,
-            det.outlier_radius_m,
-            det.outlier_min_neighbours,
-            sc.ctab,
-            sc.stab,
-            stamp,
-            sc.mask,
-        )
-        return pts, wts, keep, n_points, n_slots
+        pts, wts = sc.centroids()
+        keep = sc.radius_filter(pts, det.outlier_radius_m, det.outlier_min_neighbours)
+        return _Cloud(pts, wts, keep, n_points, sc.n_voxels, int(keep.sum()))
 
-    def _coarse_ground(self, rig: _Rig) -> float:
+    def _coarse_ground(self, views: Sequence[_View]) -> float:
         """Ground height (levelled z, down) from a coarse sample of the pixels, or nan.
 
-        Every ``step``-th strided pixel each way (about ``_COARSE_POINTS`` per camera) through
-        the same voxel pass, then the ground test of :meth:`_above_ground`
+        Every ``coarse_step``-th strided pixel each way (about ``_COARSE_POINTS`` per camera)
+        through the same voxel pass, then the ground test of :meth:`_above_ground`
         (:func:`kernels.ground_level`) on those voxels, asking for a wider ground. Voxels, not
         pixels: a surface close to the cameras (a pole's top cap, wires seen from above) has
         many pixels per voxel and would outweigh the rest.
         """
-        det = self.det
         sc = self._scratch
-        stamp = sc.next_stamp()
-        n_slots = 0
-        for cam, depth, m, t in rig:
-            step, ray_x, ray_y = self._coarse_rays[cam.cfg_index]
-            n_slots, _ = k.accumulate_voxels(
-                depth,
-                det.pixel_stride * step,
-                cam.depth_scale_m,
-                cam.min_range_m,
-                cam.max_range_m,
-                ray_x,
-                ray_y,
-                m,
-                t,
-                1.0 / det.voxel_m,
-                sc.vtag,
-                sc.vacc,
-                sc.slots,
-                n_slots,
-                stamp,
-                sc.mask,
-            )
-        if n_slots == 0:
+        sc.begin()
+        for v in views:
+            sc.add_pixels(v.depth, v.camera.coarse, v.rot, v.offset)
+        n = sc.n_voxels
+        if n == 0:
             return math.nan
-        pts, _ = k.voxel_centroids(sc.vacc, n_slots)
+        pts, _ = sc.centroids()
+        min_count = max(self.det.min_points, _GROUND_SHARE * n)
+        everything = np.ones(n, dtype=np.bool_)
         return float(
-            k.ground_level(
-                pts,
-                np.ones(n_slots, dtype=np.bool_),
-                det.slice_m,
-                0.3,
-                max(det.min_points, _GROUND_SHARE * n_slots),
-                det.bin_m,
-                _COARSE_SPAN_BINS,
-                0.3,
-            )
+            k.ground_level(pts, everything, min_count, _COARSE_SPAN_BINS, self.params.kernel)
         )
 
     def _level(self, roll: float, pitch: float, rejected: list[str]) -> NDArray[np.float64]:
@@ -393,9 +427,10 @@ class Detector:
 
     def _usable(
         self, frames: Sequence[DepthFrame | None], rejected: list[str]
-    ) -> tuple[list[tuple[_Camera, NDArray]], float]:
+    ) -> tuple[list[tuple[RigCamera, NDArray]], float]:
         """The frames that can be used, and the newest capture time among them (nan if none)."""
-        out: list[tuple[_Camera, NDArray]] = []
+        cams = self.params.cameras
+        out: list[tuple[RigCamera, NDArray]] = []
         seen: set[int] = set()
         newest = math.nan
         try:
@@ -407,13 +442,13 @@ class Detector:
             if f is None:
                 continue
             cam_i = getattr(f, "camera", None)
-            if not isinstance(cam_i, int) or not (0 <= cam_i < len(self._cams)):
+            if not isinstance(cam_i, int) or not (0 <= cam_i < len(cams)):
                 rejected.append(f"unknown camera index {cam_i!r}")
                 continue
             if cam_i in seen:
                 rejected.append(f"camera {cam_i}: second frame in one pair ignored")
                 continue
-            cam = self._cams[cam_i]
+            cam = cams[cam_i]
             depth = k.as_depth_array(getattr(f, "depth", None), cam.shape)
             if depth is None:
                 d = getattr(f, "depth", None)
@@ -430,29 +465,22 @@ class Detector:
     def _above_ground(self, pts: NDArray[np.float64], keep: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """``keep`` without the ground and ``ground_clearance_m`` above it, when a ground is seen.
 
-        The ground is the most populated ``slice_m`` height slice below the vehicle (levelled
-        cloud) that holds at least 15% of the points and fills its footprint as a surface does
-        (wires and a crossarm seen from above are lines and do not count).
+        The ground is the most populated ``slice_m`` height slice at least
+        ``_GROUND_MIN_DEPTH_M`` below the vehicle (levelled cloud) that holds at least
+        ``_GROUND_SHARE`` of the points and fills its footprint as a surface does (wires and a
+        crossarm seen from above are lines and do not count).
         """
         det = self.det
-        n_keep = int(keep.sum())
-        ground_z = k.ground_level(
-            pts,
-            keep,
-            det.slice_m,
-            0.3,
-            max(det.min_points, _GROUND_SHARE * n_keep),
-            det.bin_m,
-            4,
-            0.3,
-        )
+        min_count = max(det.min_points, _GROUND_SHARE * int(keep.sum()))
+        ground_z = k.ground_level(pts, keep, min_count, _GROUND_SPAN_BINS, self.params.kernel)
         if not math.isfinite(ground_z):
             return keep
         return keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
 
     def _bin_centre(self, bx: int, by: int) -> tuple[float, float]:
         b = self.det.bin_m
-        return -self._half_m + (bx + 0.5) * b, -self._half_m + (by + 0.5) * b
+        half = self.params.half_extent_m
+        return -half + (bx + 0.5) * b, -half + (by + 0.5) * b
 
     def _paper(self, counts: NDArray[np.int64], t_obs: float) -> PoleObservation:
         """The paper's output: the centre of the bin with the most points."""
@@ -473,31 +501,27 @@ class Detector:
 
     def _examine(
         self,
-        pts: NDArray[np.float64],
-        wts: NDArray[np.float64],
+        cloud: _Cloud,
         keep: NDArray[np.bool_],
         counts: NDArray[np.int64],
         extent: NDArray[np.int64],
         level: NDArray[np.float64],
-    ) -> tuple[tuple[float, float, float, int, float, float | None] | None, tuple[Candidate, ...]]:
+    ) -> tuple[_Pole | None, tuple[Candidate, ...]]:
+        """The candidates best score first, and the nearest credible pole among them."""
         det = self.det
-        min_slices = max(1, math.ceil(det.min_extent_m / det.slice_m))
-        col_slices = max(1, math.ceil(det.column_min_height_m / det.slice_m))
+        pts = cloud.pts
         score = extent.astype(np.float64)
         cands: list[Candidate] = []
-        best: tuple[float, float, float, int, float, float | None] | None = None
-        found: list[tuple[float, float, float, int, float, float | None]] = []
+        found: list[_Pole] = []
         for _ in range(det.max_candidates):
             flat = int(np.argmax(score))
             bx, by = divmod(flat, score.shape[1])
-            if score[bx, by] < min_slices:
+            if score[bx, by] < self.params.min_slices:
                 break
             # Centre of mass of the 3x3 block's points as the gathering centre.
             x0, y0 = self._block_centroid(counts, bx, by)
-            idx = k.column_points(
-                pts, keep, x0, y0, det.gather_radius_m, det.column_cell_m, det.slice_m, col_slices
-            )
-            cand, result = self._refine(pts, wts, idx, keep, level)
+            idx = k.column_points(pts, keep, x0, y0, self.params.kernel)
+            cand, pole = self._refine(pts, cloud.wts, idx, keep, level)
             cands.append(cand)
             # Suppress every bin within the gathering radius of this candidate.
             self._suppress(
@@ -507,17 +531,18 @@ class Detector:
                 det.gather_radius_m + det.bin_m,
             )
             score[bx, by] = -1.0
-            if result is not None:
-                found.append(result)
+            if pole is not None:
+                found.append(pole)
         # Of the credible columns the nearest wins; a weaker fit within a gathering radius of a
         # better-supported one is the same pole seen in pieces.
-        found.sort(key=lambda c: -c[3])
-        distinct: list[tuple[float, float, float, int, float, float | None]] = []
+        found.sort(key=lambda c: -c.n_support)
+        distinct: list[_Pole] = []
         for c in found:
-            if all(math.hypot(c[0] - o[0], c[1] - o[1]) > det.gather_radius_m for o in distinct):
+            if all(
+                math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) > det.gather_radius_m for o in distinct
+            ):
                 distinct.append(c)
-        if distinct:
-            best = min(distinct, key=lambda c: math.hypot(c[0], c[1]))
+        best = min(distinct, key=lambda c: math.hypot(c.x_m, c.y_m)) if distinct else None
         return best, tuple(cands)
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
@@ -527,25 +552,27 @@ class Detector:
         y0, y1 = max(0, by - 1), min(nb, by + 2)
         # Nine bins: plain Python is cheaper here than a chain of small numpy calls.
         b = self.det.bin_m
+        half = self.params.half_extent_m
         block = counts[x0:x1, y0:y1].tolist()
         sw = sx = sy = 0.0
         for i, row in enumerate(block):
-            xc = -self._half_m + (x0 + i + 0.5) * b
+            xc = -half + (x0 + i + 0.5) * b
             for j, w in enumerate(row):
                 sw += w
                 sx += w * xc
-                sy += w * (-self._half_m + (y0 + j + 0.5) * b)
+                sy += w * (-half + (y0 + j + 0.5) * b)
         if sw <= 0.0:
             return self._bin_centre(bx, by)
         return sx / sw, sy / sw
 
     def _suppress(self, score: NDArray[np.float64], x: float, y: float, radius: float) -> None:
         b = self.det.bin_m
+        half = self.params.half_extent_m
         nb = score.shape[0]
-        lo_x = max(0, int((x - radius + self._half_m) / b))
-        hi_x = min(nb - 1, int((x + radius + self._half_m) / b))
-        lo_y = max(0, int((y - radius + self._half_m) / b))
-        hi_y = min(nb - 1, int((y + radius + self._half_m) / b))
+        lo_x = max(0, int((x - radius + half) / b))
+        hi_x = min(nb - 1, int((x + radius + half) / b))
+        lo_y = max(0, int((y - radius + half) / b))
+        hi_y = min(nb - 1, int((y + radius + half) / b))
         score[lo_x : hi_x + 1, lo_y : hi_y + 1] = -1.0
 
     def _refine(
@@ -555,7 +582,9 @@ class Detector:
         idx: NDArray[np.int64],
         keep: NDArray[np.bool_],
         level: NDArray[np.float64],
-    ) -> tuple[Candidate, tuple[float, float, float, int, float, float | None] | None]:
+    ) -> tuple[Candidate, _Pole | None]:
+        """A candidate's column points refined (``refine``) and judged: the diagnostics, and
+        the pole when credible."""
         det = self.det
         n = int(idx.size)
         if n < det.min_points:
@@ -566,52 +595,38 @@ class Detector:
         mx, my, z_lo, z_hi = k.column_stats(pts, idx)
         dist0 = math.hypot(mx, my)
         ux, uy = (mx / dist0, my / dist0) if dist0 > 1e-6 else (1.0, 0.0)
-        push = (2.0 / math.pi) * det.pole_radius_m
+        push = self.params.push_m
         cx0, cy0 = mx + push * ux, my + push * uy
         z_extent = z_hi - z_lo
         if det.refine == "centroid":
-            extent = z_extent
-            ok = extent >= det.min_extent_m
-            top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
-            conf = min(1.0, extent / (3.0 * det.min_extent_m)) if ok else 0.0
-            cand = Candidate(
-                float(cx0),
-                float(cy0),
-                det.pole_radius_m,
-                math.nan,
-                n,
-                extent,
-                ok,
-                "ok" if ok else "too little height",
-            )
-            return cand, ((cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
-        fit_tilt = z_extent >= 0.5
-        o = level @ self._cam_mean_body
+            return self._centroid_pole(pts, keep, cx0, cy0, n, z_extent, level)
+        o = level @ self.params.cam_mean_body_m
         # The fit needs a few hundred voxels, not thousands: an even subsample keeps the cost
         # bounded on a near pole (the counts that weigh each voxel are kept).
         fit_idx = idx[:: max(1, n // _MAX_FIT_POINTS)]
-        cx, cy, ax, ay, r, rms, nin, extent, d_pts, ok = k.fit_tilted_cylinder(
+        fit = k.fit_tilted_cylinder(
             pts,
             wts,
             fit_idx,
             cx0,
             cy0,
-            det.pole_radius_m,
-            fit_tilt,
-            14,
-            det.trim_m,
+            z_extent >= _MIN_TILT_EXTENT_M,
             float(o[0]),
             float(o[1]),
+            self.params.kernel,
         )
+        cx, cy, ax, ay, r = fit.cx_m, fit.cy_m, fit.lean_x, fit.lean_y, fit.radius_m
+        rms, nin, extent = fit.rms_m, fit.n_inliers, fit.extent_m
         reason = "ok"
         curv = math.nan
-        if ok:
-            curv = k.radius_curvature(pts, idx, cx, cy, ax, ay, 1.5 * r + 0.05)
-        if not ok:
+        if fit.ok:
+            reach = _CURVATURE_REACH * r + _CURVATURE_PAD_M
+            curv = k.radius_curvature(pts, idx, cx, cy, ax, ay, reach)
+        if not fit.ok:
             reason = "fit failed"
         elif not (det.min_radius_m <= r <= det.max_radius_m):
             reason = f"radius {r:.2f} m"
-        elif rms > det.max_rms_m + self._rms_scale * det.rms_per_m2 * (cx * cx + cy * cy):
+        elif rms > det.max_rms_m + self.params.rms_scale * det.rms_per_m2 * (cx * cx + cy * cy):
             reason = f"rms {rms:.3f} m"
         elif math.degrees(math.atan(math.hypot(ax, ay))) > det.max_tilt_deg:
             reason = "lean"
@@ -621,25 +636,25 @@ class Detector:
             reason = "too few inliers"
         elif extent < det.min_extent_m:
             reason = "too little height"
-        elif math.hypot(cx, cy) <= d_pts:
+        elif math.hypot(cx, cy) <= fit.mean_dist_m:
             reason = "surface faces away"
         credible = reason == "ok"
         conf = 0.0
         if credible:
-            rms_lim = det.max_rms_m + self._rms_scale * det.rms_per_m2 * (cx * cx + cy * cy)
+            rms_lim = det.max_rms_m + self.params.rms_scale * det.rms_per_m2 * (cx * cx + cy * cy)
             conf = (
-                min(1.0, extent / (3.0 * det.min_extent_m))
+                min(1.0, extent / (_FULL_CONFIDENCE * det.min_extent_m))
                 * (1.0 - 0.5 * (rms / rms_lim) ** 2)
-                * min(1.0, nin / (3.0 * det.min_points))
+                * min(1.0, nin / (_FULL_CONFIDENCE * det.min_points))
             ) ** (1.0 / 3.0)
             if conf < det.min_confidence:
                 credible, reason = False, f"confidence {conf:.2f}"
+        top = None
         if credible:
             top = self._top(pts, keep, cx, cy, ax, ay, r, level)
             if top is not None and top < 0.0:
                 # The vehicle is above the top: the nearest part of the pole is its top.
                 cx, cy = cx - ax * top, cy - ay * top
-        if credible:
             reason = f"ok (curvature {curv:.2f} /m)"
         cand = Candidate(
             float(cx), float(cy), float(r), float(rms), int(nin), extent, credible, reason
@@ -648,7 +663,34 @@ class Detector:
             return cand, None
         # Supporting points: the column points the inlier share of the (subsampled) fit stands for.
         n_sup = round(nin * n / max(1, fit_idx.size))
-        return cand, (float(cx), float(cy), float(r), int(n_sup), float(conf), top)
+        return cand, _Pole(float(cx), float(cy), float(r), int(n_sup), float(conf), top)
+
+    def _centroid_pole(
+        self,
+        pts: NDArray[np.float64],
+        keep: NDArray[np.bool_],
+        cx0: float,
+        cy0: float,
+        n: int,
+        z_extent: float,
+        level: NDArray[np.float64],
+    ) -> tuple[Candidate, _Pole | None]:
+        """``refine: centroid``: the pushed-back column centroid, judged by its height only."""
+        det = self.det
+        ok = z_extent >= det.min_extent_m
+        top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
+        conf = min(1.0, z_extent / (_FULL_CONFIDENCE * det.min_extent_m)) if ok else 0.0
+        cand = Candidate(
+            float(cx0),
+            float(cy0),
+            det.pole_radius_m,
+            math.nan,
+            n,
+            z_extent,
+            ok,
+            "ok" if ok else "too little height",
+        )
+        return cand, (_Pole(cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
 
     def _top(
         self,
@@ -662,7 +704,7 @@ class Detector:
         level: NDArray[np.float64],
     ) -> float | None:
         """Height of the pole top above the vehicle when the cameras could see above it."""
-        z_top = k.column_top(pts, keep, cx, cy, ax, ay, r + 0.1)
+        z_top = k.column_top(pts, keep, cx, cy, ax, ay, r + _TOP_REACH_M)
         if not math.isfinite(z_top):
             return None
         top_h = -float(z_top)
@@ -670,10 +712,10 @@ class Detector:
         bearing = math.atan2(cy, cx)
         # Highest elevation any camera's top image row reaches near this bearing.
         best = -math.inf
-        for cam in self._cams:
+        for cam in self.params.cameras:
             best = max(best, k.max_elevation_near(cam.top_rays_body, level, bearing, _BEARING_TOL))
         if not math.isfinite(best):
             return None
-        if math.atan2(top_h, max(rng - r, 1e-3)) < best - _TOP_MARGIN_RAD:
+        if math.atan2(top_h, max(rng - r, _MIN_TOP_DIST_M)) < best - _TOP_MARGIN_RAD:
             return top_h
         return None

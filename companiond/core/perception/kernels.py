@@ -5,20 +5,29 @@ loop (setpoint timing) running while a frame pair is processed.
 
 The detector (:mod:`companiond.core.perception.detector`) calls, per frame pair:
 
-1. :func:`accumulate_voxels` once per camera: a fused pass over the strided depth image that
-   validates each pixel, deprojects it, moves it to the levelled body frame and adds it to a voxel
-   grid indexed by an open-addressing hash table (no point cloud is ever materialised). It runs
-   first on a coarse sample of the pixels (the ground test), then on all strided pixels, leaving
-   out the points below ``z_skip`` (the ground) when the coarse pass found one.
-2. :func:`radius_filter`: radius outlier removal on the voxel centroids (a voxel with fewer than
-   ``min_neighbours`` other centroids within ``radius`` is dropped), through a coarse grid of
-   cell size ``radius`` (points counting-sorted by cell, so a cell's points are contiguous; a
-   dense grid over the bounding box, hashed when that is too large), stopping as soon as enough
-   neighbours are found.
+1. :func:`accumulate_voxels` once per camera (through :meth:`VoxelScratch.add_pixels`): a fused
+   pass over the strided depth image that validates each pixel, deprojects it, moves it to the
+   levelled body frame and adds it to a voxel grid indexed by an open-addressing hash table (no
+   point cloud is ever materialised). It runs first on a coarse sample of the pixels (the ground
+   test), then on all strided pixels, leaving out the points below ``z_skip`` (the ground) when
+   the coarse pass found one.
+2. :func:`radius_filter` (:meth:`VoxelScratch.radius_filter`): radius outlier removal on the voxel
+   centroids (a voxel with fewer than ``min_neighbours`` other centroids within ``radius`` is
+   dropped), through a coarse grid of cell size ``radius`` (points counting-sorted by cell, so a
+   cell's points are contiguous; a dense grid over the bounding box, hashed when that is too
+   large), stopping as soon as enough neighbours are found. Both grids count neighbours with
+   :func:`neighbours_within`.
 3. :func:`column_histogram`: the paper's x-y histogram (counts) plus, per bin, which height slices
    are occupied (vertical structure, a bitmask).
 4. :func:`fit_tilted_cylinder`: Gauss-Newton fit of a cylinder with a small tilt to a candidate's
-   points, with trimming, giving the centreline at the vehicle's height and the radius.
+   points, with trimming, giving the centreline at the vehicle's height and the radius
+   (a :class:`CylinderFit`).
+
+Parameters cross into the compiled code as one-element numpy record arrays, built once per
+detector: a :data:`PIXEL_PASS` record per camera and pixel sample (:class:`PixelSample`) and one
+:data:`DETECTOR_PARAMS` record (:func:`detector_params`). A record array is typed by field
+name, read-only, and costs numba's dispatcher less per call than the scalars it replaces (a
+NamedTuple argument costs more).
 
 Scratch memory lives in :class:`VoxelScratch`, allocated once per detector; an ever-increasing
 ``stamp`` marks which hash slots belong to the current frame, so nothing is cleared per frame.
@@ -28,6 +37,8 @@ All coordinates are metres in the levelled body (heading) frame: x forward, y ri
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -41,33 +52,179 @@ KEY_BITS = 11  # voxel index bits per axis: +-1024 voxels
 KEY_OFFSET = 1 << (KEY_BITS - 1)
 N_SLICES = 96  # height slices per histogram bin (+-4.8 m at 0.1 m)
 
+# How the voxel pass reads one camera's pixels (one record per camera and pixel sample).
+PIXEL_PASS = np.dtype(
+    [
+        ("stride", np.int64),  # every stride-th pixel of the image, each way
+        ("depth_scale_m", np.float64),  # metres per depth unit
+        ("min_range_m", np.float64),  # nearer depth is invalid
+        ("max_range_m", np.float64),  # farther depth is invalid
+        ("inv_voxel_m", np.float64),  # 1 / voxel edge (1/m)
+    ],
+    align=True,
+)
+
+# The detector's parameters the histogram, column, fit and ground kernels read.
+DETECTOR_PARAMS = np.dtype(
+    [
+        ("bin_m", np.float64),  # x-y histogram bin
+        ("half_extent_m", np.float64),  # the histogram covers [-half, half)^2
+        ("slice_m", np.float64),  # height slice of the occupancy masks and the ground test
+        ("z0_m", np.float64),  # top (lowest z) of the N_SLICES height slices
+        ("gather_radius_m", np.float64),  # column test: neighbourhood of a candidate
+        ("column_cell_m", np.float64),  # column test: x-y cell
+        ("column_min_slices", np.int64),  # column test: slices a pole-surface cell occupies
+        ("pole_radius_m", np.float64),  # cylinder fit: starting radius
+        ("fit_iterations", np.int64),  # cylinder fit: Gauss-Newton iterations at most
+        ("trim_m", np.float64),  # cylinder fit: residual beyond which a point is out
+        ("ground_min_depth_m", np.float64),  # ground test: the ground lies below this z
+        ("ground_min_fill", np.float64),  # ground test: share of its bounding box it fills
+    ],
+    align=True,
+)
+
+
+def _record(dtype: np.dtype, values: dict[str, float]) -> NDArray:
+    """A read-only one-element record array of ``dtype`` (every field named, none left out)."""
+    if set(values) != set(dtype.names or ()):
+        raise ValueError(f"fields {sorted(values)} do not match {dtype.names}")
+    rec = np.zeros(1, dtype=dtype)
+    for name, v in values.items():
+        rec[name] = v
+    rec.flags.writeable = False
+    return rec
+
+
+def detector_params(
+    *,
+    bin_m: float,
+    half_extent_m: float,
+    slice_m: float,
+    z0_m: float,
+    gather_radius_m: float,
+    column_cell_m: float,
+    column_min_slices: int,
+    pole_radius_m: float,
+    fit_iterations: int,
+    trim_m: float,
+    ground_min_depth_m: float,
+    ground_min_fill: float,
+) -> NDArray:
+    """The :data:`DETECTOR_PARAMS` record (read-only, one element) for the kernels."""
+    return _record(DETECTOR_PARAMS, dict(locals()))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PixelSample:
+    """The pixels of one camera the voxel pass reads: ``ray_x`` / ``ray_y`` are the optical
+    x / z and y / z of the sampled columns / rows (every ``stride``-th pixel), ``record`` the
+    :data:`PIXEL_PASS` record."""
+
+    ray_x: NDArray[np.float64]
+    ray_y: NDArray[np.float64]
+    record: NDArray
+
+    @classmethod
+    def build(
+        cls,
+        ray_x: NDArray[np.float64],
+        ray_y: NDArray[np.float64],
+        *,
+        stride: int,
+        depth_scale_m: float,
+        min_range_m: float,
+        max_range_m: float,
+        voxel_m: float,
+    ) -> PixelSample:
+        """The sample with its record; ``voxel_m`` is the voxel edge of the grid it feeds."""
+        rec = _record(
+            PIXEL_PASS,
+            {
+                "stride": stride,
+                "depth_scale_m": depth_scale_m,
+                "min_range_m": min_range_m,
+                "max_range_m": max_range_m,
+                "inv_voxel_m": 1.0 / voxel_m,
+            },
+        )
+        return cls(np.ascontiguousarray(ray_x), np.ascontiguousarray(ray_y), rec)
+
+    @property
+    def stride(self) -> int:
+        """Pixel step of the sample, each way."""
+        return int(self.record["stride"][0])
+
 
 class VoxelScratch:
-    """Preallocated hash tables for one detector (not thread-safe).
+    """Preallocated hash tables for one detector (not thread-safe), and the voxel grid of the
+    frame being built.
 
     Each slot of the voxel hash table is one int64 tag ``(stamp << STAMP_SHIFT) | key`` and the
     voxel's id; the sums ``(x, y, z, count)`` live in a dense array by id, in insertion order, so
     neighbouring pixels' voxels share cache lines and the centroids are one linear pass. A slot
-    whose stamp is not the current frame's is empty.
+    whose stamp is not the current frame's is empty. Use: :meth:`begin`, :meth:`add_pixels` per
+    camera, :meth:`centroids`, :meth:`radius_filter`.
     """
 
     def __init__(self, capacity_log2: int = 15) -> None:
         cap = 1 << capacity_log2
-        self.mask = cap - 1
         self.max_voxels = cap // 2  # keep the load factor <= 0.5
         self.vtag = np.zeros(cap, dtype=np.int64)
         self.slots = np.zeros(cap, dtype=np.int64)  # voxel id of each hash slot
         self.vacc = np.zeros((self.max_voxels, 4), dtype=np.float64)  # by voxel id
         self.stamp = 0
+        self.n_voxels = 0  # voxels of the grid being built
         # Coarse grid of the radius filter: (tag, cell id).
         self.ctab = np.zeros((cap, 2), dtype=np.int64)
         # Super-cells (twice the radius) with point counts: a quick upper bound on neighbours.
         self.stab = np.zeros((cap, 2), dtype=np.int64)
 
-    def next_stamp(self) -> int:
-        """A fresh frame id for the hash tables."""
+    def begin(self) -> None:
+        """Start an empty voxel grid: a fresh stamp, nothing cleared."""
         self.stamp += 1
-        return self.stamp
+        self.n_voxels = 0
+
+    def add_pixels(
+        self,
+        depth: NDArray,
+        sample: PixelSample,
+        rot: NDArray[np.float64],
+        offset: NDArray[np.float64],
+        z_skip: float = math.inf,
+    ) -> int:
+        """Add one camera's sampled pixels to the grid (:func:`accumulate_voxels`); ``rot`` and
+        ``offset`` map its optical frame to the levelled body frame. Returns the valid points
+        (those lower than ``z_skip`` counted, not added)."""
+        self.n_voxels, n_points = accumulate_voxels(
+            depth,
+            sample.ray_x,
+            sample.ray_y,
+            sample.record,
+            rot,
+            offset,
+            self.vtag,
+            self.vacc,
+            self.slots,
+            self.n_voxels,
+            self.stamp,
+            z_skip,
+        )
+        return int(n_points)
+
+    @property
+    def full(self) -> bool:
+        """The table filled up: further new voxels of this frame were dropped."""
+        return self.n_voxels >= self.max_voxels
+
+    def centroids(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Centroids (n, 3) and point counts (n,) of this grid's voxels, in insertion order."""
+        return voxel_centroids(self.vacc, self.n_voxels)
+
+    def radius_filter(
+        self, pts: NDArray[np.float64], radius: float, min_neighbours: int
+    ) -> NDArray[np.bool_]:
+        """:func:`radius_filter` on ``pts`` with this scratch's tables."""
+        return radius_filter(pts, radius, min_neighbours, self.ctab, self.stab, self.stamp)
 
 
 STAMP_SHIFT = 3 * KEY_BITS + 1
@@ -143,38 +300,28 @@ def _voxel_key(ix, iy, iz):
 
 @numba.njit(cache=True, nogil=True)
 def accumulate_voxels(
-    depth,
-    stride,
-    depth_scale,
-    min_range,
-    max_range,
-    ray_x,
-    ray_y,
-    m,
-    t,
-    inv_voxel,
-    vtag,
-    vacc,
-    slots,
-    n_slots,
-    stamp,
-    mask,
-    z_skip=math.inf,
+    depth, ray_x, ray_y, pixel_pass, m, t, vtag, vacc, slots, n_slots, stamp, z_skip
 ):
     """Add the camera's valid strided pixels to the voxel table; returns (n_slots, n_points).
 
-    ``ray_x`` / ``ray_y`` are the optical x/z and y/z of the strided columns / rows; ``m``, ``t``
-    map the optical frame to the levelled body frame. Pixels that are 0, NaN, nearer than
-    ``min_range`` or farther than ``max_range`` are skipped. When the table is full further new
-    voxels are dropped (the caller sees n_slots == len(vacc)). Points lower than ``z_skip``
-    (levelled z > z_skip: the ground, found beforehand on a coarse pass) are counted in
-    n_points but not added to the grid: no hash lookup.
+    ``ray_x`` / ``ray_y`` are the optical x/z and y/z of the strided columns / rows,
+    ``pixel_pass`` the camera's :data:`PIXEL_PASS` record; ``m``, ``t`` map the optical frame to
+    the levelled body frame. Pixels that are 0, NaN, nearer than ``min_range_m`` or farther than
+    ``max_range_m`` are skipped. When the table is full further new voxels are dropped (the
+    caller sees n_slots == len(vacc)). Points lower than ``z_skip`` (levelled z > z_skip: the
+    ground, found beforehand on a coarse pass; inf for none) are counted in n_points but not
+    added to the grid: no hash lookup.
     """
+    p = pixel_pass[0]
+    stride = p.stride
+    depth_scale = p.depth_scale_m
+    inv_voxel = p.inv_voxel_m
+    mask = vtag.shape[0] - 1
     h = ray_y.shape[0]
     w = ray_x.shape[0]
     max_slots = vacc.shape[0]
-    limit = max_range / depth_scale
-    lower = min_range / depth_scale
+    limit = p.max_range_m / depth_scale
+    lower = p.min_range_m / depth_scale
     lim = 1 << (KEY_BITS - 1)
     stamp_bits = stamp << STAMP_SHIFT
     n_points = 0
@@ -277,11 +424,34 @@ def voxel_centroids(vacc, n_slots):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def neighbours_within(spts, lo, hi, x, y, z, r2, me):
+    """How many of the points ``spts[lo:hi]`` other than row ``me`` lie within ``sqrt(r2)`` of
+    (x, y, z) (at exactly the radius included): the one neighbour count of both radius-filter
+    grids, over one cell or a run of contiguous cells."""
+    found = 0
+    for q in range(lo, hi):
+        ex = spts[q, 0] - x
+        ey = spts[q, 1] - y
+        ez = spts[q, 2] - z
+        if ex * ex + ey * ey + ez * ez <= r2 and q != me:
+            found += 1
+    return found
+
+
+class _CellSort(NamedTuple):
+    """The hashed radius-filter grid: points sorted by cell of edge ``radius``."""
+
+    cell: NDArray[np.int64]  # (n, 3) cell of each point
+    cid: NDArray[np.int64]  # cell id of each point (-1 out of the key range)
+    start: NDArray[np.int64]  # cell c's points are spts[start[c]:start[c + 1]]
+    spts: NDArray[np.float64]  # (m, 3) the points sorted by cell
+    pos: NDArray[np.int64]  # row of each point in spts (-1 out of the key range)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _radius_build(pts, radius, ctab, stab, stamp, mask):
-    """Points sorted by cell of edge ``radius``: ``(cell (n, 3), cell id per point (-1 out of
-    the key range), cell start offsets, sorted xyz (n, 3), sorted position of each point)``.
-    ``ctab`` maps a cell key to its id; ``stab`` counts the points per super-cell (edge 2
-    radius)."""
+    """Points sorted by cell of edge ``radius`` (a :class:`_CellSort`). ``ctab`` maps a cell
+    key to its id; ``stab`` counts the points per super-cell (edge 2 radius)."""
     n = pts.shape[0]
     inv = 1.0 / radius
     lim = 1 << (KEY_BITS - 1)
@@ -334,14 +504,14 @@ def _radius_build(pts, radius, ctab, stab, stamp, mask):
             spts[q, 1] = pts[k, 1]
             spts[q, 2] = pts[k, 2]
             pos[k] = q
-    return cell, cid, start, spts, pos
+    return _CellSort(cell, cid, start, spts, pos)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _radius_query(
-    k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
-):
-    """True when point ``k`` has at least ``min_neighbours`` others within ``radius``."""
+def _radius_query(k, pts, grid, radius, min_neighbours, ctab, stab, stamp, mask):
+    """True when point ``k`` has at least ``min_neighbours`` others within ``radius`` (``grid``:
+    the :class:`_CellSort` of the points)."""
+    cell, cid, start, spts, pos = grid
     inv = 1.0 / radius
     r2 = radius * radius
     lim = 1 << (KEY_BITS - 1)
@@ -381,15 +551,9 @@ def _radius_query(
             if hit:
                 c = ctab[s, 1]
         if c >= 0:
-            for q in range(start[c], start[c + 1]):
-                if q != me:
-                    ex = spts[q, 0] - x
-                    ey = spts[q, 1] - y
-                    ez = spts[q, 2] - z
-                    if ex * ex + ey * ey + ez * ez <= r2:
-                        found += 1
-                        if found >= min_neighbours:
-                            return True
+            found += neighbours_within(spts, start[c], start[c + 1], x, y, z, r2, me)
+            if found >= min_neighbours:
+                return True
         if o == 0:
             # The neighbourhood [p - r, p + r] lies in super-cells floor((p - r) / 2r) and
             # the next one along each axis: their counts bound the neighbours.
@@ -486,13 +650,7 @@ def _radius_filter_dense(pts, radius, min_neighbours, keep):
         me = pos[k]
         c0 = lin[k]
         # The point's own cell first: on a surface it nearly always holds enough neighbours.
-        found = 0
-        for q in range(start[c0], start[c0 + 1]):
-            ex = spts[q, 0] - x
-            ey = spts[q, 1] - y
-            ez = spts[q, 2] - z
-            if ex * ex + ey * ey + ez * ez <= r2 and q != me:
-                found += 1
+        found = neighbours_within(spts, start[c0], start[c0 + 1], x, y, z, r2, me)
         if found >= min_neighbours:
             keep[k] = True
             continue
@@ -521,12 +679,7 @@ def _radius_filter_dense(pts, radius, min_neighbours, keep):
         for o in range(9):
             oo = (o + 4) % 9  # (0, 0) first
             c = c0 + (oo % 3 - 1) * sx + (oo // 3 - 1) * nz
-            for q in range(start[c - 1], start[c + 2]):
-                ex = spts[q, 0] - x
-                ey = spts[q, 1] - y
-                ez = spts[q, 2] - z
-                if ex * ex + ey * ey + ez * ez <= r2 and q != me:
-                    found += 1
+            found += neighbours_within(spts, start[c - 1], start[c + 2], x, y, z, r2, me)
             if found >= min_neighbours:
                 keep[k] = True
                 break
@@ -534,7 +687,7 @@ def _radius_filter_dense(pts, radius, min_neighbours, keep):
 
 
 @numba.njit(cache=True, nogil=True)
-def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp, mask):
+def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp):
     """Keep-mask: True where at least ``min_neighbours`` other points lie within ``radius``.
 
     The points are sorted by cell (edge ``radius``) so a cell's points are contiguous; the
@@ -543,7 +696,8 @@ def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp, mask):
     (:func:`_radius_filter_dense`) when it has at most ``DENSE_MAX_CELLS`` cells; otherwise
     they are hashed (``ctab``) and, when the own cell falls short, the counts of the 2 x 2 x 2
     super-cells (edge 2 radius, ``stab``) that contain the whole neighbourhood bound the
-    answer, which settles isolated points (speckle) without visiting all 27 cells."""
+    answer, which settles isolated points (speckle) without visiting all 27 cells. ``stamp``
+    marks this frame's slots in ``ctab`` / ``stab`` (one radius filter per stamp)."""
     n = pts.shape[0]
     keep = np.zeros(n, dtype=np.bool_)
     if min_neighbours <= 0:
@@ -551,17 +705,20 @@ def radius_filter(pts, radius, min_neighbours, ctab, stab, stamp, mask):
         return keep
     if _radius_filter_dense(pts, radius, min_neighbours, keep):
         return keep
-    cell, cid, start, spts, pos = _radius_build(pts, radius, ctab, stab, stamp, mask)
+    mask = ctab.shape[0] - 1  # ctab and stab have the same power-of-two size
+    grid = _radius_build(pts, radius, ctab, stab, stamp, mask)
     for k in range(n):
-        keep[k] = _radius_query(
-            k, pts, cell, cid, start, spts, pos, radius, min_neighbours, ctab, stab, stamp, mask
-        )
+        keep[k] = _radius_query(k, pts, grid, radius, min_neighbours, ctab, stab, stamp, mask)
     return keep
 
 
 @numba.njit(cache=True, nogil=True)
-def xy_counts(pts, keep, bin_m, half_extent_m):
-    """The paper's x-y histogram: kept points per ``bin_m`` bin over [-half, half)^2."""
+def xy_counts(pts, keep, params):
+    """The paper's x-y histogram: kept points per ``bin_m`` bin over [-half, half)^2
+    (``params``: the :data:`DETECTOR_PARAMS` record)."""
+    p = params[0]
+    bin_m = p.bin_m
+    half_extent_m = p.half_extent_m
     nb = math.ceil(2.0 * half_extent_m / bin_m)
     counts = np.zeros((nb, nb), dtype=np.int64)
     inv = 1.0 / bin_m
@@ -587,10 +744,16 @@ def _popcount(x):
 
 
 @numba.njit(cache=True, nogil=True)
-def column_histogram(pts, keep, bin_m, half_extent_m, slice_m, z0_m):
+def column_histogram(pts, keep, params):
     """The x-y histogram over [-half, half)^2 with ``bin_m`` bins: counts (nb, nb) and per-bin
     height-slice occupancy for ``N_SLICES`` slices of ``slice_m`` from ``z0_m`` (z down), as a
-    bitmask (nb, nb, N_WORDS) of uint64 (slice s is bit s % 64 of word s // 64)."""
+    bitmask (nb, nb, N_WORDS) of uint64 (slice s is bit s % 64 of word s // 64). ``params``: the
+    :data:`DETECTOR_PARAMS` record."""
+    p = params[0]
+    bin_m = p.bin_m
+    half_extent_m = p.half_extent_m
+    slice_m = p.slice_m
+    z0_m = p.z0_m
     nb = math.ceil(2.0 * half_extent_m / bin_m)
     counts = np.zeros((nb, nb), dtype=np.int64)
     occ = np.zeros((nb, nb, N_WORDS), dtype=np.uint64)
@@ -641,10 +804,16 @@ def block_extent(occ, counts):
 
 
 @numba.njit(cache=True, nogil=True)
-def column_points(pts, keep, cx, cy, gather_m, cell_m, slice_m, min_slices):
-    """Indices of the kept points within ``gather_m`` of (cx, cy) that sit in a ``cell_m`` x-y
-    cell occupied at ``min_slices`` or more height slices (vertical structure, not ground,
-    crossarm or wires)."""
+def column_points(pts, keep, cx, cy, params):
+    """Indices of the kept points within ``gather_radius_m`` of (cx, cy) that sit in a
+    ``column_cell_m`` x-y cell occupied at ``column_min_slices`` or more ``slice_m`` height
+    slices (vertical structure, not ground, crossarm or wires). ``params``: the
+    :data:`DETECTOR_PARAMS` record."""
+    p = params[0]
+    gather_m = p.gather_radius_m
+    cell_m = p.column_cell_m
+    slice_m = p.slice_m
+    min_slices = p.column_min_slices
     n = pts.shape[0]
     nc = math.ceil(2.0 * gather_m / cell_m) + 1
     occ = np.zeros((nc, nc, N_WORDS), dtype=np.uint64)
@@ -737,19 +906,40 @@ def _solve_spd(a, b):
     return x
 
 
+class CylinderFit(NamedTuple):
+    """What :func:`fit_tilted_cylinder` found (levelled body frame, z down)."""
+
+    cx_m: float  # centreline at z = 0 (the vehicle's height)
+    cy_m: float
+    lean_x: float  # the centreline's x shift per metre of z
+    lean_y: float
+    radius_m: float
+    rms_m: float  # weighted RMS residual of the inliers (inf when the fit failed)
+    n_inliers: int
+    extent_m: float  # the inliers' height extent
+    mean_dist_m: float  # the inliers' mean horizontal distance from the origin
+    ok: bool
+
+
 @numba.njit(cache=True, nogil=True)
-def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox, oy):
+def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
     """Gauss-Newton fit of ``(x - cx - ax z)^2 + (y - cy - ay z)^2 = r^2`` to ``pts[idx]``.
 
-    Returns ``(cx, cy, ax, ay, r, rms, n_inliers, extent, mean_dist, ok)``: the centreline at
-    z = 0 (the vehicle's height), its lean per metre of z, the radius, the inlier RMS residual, the
-    inliers' height extent and mean horizontal distance from the origin. Points farther than
-    ``max(trim_m, 3 rms)`` from the surface are dropped after the first iterations.
-    ``fit_tilt`` False holds ax = ay = 0 (too little height to see a lean). ``wts`` weighs each
-    point (the voxel's point count: sparse voxels in the tails of the depth noise would otherwise
-    count as much as the dense ones on the surface). ``(ox, oy)`` is where the camera rays
-    start in the x-y plane (the cameras' mean position).
+    Returns a :class:`CylinderFit`: the centreline at z = 0 (the vehicle's height), its lean
+    per metre of z, the radius, the inlier RMS residual, the inliers' height extent and mean
+    horizontal distance from the origin. It starts at (cx0, cy0) with the radius
+    ``pole_radius_m`` and runs at most ``fit_iterations`` iterations (``params``: the
+    :data:`DETECTOR_PARAMS` record). Points farther than ``max(trim_m, 3 rms)`` from the
+    surface are dropped after the first iterations. ``fit_tilt`` False holds ax = ay = 0 (too
+    little height to see a lean). ``wts`` weighs each point (the voxel's point count: sparse
+    voxels in the tails of the depth noise would otherwise count as much as the dense ones on
+    the surface). ``(ox, oy)`` is where the camera rays start in the x-y plane (the cameras'
+    mean position).
     """
+    p = params[0]
+    r0 = p.pole_radius_m
+    iters = p.fit_iterations
+    trim_m = p.trim_m
     n = idx.shape[0]
     cx, cy, ax, ay, r = cx0, cy0, 0.0, 0.0, r0
     w = np.ones(n, dtype=np.bool_)
@@ -821,7 +1011,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
             sw += wq
             nin += 1
         if nin < npar + 3:
-            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
+            return CylinderFit(cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False)
         rms = math.sqrt(ss / sw)
         for a in range(npar):
             for b in range(a):
@@ -838,7 +1028,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
             ax = min(0.5, max(-0.5, ax + scale * delta[3]))
             ay = min(0.5, max(-0.5, ay + scale * delta[4]))
         if not math.isfinite(cx + cy + ax + ay + r):
-            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
+            return CylinderFit(cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False)
         small = step < 1e-4 and it >= 5  # 0.1 mm: well below the noise
         if it >= 2:
             thr = max(trim_m, 3.0 * rms)
@@ -875,8 +1065,8 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, r0, fit_tilt, iters, trim_m, ox
             zhi = max(zhi, z)
             dsum += math.sqrt(pts[k, 0] ** 2 + pts[k, 1] ** 2)
     if nin == 0:
-        return cx, cy, ax, ay, r, np.inf, 0, 0.0, 0.0, False
-    return cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True
+        return CylinderFit(cx, cy, ax, ay, r, np.inf, 0, 0.0, 0.0, False)
+    return CylinderFit(cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -930,13 +1120,19 @@ def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
 
 
 @numba.njit(cache=True, nogil=True)
-def ground_level(pts, keep, slice_m, z_min, min_count, bin_m, min_span_bins, min_fill):
+def ground_level(pts, keep, min_count, min_span_bins, params):
     """Height (z, down) of a ground-like slab in the levelled cloud, or nan.
 
-    The most populated ``slice_m`` slice with z > ``z_min`` holding ``min_count`` points or more,
-    whose points (with the neighbouring slices) fill at least ``min_fill`` of their x-y bounding
-    box in ``bin_m`` cells and span ``min_span_bins`` cells both ways: a surface, not the lines of
-    wires and a crossarm seen from above."""
+    The most populated ``slice_m`` slice with z > ``ground_min_depth_m`` holding ``min_count``
+    points or more, whose points (with the neighbouring slices) fill at least
+    ``ground_min_fill`` of their x-y bounding box in ``bin_m`` cells and span ``min_span_bins``
+    cells both ways: a surface, not the lines of wires and a crossarm seen from above.
+    ``params``: the :data:`DETECTOR_PARAMS` record."""
+    p = params[0]
+    slice_m = p.slice_m
+    z_min = p.ground_min_depth_m
+    bin_m = p.bin_m
+    min_fill = p.ground_min_fill
     n = pts.shape[0]
     zmax = z_min
     for k in range(n):

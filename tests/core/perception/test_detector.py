@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from companiond.config.perception import DetectorConfig, PerceptionConfig
+from companiond.core.perception import kernels as k
 from companiond.core.perception.camera import scale_rig
-from companiond.core.perception.detector import Detector
+from companiond.core.perception.detector import Detector, DetectorParams, _View
 from companiond.core.types import DepthFrame
 from companiond.sim.render import DepthNoise, DepthRenderer, render_rig
 from companiond.sim.scene import Blob, Pole, Scene, Wall
 
 CFG = PerceptionConfig()
-RANGE_TOL_M = 0.03  # the issue's range target (p95)
+RANGE_TOL_M = 0.03  # the accuracy suite's range target (p95)
 BEARING_TOL_RAD = math.radians(0.5)
 
 
@@ -209,9 +211,11 @@ def test_ground_first_matches_the_full_cloud(renderers) -> None:  # type: ignore
     frames = _frames(POLE, renderers, -2.0, 0.3, alt=2.0, noise=DepthNoise(speckle_fraction=0.01))
     fast = Detector(CFG)
     full = Detector(CFG)
-    full._skip_ground = False  # the full cloud and the voxel ground test
-    rig = [(c, f.depth, c.r_cb, c.t_cb) for c, f in zip(fast._cams, frames, strict=True)]
-    assert math.isfinite(fast._coarse_ground(rig))  # the ground-first path is taken
+    # The full cloud and the voxel ground test.
+    full.params = dataclasses.replace(full.params, skip_ground=False)
+    cams = fast.params.cameras
+    views = [_View(c, f.depth, c.r_cb, c.t_cb) for c, f in zip(cams, frames, strict=True)]
+    assert math.isfinite(fast._coarse_ground(views))  # the ground-first path is taken
     a = fast.detect_detail(frames)
     b = full.detect_detail(frames)
     assert a.observation == fast.detect(frames)
@@ -305,3 +309,47 @@ def test_low_resolution_rig() -> None:
     )
     obs = Detector(cfg).detect(frames)
     assert obs.detected and obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
+
+
+def test_parameters_are_built_once_from_config_and_rig(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """DetectorParams holds the config's values and the rig's tables; detecting does not
+    rebuild or change them."""
+    p = det.params
+    d = CFG.detector
+    assert len(p.cameras) == len(CFG.cameras)
+    for i, (cam, c) in enumerate(zip(p.cameras, CFG.cameras, strict=True)):
+        assert cam.index == i and cam.shape == (c.height, c.width)
+        assert cam.pixels.stride == d.pixel_stride
+        assert cam.pixels.ray_x.size == math.ceil(c.width / d.pixel_stride)
+        assert cam.coarse.stride == d.pixel_stride * cam.coarse_step
+        assert cam.coarse.ray_y.size == math.ceil(cam.pixels.ray_y.size / cam.coarse_step)
+        assert cam.pixels.record["inv_voxel_m"][0] == 1.0 / d.voxel_m
+        assert cam.pixels.record["max_range_m"][0] == c.max_range_m
+    rec = p.kernel[0]
+    assert rec["bin_m"] == d.bin_m and rec["half_extent_m"] == p.half_extent_m
+    assert p.half_extent_m / d.bin_m == round(p.half_extent_m / d.bin_m)  # whole bins
+    assert rec["pole_radius_m"] == d.pole_radius_m and rec["trim_m"] == d.trim_m
+    assert rec["column_min_slices"] == math.ceil(d.column_min_height_m / d.slice_m)
+    assert p.min_slices == math.ceil(d.min_extent_m / d.slice_m)
+    assert p.skip_ground  # 640x480 rig, cylinder refinement
+    before = (p.kernel.tobytes(), [c.pixels.record.tobytes() for c in p.cameras])
+    det.detect(_frames(POLE, renderers, -2.0, 0.0))
+    assert det.params is p
+    assert (p.kernel.tobytes(), [c.pixels.record.tobytes() for c in p.cameras]) == before
+    with pytest.raises(ValueError):
+        p.kernel["bin_m"] = 1.0  # read-only: the kernels see what was built
+
+
+def test_ground_first_off_where_it_cannot_pay() -> None:
+    """No ground-first pass for refine 'none', the binned campaign rig, or a ground clearance
+    within the radius neighbourhood (the skip would change what the filter sees)."""
+    none = CFG.model_copy(update={"detector": DetectorConfig(refine="none")})
+    assert not DetectorParams.from_config(none).skip_ground
+    assert not DetectorParams.from_config(scale_rig(CFG, 4)).skip_ground
+    low = CFG.model_copy(update={"detector": DetectorConfig(ground_clearance_m=0.2)})
+    assert DetectorParams.from_config(low).skip_margin_m < 0.0
+    assert not DetectorParams.from_config(low).skip_ground
+    assert (
+        k.N_SLICES * CFG.detector.slice_m
+        == -2.0 * DetectorParams.from_config(CFG).kernel[0]["z0_m"]
+    )

@@ -1,4 +1,5 @@
-"""Detector kernels: voxel grid, radius outlier removal, cylinder fit, curvature test."""
+"""Detector kernels: voxel grid, radius outlier removal, neighbour count, cylinder fit,
+curvature test, parameter records."""
 
 from __future__ import annotations
 
@@ -9,35 +10,31 @@ import pytest
 
 from companiond.core.perception import kernels as k
 
+I3, ZERO3 = np.eye(3), np.zeros(3)  # optical frame = levelled body frame
+
+
+def _sample(ray_x: np.ndarray, voxel_m: float) -> k.PixelSample:
+    """One row of pixels (y = 0), stride 1, millimetre depth, valid in [0.2, 4] m."""
+    return k.PixelSample.build(
+        ray_x,
+        np.array([0.0]),
+        stride=1,
+        depth_scale_m=0.001,
+        min_range_m=0.2,
+        max_range_m=4.0,
+        voxel_m=voxel_m,
+    )
+
 
 def _accumulate(points_cam: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """Feed optical-frame points through the fused kernel as a 1-row depth image."""
     sc = k.VoxelScratch(12)
     z = points_cam[:, 2]
     depth = (z * 1000.0).round().astype(np.uint16)[None, :]
-    ray_x = points_cam[:, 0] / z
-    ray_y = np.array([0.0])
-    # y is 0 for every point here; rows of one pixel.
-    n, n_pts = k.accumulate_voxels(
-        depth,
-        1,
-        0.001,
-        0.2,
-        4.0,
-        ray_x,
-        ray_y,
-        np.eye(3),
-        np.zeros(3),
-        1.0 / voxel,
-        sc.vtag,
-        sc.vacc,
-        sc.slots,
-        0,
-        sc.next_stamp(),
-        sc.mask,
-    )
+    sc.begin()
+    n_pts = sc.add_pixels(depth, _sample(points_cam[:, 0] / z, voxel), I3, ZERO3)
     assert n_pts == int(((z >= 0.2) & (z <= 4.0)).sum())
-    return k.voxel_centroids(sc.vacc, n)
+    return sc.centroids()
 
 
 def test_voxel_grid_averages_points_per_voxel() -> None:
@@ -53,42 +50,26 @@ def test_fresh_stamp_empties_the_table() -> None:
     """A new stamp starts an empty grid without clearing memory."""
     sc = k.VoxelScratch(10)
     depth = np.full((1, 4), 1000, np.uint16)
-    args = (np.array([0.0, 0.1, 0.2, 0.3]), np.array([0.0]), np.eye(3), np.zeros(3), 20.0)
-    n1, _ = k.accumulate_voxels(
-        depth, 1, 0.001, 0.2, 4.0, *args, sc.vtag, sc.vacc, sc.slots, 0, sc.next_stamp(), sc.mask
-    )
-    n2, _ = k.accumulate_voxels(
-        depth, 1, 0.001, 0.2, 4.0, *args, sc.vtag, sc.vacc, sc.slots, 0, sc.next_stamp(), sc.mask
-    )
-    assert n1 == n2 == 4
-    _, cnt = k.voxel_centroids(sc.vacc, n2)
+    sample = _sample(np.array([0.0, 0.1, 0.2, 0.3]), 0.05)
+    sc.begin()
+    sc.add_pixels(depth, sample, I3, ZERO3)
+    n1 = sc.n_voxels
+    sc.begin()
+    sc.add_pixels(depth, sample, I3, ZERO3)
+    assert n1 == sc.n_voxels == 4
+    _, cnt = sc.centroids()
     assert cnt.tolist() == [1.0, 1.0, 1.0, 1.0]
+    sc.add_pixels(depth, sample, I3, ZERO3)  # the same frame: the same voxels, twice the points
+    assert sc.n_voxels == 4 and sc.centroids()[1].tolist() == [2.0, 2.0, 2.0, 2.0]
 
 
 def test_voxel_table_overflow_truncates_without_error() -> None:
     """More voxels than the table holds: the rest are dropped, n_slots stops at capacity."""
     sc = k.VoxelScratch(6)  # 32 voxels
     depth = np.full((1, 200), 2000, np.uint16)
-    ray_x = np.linspace(-0.5, 0.5, 200)
-    n, n_pts = k.accumulate_voxels(
-        depth,
-        1,
-        0.001,
-        0.2,
-        4.0,
-        ray_x,
-        np.array([0.0]),
-        np.eye(3),
-        np.zeros(3),
-        100.0,
-        sc.vtag,
-        sc.vacc,
-        sc.slots,
-        0,
-        sc.next_stamp(),
-        sc.mask,
-    )
-    assert n == sc.max_voxels and n_pts < 200
+    sc.begin()
+    n_pts = sc.add_pixels(depth, _sample(np.linspace(-0.5, 0.5, 200), 0.01), I3, ZERO3)
+    assert sc.n_voxels == sc.max_voxels and sc.full and n_pts < 200
 
 
 def test_radius_filter_drops_isolated_points() -> None:
@@ -99,11 +80,13 @@ def test_radius_filter_drops_isolated_points() -> None:
     pair = np.array([[-2.0, 0.0, 0.0], [-2.05, 0.0, 0.0]])
     pts = np.vstack([patch, lone, pair])
     sc = k.VoxelScratch(10)
-    keep = k.radius_filter(pts, 0.15, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    sc.begin()
+    keep = sc.radius_filter(pts, 0.15, 4)
     assert keep[:50].all() and not keep[50:].any()
     # Exactly 4 neighbours is enough; 3 is not (the point itself does not count).
     five = np.array([[0.0, 0.0, 0.0], [0.1, 0, 0], [-0.1, 0, 0], [0, 0.1, 0], [0, -0.1, 0]])
-    keep = k.radius_filter(five, 0.15, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    sc.begin()
+    keep = sc.radius_filter(five, 0.15, 4)
     assert keep[0] and not keep[1:].any()
 
 
@@ -124,7 +107,8 @@ def test_radius_filter_matches_brute_force(seed: int) -> None:
         pts = np.round(pts / 0.05) * 0.05  # points on cell borders and at exactly R apart
     sc = k.VoxelScratch(12)
     want = _brute_keep(pts, radius, min_nb)
-    got = k.radius_filter(pts, radius, min_nb, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    sc.begin()
+    got = sc.radius_filter(pts, radius, min_nb)
     np.testing.assert_array_equal(got, want)
 
 
@@ -139,7 +123,8 @@ def test_radius_filter_hashed_grid_matches_brute_force(seed: int) -> None:
     lo, hi = np.floor(pts.min(axis=0) / radius), np.floor(pts.max(axis=0) / radius)
     assert np.prod(hi - lo + 3) > k.DENSE_MAX_CELLS
     sc = k.VoxelScratch(12)
-    got = k.radius_filter(pts, radius, 4, sc.ctab, sc.stab, sc.next_stamp(), sc.mask)
+    sc.begin()
+    got = sc.radius_filter(pts, radius, 4)
     np.testing.assert_array_equal(got, _brute_keep(pts, radius, 4))
 
 
@@ -147,25 +132,28 @@ def test_voxel_pass_leaves_out_points_below_z_skip() -> None:
     """Points lower than z_skip (z down) are counted but not added to the grid."""
     sc = k.VoxelScratch(10)
     depth = np.array([[1000, 1200, 1800, 2500]], np.uint16)  # z = depth: identity transform
-    args = (np.array([0.0, 0.1, 0.2, 0.3]), np.array([0.0]), np.eye(3), np.zeros(3), 20.0)
-    n, n_pts = k.accumulate_voxels(
-        depth,
-        1,
-        0.001,
-        0.2,
-        4.0,
-        *args,
-        sc.vtag,
-        sc.vacc,
-        sc.slots,
-        0,
-        sc.next_stamp(),
-        sc.mask,
-        1.5,
-    )
-    assert n == 2 and n_pts == 4
-    cen, _ = k.voxel_centroids(sc.vacc, n)
+    sc.begin()
+    n_pts = sc.add_pixels(depth, _sample(np.array([0.0, 0.1, 0.2, 0.3]), 0.05), I3, ZERO3, 1.5)
+    assert sc.n_voxels == 2 and n_pts == 4
+    cen, _ = sc.centroids()
     assert (cen[:, 2] <= 1.5).all()
+
+
+# The fit starts at radius 0.25 m and runs 14 iterations, trimming at 3 cm.
+PARAMS = k.detector_params(
+    bin_m=0.25,
+    half_extent_m=5.0,
+    slice_m=0.1,
+    z0_m=-4.8,
+    gather_radius_m=0.75,
+    column_cell_m=0.05,
+    column_min_slices=4,
+    pole_radius_m=0.25,
+    fit_iterations=14,
+    trim_m=0.03,
+    ground_min_depth_m=0.3,
+    ground_min_fill=0.3,
+)
 
 
 def _cylinder_points(cx: float, cy: float, r: float, lean: tuple[float, float], n: int = 2000):  # type: ignore[no-untyped-def]
@@ -182,23 +170,23 @@ def test_fit_recovers_a_leaning_cylinder(lean: tuple[float, float]) -> None:
     """Exact points of a partial, leaning cylinder: centre, lean and radius to 1 mm / 1e-3."""
     pts = _cylinder_points(2.5, 0.4, 0.3, lean)
     idx = np.arange(len(pts))
-    out = k.fit_tilted_cylinder(
-        pts, np.ones(len(pts)), idx, 2.3, 0.35, 0.25, True, 14, 0.03, 0.0, 0.0
-    )
-    cx, cy, ax, ay, r, rms, nin, extent, _, ok = out
-    assert ok and nin == len(pts)
-    assert cx == pytest.approx(2.5, abs=1e-3) and cy == pytest.approx(0.4, abs=1e-3)
-    assert ax == pytest.approx(lean[0], abs=1e-3) and ay == pytest.approx(lean[1], abs=1e-3)
-    assert r == pytest.approx(0.3, abs=1e-3) and rms < 1e-3 and extent > 3.5
+    fit = k.fit_tilted_cylinder(pts, np.ones(len(pts)), idx, 2.3, 0.35, True, 0.0, 0.0, PARAMS)
+    assert isinstance(fit, k.CylinderFit)
+    assert fit.ok and fit.n_inliers == len(pts)
+    assert fit.cx_m == pytest.approx(2.5, abs=1e-3) and fit.cy_m == pytest.approx(0.4, abs=1e-3)
+    assert fit.lean_x == pytest.approx(lean[0], abs=1e-3)
+    assert fit.lean_y == pytest.approx(lean[1], abs=1e-3)
+    assert fit.radius_m == pytest.approx(0.3, abs=1e-3) and fit.rms_m < 1e-3
+    assert fit.extent_m > 3.5
+    # The centreline's mean horizontal distance is the near side's: about range - r.
+    assert fit.mean_dist_m < math.hypot(2.5, 0.4)
 
 
 def test_fit_fails_cleanly_on_too_few_points() -> None:
     """Fewer points than parameters + 3: ok is False, no exception."""
     pts = _cylinder_points(2.0, 0.0, 0.3, (0.0, 0.0), n=5)
-    out = k.fit_tilted_cylinder(
-        pts, np.ones(5), np.arange(5), 1.8, 0.0, 0.3, True, 14, 0.03, 0.0, 0.0
-    )
-    assert out[-1] is False
+    fit = k.fit_tilted_cylinder(pts, np.ones(5), np.arange(5), 1.8, 0.0, True, 0.0, 0.0, PARAMS)
+    assert fit.ok is False and fit.rms_m == math.inf
 
 
 def test_curvature_separates_cylinders_from_spheres() -> None:
@@ -224,3 +212,51 @@ def test_as_depth_array() -> None:
     assert k.as_depth_array(np.zeros((5, 4), np.uint16), (4, 5)) is None
     assert k.as_depth_array(np.zeros((4, 5), np.complex64), (4, 5)) is None
     assert k.as_depth_array([[0] * 5] * 4, (4, 5)) is None
+
+
+def test_neighbour_count_matches_brute_force() -> None:
+    """neighbours_within counts the points of a row range within the radius, at exactly the
+    radius included and the point itself (row ``me``) left out."""
+    rng = np.random.default_rng(4)
+    pts = np.round(rng.uniform(-0.3, 0.3, (200, 3)) / 0.05) * 0.05  # ties at exactly r
+    r2 = 0.1 * 0.1
+    for me, lo, hi in ((0, 0, 200), (17, 10, 60), (150, 0, 100), (5, 5, 6), (3, 9, 9)):
+        x, y, z = pts[me]
+        d2 = ((pts[lo:hi] - pts[me]) ** 2).sum(axis=1)
+        want = int((d2 <= r2).sum()) - int(lo <= me < hi)
+        assert k.neighbours_within(pts, lo, hi, x, y, z, r2, me) == want
+    # A point outside the range is counted when it is not ``me``.
+    two = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    assert k.neighbours_within(two, 0, 2, 0.0, 0.0, 0.0, r2, 0) == 1
+    assert k.neighbours_within(two, 0, 2, 0.0, 0.0, 0.0, r2, -1) == 2
+    assert k.neighbours_within(two, 0, 2, 0.0, 0.0, 0.0, 0.099**2, -1) == 1
+
+
+def test_parameter_records_are_complete_and_read_only() -> None:
+    """The kernels' records carry every named field, are read-only, and a missing or unknown
+    field is an error (a kernel would otherwise read zero)."""
+    rec = PARAMS[0]
+    assert set(k.DETECTOR_PARAMS.names or ()) == {
+        "bin_m",
+        "half_extent_m",
+        "slice_m",
+        "z0_m",
+        "gather_radius_m",
+        "column_cell_m",
+        "column_min_slices",
+        "pole_radius_m",
+        "fit_iterations",
+        "trim_m",
+        "ground_min_depth_m",
+        "ground_min_fill",
+    }
+    assert rec["fit_iterations"] == 14 and rec["pole_radius_m"] == 0.25
+    with pytest.raises(ValueError):
+        PARAMS["trim_m"] = 1.0
+    sample = _sample(np.array([0.0, 0.1]), 0.05)
+    assert sample.stride == 1 and sample.record["inv_voxel_m"][0] == 1.0 / 0.05
+    assert not sample.record.flags.writeable
+    with pytest.raises(ValueError, match="do not match"):
+        k._record(k.PIXEL_PASS, {"stride": 1})
+    with pytest.raises(TypeError):
+        k.detector_params(bin_m=0.25)  # type: ignore[call-arg]
