@@ -77,7 +77,7 @@ class ReferenceDetector:
         pcd = pcd.voxel_down_sample(self.det.voxel_m)
         if len(pcd.points) == 0:
             return PoleObservation.none(t_obs)
-        # Open3D counts the point itself (field notes): N neighbours = nb_points N + 1.
+        # remove_radius_outlier counts the point itself: N neighbours = nb_points N + 1.
         pcd, _ = pcd.remove_radius_outlier(
             nb_points=self.det.outlier_min_neighbours + 1, radius=self.det.outlier_radius_m
         )

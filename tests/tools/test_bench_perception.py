@@ -91,7 +91,7 @@ def test_cli_text(capsys) -> None:  # type: ignore[no-untyped-def]
     rc = cli_main(["bench", "perception", "--repeats", "2", "--pairs", "1", "--no-progress"])
     assert rc == 0
     text = capsys.readouterr().out
-    assert "Latency per two-frame pair" in text and "Targets (issue 3)" in text
+    assert "Latency per two-frame pair" in text and "Targets" in text
 
 
 def test_cli_rejects_bad_arguments(capsys) -> None:  # type: ignore[no-untyped-def]

@@ -17,7 +17,7 @@ from companiond.sim.render import DepthNoise, DepthRenderer, render_rig
 from companiond.sim.scene import Blob, Pole, Scene, Wall
 
 CFG = PerceptionConfig()
-RANGE_TOL_M = 0.03  # the accuracy suite's range target (p95)
+RANGE_TOL_M = 0.03  # the range target of `companiond bench perception --accuracy` (p95)
 BEARING_TOL_RAD = math.radians(0.5)
 
 

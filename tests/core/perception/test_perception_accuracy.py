@@ -1,4 +1,4 @@
-"""Accuracy suite subset (seeded, generated scenes): the issue's detection targets hold.
+"""Accuracy suite subset (seeded, generated scenes): the detection targets hold.
 
 The full suite (500 + 100 scenes) runs as ``companiond bench perception --accuracy``; this subset
 asserts the same targets on 80 scenes with a pole and 30 without.
