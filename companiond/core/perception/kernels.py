@@ -111,7 +111,7 @@ def detector_params(
     ground_min_fill: float,
 ) -> NDArray:
     """The :data:`DETECTOR_PARAMS` record (read-only, one element) for the kernels."""
-    return _record(DETECTOR_PARAMS, dict(locals()))
+    return _record(DETECTOR_PARAMS, dict(locals()))  # the keyword arguments, by field name
 
 
 @dataclass(frozen=True, slots=True, eq=False)
