@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,7 +89,6 @@ class RigCamera:
     shape: tuple[int, int]  # (height, width) of its depth image
     r_cb: NDArray[np.float64]  # optical -> body rotation
     t_cb: NDArray[np.float64]  # camera origin in the body frame, m
-    top_rays_body: NDArray[np.float64]  # (_TOP_ROW_RAYS, 3) top-row directions, body frame
     pixels: k.PixelSample  # every pixel_stride-th pixel each way: the full voxel pass
     coarse: k.PixelSample  # every coarse_step-th of those: the ground-first pass
     coarse_step: int
@@ -103,6 +103,7 @@ class DetectorParams:
     half_extent_m: float  # the x-y histogram covers [-half, half)^2, a whole number of bins
     rms_scale: float  # the RMS allowance's factor for a camera coarser than the paper's
     cam_mean_body_m: NDArray[np.float64]  # where the camera rays start, on average (body frame)
+    top_rays_body: NDArray[np.float64]  # (n, 3) every camera's top-row directions, body frame
     min_slices: int  # height slices a candidate's block must occupy (min_extent_m)
     push_m: float  # centroid refinement: (2/pi) r, a visible half-circle's arc centroid
     skip_margin_m: float  # ground first: the full pass keeps points up to ground - this
@@ -115,6 +116,7 @@ class DetectorParams:
         det = cfg.detector
         s = det.pixel_stride
         cams = []
+        top_rays = []
         for i, c in enumerate(cfg.cameras):
             r, t = camera_to_body(c)
             u = np.arange(0, c.width, s, dtype=np.float64)
@@ -134,13 +136,13 @@ class DetectorParams:
                 "max_range_m": c.max_range_m,
                 "voxel_m": det.voxel_m,
             }
+            top_rays.append(top @ r.T)
             cams.append(
                 RigCamera(
                     index=i,
                     shape=(c.height, c.width),
                     r_cb=r,
                     t_cb=t,
-                    top_rays_body=top @ r.T,
                     pixels=k.PixelSample.build(ray_x, ray_y, stride=s, **ranges),
                     coarse=k.PixelSample.build(
                         ray_x[::step].copy(), ray_y[::step].copy(), stride=s * step, **ranges
@@ -186,6 +188,7 @@ class DetectorParams:
             # camera's 554 px focal length) grows for a lower-resolution camera.
             rms_scale=max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras)),
             cam_mean_body_m=np.mean([c.t_cb for c in cams], axis=0),
+            top_rays_body=np.concatenate(top_rays),
             min_slices=max(1, math.ceil(det.min_extent_m / det.slice_m)),
             push_m=(2.0 / math.pi) * det.pole_radius_m,
             skip_margin_m=skip_margin,
@@ -199,8 +202,10 @@ class DetectorParams:
         )
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class _View:
+# Per frame: NamedTuples (cheaper to build than frozen dataclasses, as immutable).
+
+
+class _View(NamedTuple):
     """One usable frame for this frame pair's attitude."""
 
     camera: RigCamera
@@ -209,8 +214,7 @@ class _View:
     offset: NDArray[np.float64]  # camera origin, levelled body frame
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class _Cloud:
+class _Cloud(NamedTuple):
     """The merged cameras' voxel centroids after the radius filter."""
 
     pts: NDArray[np.float64]  # (n, 3) voxel centroids, levelled body frame
@@ -221,8 +225,7 @@ class _Cloud:
     n_kept: int  # voxels after the radius filter
 
 
-@dataclass(frozen=True, slots=True)
-class _Pole:
+class _Pole(NamedTuple):
     """A credible column: where the pole is (heading frame) and how well it is supported."""
 
     x_m: float
@@ -510,6 +513,9 @@ class Detector:
         """The candidates best score first, and the nearest credible pole among them."""
         det = self.det
         pts = cloud.pts
+        # Where the camera rays start (x-y, levelled): the fit measures residuals along them.
+        o = level @ self.params.cam_mean_body_m
+        origin = (float(o[0]), float(o[1]))
         score = extent.astype(np.float64)
         cands: list[Candidate] = []
         found: list[_Pole] = []
@@ -521,7 +527,7 @@ class Detector:
             # Centre of mass of the 3x3 block's points as the gathering centre.
             x0, y0 = self._block_centroid(counts, bx, by)
             idx = k.column_points(pts, keep, x0, y0, self.params.kernel)
-            cand, pole = self._refine(pts, cloud.wts, idx, keep, level)
+            cand, pole = self._refine(pts, cloud.wts, idx, keep, level, origin)
             cands.append(cand)
             # Suppress every bin within the gathering radius of this candidate.
             self._suppress(
@@ -582,9 +588,10 @@ class Detector:
         idx: NDArray[np.int64],
         keep: NDArray[np.bool_],
         level: NDArray[np.float64],
+        origin: tuple[float, float],
     ) -> tuple[Candidate, _Pole | None]:
         """A candidate's column points refined (``refine``) and judged: the diagnostics, and
-        the pole when credible."""
+        the pole when credible. ``origin``: where the camera rays start (x-y, levelled)."""
         det = self.det
         n = int(idx.size)
         if n < det.min_points:
@@ -600,7 +607,6 @@ class Detector:
         z_extent = z_hi - z_lo
         if det.refine == "centroid":
             return self._centroid_pole(pts, keep, cx0, cy0, n, z_extent, level)
-        o = level @ self.params.cam_mean_body_m
         # The fit needs a few hundred voxels, not thousands: an even subsample keeps the cost
         # bounded on a near pole (the counts that weigh each voxel are kept).
         fit_idx = idx[:: max(1, n // _MAX_FIT_POINTS)]
@@ -611,8 +617,8 @@ class Detector:
             cx0,
             cy0,
             z_extent >= _MIN_TILT_EXTENT_M,
-            float(o[0]),
-            float(o[1]),
+            origin[0],
+            origin[1],
             self.params.kernel,
         )
         cx, cy, ax, ay, r = fit.cx_m, fit.cy_m, fit.lean_x, fit.lean_y, fit.radius_m
@@ -711,9 +717,7 @@ class Detector:
         rng = math.hypot(cx, cy)
         bearing = math.atan2(cy, cx)
         # Highest elevation any camera's top image row reaches near this bearing.
-        best = -math.inf
-        for cam in self.params.cameras:
-            best = max(best, k.max_elevation_near(cam.top_rays_body, level, bearing, _BEARING_TOL))
+        best = k.max_elevation_near(self.params.top_rays_body, level, bearing, _BEARING_TOL)
         if not math.isfinite(best):
             return None
         if math.atan2(top_h, max(rng - r, _MIN_TOP_DIST_M)) < best - _TOP_MARGIN_RAD:

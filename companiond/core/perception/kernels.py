@@ -921,20 +921,42 @@ class CylinderFit(NamedTuple):
     ok: bool
 
 
+def fit_tilted_cylinder(
+    pts: NDArray[np.float64],
+    wts: NDArray[np.float64],
+    idx: NDArray[np.int64],
+    cx0: float,
+    cy0: float,
+    fit_tilt: bool,
+    ox: float,
+    oy: float,
+    params: NDArray,
+) -> CylinderFit:
+    """Gauss-Newton fit of ``(x - cx - ax z)^2 + (y - cy - ay z)^2 = r^2`` to ``pts[idx]``
+    (:func:`_fit_tilted_cylinder`, named).
+
+    The compiled fit returns a plain tuple, named here: numba boxes a NamedTuple on return at
+    about three times the cost of ``CylinderFit._make`` (1 us per call).
+    """
+    return CylinderFit._make(
+        _fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params)
+    )
+
+
 @numba.njit(cache=True, nogil=True)
-def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
+def _fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
     """Gauss-Newton fit of ``(x - cx - ax z)^2 + (y - cy - ay z)^2 = r^2`` to ``pts[idx]``.
 
-    Returns a :class:`CylinderFit`: the centreline at z = 0 (the vehicle's height), its lean
-    per metre of z, the radius, the inlier RMS residual, the inliers' height extent and mean
-    horizontal distance from the origin. It starts at (cx0, cy0) with the radius
-    ``pole_radius_m`` and runs at most ``fit_iterations`` iterations (``params``: the
-    :data:`DETECTOR_PARAMS` record). Points farther than ``max(trim_m, 3 rms)`` from the
-    surface are dropped after the first iterations. ``fit_tilt`` False holds ax = ay = 0 (too
-    little height to see a lean). ``wts`` weighs each point (the voxel's point count: sparse
-    voxels in the tails of the depth noise would otherwise count as much as the dense ones on
-    the surface). ``(ox, oy)`` is where the camera rays start in the x-y plane (the cameras'
-    mean position).
+    Returns the fields of a :class:`CylinderFit`, in order: the centreline at z = 0 (the
+    vehicle's height), its lean per metre of z, the radius, the inlier RMS residual, the
+    inliers' height extent and mean horizontal distance from the origin. It starts at
+    (cx0, cy0) with the radius ``pole_radius_m`` and runs at most ``fit_iterations``
+    iterations (``params``: the :data:`DETECTOR_PARAMS` record). Points farther than
+    ``max(trim_m, 3 rms)`` from the surface are dropped after the first iterations.
+    ``fit_tilt`` False holds ax = ay = 0 (too little height to see a lean). ``wts`` weighs each
+    point (the voxel's point count: sparse voxels in the tails of the depth noise would
+    otherwise count as much as the dense ones on the surface). ``(ox, oy)`` is where the camera
+    rays start in the x-y plane (the cameras' mean position).
     """
     p = params[0]
     r0 = p.pole_radius_m
@@ -1011,7 +1033,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
             sw += wq
             nin += 1
         if nin < npar + 3:
-            return CylinderFit(cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False)
+            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
         rms = math.sqrt(ss / sw)
         for a in range(npar):
             for b in range(a):
@@ -1028,7 +1050,7 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
             ax = min(0.5, max(-0.5, ax + scale * delta[3]))
             ay = min(0.5, max(-0.5, ay + scale * delta[4]))
         if not math.isfinite(cx + cy + ax + ay + r):
-            return CylinderFit(cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False)
+            return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
         small = step < 1e-4 and it >= 5  # 0.1 mm: well below the noise
         if it >= 2:
             thr = max(trim_m, 3.0 * rms)
@@ -1065,8 +1087,8 @@ def fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
             zhi = max(zhi, z)
             dsum += math.sqrt(pts[k, 0] ** 2 + pts[k, 1] ** 2)
     if nin == 0:
-        return CylinderFit(cx, cy, ax, ay, r, np.inf, 0, 0.0, 0.0, False)
-    return CylinderFit(cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True)
+        return cx, cy, ax, ay, r, np.inf, 0, 0.0, 0.0, False
+    return cx, cy, ax, ay, r, math.sqrt(ss / sw), nin, zhi - zlo, dsum / nin, True
 
 
 @numba.njit(cache=True, nogil=True)
