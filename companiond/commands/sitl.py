@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 HELP = "fly a SITL scenario: simulated autopilot + vehicle + scene, the real daemon over loopback"
 
@@ -28,15 +29,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--autopilot",
         default=None,
-        metavar="CONNECTION",
-        help="fly against an external SITL autopilot (ArduPilot) at CONNECTION, e.g. "
-        "tcp:127.0.0.1:5760 (see docs/sitl.md)",
+        metavar="ardupilot|CONNECTION",
+        help="fly against ArduPilot's SITL instead of the simulated autopilot: 'ardupilot' starts "
+        "the binary (--ardupilot-bin) itself; a CONNECTION (e.g. tcp:127.0.0.1:5760) uses one "
+        "already running (see docs/sitl.md)",
+    )
+    p.add_argument(
+        "--ardupilot-bin",
+        default=None,
+        metavar="PATH",
+        help="with --autopilot ardupilot: the arducopter SITL binary (default $ARDUPILOT_SITL, "
+        "else ../shared/ardupilot-sitl/arducopter from the project root)",
     )
     p.add_argument(
         "--daemon-connection",
         default=None,
-        help="with --autopilot: the daemon's own connection to it (default: the same host, "
-        "TCP port + 2, ArduPilot SITL's second serial port)",
+        help="with --autopilot CONNECTION: the daemon's own connection to it (default: the same "
+        "host, TCP port + 2, ArduPilot SITL's SERIAL1)",
     )
     p.add_argument("--verbose", action="store_true", help="let the daemon print to the terminal")
 
@@ -60,19 +69,7 @@ def main(args: argparse.Namespace) -> int:
     log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
     try:
         if args.autopilot is not None:
-            from companiond.sim.external import fly_external
-
-            summary, _, _ = asyncio.run(
-                fly_external(
-                    scn,
-                    resolve_scenario(args.scenario),
-                    cfg,
-                    args.autopilot,
-                    args.daemon_connection,
-                    log_dir,
-                    quiet=not args.verbose,
-                )
-            )
+            summary = _fly_ardupilot(args, scn, cfg, log_dir)
         else:
             from companiond.sim.loopback import fly_loopback
 
@@ -99,3 +96,46 @@ def main(args: argparse.Namespace) -> int:
             f"(speedup {summary.get('speedup')})"
         )
     return 0
+
+
+def _fly_ardupilot(args: argparse.Namespace, scn: Any, cfg: Any, log_dir: Any) -> dict[str, Any]:
+    """``--autopilot ardupilot`` (start the SITL binary) or ``--autopilot CONNECTION``."""
+    import asyncio
+
+    from companiond.adapters import console
+    from companiond.errors import UsageError
+    from companiond.sim.external import fly_external
+
+    def progress(text: str) -> None:
+        console.warn("sitl", text)
+
+    if args.autopilot == "ardupilot":
+        from companiond.sim.ardupilot import resolve_binary
+        from companiond.sim.ardupilot_flight import fly_ardupilot_sitl
+
+        if args.daemon_connection is not None:
+            raise UsageError("sitl: --daemon-connection goes with --autopilot CONNECTION only")
+        res = fly_ardupilot_sitl(
+            scn,
+            cfg,
+            log_dir,
+            resolve_binary(args.ardupilot_bin),
+            args.speedup,
+            quiet=not args.verbose,
+            on_progress=progress,
+        )
+    else:
+        if args.ardupilot_bin is not None:
+            raise UsageError("sitl: --ardupilot-bin goes with --autopilot ardupilot only")
+        res = asyncio.run(
+            fly_external(
+                scn,
+                cfg,
+                args.autopilot,
+                args.daemon_connection,
+                log_dir,
+                quiet=not args.verbose,
+                on_progress=progress,
+            )
+        )
+    return res.summary

@@ -1,22 +1,33 @@
-"""``companiond sitl --autopilot CONNECTION``: fly a scenario against an external SITL autopilot.
+"""Fly a scenario against an external SITL autopilot (ArduPilot's), this process as GCS and pilot.
 
-ArduPilot is not shipped; docs/sitl.md says how to start ``sim_vehicle.py`` and which parameters
-to set (FLTMODE1 = 5 LOITER, FLTMODE6 = 4 GUIDED on channel 5, GUID_OPTIONS = 4, SYSID_MYGCS =
-255). This process plays the ground station and the pilot (field-notes, "ArduPilot SITL as a
-peer"):
+``companiond sitl --autopilot CONNECTION`` (one already running) and ``--autopilot ardupilot``
+(one :mod:`companiond.sim.ardupilot` starts) both come here. This process is the ground station
+(sysid 255, component 190) on one port and the pilot, through RC_CHANNELS_OVERRIDE; the real
+daemon (``companiond run``) flies on its own connection with the scene camera source. Everything
+is paced on the autopilot's clock (time_boot_ms of LOCAL_POSITION_NED / SYSTEM_TIME), because
+ArduPilot's own timeouts (GUID_TIMEOUT, RC_OVERRIDE_TIME, arming) run on simulated time.
 
-1. connect to CONNECTION as a GCS (sysid 255, component 190), wait for the autopilot's own
-   HEARTBEAT (autopilot type not INVALID) and ask for LOCAL_POSITION_NED, ATTITUDE and RC_CHANNELS
-   on this port (rates asked on one port do not carry over to another);
-2. start the real daemon (``companiond run``) on its own connection (``--daemon-connection``,
-   default the same host's TCP port + 2) with the scene camera source on the scenario file;
-3. hold the sticks centred and the throttle low by RC_CHANNELS_OVERRIDE, switch to GUIDED, arm
-   (retried: ArduPilot refuses until its EKF has a position, about 40 s of simulated time after
-   boot), take off to the scenario's altitude and fly to its start pose with position targets;
-4. run the scenario's pilot on the autopilot's clock (time_boot_ms, so ``--speedup`` of the
-   SITL works), sending RC_CHANNELS_OVERRIDE (both transmitters' channels and the mode switch)
-   after every LOCAL_POSITION_NED; truth is the position the autopilot reports;
-5. stop the daemon, LAND, write ``<stem>.sim.jsonl`` and return the summary.
+1. :meth:`GcsLink.wait_ready`: the autopilot's own HEARTBEAT (its component, autopilot type not
+   INVALID: ArduPilot forwards other clients' heartbeats), the GCS's streams asked for on this
+   port (rates asked on one port do not carry over), then the EKF as a ground station judges it:
+   EKF_STATUS_REPORT with horizontal absolute position and predicted position and not in
+   constant-position mode (about 40 s of simulated time after boot), and the EKF origin
+   (GPS_GLOBAL_ORIGIN).
+2. :meth:`GcsLink.take_off`: throttle low and sticks centred by override, GUIDED, a plain arm
+   request (never forced: the prearm checks must pass; a refusal is retried with its STATUSTEXT
+   kept for the error), MAV_CMD_NAV_TAKEOFF to the scenario's altitude, each checked by its
+   COMMAND_ACK.
+3. The scene is placed in the autopilot's local frame so that the scenario's start is where the
+   vehicle hovers (:func:`relocate`), and :meth:`GcsLink.go_to` turns it to the start yaw and
+   altitude with a position target until it is settled.
+4. :func:`fly_scenario`: the daemon is started on the relocated scenario, the scenario clock starts
+   when its HEARTBEAT (forwarded by the autopilot) first shows, the pilot runs on every truth
+   sample, and the scenario's wind is played into ArduPilot's SIM_WIND_SPD / SIM_WIND_DIR /
+   SIM_WIND_DIR_Z with PARAM_SET. Truth is the autopilot's own simulated state: SIM_STATE (#108:
+   true position and velocity), else SIMSTATE (#164: true horizontal position, the EKF's height),
+   else LOCAL_POSITION_NED (the EKF itself), converted to the EKF origin's local NED frame.
+5. The daemon is stopped with SIGINT, ``<stem>.sim.jsonl`` is written beside its log and the
+   summary computed as for the loopback path; :meth:`GcsLink.land` lands and waits for the disarm.
 """
 
 from __future__ import annotations
@@ -26,33 +37,88 @@ import contextlib
 import json
 import math
 import os
+import resource
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import asdict
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companiond.config import Config
+from companiond.core.geometry import wrap_pi
 from companiond.core.types import VehicleState
+from companiond.errors import CompaniondError
 from companiond.sim.autopilot import AutopilotParams
 from companiond.sim.loopback import _die_with_parent, _find_log, daemon_config
-from companiond.sim.metrics import summarize_logs
-from companiond.sim.pilots import PilotFn, RcEncoder
+from companiond.sim.metrics import read_jsonl, sim_state_record, summarize_logs
+from companiond.sim.pilots import PilotInput, RcEncoder, Segment
 from companiond.sim.scenario import Scenario
-from companiond.sim.vehicle import ContactMonitor, horizontal_range_m
+from companiond.sim.scene import Scene
+from companiond.sim.vehicle import ContactMonitor, Wind, horizontal_range_m
 
 GCS_SYSID = 255
-GCS_COMPID = 190
-ARM_TIMEOUT_S = 180.0  # of autopilot time
-FORCE_ARM_MAGIC = 0.0  # a plain arm request (ArduPilot's 21196 would skip its checks: never)
+GCS_COMPID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # 190
+
+# limits, in seconds of AUTOPILOT time unless named _WALL_
+EKF_TIMEOUT_S = 300.0  # ArduPilot needs ~40 s; a real GPS can take minutes
+ARM_TIMEOUT_S = 60.0
+TAKEOFF_TIMEOUT_S = 90.0
+GO_TO_TIMEOUT_S = 120.0
+LAND_TIMEOUT_S = 180.0
+COMMAND_RETRY_S = 1.0
+SETTLED_FOR_S = 1.0
+RC_PERIOD_S = 0.05  # RC_CHANNELS_OVERRIDE at 20 Hz at least (RC_OVERRIDE_TIME is 3 s)
+HEARTBEAT_PERIOD_S = 1.0  # the GCS's own HEARTBEAT, as a ground station sends it
+TARGET_PERIOD_S = 0.1
+WIND_PERIOD_S = 0.1  # SIM_WIND_* updated 10 times a simulated second (gusts last 1-3 s)
+WIND_TOLERANCE = {"SIM_WIND_SPD": 0.02, "SIM_WIND_DIR": 0.5, "SIM_WIND_DIR_Z": 0.5}
+SILENCE_WALL_S = 15.0  # no timed telemetry this long (wall): the autopilot is gone
+DAEMON_START_WALL_S = 90.0
+DAEMON_STOP_WALL_S = 20.0
+
+PREFLIGHT_RATES_HZ = {
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    mavlink2.MAVLINK_MSG_ID_SIM_STATE: 10.0,
+    mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: 5.0,
+    mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 2.0,
+}
+# truth and pilot at 25 Hz: SIM_STATE has no timestamp, LOCAL_POSITION_NED at the same rate shares
+# its stream bucket (sent in the same scheduler pass) and supplies time_boot_ms
+FLIGHT_RATES_HZ = {
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 25.0,
+    mavlink2.MAVLINK_MSG_ID_SIM_STATE: 25.0,
+    mavlink2.MAVLINK_MSG_ID_SYSTEM_TIME: 5.0,
+    mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 2.0,
+}
+
+EKF_READY = mavlink2.EKF_POS_HORIZ_ABS | mavlink2.EKF_PRED_POS_HORIZ_ABS
+# a position target with yaw: velocity, acceleration and yaw rate ignored
+POSITION_YAW_MASK = (
+    mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
+# ArduPilot's Location scaling: metres per 1e-7 degree of latitude (LOCATION_SCALING_FACTOR)
+M_PER_DEG_E7 = 0.011131884502145034
+
+
+class AutopilotTimeout(CompaniondError):
+    """The external autopilot did not do what was asked within the limit (autopilot time)."""
 
 
 def default_daemon_connection(connection: str) -> str:
-    """tcp:HOST:5760 -> tcp:HOST:5762 (ArduPilot SITL's SERIAL2); others need it given."""
+    """tcp:HOST:5760 -> tcp:HOST:5762 (ArduPilot SITL's SERIAL1); others need it given."""
     if connection.startswith("tcp:"):
         host, _, port = connection[4:].rpartition(":")
         if port.isdigit():
@@ -60,245 +126,888 @@ def default_daemon_connection(connection: str) -> str:
     raise ValueError(f"--daemon-connection is required with --autopilot {connection}")
 
 
-class GcsLink:
-    """The GCS side: the newest state the autopilot reports, on the autopilot's clock."""
+# --- the scenario in the autopilot's frame ------------------------------------------------------
 
-    def __init__(self, connection: str, target_system: int = 1, target_component: int = 1) -> None:
+
+def shift_scene(scene: Scene, dn: float, de: float) -> Scene:
+    """The scene moved by (dn, de) metres north/east (crossarm and wires follow their pole)."""
+
+    def mv(p: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (p[0] + dn, p[1] + de, p[2])
+
+    return replace(
+        scene,
+        pole=None
+        if scene.pole is None
+        else replace(scene.pole, base_ned_m=mv(scene.pole.base_ned_m)),
+        walls=tuple(replace(w, centre_ned_m=mv(w.centre_ned_m)) for w in scene.walls),
+        extra_poles=tuple(replace(p, base_ned_m=mv(p.base_ned_m)) for p in scene.extra_poles),
+        blobs=tuple(replace(b, centre_ned_m=mv(b.centre_ned_m)) for b in scene.blobs),
+    )
+
+
+def relocate(scn: Scenario, start_ne_m: tuple[float, float]) -> Scenario:
+    """The scenario translated so that its start lies at ``start_ne_m`` (north, east) of the
+    autopilot's local frame; heights stay (the ground is the frame's down = 0)."""
+    dn, de = start_ne_m[0] - scn.start_ned_m[0], start_ne_m[1] - scn.start_ned_m[1]
+    s = scn.start_ned_m
+    return replace(
+        scn, scene=shift_scene(scn.scene, dn, de), start_ned_m=(s[0] + dn, s[1] + de, s[2])
+    )
+
+
+def _plain(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    return x
+
+
+def scenario_to_dict(scn: Scenario) -> dict[str, Any]:
+    """A scenario as the YAML mapping :func:`companiond.sim.scenario.scenario_from_dict` reads
+    (every field explicit), so the daemon's scene camera source can load a generated or
+    relocated scenario from a file."""
+    pilot = dict(scn.pilot)
+    if pilot.get("kind", "script") == "script":
+        segs: tuple[Segment, ...] = pilot["segments"]
+        pilot = {
+            "kind": "script",
+            "segments": [
+                {
+                    "duration_s": s.duration_s,
+                    **{f.name: getattr(s.sticks, f.name) for f in fields(PilotInput)},
+                }
+                for s in segs
+            ],
+        }
+    wind = asdict(scn.wind)
+    wind["gusts"] = [{"t_s": t, "vel_ned_m_s": list(v), "duration_s": d} for t, v, d in scn.gusts]
+    sensor = asdict(scn.sensor)
+    sensor["dropouts"] = [asdict(d) for d in scn.sensor.dropouts]
+    return _plain(
+        {
+            "name": scn.name,
+            "description": scn.description,
+            "duration_s": scn.duration_s,
+            "scene": asdict(scn.scene),
+            "vehicle": {"preset": "paper_sim", **asdict(scn.vehicle)},
+            "start": {"ned_m": list(scn.start_ned_m), "yaw_deg": math.degrees(scn.start_yaw_rad)},
+            "wind": wind,
+            "sensor": sensor,
+            "link_delay_s": scn.link_delay_s,
+            "control": dict(scn.control),
+            "pilot": pilot,
+            "seed": scn.seed,
+        }
+    )
+
+
+def wind_params(w_ned_m_s: tuple[float, float, float]) -> dict[str, float]:
+    """ArduPilot's SIM_WIND_SPD (m/s), SIM_WIND_DIR (deg, where the wind comes FROM, 0 = north)
+    and SIM_WIND_DIR_Z (deg, up positive: the air's velocity is -(cos DIR cos Z, sin DIR cos Z,
+    sin Z) * SPD in NED, libraries/SITL/SIM_Aircraft.cpp update_wind) for an air velocity."""
+    n, e, d = w_ned_m_s
+    speed = math.sqrt(n * n + e * e + d * d)
+    if speed < 1e-6:
+        return {"SIM_WIND_SPD": 0.0, "SIM_WIND_DIR": 0.0, "SIM_WIND_DIR_Z": 0.0}
+    return {
+        "SIM_WIND_SPD": speed,
+        "SIM_WIND_DIR": math.degrees(math.atan2(-e, -n)) % 360.0,
+        "SIM_WIND_DIR_Z": math.degrees(math.asin(max(-1.0, min(1.0, -d / speed)))),
+    }
+
+
+# --- the ground station -------------------------------------------------------------------------
+
+
+@dataclass
+class Truth:
+    """The simulator's true state in the autopilot's local frame (``sim_state_record`` reads
+    ``pos``, ``vel``, ``yaw_rad``)."""
+
+    time_s: float
+    pos: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    yaw_rate_rad_s: float
+
+    def state(self) -> VehicleState:
+        """As the pilots read it."""
+        return VehicleState(
+            self.time_s, *self.pos, *self.vel, self.roll_rad, self.pitch_rad, self.yaw_rad,
+            self.yaw_rate_rad_s,
+        )  # fmt: skip
+
+
+class GcsLink:
+    """The ground station on one autopilot port: the newest state on the autopilot's clock, the
+    pilot's RC frame kept alive by override, and the GCS procedures (module docstring)."""
+
+    def __init__(
+        self,
+        connection: str,
+        target_system: int = 1,
+        target_component: int = 1,
+        companion_component: int = mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER,
+    ) -> None:
         from companiond.adapters.mavlink.endpoint import MavlinkEndpoint
 
+        self.connection = connection
         self.target = (target_system, target_component)
+        self.companion_component = companion_component
         self.endpoint = MavlinkEndpoint(connection, GCS_SYSID, GCS_COMPID, self._on)
         self.time_boot_s: float | None = None
         self.custom_mode: int | None = None
         self.armed = False
+        self.system_status: int | None = None
+        self.ekf_flags: int | None = None
         self.att: tuple[float, float, float, float] | None = None
         self.pos: tuple[float, float, float, float, float, float] | None = None
-        self.position_event = asyncio.Event()
-        self.acks: list[tuple[int, int]] = []
-        self.texts: list[str] = []
+        self.origin: tuple[int, int, float] | None = None  # lat, lon (degE7), alt (m AMSL)
+        self.truth: Truth | None = None
+        self.truth_kind: str | None = None  # SIM_STATE, SIMSTATE or LOCAL_POSITION_NED
+        self.seen: set[str] = set()
+        self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, time)
+        self.texts: list[tuple[float, str]] = []
+        self.params: dict[str, float] = {}
+        self.companion_heartbeat_s: float | None = None
+        self.rc_frame: list[int] | None = None
+        self._rc_sent_s = -math.inf
+        self.target_pose: tuple[float, float, float, float] | None = None
+        self._target_sent_s = -math.inf
+        self._heartbeat_s = -math.inf
+        self._param_sent: dict[str, float] = {}
+        self.on_truth: Callable[[Truth], None] | None = None
+        self._tick = asyncio.Event()
 
+    # -- receive -------------------------------------------------------------------------------
     def _on(self, msg: Any) -> None:
         if msg.get_srcSystem() != self.target[0]:
             return
         kind = msg.get_type()
+        self.seen.add(kind)
+        timed = False
         if kind == "HEARTBEAT":
-            if msg.get_srcComponent() == self.target[1] and msg.autopilot != 8:  # not INVALID
-                self.custom_mode = int(msg.custom_mode)
-                self.armed = bool(msg.base_mode & 128)
-        elif kind == "ATTITUDE":
+            if msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+                # another client the autopilot forwards: our daemon once it is up
+                if (
+                    msg.get_srcComponent() == self.companion_component
+                    and self.companion_heartbeat_s is None
+                ):
+                    self.companion_heartbeat_s = self.time_boot_s
+                return
+            if msg.get_srcComponent() != self.target[1]:
+                return
+            self.custom_mode = int(msg.custom_mode)
+            self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.system_status = int(msg.system_status)
+        elif msg.get_srcComponent() != self.target[1]:
+            return
+        elif kind in ("SYSTEM_TIME", "ATTITUDE", "LOCAL_POSITION_NED"):
             self.time_boot_s = msg.time_boot_ms / 1000.0
-            self.att = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
-        elif kind == "LOCAL_POSITION_NED":
-            self.time_boot_s = msg.time_boot_ms / 1000.0
-            self.pos = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            self.position_event.set()
+            timed = True
+            if kind == "ATTITUDE":
+                self.att = (msg.roll, msg.pitch, msg.yaw, msg.yawspeed)
+            elif kind == "LOCAL_POSITION_NED":
+                self.pos = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+                if self.truth_kind in (None, "LOCAL_POSITION_NED"):
+                    self._truth_from_local()
+        elif kind == "SIM_STATE":
+            self._truth_from_sim_state(msg)
+        elif kind == "SIMSTATE":
+            self._truth_from_simstate(msg)
+        elif kind == "EKF_STATUS_REPORT":
+            self.ekf_flags = int(msg.flags)
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            self.origin = (int(msg.latitude), int(msg.longitude), msg.altitude / 1000.0)
         elif kind == "COMMAND_ACK":
-            self.acks.append((int(msg.command), int(msg.result)))
+            self.acks[int(msg.command)] = (int(msg.result), self.time_boot_s or 0.0)
         elif kind == "STATUSTEXT":
-            self.texts.append(str(msg.text))
+            self.texts.append((self.time_boot_s or 0.0, str(msg.text)))
+            del self.texts[:-50]
+        elif kind == "PARAM_VALUE":
+            self.params[str(msg.param_id)] = float(msg.param_value)
+        if timed:
+            self._keep_alive()
+            self._tick.set()
 
-    def state(self) -> VehicleState | None:
-        """The reported pose, or None before both ATTITUDE and LOCAL_POSITION_NED arrived."""
-        if self.pos is None or self.att is None or self.time_boot_s is None:
+    def _ne_from(self, lat_e7: int, lon_e7: int) -> tuple[float, float] | None:
+        """North/east of a location from the EKF origin (ArduPilot's Location::get_distance_NE:
+        flat earth, longitude scaled by the cosine of the mean latitude)."""
+        if self.origin is None:
             return None
-        p, a = self.pos, self.att
-        return VehicleState(self.time_boot_s, p[0], p[1], p[2], p[3], p[4], p[5], *a)
+        lat0, lon0, _ = self.origin
+        scale = max(0.01, math.cos(math.radians((lat0 + lat_e7) * 0.5e-7)))
+        return (lat_e7 - lat0) * M_PER_DEG_E7, (lon_e7 - lon0) * M_PER_DEG_E7 * scale
 
+    def _emit_truth(self, kind: str, truth: Truth) -> None:
+        if self.truth_kind is None or kind == self.truth_kind or self._better(kind):
+            self.truth_kind = kind
+            self.truth = truth
+            if self.on_truth is not None:
+                self.on_truth(truth)
+
+    def _better(self, kind: str) -> bool:
+        order = ("SIM_STATE", "SIMSTATE", "LOCAL_POSITION_NED")
+        return self.truth_kind is not None and order.index(kind) < order.index(self.truth_kind)
+
+    def _truth_from_sim_state(self, msg: Any) -> None:
+        if self.time_boot_s is None or self.origin is None:
+            return
+        lat = getattr(msg, "lat_int", 0) or round(msg.lat * 1e7)
+        lon = getattr(msg, "lon_int", 0) or round(msg.lon * 1e7)
+        ne = self._ne_from(int(lat), int(lon))
+        assert ne is not None
+        down = -(float(msg.alt) - self.origin[2])
+        self._emit_truth(
+            "SIM_STATE",
+            Truth(
+                self.time_boot_s, (ne[0], ne[1], down), (msg.vn, msg.ve, msg.vd),
+                msg.roll, msg.pitch, wrap_pi(msg.yaw), msg.zgyro,
+            ),
+        )  # fmt: skip
+
+    def _truth_from_simstate(self, msg: Any) -> None:
+        if self.time_boot_s is None or self.origin is None or self.pos is None:
+            return
+        ne = self._ne_from(int(msg.lat), int(msg.lng))
+        assert ne is not None
+        p = self.pos  # no true height or velocity in SIMSTATE: the EKF's
+        self._emit_truth(
+            "SIMSTATE",
+            Truth(
+                self.time_boot_s, (ne[0], ne[1], p[2]), (p[3], p[4], p[5]),
+                msg.roll, msg.pitch, wrap_pi(msg.yaw), msg.zgyro,
+            ),
+        )  # fmt: skip
+
+    def _truth_from_local(self) -> None:
+        if self.pos is None or self.time_boot_s is None:
+            return
+        p = self.pos
+        r, pt, y, yr = self.att if self.att is not None else (0.0, 0.0, 0.0, 0.0)
+        self._emit_truth("LOCAL_POSITION_NED", Truth(self.time_boot_s, p[:3], p[3:], r, pt, y, yr))
+
+    # -- send ----------------------------------------------------------------------------------
     def command(self, command: int, *params: float) -> None:
-        """COMMAND_LONG to the autopilot."""
+        """COMMAND_LONG to the autopilot (its COMMAND_ACK lands in :attr:`acks`)."""
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.acks.pop(command, None)
         self.endpoint.mav.command_long_send(*self.target, command, 0, *p)
 
-    def request_streams(self, hz: float = 20.0) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for what the GCS needs, on this port."""
-        for msg_id in (32, 30, 65):  # LOCAL_POSITION_NED, ATTITUDE, RC_CHANNELS
-            self.command(511, float(msg_id), 1.0e6 / hz)
+    def request_streams(self, rates_hz: Mapping[int, float]) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for each message, on this port."""
+        for msg_id, hz in rates_hz.items():
+            self.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1.0e6 / hz)
 
-    def override(self, channels: list[int]) -> None:
-        """RC_CHANNELS_OVERRIDE with 18 channels (0 = release)."""
-        ch = (list(channels) + [0] * 18)[:18]
-        self.endpoint.mav.rc_channels_override_send(*self.target, *ch)
+    def set_rc(self, channels: list[int] | None) -> None:
+        """The pilot's receiver frame (18 channels), re-sent as RC_CHANNELS_OVERRIDE at least
+        every :data:`RC_PERIOD_S` of autopilot time; None stops the overrides (radio lost)."""
+        changed = channels != self.rc_frame
+        self.rc_frame = None if channels is None else list(channels)
+        if changed:
+            self._rc_sent_s = -math.inf
+            self._keep_alive()
 
-    def position_target(self, n: float, e: float, d: float, yaw: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED with position and yaw (type_mask 0x09F8)."""
-        self.endpoint.mav.set_position_target_local_ned_send(
-            0, *self.target, 1, 0x09F8, n, e, d, 0, 0, 0, 0, 0, 0, yaw, 0
+    def set_target(self, n: float, e: float, d: float, yaw_rad: float | None) -> None:
+        """A GUIDED position target (with yaw), re-sent every :data:`TARGET_PERIOD_S`; a yaw of
+        None clears it."""
+        self.target_pose = None if yaw_rad is None else (n, e, d, yaw_rad)
+        self._target_sent_s = -math.inf
+        self._keep_alive()
+
+    def _keep_alive(self) -> None:
+        t = self.time_boot_s if self.time_boot_s is not None else 0.0
+        if t - self._heartbeat_s >= HEARTBEAT_PERIOD_S:
+            with contextlib.suppress(OSError):
+                self.endpoint.mav.heartbeat_send(
+                    mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                    mavlink2.MAV_STATE_ACTIVE,
+                )  # fmt: skip
+            self._heartbeat_s = t
+        if self.rc_frame is not None and t - self._rc_sent_s >= RC_PERIOD_S:
+            ch = (self.rc_frame + [0] * 18)[:18]
+            with contextlib.suppress(OSError):
+                self.endpoint.mav.rc_channels_override_send(*self.target, *ch)
+            self._rc_sent_s = t
+        if self.target_pose is not None and t - self._target_sent_s >= TARGET_PERIOD_S:
+            n, e, d, yaw = self.target_pose
+            with contextlib.suppress(OSError):
+                self.endpoint.mav.set_position_target_local_ned_send(
+                    0, *self.target, mavlink2.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK,
+                    n, e, d, 0, 0, 0, 0, 0, 0, yaw, 0,
+                )  # fmt: skip
+            self._target_sent_s = t
+
+    def send_param(self, name: str, value: float, tolerance: float | None = None) -> None:
+        """PARAM_SET (fire and forget; the PARAM_VALUE echo updates :attr:`params`); with a
+        ``tolerance``, skipped while the last value sent is within it."""
+        last = self._param_sent.get(name)
+        if tolerance is not None and last is not None and abs(last - value) <= tolerance:
+            return
+        self._param_sent[name] = value
+        self.endpoint.mav.param_set_send(
+            *self.target, name.encode(), float(value), mavlink2.MAV_PARAM_TYPE_REAL32
         )
 
+    # -- waiting on the autopilot's clock ------------------------------------------------------
+    async def start(self) -> None:
+        """Open the link."""
+        await self.endpoint.start()
 
-async def play_pilot(
+    async def close(self) -> None:
+        """Close the link."""
+        await self.endpoint.close()
+
+    async def _next_tick(self) -> None:
+        self._tick.clear()
+        try:
+            await asyncio.wait_for(self._tick.wait(), SILENCE_WALL_S)
+        except TimeoutError:
+            raise AutopilotTimeout(
+                f"no telemetry from the autopilot at {self.connection} for {SILENCE_WALL_S:g} s "
+                "of wall time"
+            ) from None
+
+    def _recent_texts(self, since: float | None = None) -> str:
+        txt = [t for s, t in self.texts if since is None or s >= since]
+        return "; ".join(txt[-4:]) or "no STATUSTEXT"
+
+    async def until(
+        self,
+        cond: Callable[[], bool],
+        timeout_s: float,
+        what: str,
+        each: Callable[[], None] | None = None,
+    ) -> None:
+        """Wait, message by message, until ``cond()``; :class:`AutopilotTimeout` after
+        ``timeout_s`` of autopilot time. ``each()`` runs on every timed message first."""
+        t0 = self.time_boot_s
+        while True:
+            if each is not None:
+                each()
+            if cond():
+                return
+            if self.time_boot_s is not None:
+                if t0 is None:
+                    t0 = self.time_boot_s
+                elif self.time_boot_s - t0 > timeout_s:
+                    raise AutopilotTimeout(
+                        f"external autopilot: timed out waiting for {what} "
+                        f"({timeout_s:g} s of autopilot time; it said: {self._recent_texts(t0)})"
+                    )
+            await self._next_tick()
+
+    async def command_ack(
+        self, command: int, *params: float, timeout_s: float = 10.0, what: str = ""
+    ) -> int:
+        """Send a command (again every :data:`COMMAND_RETRY_S`) until its COMMAND_ACK; returns
+        the MAV_RESULT."""
+        last = [-math.inf]
+
+        def resend() -> None:
+            t = self.time_boot_s or 0.0
+            if t - last[0] >= COMMAND_RETRY_S:
+                self.command(command, *params)
+                last[0] = t
+
+        await self.until(
+            lambda: command in self.acks, timeout_s, what or f"COMMAND_ACK {command}", resend
+        )
+        return self.acks[command][0]
+
+    async def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> None:
+        """PARAM_SET until the PARAM_VALUE echo carries the value."""
+        self.params.pop(name, None)
+        last = [-math.inf]
+
+        def resend() -> None:
+            t = self.time_boot_s or 0.0
+            if t - last[0] >= COMMAND_RETRY_S:
+                self.send_param(name, value)
+                last[0] = t
+
+        await self.until(
+            lambda: (
+                name in self.params
+                and abs(self.params[name] - value) <= 1e-3 * max(1.0, abs(value))
+            ),
+            timeout_s,
+            f"parameter {name} = {value:g}",
+            resend,
+        )
+
+    # -- the procedures ------------------------------------------------------------------------
+    async def wait_ready(self, ekf: bool = True) -> None:
+        """Autopilot heartbeat, streams, EKF position and origin (module docstring, step 1)."""
+        # SYSTEM_TIME is asked for before the first clock exists: wait on the heartbeat in wall
+        # time, the only clock there is yet
+        deadline = time.monotonic() + SILENCE_WALL_S
+        while self.custom_mode is None:
+            if time.monotonic() > deadline:
+                raise AutopilotTimeout(
+                    f"no HEARTBEAT from the autopilot at {self.connection} "
+                    f"(system {self.target[0]}, component {self.target[1]})"
+                )
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._tick.wait(), 0.2)
+            if self.time_boot_s is None:
+                self.request_streams(PREFLIGHT_RATES_HZ)
+        self.request_streams(PREFLIGHT_RATES_HZ)
+        await self.until(lambda: self.time_boot_s is not None, 30.0, "SYSTEM_TIME")
+        if ekf:
+            await self.until(
+                self.ekf_ready, EKF_TIMEOUT_S, "the EKF's position (EKF_STATUS_REPORT)"
+            )
+        await self.request_origin()
+
+    def ekf_ready(self) -> bool:
+        """As a GCS judges it: absolute horizontal position now and predicted, not constant-pos."""
+        f = self.ekf_flags
+        return f is not None and f & EKF_READY == EKF_READY and not f & mavlink2.EKF_CONST_POS_MODE
+
+    async def request_origin(self) -> None:
+        """GPS_GLOBAL_ORIGIN (the local frame's origin, for the truth) and a first truth sample."""
+        last = [-math.inf]
+
+        def ask() -> None:
+            t = self.time_boot_s or 0.0
+            if self.origin is None and t - last[0] >= COMMAND_RETRY_S:
+                self.command(
+                    mavlink2.MAV_CMD_REQUEST_MESSAGE,
+                    float(mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
+                )
+                last[0] = t
+
+        if "LOCAL_POSITION_NED" in self.seen or self.pos is not None:
+            await self.until(lambda: self.origin is not None, 30.0, "GPS_GLOBAL_ORIGIN", ask)
+        await self.until(lambda: self.truth is not None, 30.0, "a truth sample")
+
+    async def set_mode(self, custom_mode: int, name: str) -> None:
+        """MAV_CMD_DO_SET_MODE, checked by COMMAND_ACK and by the heartbeat."""
+        res = await self.command_ack(
+            mavlink2.MAV_CMD_DO_SET_MODE,
+            float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float(custom_mode),
+            what=f"mode {name}",
+        )
+        if res != mavlink2.MAV_RESULT_ACCEPTED:
+            raise AutopilotTimeout(
+                f"external autopilot refused mode {name} (MAV_RESULT {res}): {self._recent_texts()}"
+            )
+        await self.until(lambda: self.custom_mode == custom_mode, 10.0, f"mode {name}")
+
+    async def arm(self, ground_frame: list[int]) -> None:
+        """A plain arm request (never forced), repeated while the prearm checks refuse."""
+        self.set_rc(ground_frame)
+        t0 = self.time_boot_s or 0.0
+        last = [-math.inf]
+
+        def ask() -> None:
+            t = self.time_boot_s or 0.0
+            if not self.armed and t - last[0] >= COMMAND_RETRY_S:
+                # param2 = 0: no force (21196 would skip the prearm checks)
+                self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0)
+                last[0] = t
+
+        try:
+            await self.until(lambda: self.armed, ARM_TIMEOUT_S, "arming", ask)
+        except AutopilotTimeout:
+            raise AutopilotTimeout(
+                f"external autopilot refused to arm: {self._recent_texts(t0)}"
+            ) from None
+
+    async def take_off(
+        self, altitude_m: float, ground_frame: list[int], air_frame: list[int]
+    ) -> None:
+        """GUIDED, arm, MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above the origin (step 2)."""
+        self.set_rc(ground_frame)
+        await self.set_mode(mavlink2.COPTER_MODE_GUIDED, "GUIDED")
+        await self.arm(ground_frame)
+        res = await self.command_ack(
+            mavlink2.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, altitude_m, what="takeoff"
+        )
+        if res != mavlink2.MAV_RESULT_ACCEPTED:
+            raise AutopilotTimeout(
+                f"external autopilot refused the takeoff (MAV_RESULT {res}): {self._recent_texts()}"
+            )
+        self.set_rc(air_frame)  # throttle centred: ready for LOITER
+        await self.until(
+            lambda: self.truth is not None and self.truth.pos[2] < -altitude_m + 0.5,
+            TAKEOFF_TIMEOUT_S,
+            f"the takeoff to {altitude_m:.1f} m",
+        )
+
+    def settled(self, n: float, e: float, d: float, yaw: float, tol_m: float = 0.15) -> bool:
+        """At (n, e, d, yaw) within ``tol_m`` / 3 deg and nearly at rest."""
+        tr = self.truth
+        if tr is None:
+            return False
+        p, v = tr.pos, tr.vel
+        return (
+            math.hypot(p[0] - n, p[1] - e) < tol_m
+            and abs(p[2] - d) < tol_m
+            and abs(wrap_pi(tr.yaw_rad - yaw)) < math.radians(3.0)
+            and math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) < 0.15
+        )
+
+    async def go_to(self, n: float, e: float, d: float, yaw: float) -> None:
+        """GUIDED position target until settled there for :data:`SETTLED_FOR_S` (step 3)."""
+        if self.custom_mode != mavlink2.COPTER_MODE_GUIDED:
+            await self.set_mode(mavlink2.COPTER_MODE_GUIDED, "GUIDED")
+        self.set_target(n, e, d, yaw)
+        since = [math.inf]
+
+        def held() -> bool:
+            t = self.time_boot_s or 0.0
+            if not self.settled(n, e, d, yaw):
+                since[0] = math.inf
+                return False
+            since[0] = min(since[0], t)
+            return t - since[0] >= SETTLED_FOR_S
+
+        await self.until(held, GO_TO_TIMEOUT_S, f"the start pose ({n:.1f}, {e:.1f}, {d:.1f})")
+
+    async def land(self, ground_frame: list[int]) -> None:
+        """LAND and wait for the disarm (ArduPilot disarms itself once landed)."""
+        self.set_target(0, 0, 0, None)
+        self.set_rc(ground_frame)
+        if self.armed:
+            await self.set_mode(mavlink2.COPTER_MODE_LAND, "LAND")
+            await self.until(lambda: not self.armed, LAND_TIMEOUT_S, "landing and disarm")
+
+
+# --- one scenario flown by the daemon -----------------------------------------------------------
+
+
+def hover_frames(enc: RcEncoder, params: AutopilotParams) -> tuple[list[int], list[int]]:
+    """(on the ground: throttle low for arming; in the air: throttle centred), both with the
+    flight-mode switch at GUIDED and the inspect switch off."""
+    air = enc.channels(PilotInput(inspect=True))
+    assert air is not None
+    insp = enc.rc.inspect_switch
+    if insp is not None:
+        air[insp.channel - 1] = 1000
+    # the master transmitter's sticks centred (the inspect frame carries the secondary's)
+    for ch in params.rcmap:
+        air[ch - 1] = 1500
+    ground = list(air)
+    ground[params.rcmap[2] - 1] = 1000  # ArduPilot refuses to arm with the throttle up
+    return ground, air
+
+
+@dataclass
+class FlightResult:
+    """What :func:`fly_scenario` returns."""
+
+    summary: dict[str, Any]
+    daemon_log: Path
+    sim_log: Path
+
+
+async def fly_scenario(
     gcs: GcsLink,
-    pilot: PilotFn,
-    enc: RcEncoder,
-    duration_s: float,
-    on_sample: Any = None,
-    wall_timeout_s: float = 3600.0,
-) -> float:
-    """Run the pilot on the autopilot's clock: after every LOCAL_POSITION_NED, the pilot's sticks at
-    (time_boot_s - start) go out as RC_CHANNELS_OVERRIDE. Returns the scenario time reached."""
-    t_start: float | None = None
-    deadline = time.monotonic() + wall_timeout_s
-    t_rel = 0.0
-    while t_rel < duration_s:
-        gcs.position_event.clear()
-        with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(gcs.position_event.wait(), 1.0)
-        if time.monotonic() > deadline:
-            raise RuntimeError("the autopilot's clock stopped advancing")
-        v = gcs.state()
-        if v is None:
-            continue
-        if t_start is None:
-            t_start = v.time_s
-        t_rel = v.time_s - t_start
+    scn: Scenario,
+    cfg: Config,
+    daemon_connection: str,
+    log_dir: Path,
+    *,
+    quiet: bool = True,
+    ap_params: AutopilotParams | None = None,
+    mode_label: str = "external",
+    play_wind: bool = True,
+    autopilot_cpu_s: Callable[[], float | None] | None = None,
+) -> FlightResult:
+    """Fly ``scn`` (already placed in the autopilot's frame, the vehicle hovering at its start in
+    GUIDED) with the real daemon; return the summary and the two logs (module docstring, 4-5)."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    params = ap_params or AutopilotParams()
+    enc = RcEncoder(cfg.rc, params)
+    _, air = hover_frames(enc, params)
+    gcs.set_rc(air)
+    gcs.request_streams(FLIGHT_RATES_HZ)
+    tag = f"{os.getpid()}-{int(time.monotonic() * 1000) % 100000}"
+    scn_path = log_dir / f".sitl-ext-{tag}.scenario.yaml"
+    cfg_path = log_dir / f".sitl-ext-{tag}.yaml"
+    err_path = log_dir / f".sitl-ext-{tag}.stderr"
+    scn_path.write_text(yaml.safe_dump(scenario_to_dict(scn), sort_keys=False), encoding="utf-8")
+    d = daemon_config(scn, cfg, daemon_connection, scn_path, log_dir)
+    cfg_path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+
+    r_z = cfg.control.protection_radius_m
+    pilot = scn.make_pilot(r_z)
+    contacts = ContactMonitor(scn.scene, scn.vehicle.radius_m)
+    pole_r = scn.scene.pole.radius_m if scn.scene.pole is not None else None
+    wind = Wind(scn.wind, np.random.default_rng(scn.seed + 1))
+    for t_g, vec, dur in scn.gusts:
+        wind.add_gust(t_g, vec, dur)
+    sim: list[dict[str, Any]] = []
+    ekf_err: list[float] = []
+    state: dict[str, Any] = {"t0": None, "t_rel": 0.0, "radio": True, "wind_s": -math.inf}
+    gcs.companion_heartbeat_s = None
+
+    def on_truth(tr: Truth) -> None:
+        t0 = state["t0"]
+        if t0 is None:
+            return
+        t_rel = tr.time_s - t0
+        state["t_rel"] = t_rel
+        v = tr.state()
         ch = enc.channels(pilot(t_rel, v))
-        if ch is not None:
-            gcs.override(ch)
-        if on_sample is not None:
-            on_sample(v)
-    return t_rel
+        if (ch is None) == state["radio"]:
+            # the pilot's radio drops out / comes back: the receiver loses the transmitter
+            state["radio"] = ch is not None
+            gcs.send_param("SIM_RC_FAIL", 0.0 if ch is not None else 1.0)
+        gcs.set_rc(ch)
+        if play_wind and t_rel - state["wind_s"] >= WIND_PERIOD_S:
+            dt = WIND_PERIOD_S if state["wind_s"] > -math.inf else 0.0
+            state["wind_s"] = t_rel
+            for name, val in wind_params(wind.step(t_rel, dt)).items():
+                gcs.send_param(name, val, WIND_TOLERANCE.get(name, 0.0))
+        for c in contacts.check(tr.time_s, tr.pos):
+            sim.append(
+                {"event": "contact", "t": round(c.time_s, 4), "object": c.object, "depth_m": 0.0}
+            )
+        rq = horizontal_range_m(scn.scene, tr.pos)
+        sim.append(
+            sim_state_record(tr.time_s, tr, rq, pole_r, scn.vehicle.radius_m, gcs.custom_mode or 0)
+        )
+        if gcs.pos is not None and gcs.truth_kind != "LOCAL_POSITION_NED":
+            ekf_err.append(math.hypot(gcs.pos[0] - tr.pos[0], gcs.pos[1] - tr.pos[1]))
+
+    t_wall0 = time.time()
+    err_file = open(err_path, "wb") if quiet else None  # noqa: SIM115 - closed in finally
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "companiond", "run", "--config", str(cfg_path)],
+        stdout=subprocess.DEVNULL if quiet else None,
+        stderr=err_file,
+        preexec_fn=_die_with_parent,
+    )
+    wall_flight = 0.0
+    daemon_start = 0.0
+    t_popen = time.monotonic()
+    cpu0 = _cpu(autopilot_cpu_s)
+    try:
+        # the daemon's first HEARTBEAT (forwarded by the autopilot) starts the scenario clock:
+        # the daemon asks for its streams at the same moment, and its camera source times the
+        # dropout bursts from the first pose it receives
+        deadline = time.monotonic() + DAEMON_START_WALL_S
+        while gcs.companion_heartbeat_s is None:
+            if proc.poll() is not None:
+                err = err_path.read_text(errors="replace") if err_file is not None else ""
+                raise CompaniondError(f"the daemon exited with {proc.returncode}: {err[-2000:]}")
+            if time.monotonic() > deadline:
+                raise CompaniondError(
+                    f"the daemon did not connect to {daemon_connection} within "
+                    f"{DAEMON_START_WALL_S:g} s"
+                )
+            await gcs._next_tick()
+        daemon_start = time.monotonic() - t_popen
+        gcs.set_target(0, 0, 0, None)  # the pilot flies from here (LOITER, then Inspect)
+        state["t0"] = gcs.time_boot_s
+        gcs.on_truth = on_truth
+        wall_start = time.monotonic()
+        await gcs.until(
+            lambda: state["t_rel"] >= scn.duration_s,
+            scn.duration_s + 30.0,
+            f"the end of the scenario ({scn.duration_s:g} s)",
+        )
+        wall_flight = time.monotonic() - wall_start
+    finally:
+        gcs.on_truth = None
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                await asyncio.to_thread(proc.wait, DAEMON_STOP_WALL_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        if err_file is not None:
+            err_file.close()
+        cpu1 = _cpu(autopilot_cpu_s)
+        if play_wind:
+            for name, val in wind_params((0.0, 0.0, 0.0)).items():
+                with contextlib.suppress(OSError):
+                    gcs.send_param(name, val)
+        if not state["radio"]:
+            with contextlib.suppress(OSError):
+                gcs.send_param("SIM_RC_FAIL", 0.0)
+        for p in (cfg_path, err_path, scn_path):
+            with contextlib.suppress(OSError):
+                p.unlink()
+    daemon_log = _find_log(log_dir, proc.pid, t_wall0)
+    if daemon_log is None:
+        raise CompaniondError(f"no daemon log for pid {proc.pid} in {log_dir}")
+    sim = [r for r in sim if r["event"] != "contact"]
+    sim.extend(
+        {
+            "event": "contact",
+            "t": round(c.time_s, 4),
+            "object": c.object,
+            "depth_m": round(c.depth_m, 4),
+        }
+        for c in contacts.contacts
+    )
+    head = {
+        "event": "sim_start",
+        "t": state["t0"],
+        "scenario": scn.name,
+        "law": cfg.control.law,
+        "scene": json.loads(json.dumps(asdict(scn.scene))),
+        "vehicle_radius_m": scn.vehicle.radius_m,
+        "protection_radius_m": r_z,
+        "mode": mode_label,
+        "truth": gcs.truth_kind,
+    }
+    sim_log = daemon_log.with_name(daemon_log.name[: -len(".jsonl")] + ".sim.jsonl")
+    with open(sim_log, "w", encoding="utf-8") as fh:
+        for r in [head, *sim]:
+            fh.write(json.dumps(r, separators=(",", ":")) + "\n")
+    max_range = max(c.max_range_m for c in cfg.perception.cameras)
+    summary = summarize_logs(daemon_log, sim_log, max_range_m=max_range)
+    dae = read_jsonl(daemon_log)
+    end = next((r for r in reversed(dae) if r.get("event") == "run_end"), None)
+    summary.update(
+        {
+            "autopilot": mode_label,
+            "truth": gcs.truth_kind,
+            "wall_flight_s": round(wall_flight, 2),
+            "daemon_start_wall_s": round(daemon_start, 2),
+            # CPU seconds of this flight (daemon start-up included): what the cost is made of
+            "cpu_daemon_s": round(cpu1[0] - cpu0[0], 2),
+            "cpu_gcs_s": round(cpu1[1] - cpu0[1], 2),
+            "cpu_autopilot_s": None
+            if cpu1[2] is None or cpu0[2] is None
+            else round(cpu1[2] - cpu0[2], 2),
+            "setpoints_sent": sum(1 for r in dae if r.get("event") == "tick" and r.get("sent")),
+            "ekf_error_p50_m": round(float(np.median(ekf_err)), 4) if ekf_err else None,
+            "ekf_error_max_m": round(max(ekf_err), 4) if ekf_err else None,
+            "daemon_exit": proc.returncode,
+            "daemon_clean_end": end is not None,
+            "daemon_log": str(daemon_log),
+            "sim_log": str(sim_log),
+        }
+    )
+    t_end = sim[-1]["t"] if sim else state["t0"]
+    with open(sim_log, "a", encoding="utf-8") as fh:
+        fh.write(json.dumps({"event": "sim_end", "t": t_end, **summary}) + "\n")
+    return FlightResult(summary, daemon_log, sim_log)
 
 
-async def _until(cond: Any, gcs: GcsLink, timeout_ap_s: float, what: str) -> None:
-    t0 = None
-    while not cond():
-        await asyncio.sleep(0.05)
-        if gcs.time_boot_s is not None:
-            t0 = gcs.time_boot_s if t0 is None else t0
-            if gcs.time_boot_s - t0 > timeout_ap_s:
-                raise RuntimeError(f"external autopilot: timed out waiting for {what}")
+def _cpu(autopilot: Callable[[], float | None] | None) -> tuple[float, float, float | None]:
+    """(children incl. the waited-for daemon, this process, the autopilot) CPU seconds."""
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    return (
+        ch.ru_utime + ch.ru_stime,
+        me.ru_utime + me.ru_stime,
+        autopilot() if autopilot else None,
+    )
+
+
+async def prepare_start(
+    gcs: GcsLink, scn: Scenario, cfg: Config, params: AutopilotParams
+) -> Scenario:
+    """Bring the vehicle (airborne or on the ground) to the scenario's start: take off when it is
+    on the ground, place the scene so that the start is where it hovers, turn and climb to the
+    start pose. Returns the relocated scenario."""
+    enc = RcEncoder(cfg.rc, params)
+    ground, air = hover_frames(enc, params)
+    alt = -scn.start_ned_m[2]
+    if not gcs.armed:
+        await gcs.take_off(alt, ground, air)
+    gcs.set_rc(air)
+    assert gcs.truth is not None
+    here = gcs.truth.pos
+    rel = relocate(scn, (round(here[0], 2), round(here[1], 2)))
+    await gcs.go_to(*rel.start_ned_m, rel.start_yaw_rad)
+    return rel
 
 
 async def fly_external(
     scn: Scenario,
-    scenario_path: Path,
     cfg: Config,
     connection: str,
     daemon_connection: str | None,
     log_dir: Path,
     quiet: bool = True,
     ap_params: AutopilotParams | None = None,
-) -> tuple[dict[str, Any], Path, Path]:
-    """Fly ``scn`` against the autopilot at ``connection`` (see the module docstring)."""
+    speedup: float | None = None,
+    ground_speedup: float | None = None,
+    mode_label: str | None = None,
+    on_progress: Callable[[str], None] | None = None,
+    autopilot_cpu_s: Callable[[], float | None] | None = None,
+) -> FlightResult:
+    """Fly ``scn`` against the autopilot at ``connection`` from wherever it is (on the ground:
+    from a cold start), then land and disarm (module docstring). ArduPilot SITL only: ``speedup``
+    sets SIM_SPEEDUP for the scenario, ``ground_speedup`` for the landing after it. A failure
+    after the takeoff still asks the autopilot to LAND."""
     dconn = daemon_connection or default_daemon_connection(connection)
-    log_dir.mkdir(parents=True, exist_ok=True)
     params = ap_params or AutopilotParams()
-    gcs = GcsLink(connection, cfg.mavlink.target_system, cfg.mavlink.target_component)
-    await gcs.endpoint.start()
+    say = on_progress or (lambda _s: None)
+    m = cfg.mavlink
+    gcs = GcsLink(connection, m.target_system, m.target_component, m.own_component)
+    await gcs.start()
     enc = RcEncoder(cfg.rc, params)
-    from companiond.sim.pilots import PilotInput
-
-    idle = enc.channels(PilotInput())
-    assert idle is not None
-    idle[params.rcmap[2] - 1] = 1000  # throttle low for arming
-    proc: subprocess.Popen[bytes] | None = None
-    cfg_path = log_dir / f".sitl-ext-{os.getpid()}.yaml"
-    t_wall0 = time.time()
-    sim: list[dict[str, Any]] = []
-    contacts = ContactMonitor(scn.scene, scn.vehicle.radius_m)
-    pole_r = scn.scene.pole.radius_m if scn.scene.pole is not None else None
+    ground, _ = hover_frames(enc, params)
+    landed = False
     try:
-        await _until(lambda: gcs.custom_mode is not None, gcs, 1e9, "a HEARTBEAT")
-        gcs.request_streams()
-        await _until(lambda: gcs.state() is not None, gcs, 30.0, "LOCAL_POSITION_NED")
-        d = daemon_config(scn, cfg, dconn, scenario_path, log_dir)
-        cfg_path.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "companiond", "run", "--config", str(cfg_path)],
-            stdout=subprocess.DEVNULL if quiet else None,
-            stderr=subprocess.DEVNULL if quiet else None,
-            preexec_fn=_die_with_parent,
-        )
-        # GUIDED, arm (retried until the EKF is ready), take off, go to the start pose
-        n0, e0, d0 = scn.start_ned_m
-        t_next = -1.0
-        while not gcs.armed:
-            gcs.override(idle)
-            tb = gcs.time_boot_s or 0.0
-            if tb >= t_next:
-                gcs.command(176, 1.0, 4.0)  # MAV_CMD_DO_SET_MODE GUIDED
-                gcs.command(400, 1.0, FORCE_ARM_MAGIC)  # MAV_CMD_COMPONENT_ARM_DISARM
-                t_next = tb + 2.0
-            if tb > ARM_TIMEOUT_S + 60.0:
-                raise RuntimeError(f"external autopilot refused to arm: {gcs.texts[-3:]}")
-            await asyncio.sleep(0.1)
-        gcs.command(22, 0, 0, 0, 0, 0, 0, -d0)  # MAV_CMD_NAV_TAKEOFF to the start altitude
-        await _until(lambda: gcs.pos is not None and gcs.pos[2] < d0 + 0.3, gcs, 60.0, "takeoff")
-        hover = enc.channels(PilotInput(inspect=False))
-        assert hover is not None
-
-        def at_start() -> bool:
-            gcs.position_target(n0, e0, d0, scn.start_yaw_rad)
-            gcs.override([0] * 4 + hover[4:])  # sticks released, switches held
-            p = gcs.pos
-            return p is not None and math.dist(p[:3], (n0, e0, d0)) < 0.3
-
-        await _until(at_start, gcs, 120.0, "the start pose")
-
-        def sample(v: VehicleState) -> None:
-            pos = (v.north_m, v.east_m, v.down_m)
-            contacts.check(v.time_s, pos)
-            rq = horizontal_range_m(scn.scene, pos)
-            sim.append(
-                {
-                    "event": "sim_state",
-                    "t": round(v.time_s, 4),
-                    "pos_ned": [round(x, 4) for x in pos],
-                    "vel_ned": [round(v.vn_m_s, 4), round(v.ve_m_s, 4), round(v.vd_m_s, 4)],
-                    "yaw_rad": round(v.yaw_rad, 5),
-                    "range_true_m": round(rq, 4),
-                    "clearance_m": None
-                    if pole_r is None
-                    else round(rq - pole_r - scn.vehicle.radius_m, 4),
-                    "mode": gcs.custom_mode,
-                }
-            )
-
-        await play_pilot(
-            gcs, scn.make_pilot(cfg.control.protection_radius_m), enc, scn.duration_s, sample
-        )
+        say("waiting for the autopilot and its EKF")
+        await gcs.wait_ready()
+        say(f"EKF ready at {gcs.time_boot_s:.1f} s of autopilot time; taking off")
+        rel = await prepare_start(gcs, scn, cfg, params)
+        if speedup is not None:
+            await gcs.set_param("SIM_SPEEDUP", speedup)
+        say(f"at the start pose ({gcs.time_boot_s:.1f} s); flying {scn.name}")
+        result = await fly_scenario(
+            gcs, rel, cfg, dconn, log_dir, quiet=quiet, ap_params=params,
+            mode_label=mode_label or f"external {connection}", autopilot_cpu_s=autopilot_cpu_s,
+        )  # fmt: skip
+        if ground_speedup is not None:
+            await gcs.set_param("SIM_SPEEDUP", ground_speedup)
+        say("landing")
+        await gcs.land(ground)
+        landed = True
+        result.summary["speedup"] = speedup
+        return result
     finally:
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                await asyncio.to_thread(proc.wait, 20.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        if not landed and gcs.armed:
+            with contextlib.suppress(Exception):
+                gcs.command(
+                    mavlink2.MAV_CMD_DO_SET_MODE,
+                    float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                    float(mavlink2.COPTER_MODE_LAND),
+                )
         with contextlib.suppress(Exception):
-            gcs.command(176, 1.0, 9.0)  # LAND
-            gcs.override([0] * 18)
-        await gcs.endpoint.close()
-        with contextlib.suppress(OSError):
-            cfg_path.unlink()
-    assert proc is not None
-    daemon_log = _find_log(log_dir, proc.pid, t_wall0)
-    if daemon_log is None:
-        raise RuntimeError(f"no daemon log for pid {proc.pid} in {log_dir}")
-    head = {
-        "event": "sim_start",
-        "t": sim[0]["t"] if sim else 0.0,
-        "scenario": scn.name,
-        "law": cfg.control.law,
-        "scene": json.loads(json.dumps(asdict(scn.scene))),
-        "vehicle_radius_m": scn.vehicle.radius_m,
-        "protection_radius_m": cfg.control.protection_radius_m,
-        "mode": f"external {connection}",
+            gcs.set_rc(None)
+        await gcs.close()
+
+
+def orbit_figures(sim_log: Path, t_from_s: float, t_to_s: float) -> dict[str, float]:
+    """What the vehicle flew between scenario times ``t_from_s`` and ``t_to_s`` of a truth log
+    (``*.sim.jsonl``, any runner): the arc swept about the pole (deg, signed: clockwise seen from
+    above positive), the horizontal path length (m) and the range to the pole's centreline
+    (min, max, m). For an orbit segment (lateral stick only) these say how well it orbits."""
+    recs = read_jsonl(sim_log)
+    head = next(r for r in recs if r.get("event") == "sim_start")
+    pole = (head.get("scene") or {}).get("pole")
+    if pole is None:
+        raise ValueError(f"{sim_log}: the scene has no pole")
+    pn, pe = pole["base_ned_m"][0], pole["base_ned_m"][1]
+    states = [r for r in recs if r.get("event") == "sim_state"]
+    t0 = float(head.get("t") or (states[0]["t"] if states else 0.0))
+    seg = [r for r in states if t_from_s <= float(r["t"]) - t0 <= t_to_s]
+    if len(seg) < 2:
+        raise ValueError(f"{sim_log}: no truth samples between {t_from_s} and {t_to_s} s")
+    p = np.array([r["pos_ned"][:2] for r in seg], dtype=np.float64)
+    az = np.unwrap(np.arctan2(p[:, 1] - pe, p[:, 0] - pn))
+    rng = np.array([float(r["range_true_m"]) for r in seg])
+    return {
+        "arc_deg": round(float(np.degrees(az[-1] - az[0])), 1),
+        "path_m": round(float(np.sum(np.hypot(*np.diff(p, axis=0).T))), 2),
+        "range_min_m": round(float(rng.min()), 3),
+        "range_max_m": round(float(rng.max()), 3),
     }
-    recs = [head, *sim]
-    recs += [
-        {"event": "contact", "t": c.time_s, "object": c.object, "depth_m": round(c.depth_m, 4)}
-        for c in contacts.contacts
-    ]
-    sim_log = daemon_log.with_name(daemon_log.name[: -len(".jsonl")] + ".sim.jsonl")
-    with open(sim_log, "w", encoding="utf-8") as fh:
-        for r in recs:
-            fh.write(json.dumps(r) + "\n")
-    max_range = max(c.max_range_m for c in cfg.perception.cameras)
-    summary = summarize_logs(daemon_log, sim_log, max_range_m=max_range)
-    summary.update(
-        {"autopilot": connection, "daemon_log": str(daemon_log), "sim_log": str(sim_log)}
-    )
-    with open(sim_log, "a", encoding="utf-8") as fh:
-        fh.write(json.dumps({"event": "sim_end", **summary}) + "\n")
-    return summary, daemon_log, sim_log

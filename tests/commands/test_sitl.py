@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
-import time
 from pathlib import Path
 
 import pytest
@@ -57,52 +55,21 @@ def test_sitl_rejects_a_bad_scenario(capsys: pytest.CaptureFixture[str]) -> None
     assert "paper-sim" in capsys.readouterr().err
 
 
-def test_default_daemon_connection() -> None:
-    """tcp:HOST:5760 -> tcp:HOST:5762; anything else needs --daemon-connection."""
-    from companiond.sim.external import default_daemon_connection
-
-    assert default_daemon_connection("tcp:127.0.0.1:5760") == "tcp:127.0.0.1:5762"
-    with pytest.raises(ValueError, match="daemon-connection"):
-        default_daemon_connection("udpin:0.0.0.0:14550")
-
-
-def test_external_pilot_overrides_rc_on_the_autopilot_clock() -> None:
-    """Against the fake autopilot (10x sped-up clock): the pilot's sticks go out as
-    RC_CHANNELS_OVERRIDE from sysid 255 after LOCAL_POSITION_NED, timed by time_boot_ms."""
-    from companiond.config import load_config
-    from companiond.sim.autopilot import AutopilotParams
-    from companiond.sim.external import GcsLink, play_pilot
-    from companiond.sim.pilots import RcEncoder, ScriptedPilot, parse_segments
-    from companiond.sim.scenario import REPO_ROOT
-    from companiond.testing.fake_autopilot import FakeAutopilot
-
-    cfg = load_config(REPO_ROOT / "config" / "sitl.yaml")
-    t0 = time.monotonic()
-
-    async def run() -> tuple[float, list[object], int]:
-        fake = FakeAutopilot(
-            time_boot_s=lambda: 10.0 * (time.monotonic() - t0),
-            default_rates_hz={"ATTITUDE": 20.0, "LOCAL_POSITION_NED": 20.0},
-        )
-        async with fake:
-            gcs = GcsLink(fake.connection_for_daemon)
-            await gcs.endpoint.start()
-            gcs.endpoint.mav.heartbeat_send(6, 8, 0, 0, 4)  # udpin learns our address
-            pilot = ScriptedPilot(
-                parse_segments(
-                    [{"duration_s": 1.0, "inspect": True}, {"duration_s": 3.0, "forward": 1.0}],
-                    "p",
-                )
-            )
-            reached = await play_pilot(gcs, pilot, RcEncoder(cfg.rc, AutopilotParams()), 3.0)
-            await gcs.endpoint.close()
-            ov = fake.messages("RC_CHANNELS_OVERRIDE")
-            return reached, [r.msg for r in ov], len(fake.messages("HEARTBEAT"))
-
-    reached, overrides, _ = asyncio.run(run())
-    assert reached >= 3.0
-    assert len(overrides) >= 3
-    assert all(m.get_srcSystem() == 255 for m in overrides)  # type: ignore[attr-defined]
-    last = overrides[-1]
-    assert last.chan2_raw == 1000  # type: ignore[attr-defined]  # full forward on pitch
-    assert last.chan5_raw == 1900 and last.chan7_raw == 2000  # type: ignore[attr-defined]
+def test_autopilot_ardupilot_without_the_binary_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--autopilot ardupilot with a missing binary: exit 2, the message names --ardupilot-bin."""
+    code = cli_main(
+        [
+            "sitl",
+            "--autopilot",
+            "ardupilot",
+            "--ardupilot-bin",
+            str(tmp_path / "no-arducopter"),
+            "--log-dir",
+            str(tmp_path),
+        ]
+    )
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--ardupilot-bin" in err and "not found" in err

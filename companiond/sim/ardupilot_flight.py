@@ -1,0 +1,277 @@
+"""Flights against ArduPilot SITL processes this module starts: one scenario, or campaign flights.
+
+:func:`fly_ardupilot_sitl` is ``companiond sitl --autopilot ardupilot``: a fresh ArduPilot
+(:class:`~companiond.sim.ardupilot.ArduPilotSitl`, booted at :data:`BOOT_SPEEDUP` so that the EKF's
+~40 simulated seconds cost ~2 s), a cold start, the scenario at the requested speed-up
+(SIM_SPEEDUP), a landing, the process stopped whatever happens.
+
+:class:`ArduPilotWorker` owns one ArduPilot per campaign worker process (instance ``k``) across
+flights: the vehicle stays airborne between flights and the next flight's scene is placed where it
+hovers (:func:`companiond.sim.external.relocate`), so a flight pays no EKF wait, no takeoff and no
+landing; only the daemon's start-up, a climb or descent to the start height and a turn. If
+ArduPilot dies or a flight fails, the worker starts a fresh one for the next flight.
+:func:`fly_ardupilot` flies one campaign flight and returns the row the lockstep campaign's
+``fly_job`` returns (same keys, plus the ArduPilot-specific ``wall_s``, ``ekf_error_*`` and
+``truth``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from pathlib import Path
+from typing import Any
+
+from companiond.config import Config
+from companiond.errors import CompaniondError
+from companiond.sim.ardupilot import ArduPilotSitl, resolve_binary
+from companiond.sim.autopilot import AutopilotParams
+from companiond.sim.external import (
+    FlightResult,
+    GcsLink,
+    fly_external,
+    fly_scenario,
+    hover_frames,
+    prepare_start,
+)
+from companiond.sim.pilots import RcEncoder
+from companiond.sim.scenario import Scenario
+
+BOOT_SPEEDUP = 20.0  # EKF wait, takeoff and positioning; the scenario flies at its own speed-up
+
+
+def fly_ardupilot_sitl(
+    scn: Scenario,
+    cfg: Config,
+    log_dir: Path,
+    binary: Path,
+    speedup: float,
+    instance: int | None = None,
+    quiet: bool = True,
+    on_progress: Any = None,
+) -> FlightResult:
+    """Start ArduPilot, fly ``scn`` from a cold start, land, stop ArduPilot (module docstring).
+
+    Runs its own event loop (call it from synchronous code, the main thread)."""
+    boot = max(speedup, BOOT_SPEEDUP)
+    with ArduPilotSitl(binary, instance, speedup=boot) as sitl:
+        if on_progress is not None:
+            on_progress(f"ArduPilot SITL instance {sitl.instance} in {sitl.workdir}")
+        try:
+            return asyncio.run(
+                fly_external(
+                    scn,
+                    cfg,
+                    sitl.gcs_connection,
+                    sitl.daemon_connection,
+                    log_dir,
+                    quiet=quiet,
+                    speedup=speedup,
+                    ground_speedup=boot,
+                    autopilot_cpu_s=sitl.cpu_s,
+                    mode_label=f"ardupilot SITL -I {sitl.instance}",
+                    on_progress=on_progress,
+                )
+            )
+        except CompaniondError as exc:
+            if not sitl.alive():
+                raise CompaniondError(f"{exc}; ArduPilot exited: {sitl.output_tail(600)}") from exc
+            raise
+
+
+class ArduPilotWorker:
+    """One ArduPilot SITL kept across the flights of a campaign worker (module docstring)."""
+
+    def __init__(
+        self,
+        instance: int,
+        speedup: float,
+        log_dir: Path,
+        binary: Path | None = None,
+        ap_params: AutopilotParams | None = None,
+    ) -> None:
+        self.instance = instance
+        self.speedup = speedup
+        self.log_dir = log_dir
+        self.binary = binary or resolve_binary(None)
+        self.ap_params = ap_params or AutopilotParams()
+        self.sitl: ArduPilotSitl | None = None
+        self.gcs: GcsLink | None = None
+        self._runner = asyncio.Runner()
+        self.boots = 0
+        self.last_timing: dict[str, float] = {}
+
+    def close(self) -> None:
+        """Stop ArduPilot and the event loop."""
+        self._drop()
+        self._runner.close()
+
+    def _drop(self) -> None:
+        if self.gcs is not None:
+            with contextlib.suppress(Exception):
+                self._runner.run(self.gcs.close())
+            self.gcs = None
+        if self.sitl is not None:
+            self.sitl.stop()
+            self.sitl = None
+
+    async def _boot(self, cfg: Config) -> None:
+        assert self.sitl is not None
+        m = cfg.mavlink
+        self.gcs = GcsLink(
+            self.sitl.gcs_connection, m.target_system, m.target_component, m.own_component
+        )
+        await self.gcs.start()
+        await self.gcs.wait_ready()
+
+    async def _fly(self, scn: Scenario, cfg: Config) -> FlightResult:
+        assert self.sitl is not None and self.gcs is not None
+        gcs = self.gcs
+        t = time.monotonic()
+        await gcs.set_param("SIM_SPEEDUP", max(self.speedup, BOOT_SPEEDUP))
+        enc = RcEncoder(cfg.rc, self.ap_params)
+        _, air = hover_frames(enc, self.ap_params)
+        gcs.set_rc(air)
+        rel = await prepare_start(gcs, scn, cfg, self.ap_params)
+        await gcs.set_param("SIM_SPEEDUP", self.speedup)
+        self.last_timing["position_wall_s"] = round(time.monotonic() - t, 2)
+        t = time.monotonic()
+        res = await fly_scenario(
+            gcs, rel, cfg, self.sitl.daemon_connection, self.log_dir,
+            mode_label=f"ardupilot SITL -I {self.sitl.instance} (campaign worker)",
+            autopilot_cpu_s=self.sitl.cpu_s,
+        )  # fmt: skip
+        self.last_timing["scenario_wall_s"] = round(time.monotonic() - t, 2)
+        return res
+
+    def fly(self, scn: Scenario, cfg: Config) -> FlightResult:
+        """Fly one scenario (booting ArduPilot first when there is none or it died)."""
+        t0 = time.monotonic()
+        self.last_timing = {}
+        if self.sitl is None or not self.sitl.alive():
+            self._drop()
+            self.sitl = ArduPilotSitl(
+                self.binary, self.instance, speedup=max(self.speedup, BOOT_SPEEDUP)
+            )
+            self.sitl.start()
+            self.boots += 1
+            self._runner.run(self._boot(cfg))
+            self.last_timing["boot_wall_s"] = round(time.monotonic() - t0, 2)
+        try:
+            res = self._runner.run(self._fly(scn, cfg))
+        except BaseException:
+            self._drop()  # a failed flight leaves the vehicle in an unknown state: start afresh
+            raise
+        self.last_timing["total_wall_s"] = round(time.monotonic() - t0, 2)
+        return res
+
+
+# --- the campaign on ArduPilot ------------------------------------------------------------------
+
+_WORKERS: dict[int, ArduPilotWorker] = {}
+_WORKER_CFG: dict[str, Any] = {}
+
+
+def _row_extras(res: FlightResult, r_z: float) -> dict[str, Any]:
+    """The lockstep row's extra keys, recomputed from the two logs: breaches split by what the
+    daemon knew (its state at each truth sample), setpoints sent, dropout bursts."""
+    import numpy as np
+
+    from companiond.sim.lockstep import breach_causes
+    from companiond.sim.metrics import read_jsonl
+
+    sim = [r for r in read_jsonl(res.sim_log) if r.get("event") == "sim_state"]
+    ticks = [r for r in read_jsonl(res.daemon_log) if r.get("event") == "tick"]
+    t = [float(r["t"]) for r in sim]
+    rng = [float(r["range_true_m"]) for r in sim]
+    tt = np.array([float(r["t"]) for r in ticks])
+    ts = [int(r["state"]) for r in ticks]
+    states = [ts[max(0, int(np.searchsorted(tt, x, side="right")) - 1)] if ts else 0 for x in t]
+    return breach_causes(t, rng, states, r_z)
+
+
+def fly_ardupilot(
+    scn: Scenario,
+    cfg: Config,
+    instance: int,
+    speedup: float,
+    log_dir: Path | None = None,
+    binary: Path | None = None,
+) -> dict[str, Any]:
+    """Fly one (campaign) scenario on the ArduPilot of ``instance`` in this process, started on
+    first use and kept for the next call; returns the summary flattened to a CSV row with the
+    lockstep row's keys (``breach_deepest_pole_known_m``, ... and ``seed``, ``setpoints``,
+    ``dropout_bursts``). ``log_dir`` None: the flight's logs go to a temporary folder, deleted."""
+    import shutil
+    import tempfile
+
+    from companiond.sim.metrics import flatten
+    from companiond.sim.scenario import dropout_schedule
+
+    tmp = None
+    if log_dir is None:
+        tmp = Path(tempfile.mkdtemp(prefix="companiond-ap-flight-"))
+    w = _WORKERS.get(instance)
+    if w is None:
+        w = ArduPilotWorker(instance, speedup, tmp or log_dir or Path("."), binary)
+        _WORKERS[instance] = w
+    w.speedup = speedup
+    w.log_dir = tmp or log_dir  # type: ignore[assignment]
+    try:
+        res = w.fly(scn, cfg)
+        summary = dict(res.summary)
+        summary.update(_row_extras(res, cfg.control.protection_radius_m))
+        summary["seed"] = scn.seed
+        summary["setpoints"] = summary.pop("setpoints_sent", 0)
+        summary["dropout_bursts"] = len(dropout_schedule(scn.sensor, scn.duration_s, scn.seed + 2))
+        summary.update({k: v for k, v in w.last_timing.items()})
+        if tmp is not None:
+            for key in ("daemon_log", "sim_log"):
+                summary.pop(key, None)
+        return flatten(summary)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def init_campaign_worker(instances: Any, speedup: float, binary: str | None) -> None:
+    """ProcessPoolExecutor initializer: this worker takes one instance number from the queue
+    ``instances`` and owns that ArduPilot for all its flights (stopped when the worker exits)."""
+    from multiprocessing import util
+
+    k = int(instances.get())
+    _WORKER_CFG.update(instance=k, speedup=speedup, binary=None if binary is None else Path(binary))
+
+    def close() -> None:
+        w = _WORKERS.pop(k, None)
+        if w is not None:
+            w.close()
+
+    util.Finalize(None, close, exitpriority=10)
+
+
+def fly_ardupilot_job(job: Any) -> dict[str, Any]:
+    """One campaign job (:class:`companiond.sim.montecarlo.Job`) on this worker's ArduPilot:
+    the row ``fly_job`` returns for the lockstep campaign."""
+    from companiond.config import load_config
+    from companiond.sim.montecarlo import random_scenario
+
+    base = _WORKER_CFG.get("base")
+    if base is None or _WORKER_CFG.get("base_path") != job.base_config:
+        base = load_config(job.base_config)
+        _WORKER_CFG.update(base=base, base_path=job.base_config)
+    scn, params = random_scenario(job.seed, job.run, job.duration_s)
+    cfg = scn.config(base, job.law)
+    log_dir = None if job.log_dir is None else Path(job.log_dir)
+    row: dict[str, Any] = {"run": job.run, "campaign_seed": job.seed}
+    row.update(
+        fly_ardupilot(
+            scn, cfg, _WORKER_CFG.get("instance", 0), _WORKER_CFG.get("speedup", 4.0),
+            log_dir, _WORKER_CFG.get("binary"),
+        )
+    )  # fmt: skip
+    row.update(params)
+    if log_dir is not None:
+        row["log"] = row.get("daemon_log")
+    return row
