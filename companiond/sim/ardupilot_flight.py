@@ -19,9 +19,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companiond.config import Config
 from companiond.errors import CompaniondError
@@ -37,6 +42,7 @@ from companiond.sim.external import (
 )
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario
+from companiond.sim.vehicle import VehicleParams
 
 BOOT_SPEEDUP = 20.0  # EKF wait, takeoff and positioning; the scenario flies at its own speed-up
 
@@ -275,3 +281,119 @@ def fly_ardupilot_job(job: Any) -> dict[str, Any]:
     if log_dir is not None:
         row["log"] = row.get("daemon_log")
     return row
+
+
+# --- the velocity step: ArduPilot's shaping lag beside the simulated vehicle's -------------------
+
+STEP_SPEED_M_S = 2.0  # the daemon's full-stick horizontal speed
+STEP_HOLD_S = 6.0
+STEP_AFTER_S = 5.0
+STEP_RATES_HZ = {
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+    mavlink2.MAVLINK_MSG_ID_SIM_STATE: 50.0,
+}
+
+
+def step_figures(
+    t: Sequence[float], v: Sequence[float], x: Sequence[float], speed: float, hold_s: float
+) -> dict[str, float]:
+    """Figures of a velocity step (``speed`` from t = 0 to ``hold_s``, then zero): the times the
+    velocity first reaches 50 % and 95 % of the step, its peak, and after the stop command the
+    distance still flown and the time until it is below 0.05 m/s."""
+    ta, va, xa = np.asarray(t), np.asarray(v), np.asarray(x)
+
+    def first(mask: Any) -> float:
+        idx = np.flatnonzero(mask)
+        return float(ta[idx[0]]) if idx.size else math.nan
+
+    on = (ta >= 0.0) & (ta < hold_s)
+    after = ta >= hold_s
+    i_stop = int(np.searchsorted(ta, hold_s))
+    return {
+        "t50_s": round(first(on & (va >= 0.5 * speed)), 2),
+        "t95_s": round(first(on & (va >= 0.95 * speed)), 2),
+        "peak_m_s": round(float(va[on].max()), 3),
+        "stop_m": round(float(xa[after].max() - xa[i_stop]), 3),
+        "stop_s": round(first(after & (np.abs(va) < 0.05)) - hold_s, 2),
+    }
+
+
+def simulated_velocity_step(
+    params: VehicleParams, speed: float = STEP_SPEED_M_S, hold_s: float = STEP_HOLD_S
+) -> dict[str, float]:
+    """:func:`step_figures` of the simulated vehicle (companiond.sim.vehicle) for the same step."""
+    from companiond.sim.vehicle import Vehicle
+
+    veh = Vehicle(params, (0.0, 0.0, -5.0), 0.0)
+    t, v, x = [], [], []
+    k, dt = 0, 0.01
+    while k * dt < hold_s + STEP_AFTER_S:
+        veh.set_velocity_request(speed if k * dt < hold_s else 0.0, 0.0, 0.0, 0.0)
+        k += 1
+        veh.advance(k * dt)
+        t.append(k * dt)
+        v.append(veh.truth.vel[0])
+        x.append(veh.truth.pos[0])
+    return step_figures(t, v, x, speed, hold_s)
+
+
+async def _ardupilot_step(gcs: GcsLink, speed: float, hold_s: float) -> dict[str, float]:
+    samples: list[tuple[float, float, float]] = []
+    t0 = [math.nan]
+
+    def on_truth(tr: Any) -> None:
+        samples.append((tr.time_s - t0[0], tr.vel[0], tr.pos[0]))
+
+    gcs.request_streams(STEP_RATES_HZ)
+    gcs.set_velocity_target(0.0, 0.0, 0.0)
+    await gcs.until(lambda: _rest(gcs), 30.0, "the vehicle at rest")
+    t0[0] = (gcs.time_boot_s or 0.0) + 0.02  # the next sample is the first after the command
+    gcs.set_velocity_target(speed, 0.0, 0.0)
+    gcs.on_truth = on_truth
+    await gcs.until(lambda: (gcs.time_boot_s or 0.0) - t0[0] >= hold_s, hold_s + 10.0, "the step")
+    gcs.set_velocity_target(0.0, 0.0, 0.0)
+    end = hold_s + STEP_AFTER_S
+    await gcs.until(lambda: (gcs.time_boot_s or 0.0) - t0[0] >= end, end + 10.0, "the stop")
+    gcs.on_truth = None
+    t, v, x = zip(*samples, strict=True)
+    return step_figures(t, v, x, speed, hold_s)
+
+
+def _rest(gcs: GcsLink) -> bool:
+    tr = gcs.truth
+    return tr is not None and math.sqrt(sum(c * c for c in tr.vel)) < 0.05
+
+
+def ardupilot_velocity_step(
+    binary: Path,
+    speed: float = STEP_SPEED_M_S,
+    hold_s: float = STEP_HOLD_S,
+    cfg: Config | None = None,
+    step_speedup: float = 2.0,
+) -> dict[str, float]:
+    """:func:`step_figures` of ArduPilot itself: a fresh SITL, takeoff to 5 m, GUIDED velocity
+    targets (LOCAL_NED, 0x05C7, as the daemon sends them) of ``speed`` north for ``hold_s``, then
+    zero; the truth is SIM_STATE at 50 Hz. The step runs at ``step_speedup``: this process's own
+    reaction time, multiplied by the speed-up, would otherwise delay the commands in simulated
+    time (5 ms of wall time at 20x is 0.1 s)."""
+    from companiond.config import load_config
+    from companiond.sim.scenario import REPO_ROOT
+
+    cfg = cfg or load_config(REPO_ROOT / "config" / "sitl.yaml")
+    params = AutopilotParams()
+    enc = RcEncoder(cfg.rc, params)
+    ground, air = hover_frames(enc, params)
+
+    async def run(sitl: ArduPilotSitl) -> dict[str, float]:
+        gcs = GcsLink(sitl.gcs_connection)
+        await gcs.start()
+        try:
+            await gcs.wait_ready()
+            await gcs.take_off(5.0, ground, air)
+            await gcs.set_param("SIM_SPEEDUP", step_speedup)
+            return await _ardupilot_step(gcs, speed, hold_s)
+        finally:
+            await gcs.close()
+
+    with ArduPilotSitl(binary, speedup=BOOT_SPEEDUP) as sitl:
+        return asyncio.run(run(sitl))

@@ -109,6 +109,16 @@ POSITION_YAW_MASK = (
     | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
     | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 )
+# velocity and yaw rate only (what the daemon sends): position, acceleration and yaw ignored
+VELOCITY_YAW_RATE_MASK = (
+    mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+)
 # ArduPilot's Location scaling: metres per 1e-7 degree of latitude (LOCATION_SCALING_FACTOR)
 M_PER_DEG_E7 = 0.011131884502145034
 
@@ -276,7 +286,9 @@ class GcsLink:
         self.companion_heartbeat_s: float | None = None
         self.rc_frame: list[int] | None = None
         self._rc_sent_s = -math.inf
-        self.target_pose: tuple[float, float, float, float] | None = None
+        # SET_POSITION_TARGET_LOCAL_NED kept alive: (type_mask, x, y, z, vx, vy, vz, yaw, yaw_rate)
+        self._setpoint: tuple[int, float, float, float, float, float, float, float, float] | None
+        self._setpoint = None
         self._target_sent_s = -math.inf
         self._heartbeat_s = -math.inf
         self._param_sent: dict[str, float] = {}
@@ -415,7 +427,16 @@ class GcsLink:
     def set_target(self, n: float, e: float, d: float, yaw_rad: float | None) -> None:
         """A GUIDED position target (with yaw), re-sent every :data:`TARGET_PERIOD_S`; a yaw of
         None clears it."""
-        self.target_pose = None if yaw_rad is None else (n, e, d, yaw_rad)
+        self._setpoint = (
+            None if yaw_rad is None else (POSITION_YAW_MASK, n, e, d, 0, 0, 0, yaw_rad, 0)
+        )
+        self._target_sent_s = -math.inf
+        self._keep_alive()
+
+    def set_velocity_target(self, vn: float, ve: float, vd: float, yaw_rate: float = 0.0) -> None:
+        """A GUIDED velocity + yaw-rate target (LOCAL_NED, type_mask 0x05C7 as the daemon sends),
+        re-sent every :data:`TARGET_PERIOD_S` (GUID_TIMEOUT is 3 s)."""
+        self._setpoint = (VELOCITY_YAW_RATE_MASK, 0, 0, 0, vn, ve, vd, 0, yaw_rate)
         self._target_sent_s = -math.inf
         self._keep_alive()
 
@@ -433,12 +454,12 @@ class GcsLink:
             with contextlib.suppress(OSError):
                 self.endpoint.mav.rc_channels_override_send(*self.target, *ch)
             self._rc_sent_s = t
-        if self.target_pose is not None and t - self._target_sent_s >= TARGET_PERIOD_S:
-            n, e, d, yaw = self.target_pose
+        if self._setpoint is not None and t - self._target_sent_s >= TARGET_PERIOD_S:
+            mask, n, e, d, vn, ve, vd, yaw, yr = self._setpoint
             with contextlib.suppress(OSError):
                 self.endpoint.mav.set_position_target_local_ned_send(
-                    0, *self.target, mavlink2.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK,
-                    n, e, d, 0, 0, 0, 0, 0, 0, yaw, 0,
+                    0, *self.target, mavlink2.MAV_FRAME_LOCAL_NED, mask,
+                    n, e, d, vn, ve, vd, 0, 0, 0, yaw, yr,
                 )  # fmt: skip
             self._target_sent_s = t
 
