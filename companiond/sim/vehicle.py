@@ -202,11 +202,30 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
+def _sqrt_controller(err: float, p: float, second_ord_lim: float, dt: float) -> float:
+    """ArduPilot's square-root controller (AP_Math control.cpp ``sqrt_controller``): linear with
+    gain ``p`` for errors below ``second_ord_lim / p^2``, a square root beyond, never correcting
+    more than the error in one step."""
+    linear = second_ord_lim / (p * p)
+    if err > linear:
+        out = math.sqrt(2.0 * second_ord_lim * (err - 0.5 * linear))
+    elif err < -linear:
+        out = -math.sqrt(2.0 * second_ord_lim * (-err - 0.5 * linear))
+    else:
+        out = p * err
+    lim = abs(err) / dt
+    return _clip(out, -lim, lim)
+
+
+@numba.njit(cache=True, inline="always")
 def _shape(x: np.ndarray, i: int, target: float, a_max: float, j_max: float, dt: float) -> None:
-    """Jerk- and acceleration-limited tracking of a velocity target (square-root shaper)."""
+    """Jerk- and acceleration-limited tracking of a velocity target, as ArduPilot's
+    ``shape_vel_accel`` (AC_PosControl's kinematic input shaping): the acceleration toward the
+    target comes from the square-root controller with gain ``j_max / a_max`` (so the last
+    ``j_max / p^2`` m/s of a step close exponentially, time constant ``a_max / j_max``), capped at
+    ``a_max`` and changed by at most ``j_max`` per second."""
     err = target - x[13 + i]
-    # the acceleration that would just reach the target at zero acceleration: sqrt(2 j |e|)
-    a_des = math.copysign(min(a_max, math.sqrt(2.0 * j_max * abs(err)), 8.0 * abs(err)), err)
+    a_des = _clip(_sqrt_controller(err, j_max / a_max, j_max, dt), -a_max, a_max)
     x[16 + i] += _clip(a_des - x[16 + i], -j_max * dt, j_max * dt)
     x[13 + i] += x[16 + i] * dt
 

@@ -47,6 +47,25 @@ def test_stop_takes_a_jerk_limited_braking_distance() -> None:
     assert abs(v.truth.vel[0]) < 0.05
 
 
+# ArduPilot SITL (ArduCopter 4.7-dev, --model +, GUIDED velocity targets LOCAL_NED 0x05C7, truth
+# from SIM_STATE at 50 Hz), a 0 -> 2 m/s step held 6 s then zero: companiond.sim.ardupilot_flight
+# .ardupilot_velocity_step (docs/autopilots.md, "Velocity shaping")
+ARDUPILOT_STEP = {"t50_s": 0.72, "t95_s": 1.53, "peak_m_s": 2.035, "stop_m": 1.625}
+
+
+def test_velocity_step_lags_as_ardupilot_does() -> None:
+    """The 1 kg quad's 2 m/s step and stop match ArduPilot SITL's: 50 % and 95 % of the step
+    within 0.1 s, the peak within 0.05 m/s, the distance flown after the stop within 0.1 m (the
+    earlier shaper reached 95 % 0.45 s early and stopped 0.2 m short)."""
+    from companiond.sim.ardupilot_flight import simulated_velocity_step
+
+    f = simulated_velocity_step(VehicleParams.paper_sim())
+    assert f["t50_s"] == pytest.approx(ARDUPILOT_STEP["t50_s"], abs=0.1)
+    assert f["t95_s"] == pytest.approx(ARDUPILOT_STEP["t95_s"], abs=0.1)
+    assert f["peak_m_s"] == pytest.approx(ARDUPILOT_STEP["peak_m_s"], abs=0.05)
+    assert f["stop_m"] == pytest.approx(ARDUPILOT_STEP["stop_m"], abs=0.1)
+
+
 def test_yaw_rate_is_limited_and_lagged() -> None:
     """A huge yaw-rate request turns at no more than yaw_rate_max."""
     p = VehicleParams.paper_sim()
