@@ -15,10 +15,18 @@ in a MAVLink endpoint for ``companiond sitl``). What it simulates, as ArduCopter
   stops the vehicle; GUID_TIMEOUT (3 s) after the last velocity target the vehicle stops. With
   GUID_OPTIONS bit 2 (value 4) the pilot's yaw stick is ignored, otherwise it adds yaw rate.
   MAV_CMD_NAV_TAKEOFF climbs to the requested altitude.
-- Arming with MAV_CMD_COMPONENT_ARM_DISARM (refused while the throttle stick is not low, as
-  ArduPilot's arming checks), HEARTBEAT at 1 Hz, RC_CHANNELS (every channel of both transmitters,
-  as the receiver delivers them), ATTITUDE and LOCAL_POSITION_NED at the rates asked for with
-  MAV_CMD_SET_MESSAGE_INTERVAL (defaults like SRx_ stream rates), time_boot_ms on simulated time.
+- Arming with MAV_CMD_COMPONENT_ARM_DISARM, refused (MAV_RESULT_FAILED and ArduPilot's
+  STATUSTEXT) while the throttle stick is not low or before the EKF has a position
+  (``ekf_ready_s`` after boot; ArduPilot SITL: 41.6 s), "Arming motors"; once armed on the ground
+  without a takeoff it disarms itself after DISARM_DELAY (10 s), and LAND disarms 2 s after the
+  touchdown ("Disarming motors"), as ArduPilot does.
+- The flight-mode switch acts once its new band has held for 0.2 s (ArduPilot's switch debounce;
+  measured 0.20-0.24 s against SITL).
+- HEARTBEAT at 1 Hz; RC_CHANNELS (every channel of both transmitters, as the receiver delivers
+  them), ATTITUDE and LOCAL_POSITION_NED only at the rates asked for with
+  MAV_CMD_SET_MESSAGE_INTERVAL (none before: ArduPilot's SRn_* stream rates are 0 in SITL, and a
+  second client gets only HEARTBEAT and STATUSTEXT until it asks); no LOCAL_POSITION_NED before the
+  EKF has a position; time_boot_ms on simulated time.
 - RC_CHANNELS_OVERRIDE from a GCS (RC_OVERRIDE_TIME 3 s), and an RC failsafe when the radio is
   lost: STATUSTEXT "Radio Failsafe", system_status CRITICAL, mode LAND (FS_THR_ENABLE 3).
 """
@@ -100,7 +108,16 @@ class AutopilotParams:
     rc_override_time_s: float = 3.0  # RC_OVERRIDE_TIME
     sysid: int = 1
     compid: int = 1
-    default_rate_hz: float = 4.0  # stream rate before a SET_MESSAGE_INTERVAL (SRx_ default-ish)
+    # stream rate of ATTITUDE / LOCAL_POSITION_NED / RC_CHANNELS before a SET_MESSAGE_INTERVAL,
+    # and the "default rate" (interval 0) after one: 0 = not sent (ArduPilot SITL's SRn_* are 0)
+    default_rate_hz: float = 0.0
+    # seconds after boot until the EKF has a position: before it no LOCAL_POSITION_NED and no
+    # arming (ArduPilot SITL: 41.6 s; 0 = converged before the simulation starts, as a vehicle
+    # that booted long before the scenario)
+    ekf_ready_s: float = 0.0
+    disarm_delay_s: float = 10.0  # DISARM_DELAY: armed on the ground without a takeoff
+    land_disarm_s: float = 2.0  # LAND: disarmed this long after the touchdown (SITL: 2.1 s)
+    mode_switch_debounce_s: float = 0.2  # the new switch band must hold this long
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,12 +237,15 @@ class AutopilotCore:
         self._override: list[int] = [0] * 18
         self._override_s = -math.inf
         self._band: int | None = None
+        self._band_pending: tuple[int, float] | None = None  # (band, since) being debounced
+        self._landed_since: float | None = None
         self._guided = _Guided()
         self._failsafe = False
         self._out: list[Telemetry] = []
         r = self.params.default_rate_hz
         for msg in (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_RC_CHANNELS):
-            self.streams.setdefault(msg, _Stream(1.0 / r, self.time_s))
+            if r > 0.0:
+                self.streams.setdefault(msg, _Stream(1.0 / r, self.time_s))
         self.streams.setdefault(MSG_HEARTBEAT, _Stream(1.0, self.time_s))
 
     # --- inputs ------------------------------------------------------------------------------
@@ -247,10 +267,11 @@ class AutopilotCore:
         """MAV_CMD_SET_MESSAGE_INTERVAL: <0 disables, 0 default rate; returns a MAV_RESULT."""
         if msg_id not in (MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_RC_CHANNELS, MSG_HEARTBEAT):
             return MAV_RESULT_UNSUPPORTED
-        if interval_us < 0:
-            self.streams[msg_id] = _Stream(math.inf, math.inf)
+        default = self.params.default_rate_hz
+        if interval_us < 0 or (interval_us == 0 and default <= 0.0):
+            self.streams.pop(msg_id, None)  # disabled, or back to a default rate of none
         else:
-            iv = 1.0 / self.params.default_rate_hz if interval_us == 0 else interval_us * 1e-6
+            iv = 1.0 / default if interval_us == 0 else interval_us * 1e-6
             self.streams[msg_id] = _Stream(max(iv, 1.0 / 400.0), self.time_s)
         return MAV_RESULT_ACCEPTED
 
@@ -314,14 +335,20 @@ class AutopilotCore:
         p = list(params) + [0.0] * (7 - len(params))
         if command == MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] >= 0.5:
-                thr = self.channels()[self.params.rcmap[2] - 1]
+                if self.armed:
+                    return MAV_RESULT_ACCEPTED
+                thr_ch = self.params.rcmap[2]
+                thr = self.channels()[thr_ch - 1]
                 forced = abs(p[1] - 21196.0) < 0.5
                 if not forced and _valid_us(thr) and thr > 1100 and self._landed():
-                    self._status(3, "Arm: Throttle too high")
+                    self._status(3, f"Arm: Throttle (RC{thr_ch}) is not neutral")
                     return MAV_RESULT_FAILED
-                self.armed = True
-            else:
-                self.armed = False
+                if not forced and not self.position_ok:
+                    self._status(3, "Arm: Need Position Estimate")
+                    return MAV_RESULT_FAILED
+                self._arm(True)
+            elif self.armed:
+                self._arm(False)
             return MAV_RESULT_ACCEPTED
         if command == MAV_CMD_DO_SET_MODE:
             return MAV_RESULT_ACCEPTED if self.set_mode(int(p[1])) else MAV_RESULT_UNSUPPORTED
@@ -336,6 +363,16 @@ class AutopilotCore:
         if command == MAV_CMD_REQUEST_MESSAGE:
             return MAV_RESULT_ACCEPTED
         return MAV_RESULT_UNSUPPORTED
+
+    @property
+    def position_ok(self) -> bool:
+        """The EKF has a position (``ekf_ready_s`` after boot)."""
+        return self.time_s >= self.params.ekf_ready_s
+
+    def _arm(self, armed: bool) -> None:
+        self.armed = armed
+        self._landed_since = None
+        self._status(6, "Arming motors" if armed else "Disarming motors")
 
     # --- outputs -----------------------------------------------------------------------------
 
@@ -372,7 +409,7 @@ class AutopilotCore:
         if msg == MSG_ATTITUDE:
             return Attitude(ms, s.roll_rad, s.pitch_rad, s.yaw_rad, 0.0, 0.0, s.yaw_rate_rad_s)
         if msg == MSG_LOCAL_POSITION_NED:
-            return LocalPositionNed(ms, *s.pos, *s.vel)
+            return LocalPositionNed(ms, *s.pos, *s.vel)  # only sent once position_ok
         ch = self.channels()
         lost = self._radio is None
         n = 0 if lost and self.time_s - self._override_s > self.params.rc_override_time_s else 18
@@ -412,14 +449,40 @@ class AutopilotCore:
         if not _valid_us(v):
             return
         band = _band(v)
-        if band != self._band:
-            first = self._band is None
-            self._band = band
-            if not first or band != 0 or self.mode != LOITER:
-                self.set_mode(self.params.flight_modes[band], reason="switch")
+        if band == self._band:
+            self._band_pending = None
+            return
+        first = self._band is None
+        if not first:
+            # ArduPilot's switch debounce: the new band must hold before the mode changes
+            if self._band_pending is None or self._band_pending[0] != band:
+                self._band_pending = (band, self.time_s)
+            if self.time_s - self._band_pending[1] < self.params.mode_switch_debounce_s - 1e-9:
+                return
+        self._band_pending = None
+        self._band = band
+        if not first or band != 0 or self.mode != LOITER:
+            self.set_mode(self.params.flight_modes[band], reason="switch")
+
+    def _auto_disarm(self) -> bool:
+        """DISARM_DELAY on the ground without a takeoff, and LAND's disarm after touchdown."""
+        taking_off = self.mode == GUIDED and self._guided.takeoff_alt_m is not None
+        if not self._landed() or taking_off:
+            self._landed_since = None
+            return False
+        if self._landed_since is None:
+            self._landed_since = self.time_s
+        p = self.params
+        delay = p.land_disarm_s if self.mode == LAND else p.disarm_delay_s
+        if self.time_s - self._landed_since >= delay - 1e-9:
+            self._arm(False)
+            return True
+        return False
 
     def _control(self) -> None:
         veh = self.vehicle
+        if self.armed:
+            self._auto_disarm()
         if not self.armed:
             veh.set_velocity_request(0.0, 0.0, 0.0, 0.0)
             return
@@ -437,7 +500,10 @@ class AutopilotCore:
         if radio_ok:
             self._read_mode_switch(ch)
         if self.mode == LAND:
-            veh.set_velocity_request(0.0, 0.0, 0.5, 0.0)
+            # LAND_SPEED 0.5 m/s down to the ground (down = 0); the simulated vehicle has no
+            # ground to stop it, so the last 0.25 m slow down (the touchdown as a soft stop)
+            vd = max(0.0, min(0.5, -2.0 * veh.truth.pos[2]))
+            veh.set_velocity_request(0.0, 0.0, vd, 0.0)
             return
         if self.mode in (LOITER, ALT_HOLD):
             vn, ve, vd, yr, _ = self._pilot_request(ch) if radio_ok else (0, 0, 0, 0, True)
@@ -480,7 +546,8 @@ class AutopilotCore:
             self.time_s = t_next
             for msg, st in self.streams.items():
                 if st.next_s <= self.time_s + 1e-9:
-                    out.append(self._telemetry(msg))
+                    if msg != MSG_LOCAL_POSITION_NED or self.position_ok:
+                        out.append(self._telemetry(msg))
                     st.next_s = max(st.next_s + st.interval_s, self.time_s + 0.5 * st.interval_s)
             out.extend(self._out)
             self._out = []

@@ -37,21 +37,40 @@ def _radio(mode_pwm: int, pitch: int = 1500) -> list[int]:
 
 
 def test_mode_switch_bands_select_loiter_and_guided() -> None:
-    """Channel 5 low = LOITER, high = GUIDED (FLTMODE1/6), acting on a change of band."""
+    """Channel 5 low = LOITER, high = GUIDED (FLTMODE1/6), acting on a change of band once the
+    new band has held for the switch debounce (0.2 s)."""
     core = _core()
     core.set_radio(_radio(1000))
     core.advance(0.1)
     assert core.mode == LOITER
     core.set_radio(_radio(1900))
-    core.advance(0.2)
+    core.advance(0.4)
     assert core.mode == GUIDED
     core.set_mode(LOITER)  # a GCS mode change sticks until the switch moves again
-    core.advance(0.3)
+    core.advance(0.5)
     assert core.mode == LOITER
     core.set_radio(_radio(1000))
-    core.advance(0.4)
+    core.advance(0.8)
     core.set_radio(_radio(2000))
-    core.advance(0.5)
+    core.advance(1.1)
+    assert core.mode == GUIDED
+
+
+def test_mode_switch_is_debounced_as_ardupilots() -> None:
+    """A new band acts after 0.2 s (ArduPilot SITL: 0.20-0.24 s); one held for less (a switch
+    swept through a band) changes nothing."""
+    core = _core()
+    core.set_radio(_radio(1000))
+    core.advance(0.1)
+    core.set_radio(_radio(1900))
+    core.advance(0.25)  # 0.15 s in the new band
+    assert core.mode == LOITER
+    core.advance(0.32)
+    assert core.mode == GUIDED
+    core.set_radio(_radio(1300))  # band 1 (LOITER) for 0.1 s only, then back
+    core.advance(0.42)
+    core.set_radio(_radio(1900))
+    core.advance(1.0)
     assert core.mode == GUIDED
 
 
@@ -123,10 +142,11 @@ def test_arming_refused_with_throttle_high_on_the_ground() -> None:
 def test_radio_loss_is_an_rc_failsafe() -> None:
     """Radio lost: STATUSTEXT 'Radio Failsafe', system_status CRITICAL, LAND; RC keeps coming."""
     core = _core()
+    core.set_message_interval(65, 20000.0)  # RC_CHANNELS, as the daemon asks
     core.set_radio(_radio(1900))
-    core.advance(0.1)
+    core.advance(0.4)
     core.set_radio(None)
-    out = core.advance(1.0)
+    out = core.advance(1.3)
     texts = [t.text for t in out if isinstance(t, StatusText)]
     assert "Radio Failsafe" in texts
     assert core.mode == LAND
@@ -176,3 +196,76 @@ def test_peer_speaks_mavlink_over_loopback() -> None:
     assert "HEARTBEAT" in names and "COMMAND_ACK" in names
     assert len(times) >= 15 and all(100_000 <= t <= 100_200 for t in times)
     assert LocalPositionNed is not None
+
+
+def _ground_core(**kw: object) -> AutopilotCore:
+    v = Vehicle(VehicleParams.paper_sim(), (0.0, 0.0, 0.0), 0.0)
+    core = AutopilotCore(v, armed=False, **kw)  # type: ignore[arg-type]
+    low = _radio(1900)
+    low[2] = 1000  # throttle low
+    core.set_radio(low)
+    return core
+
+
+def test_no_streams_until_asked_and_interval_zero_is_the_default_of_none() -> None:
+    """As an ArduPilot port with SRn_* 0: HEARTBEAT only until SET_MESSAGE_INTERVAL; interval 0
+    ("default rate") stops the stream again."""
+    core = _core()
+    out = core.advance(2.0)
+    assert {type(t) for t in out} == {Heartbeat}
+    core.set_message_interval(30, 100000.0)
+    assert any(isinstance(t, Attitude) for t in core.advance(3.0))
+    core.set_message_interval(30, 0.0)
+    assert not any(isinstance(t, Attitude) for t in core.advance(4.0))
+
+
+def test_no_position_and_no_arming_before_the_ekf_is_ready() -> None:
+    """ekf_ready_s (ArduPilot SITL: 41.6 s after boot): no LOCAL_POSITION_NED and a refused arm
+    ("Arm: Need Position Estimate") before it; after it both work ("Arming motors")."""
+    from companiond.sim.autopilot import AutopilotParams
+
+    core = _ground_core(params=AutopilotParams(ekf_ready_s=41.6))
+    core.set_message_interval(32, 100000.0)
+    out = core.advance(41.0)
+    assert not any(isinstance(t, LocalPositionNed) for t in out)
+    assert core.on_command_long(400, [1.0, 0.0]) == MAV_RESULT_FAILED
+    assert "Arm: Need Position Estimate" in [
+        t.text for t in core.advance(41.1) if isinstance(t, StatusText)
+    ]
+    out = core.advance(42.0)
+    assert any(isinstance(t, LocalPositionNed) for t in out)
+    assert core.on_command_long(400, [1.0, 0.0]) == MAV_RESULT_ACCEPTED
+    assert "Arming motors" in [t.text for t in core.advance(42.1) if isinstance(t, StatusText)]
+
+
+def test_armed_on_the_ground_without_takeoff_disarms_after_disarm_delay() -> None:
+    """DISARM_DELAY (10 s, measured 10.0 s against SITL in GUIDED, LOITER and ALT_HOLD): armed
+    and landed, the autopilot disarms itself; a takeoff in time keeps it armed."""
+    core = _ground_core()
+    assert core.on_command_long(400, [1.0, 0.0]) == MAV_RESULT_ACCEPTED
+    core.advance(9.9)
+    assert core.armed
+    out = core.advance(10.2)
+    assert not core.armed
+    assert "Disarming motors" in [t.text for t in out if isinstance(t, StatusText)]
+    core2 = _ground_core()
+    core2.on_command_long(400, [1.0, 0.0])
+    core2.advance(5.0)
+    assert core2.on_command_long(22, [0, 0, 0, 0, 0, 0, 3.0]) == MAV_RESULT_ACCEPTED
+    core2.advance(20.0)
+    assert core2.armed and core2.vehicle.truth.pos[2] < -2.5
+
+
+def test_land_descends_to_the_ground_and_disarms_after_touchdown() -> None:
+    """LAND at 0.5 m/s (LAND_SPEED), at rest on the ground (down = 0), disarmed 2 s after the
+    touchdown (SITL: 14.6 s from 6 m, 2.1 s after the touchdown)."""
+    v = Vehicle(VehicleParams.paper_sim(), (0.0, 0.0, -6.0), 0.0)
+    core = AutopilotCore(v)
+    core.set_radio(_radio(1900))
+    core.advance(0.1)
+    core.set_mode(LAND)
+    core.advance(10.0)
+    assert v.truth.vel[2] == pytest.approx(0.5, abs=0.05) and core.armed
+    core.advance(20.0)
+    assert not core.armed
+    assert v.truth.pos[2] == pytest.approx(0.0, abs=0.1)
