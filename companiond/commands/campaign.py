@@ -42,6 +42,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--config", default=None, help="base daemon config (default config/sitl.yaml)")
+    p.add_argument(
+        "--autopilot",
+        choices=("ardupilot",),
+        default=None,
+        help="fly every flight with the real daemon against ArduPilot's SITL (one per worker, "
+        "docs/sitl.md) instead of in lockstep",
+    )
+    p.add_argument(
+        "--speedup", type=float, default=4.0, help="with --autopilot: simulated s per wall s"
+    )
+    p.add_argument(
+        "--ardupilot-bin", default=None, metavar="PATH", help="with --autopilot: the SITL binary"
+    )
 
 
 def format_table(per_law: dict[str, dict[str, Any]]) -> str:
@@ -87,7 +100,16 @@ def main(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     errors = 0
     bar = tqdm(total=len(jobs), desc="campaign", unit="flight", file=sys.stderr)
-    if workers <= 1:
+    if args.autopilot == "ardupilot":
+        from companiond.sim.ardupilot_flight import run_campaign_jobs
+
+        def failed(j: Job, exc: BaseException) -> None:
+            print(f"campaign: run {j.run} law {j.law} failed: {exc!r}", file=sys.stderr)
+
+        rows, errors = run_campaign_jobs(
+            jobs, workers, args.speedup, args.ardupilot_bin, lambda: bar.update(1), failed
+        )
+    elif workers <= 1:
         for job in jobs:
             rows.append(fly_job(job))
             bar.update(1)
@@ -140,6 +162,7 @@ def main(args: argparse.Namespace) -> int:
         "duration_s": args.duration,
         "workers": workers,
         "wall_s": round(wall, 1),
+        "autopilot": args.autopilot or "lockstep",
         "failed_flights": errors,
         "csv": args.out,
         "laws": per_law,
@@ -151,6 +174,7 @@ def main(args: argparse.Namespace) -> int:
         print(
             f"campaign: {args.runs} random flights x {len(laws)} law(s), {args.duration:g} s each, "
             f"seed {args.seed}, {workers} workers, {wall:.0f} s wall -> {args.out}"
+            + (f" (ArduPilot SITL at {args.speedup:g}x)" if args.autopilot else "")
         )
         print(format_table(per_law))
         print("per pilot: flights / breaches deeper than 0.1 m / contacts")

@@ -397,3 +397,69 @@ def ardupilot_velocity_step(
 
     with ArduPilotSitl(binary, speedup=BOOT_SPEEDUP) as sitl:
         return asyncio.run(run(sitl))
+
+
+def close_campaign_worker() -> None:
+    """Stop this process's ArduPilot(s) (the in-process, one-worker campaign)."""
+    for k in list(_WORKERS):
+        _WORKERS.pop(k).close()
+
+
+def run_campaign_jobs(
+    jobs: Sequence[Any],
+    workers: int,
+    speedup: float,
+    binary: str | None,
+    on_done: Any = None,
+    on_error: Any = None,
+) -> tuple[list[dict[str, Any]], int]:
+    """Fly campaign jobs on ArduPilot: a plain process pool, one ArduPilot per worker (its
+    instance number taken from a queue of free ones by the worker's initializer), flights
+    handed out one at a time. Returns (rows, failed flights); ``on_done()`` after every flight,
+    ``on_error(job, exc)`` for a failed one (the worker then boots a fresh ArduPilot)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from companiond.sim.ardupilot import find_free_instance
+
+    path = str(resolve_binary(binary))  # a missing binary: UsageError before any worker starts
+    rows: list[dict[str, Any]] = []
+    errors = 0
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    k = -1
+    for _ in range(max(1, workers)):
+        k = find_free_instance(k + 1)
+        queue.put(k)
+    if workers <= 1:
+        init_campaign_worker(queue, speedup, path)
+        try:
+            for job in jobs:
+                try:
+                    rows.append(fly_ardupilot_job(job))
+                except CompaniondError as exc:
+                    errors += 1
+                    if on_error is not None:
+                        on_error(job, exc)
+                if on_done is not None:
+                    on_done()
+        finally:
+            close_campaign_worker()
+        return rows, errors
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=init_campaign_worker,
+        initargs=(queue, speedup, path),
+    ) as pool:
+        futs = {pool.submit(fly_ardupilot_job, j): j for j in jobs}
+        for fut in as_completed(futs):
+            try:
+                rows.append(fut.result())
+            except Exception as exc:  # a crashed flight is reported, never silently dropped
+                errors += 1
+                if on_error is not None:
+                    on_error(futs[fut], exc)
+            if on_done is not None:
+                on_done()
+    return rows, errors
