@@ -87,11 +87,12 @@ def fly_ardupilot_sitl(
 
 
 class ArduPilotWorker:
-    """One ArduPilot SITL kept across the flights of a campaign worker (module docstring)."""
+    """One ArduPilot SITL kept across the flights of a campaign worker (module docstring).
+    ``instance`` None: the first free one at each boot (a worker on a host of its own)."""
 
     def __init__(
         self,
-        instance: int,
+        instance: int | None,
         speedup: float,
         log_dir: Path,
         binary: Path | None = None,

@@ -692,10 +692,15 @@ class GcsLink:
 
         await self.until(held, GO_TO_TIMEOUT_S, f"the start pose ({n:.1f}, {e:.1f}, {d:.1f})")
 
-    async def land(self, ground_frame: list[int]) -> None:
-        """LAND and wait for the disarm (ArduPilot disarms itself once landed)."""
+    async def land(self, ground_frame: list[int], mode_channel: int) -> None:
+        """LAND and wait for the disarm (ArduPilot disarms itself once landed). The flight-mode
+        switch stays where the pilot left it: moving it to another band would change the mode
+        again 0.2 s after the LAND command (the switch acts on a change of band)."""
         self.set_target(0, 0, 0, None)
-        self.set_rc(ground_frame)
+        frame = list(ground_frame)
+        if self.rc_frame is not None:
+            frame[mode_channel - 1] = self.rc_frame[mode_channel - 1]
+        self.set_rc(frame)
         if self.armed:
             await self.set_mode(mavlink2.COPTER_MODE_LAND, "LAND")
             await self.until(lambda: not self.armed, LAND_TIMEOUT_S, "landing and disarm")
@@ -839,6 +844,11 @@ async def fly_scenario(
         wall_flight = time.monotonic() - wall_start
     finally:
         gcs.on_truth = None
+        # hold where the scenario ended, in GUIDED (the switch at GUIDED's band, Inspect off: the
+        # daemon stops streaming), so that nothing depends on the pilot from here on
+        gcs.set_rc(air)
+        if gcs.truth is not None:
+            gcs.set_target(*gcs.truth.pos, gcs.truth.yaw_rad)
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
             try:
@@ -859,19 +869,23 @@ async def fly_scenario(
         for p in (cfg_path, err_path, scn_path):
             with contextlib.suppress(OSError):
                 p.unlink()
-    daemon_log = _find_log(log_dir, proc.pid, t_wall0)
-    if daemon_log is None:
-        raise CompaniondError(f"no daemon log for pid {proc.pid} in {log_dir}")
-    sim = [r for r in sim if r["event"] != "contact"]
-    sim.extend(
-        {
-            "event": "contact",
-            "t": round(c.time_s, 4),
-            "object": c.object,
-            "depth_m": round(c.depth_m, 4),
-        }
-        for c in contacts.contacts
-    )
+    # the logs are read and written off the event loop: the RC overrides and the GCS heartbeat
+    # must keep going meanwhile (RC_OVERRIDE_TIME is 3 s of simulated time)
+    extra = {
+        "autopilot": mode_label,
+        "truth": gcs.truth_kind,
+        "wall_flight_s": round(wall_flight, 2),
+        "daemon_start_wall_s": round(daemon_start, 2),
+        # CPU seconds of this flight (daemon start-up included): what the cost is made of
+        "cpu_daemon_s": round(cpu1[0] - cpu0[0], 2),
+        "cpu_gcs_s": round(cpu1[1] - cpu0[1], 2),
+        "cpu_autopilot_s": None
+        if cpu1[2] is None or cpu0[2] is None
+        else round(cpu1[2] - cpu0[2], 2),
+        "ekf_error_p50_m": round(float(np.median(ekf_err)), 4) if ekf_err else None,
+        "ekf_error_max_m": round(max(ekf_err), 4) if ekf_err else None,
+        "daemon_exit": proc.returncode,
+    }
     head = {
         "event": "sim_start",
         "t": state["t0"],
@@ -883,6 +897,35 @@ async def fly_scenario(
         "mode": mode_label,
         "truth": gcs.truth_kind,
     }
+    return await asyncio.to_thread(
+        _write_logs, log_dir, proc.pid, t_wall0, head, sim, contacts, cfg, extra
+    )
+
+
+def _write_logs(
+    log_dir: Path,
+    pid: int,
+    t_wall0: float,
+    head: dict[str, Any],
+    sim: list[dict[str, Any]],
+    contacts: ContactMonitor,
+    cfg: Config,
+    extra: dict[str, Any],
+) -> FlightResult:
+    """The truth log beside the daemon's and the summary from both (the loopback path's)."""
+    daemon_log = _find_log(log_dir, pid, t_wall0)
+    if daemon_log is None:
+        raise CompaniondError(f"no daemon log for pid {pid} in {log_dir}")
+    sim = [r for r in sim if r["event"] != "contact"]
+    sim.extend(
+        {
+            "event": "contact",
+            "t": round(c.time_s, 4),
+            "object": c.object,
+            "depth_m": round(c.depth_m, 4),
+        }
+        for c in contacts.contacts
+    )
     sim_log = daemon_log.with_name(daemon_log.name[: -len(".jsonl")] + ".sim.jsonl")
     with open(sim_log, "w", encoding="utf-8") as fh:
         for r in [head, *sim]:
@@ -891,28 +934,16 @@ async def fly_scenario(
     summary = summarize_logs(daemon_log, sim_log, max_range_m=max_range)
     dae = read_jsonl(daemon_log)
     end = next((r for r in reversed(dae) if r.get("event") == "run_end"), None)
+    summary.update(extra)
     summary.update(
         {
-            "autopilot": mode_label,
-            "truth": gcs.truth_kind,
-            "wall_flight_s": round(wall_flight, 2),
-            "daemon_start_wall_s": round(daemon_start, 2),
-            # CPU seconds of this flight (daemon start-up included): what the cost is made of
-            "cpu_daemon_s": round(cpu1[0] - cpu0[0], 2),
-            "cpu_gcs_s": round(cpu1[1] - cpu0[1], 2),
-            "cpu_autopilot_s": None
-            if cpu1[2] is None or cpu0[2] is None
-            else round(cpu1[2] - cpu0[2], 2),
             "setpoints_sent": sum(1 for r in dae if r.get("event") == "tick" and r.get("sent")),
-            "ekf_error_p50_m": round(float(np.median(ekf_err)), 4) if ekf_err else None,
-            "ekf_error_max_m": round(max(ekf_err), 4) if ekf_err else None,
-            "daemon_exit": proc.returncode,
             "daemon_clean_end": end is not None,
             "daemon_log": str(daemon_log),
             "sim_log": str(sim_log),
         }
     )
-    t_end = sim[-1]["t"] if sim else state["t0"]
+    t_end = sim[-1]["t"] if sim else head["t"]
     with open(sim_log, "a", encoding="utf-8") as fh:
         fh.write(json.dumps({"event": "sim_end", "t": t_end, **summary}) + "\n")
     return FlightResult(summary, daemon_log, sim_log)
@@ -990,7 +1021,7 @@ async def fly_external(
         if ground_speedup is not None:
             await gcs.set_param("SIM_SPEEDUP", ground_speedup)
         say("landing")
-        await gcs.land(ground)
+        await gcs.land(ground, params.mode_channel)
         landed = True
         result.summary["speedup"] = speedup
         return result

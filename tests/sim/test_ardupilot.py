@@ -92,3 +92,16 @@ def test_full_stick_on_ardupilot_keeps_the_barrier(binary: Path, tmp_path: Path)
     for key in ("breach_deepest_pole_known_m", "breach_deepest_after_loss_m", "setpoints"):
         assert key in row
     assert row["setpoints"] > 100
+
+
+def test_the_simulated_vehicle_lags_a_velocity_step_as_ardupilot_does(binary: Path) -> None:
+    """ArduPilot's own 2 m/s GUIDED velocity step (SIM_STATE truth) beside the simulated 1 kg
+    quad's: 50 % and 95 % of the step within 0.1 s, the peak within 0.05 m/s and the distance
+    flown after the stop within 0.1 m (the velocity-shaping lag the barrier has to allow for)."""
+    from companiond.sim.ardupilot_flight import ardupilot_velocity_step, simulated_velocity_step
+    from companiond.sim.vehicle import VehicleParams
+
+    ap = ardupilot_velocity_step(binary)
+    sim = simulated_velocity_step(VehicleParams.paper_sim())
+    for key, tol in (("t50_s", 0.1), ("t95_s", 0.1), ("peak_m_s", 0.05), ("stop_m", 0.1)):
+        assert sim[key] == pytest.approx(ap[key], abs=tol), (key, ap, sim)

@@ -201,7 +201,7 @@ def test_a_refused_arm_is_reported_with_the_autopilots_reason() -> None:
 
         task = asyncio.create_task(feed())
         try:
-            with pytest.raises(AutopilotTimeout, match="refused to arm: .*not neutral"):
+            with pytest.raises(AutopilotTimeout, match=r"refused to arm: .*not neutral"):
                 await gcs.arm(ground)
         finally:
             task.cancel()
