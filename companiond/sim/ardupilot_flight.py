@@ -216,15 +216,15 @@ def fly_ardupilot(
     from companiond.sim.metrics import flatten
     from companiond.sim.scenario import dropout_schedule
 
-    tmp = None
-    if log_dir is None:
-        tmp = Path(tempfile.mkdtemp(prefix="companiond-ap-flight-"))
+    tmp = None if log_dir is not None else Path(tempfile.mkdtemp(prefix="companiond-ap-flight-"))
+    logs = log_dir if log_dir is not None else tmp
+    assert logs is not None
     w = _WORKERS.get(instance)
     if w is None:
-        w = ArduPilotWorker(instance, speedup, tmp or log_dir or Path("."), binary)
+        w = ArduPilotWorker(instance, speedup, logs, binary)
         _WORKERS[instance] = w
     w.speedup = speedup
-    w.log_dir = tmp or log_dir  # type: ignore[assignment]
+    w.log_dir = logs
     try:
         res = w.fly(scn, cfg)
         summary = dict(res.summary)
@@ -232,7 +232,7 @@ def fly_ardupilot(
         summary["seed"] = scn.seed
         summary["setpoints"] = summary.pop("setpoints_sent", 0)
         summary["dropout_bursts"] = len(dropout_schedule(scn.sensor, scn.duration_s, scn.seed + 2))
-        summary.update({k: v for k, v in w.last_timing.items()})
+        summary.update(w.last_timing)
         if tmp is not None:
             for key in ("daemon_log", "sim_log"):
                 summary.pop(key, None)

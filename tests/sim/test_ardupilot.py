@@ -105,3 +105,40 @@ def test_the_simulated_vehicle_lags_a_velocity_step_as_ardupilot_does(binary: Pa
     sim = simulated_velocity_step(VehicleParams.paper_sim())
     for key, tol in (("t50_s", 0.1), ("t95_s", 0.1), ("peak_m_s", 0.05), ("stop_m", 0.1)):
         assert sim[key] == pytest.approx(ap[key], abs=tol), (key, ap, sim)
+
+
+def test_campaign_on_ardupilot_writes_the_lockstep_rows(
+    binary: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``companiond campaign --autopilot ardupilot`` (one short flight, one worker): exit 0, no
+    failed flight, a CSV row with the lockstep campaign's columns and the flight's parameters."""
+    import csv
+
+    out = tmp_path / "ap.csv"
+    code = cli_main(
+        [
+            "campaign", "--autopilot", "ardupilot", "--ardupilot-bin", str(binary),
+            "--runs", "1", "--law", "barrier", "--duration", "8", "--workers", "1",
+            "--speedup", str(SPEEDUP), "--out", str(out), "--json",
+        ]
+    )  # fmt: skip
+    assert code == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["failed_flights"] == 0 and res["autopilot"] == "ardupilot"
+    with out.open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1
+    for key in (
+        "run",
+        "law",
+        "breaches_deepest_m",
+        "breach_deepest_pole_known_m",
+        "contacts",
+        "min_clearance_m",
+        "detection_rate",
+        "setpoints",
+        "dropout_bursts",
+        "pilot",
+        "r_z_m",
+    ):
+        assert key in rows[0], key
