@@ -21,7 +21,7 @@ import asyncio
 import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,9 +59,10 @@ def fly_ardupilot_sitl(
 ) -> FlightResult:
     """Start ArduPilot, fly ``scn`` from a cold start, land, stop ArduPilot (module docstring).
 
-    Runs its own event loop (call it from synchronous code, the main thread)."""
+    Runs its own event loop (call it from synchronous code, the main thread). SIGTERM ends it as
+    Ctrl-C does (SystemExit through the ``with``): ArduPilot is stopped, its folder deleted."""
     boot = max(speedup, BOOT_SPEEDUP)
-    with ArduPilotSitl(binary, instance, speedup=boot) as sitl:
+    with _sigterm_exits(), ArduPilotSitl(binary, instance, speedup=boot) as sitl:
         if on_progress is not None:
             on_progress(f"ArduPilot SITL instance {sitl.instance} in {sitl.workdir}")
         try:
@@ -84,6 +85,26 @@ def fly_ardupilot_sitl(
             if not sitl.alive():
                 raise CompaniondError(f"{exc}; ArduPilot exited: {sitl.output_tail(600)}") from exc
             raise
+
+
+@contextlib.contextmanager
+def _sigterm_exits() -> Iterator[None]:
+    """SIGTERM raises SystemExit meanwhile (main thread only; elsewhere nothing changes)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _exit(signum: int, _frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, _exit)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 class ArduPilotWorker:
