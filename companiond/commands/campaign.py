@@ -28,7 +28,16 @@ TABLE_ROWS = (
     ("contacts", "contacts", "{}"),
     ("flights_with_contact", "flights with a contact", "{}"),
     ("detection_rate_mean", "detection rate (mean)", "{:.1%}"),
+    ("intent_delivered", "intent delivered", "{:.1%}"),
+    ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),
+    ("intent_delivered_min", "  worst flight", "{:.1%}"),
+    ("stalled_share", "stalled / stick deflected", "{:.2%}"),
+    ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
 )
+
+
+def _pct(x: float | None, digits: int) -> str:
+    return "-" if x is None else f"{100.0 * x:.{digits}f}%"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,7 +74,7 @@ def main(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from companiond.config import load_config
-    from companiond.sim.metrics import aggregate
+    from companiond.sim.metrics import aggregate, aggregate_intent
     from companiond.sim.montecarlo import BASE_CONFIG, Job, default_workers, fly_job, laws_of
 
     if args.runs < 1:
@@ -129,6 +138,7 @@ def main(args: argparse.Namespace) -> int:
                 "contacts": sum(
                     int(r["contacts"]) for r in rows if r["law"] == law and r["pilot"] == p
                 ),
+                **aggregate_intent(r for r in rows if r["law"] == law and r["pilot"] == p),
             }
             for p in sorted({str(r["pilot"]) for r in rows})
         }
@@ -153,11 +163,16 @@ def main(args: argparse.Namespace) -> int:
             f"seed {args.seed}, {workers} workers, {wall:.0f} s wall -> {args.out}"
         )
         print(format_table(per_law))
-        print("per pilot: flights / breaches deeper than 0.1 m / contacts")
+        print(
+            "per pilot: flights / breaches deeper than 0.1 m / contacts / intent delivered / "
+            "stalled share"
+        )
         for p in sorted({str(r["pilot"]) for r in rows}):
             cells = "".join(
                 f"{by_pilot[law][p]['flights']:>5} /{by_pilot[law][p]['breaches_over_0.1m']:>3} /"
-                f"{by_pilot[law][p]['contacts']:>3}  "
+                f"{by_pilot[law][p]['contacts']:>3} /"
+                f"{_pct(by_pilot[law][p].get('intent_delivered'), 1):>7} /"
+                f"{_pct(by_pilot[law][p].get('stalled_share'), 2):>7}  "
                 for law in laws
             )
             print(f"  {p:<26}{cells}")

@@ -22,6 +22,29 @@ Definitions (docs/review.md repeats them for users):
   results count is the caller's choice: the SITL summary passes those captured with the pole
   within camera range (it knows the truth); the review of a real flight passes the
   :func:`detection_window` (first to last detection), for the same reason as the gaps.
+
+The usability figures (beside the safety figures above; docs/sitl.md repeats them):
+
+- The *request* is the pilot's horizontal stick request (the daemon's ``tick.stick``, heading
+  frame) rotated into north/east by the vehicle's yaw at that instant; the *motion* is the
+  vehicle's measured horizontal velocity (the simulator's truth, or LOCAL_POSITION_NED).
+- The *deliverable request* ``u_d`` is the request less what the protection zone's bound refuses
+  (:func:`deliverable_request`): with a pole known, the request's component toward the pole
+  estimate above the stopping bound ``v_max(d)`` (``d`` = range - r_z - standoff margin, less what
+  the measured approach covers in the delay; :func:`approach_bounds_m_s`); with no pole known
+  (State 1), the part of the request's speed above the State-1 bound (a pole may appear at the
+  sensor horizon). The tangential and outward parts are always deliverable.
+- *intent_delivered* = the integral of ``min(v . u_d / |u_d|, |u_d|)`` (the measured velocity
+  along the deliverable request, capped at its speed so that flying faster somewhere does not
+  make up for a stall elsewhere; negative when the vehicle moves against it) over the integral of
+  ``|u_d|``; both only over samples in States 1-3 (not Manual, not State 4). 1.0 = the pilot got
+  what was asked wherever it was safe; None when nothing deliverable was asked.
+- *stalled_s* = time in States 1-3 with the stick deflected more than
+  :data:`STICK_DEFLECTED_FRACTION` of full stick, a deliverable request of at least
+  :data:`STALL_SPEED_M_S` and the vehicle slower than :data:`STALL_SPEED_M_S` (horizontal);
+  *deflected_s* the time in States 1-3 with the stick deflected that much (the denominator of the
+  "2 % of the time the stick is deflected" figure).
+- Each sample weighs :func:`sample_durations_s`.
 """
 
 from __future__ import annotations
@@ -32,6 +55,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from companiond.config.control import ControlConfig
+from companiond.core.control.laws import barrier_distance_m, no_detection_speed_m_s, v_max_m_s
 
 
 @dataclass(frozen=True, slots=True)
@@ -217,3 +243,237 @@ def median_or_nan(values: ArrayLike) -> float:
     v = np.asarray(values, dtype=np.float64)
     v = v[np.isfinite(v)]
     return float(np.median(v)) if v.size else math.nan
+
+
+# --- usability: was the pilot's request delivered where it was safe? -----------------------------
+
+STICK_DEFLECTED_FRACTION = 0.3  # of full stick (max_horizontal_speed_m_s)
+STALL_SPEED_M_S = 0.1
+# States whose samples count for the usability figures: Inspect outside State 4.
+INTENT_STATES = (1, 2, 3)
+
+
+@dataclass(frozen=True, slots=True)
+class Intent:
+    """The usability figures of one flight (module docstring)."""
+
+    intent_delivered: float | None
+    asked_m: float  # integral of |u_d|
+    delivered_m: float  # integral of min(v . u_d_hat, |u_d|)
+    stalled_s: float
+    deflected_s: float
+
+
+def default_control_config(protection_radius_m: float) -> ControlConfig:
+    """The control defaults with this r_z (the bound of a flight whose config is not at hand).
+
+    An r_z the State-1 guard cannot work with (no room inside the sensor horizon) gets the
+    guard off, as such a config would have to.
+    """
+    try:
+        return ControlConfig(protection_radius_m=protection_radius_m)
+    except ValueError:
+        return ControlConfig.model_validate(
+            {"protection_radius_m": protection_radius_m, "no_detection": {"enabled": False}}
+        )
+
+
+def heading_to_ne(xy: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:
+    """Heading-frame horizontal vectors (n, 2) rotated into north/east by yaw (n,)."""
+    v = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    y = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+    c, s = np.cos(y), np.sin(y)
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=1)
+
+
+def pole_direction_ne(bearing_rad: ArrayLike, yaw_rad: ArrayLike) -> NDArray[np.float64]:
+    """Unit north/east vectors toward the pole from its heading-frame bearing (NaN: no pole)."""
+    a = np.asarray(bearing_rad, dtype=np.float64) + np.asarray(yaw_rad, dtype=np.float64)
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def approach_bounds_m_s(
+    cfg: ControlConfig,
+    state: ArrayLike,
+    range_m: ArrayLike,
+    measured_approach_m_s: ArrayLike,
+) -> NDArray[np.float64]:
+    """The zone's bound per sample: the speed toward the pole that is still safe to deliver.
+
+    Pole known (finite range): ``v_max(d)`` of the barrier with the measured approach
+    (``laws.barrier_distance_m``), whichever law flew, so that both laws are scored against the
+    same "safe". No pole and State 1: the State-1 speed bound when ``no_detection.enabled`` (a
+    bound on the whole request's speed), else infinity. Anything else: infinity.
+    """
+    st = np.asarray(state, dtype=np.int64).reshape(-1)
+    r = np.asarray(range_m, dtype=np.float64).reshape(-1)
+    va = np.asarray(measured_approach_m_s, dtype=np.float64).reshape(-1)
+    if not st.shape == r.shape == va.shape:
+        raise ValueError(f"state, range and approach differ in length: {st.shape} {r.shape}")
+    s1 = no_detection_speed_m_s(cfg) if cfg.no_detection.enabled else math.inf
+    out = np.full(r.shape, math.inf)
+    for i in range(r.size):
+        if math.isfinite(r[i]):
+            v = float(va[i]) if math.isfinite(va[i]) else 0.0
+            out[i] = v_max_m_s(cfg, barrier_distance_m(cfg, float(r[i]), v))
+        elif st[i] == 1:
+            out[i] = s1
+    return out
+
+
+def deliverable_request(
+    request_ne: ArrayLike, pole_dir_ne: ArrayLike, bound_m_s: ArrayLike
+) -> NDArray[np.float64]:
+    """The request less what the zone's bound refuses (module docstring), north/east (n, 2).
+
+    A finite pole direction: the component toward the pole above the bound is removed (the rest,
+    tangential and outward, is kept). No pole direction (NaN): the request's speed is limited to
+    the bound. A NaN request is a zero request.
+    """
+    u = np.nan_to_num(np.asarray(request_ne, dtype=np.float64).reshape(-1, 2), nan=0.0)
+    p = np.asarray(pole_dir_ne, dtype=np.float64).reshape(-1, 2)
+    b = np.asarray(bound_m_s, dtype=np.float64).reshape(-1)
+    if not u.shape == p.shape or b.shape != (u.shape[0],):
+        raise ValueError(f"request, pole direction and bound differ: {u.shape} {p.shape} {b.shape}")
+    out = u.copy()
+    known = np.all(np.isfinite(p), axis=1)
+    radial = np.sum(u * np.where(known[:, None], p, 0.0), axis=1)
+    excess = np.where(known, np.maximum(0.0, radial - np.maximum(b, 0.0)), 0.0)
+    excess = np.nan_to_num(excess, nan=0.0, posinf=0.0)
+    out -= excess[:, None] * np.where(known[:, None], p, 0.0)
+    speed = np.hypot(out[:, 0], out[:, 1])
+    cap = np.where(known, np.inf, np.maximum(b, 0.0))
+    over = speed > cap
+    if np.any(over):
+        out[over] *= (cap[over] / speed[over])[:, None]
+    return out
+
+
+def intent(
+    t_s: ArrayLike,
+    state: ArrayLike,
+    request_ne: ArrayLike,
+    velocity_ne: ArrayLike,
+    pole_dir_ne: ArrayLike,
+    bound_m_s: ArrayLike,
+    full_stick_m_s: float,
+) -> Intent:
+    """``intent_delivered``, ``stalled_s`` and ``deflected_s`` of one flight (module docstring).
+
+    All series on one time base: the request and the pole the daemon had at each sample, the
+    vehicle's velocity then. Samples with a non-finite velocity are left out.
+    """
+    if not full_stick_m_s > 0.0:
+        raise ValueError(f"full stick speed must be > 0, got {full_stick_m_s}")
+    t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+    st = np.asarray(state, dtype=np.int64).reshape(-1)
+    u = np.asarray(request_ne, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(velocity_ne, dtype=np.float64).reshape(-1, 2)
+    if not (t.size == st.size == u.shape[0] == v.shape[0]):
+        raise ValueError("intent series differ in length")
+    if t.size > 1 and bool(np.any(np.diff(t) < 0.0)):
+        raise ValueError("time series must be non-decreasing")
+    ud = deliverable_request(u, pole_dir_ne, bound_m_s)
+    w = sample_durations_s(t)
+    ok = np.isin(st, INTENT_STATES) & np.all(np.isfinite(v), axis=1)
+    speed_d = np.hypot(ud[:, 0], ud[:, 1])
+    along = np.zeros(t.size)
+    nz = speed_d > 1e-9
+    along[nz] = np.sum(v[nz] * ud[nz], axis=1) / speed_d[nz]
+    delivered = np.minimum(along, speed_d)
+    asked_m = float(np.sum((w * speed_d)[ok]))
+    delivered_m = float(np.sum((w * delivered)[ok & nz]))
+    req_speed = np.hypot(*np.nan_to_num(u, nan=0.0).T)
+    deflected = ok & (req_speed > STICK_DEFLECTED_FRACTION * full_stick_m_s)
+    vspeed = np.hypot(v[:, 0], v[:, 1])
+    stalled = deflected & (speed_d >= STALL_SPEED_M_S) & (vspeed < STALL_SPEED_M_S)
+    return Intent(
+        intent_delivered=delivered_m / asked_m if asked_m > 1e-9 else None,
+        asked_m=asked_m,
+        delivered_m=delivered_m,
+        stalled_s=float(np.sum(w[stalled])),
+        deflected_s=float(np.sum(w[deflected])),
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class StickSegment:
+    """A run of samples with one constant, non-zero stick request, and what the vehicle did."""
+
+    start_s: float
+    end_s: float
+    request_xy_m_s: tuple[float, float]  # heading frame: forward, right
+    asked_m: float  # |request| x duration
+    flown_m: float  # horizontal path length flown
+    along_m: float  # integral of the velocity along the request (north/east, at each sample)
+    arc_deg: float  # angle swept about the pole (signed: + clockwise from above); NaN: no pole
+    range_min_m: float
+    range_max_m: float
+
+
+def stick_segments(
+    t_s: ArrayLike,
+    stick_xy: ArrayLike,
+    yaw_rad: ArrayLike,
+    pos_ne: ArrayLike,
+    velocity_ne: ArrayLike,
+    range_m: ArrayLike,
+    pole_ne: tuple[float, float] | None,
+    min_duration_s: float = 2.0,
+    tolerance_m_s: float = 1e-3,
+) -> list[StickSegment]:
+    """Every run of at least ``min_duration_s`` with a constant non-zero horizontal stick.
+
+    A scripted pilot's segments come out one by one (e.g. paper-sim's orbit); a human pilot's
+    stick rarely stays within ``tolerance_m_s`` that long. The path flown is the integral of the
+    horizontal speed, the arc the integral of the angular rate about ``pole_ne`` (north/east).
+    """
+    t = np.asarray(t_s, dtype=np.float64).reshape(-1)
+    sx = np.asarray(stick_xy, dtype=np.float64).reshape(-1, 2)
+    u = heading_to_ne(sx, yaw_rad)
+    p = np.asarray(pos_ne, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(velocity_ne, dtype=np.float64).reshape(-1, 2)
+    r = np.asarray(range_m, dtype=np.float64).reshape(-1)
+    if not (t.size == sx.shape[0] == p.shape[0] == v.shape[0] == r.size):
+        raise ValueError("segment series differ in length")
+    w = sample_durations_s(t)
+    out: list[StickSegment] = []
+    n, i = t.size, 0
+    while i < n:
+        if not np.all(np.isfinite(sx[i])) or math.hypot(*sx[i]) <= tolerance_m_s:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and np.all(np.abs(sx[j + 1] - sx[i]) <= tolerance_m_s):
+            j += 1
+        end = t[j + 1] if j + 1 < n else t[j] + w[j]
+        if end - t[i] >= min_duration_s:
+            sl = slice(i, j + 1)
+            ww, vv, uu = w[sl], v[sl], u[sl]
+            speed = float(math.hypot(*sx[i]))
+            ok = np.all(np.isfinite(vv), axis=1)
+            along = np.sum(vv * uu, axis=1) / speed
+            arc = math.nan
+            if pole_ne is not None:
+                d = p[sl] - np.asarray(pole_ne, dtype=np.float64)
+                r2 = np.sum(d * d, axis=1)
+                rate = (d[:, 0] * vv[:, 1] - d[:, 1] * vv[:, 0]) / np.where(r2 > 1e-6, r2, np.inf)
+                good = ok & np.all(np.isfinite(d), axis=1)
+                arc = math.degrees(float(np.sum((ww * rate)[good])))
+            rr = r[sl]
+            fin = rr[np.isfinite(rr)]
+            out.append(
+                StickSegment(
+                    start_s=float(t[i]),
+                    end_s=float(end),
+                    request_xy_m_s=(float(sx[i, 0]), float(sx[i, 1])),
+                    asked_m=speed * float(end - t[i]),
+                    flown_m=float(np.sum((ww * np.hypot(vv[:, 0], vv[:, 1]))[ok])),
+                    along_m=float(np.sum((ww * along)[ok])),
+                    arc_deg=arc,
+                    range_min_m=float(np.min(fin)) if fin.size else math.nan,
+                    range_max_m=float(np.max(fin)) if fin.size else math.nan,
+                )
+            )
+        i = j + 1
+    return out

@@ -38,7 +38,7 @@ from companiond.sim.autopilot import (
     RcChannels,
     StatusText,
 )
-from companiond.sim.metrics import sim_state_record, summarize
+from companiond.sim.metrics import IntentSeries, sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
@@ -191,6 +191,8 @@ def fly(
     setpoints = 0
     frame_no = 0
     last_att = (0.0, 0.0)
+    intent = IntentSeries()  # per truth sample: the newest tick record and the true motion
+    last_tick: dict[str, Any] | None = None
 
     if record:
         log.sim.append(
@@ -220,8 +222,9 @@ def fly(
         )
 
     def do_tick(t: float) -> None:
-        nonlocal setpoints
+        nonlocal setpoints, last_tick
         out = ctl.tick(t)
+        last_tick = out.record
         tick_t.append(t)
         tick_s.append(int(out.state))
         if out.setpoint_ned is not None:
@@ -318,6 +321,7 @@ def fly(
             sim_t.append(t)
             sim_r.append(rq)
             sim_state.append(int(ctl.state))
+            intent.add(t, last_tick, vehicle.truth.pos, vehicle.truth.vel)
             for c in contacts.check(t, pos):  # type: ignore[arg-type]
                 if record:
                     log.sim.append(
@@ -355,6 +359,9 @@ def fly(
         det_t=det_t,
         det_detected=det_hit,
         det_in_range=det_in,
+        intent=intent,
+        control=cfg.control,
+        pole_ne_m=scn.pole_ne_m() if scn.scene.pole is not None else None,
         extra={
             "seed": seed,
             "setpoints": setpoints,

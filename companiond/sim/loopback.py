@@ -226,7 +226,7 @@ async def fly_loopback(
         for r in sim:
             fh.write(json.dumps(r, separators=(",", ":")) + "\n")
     max_range = max(c.max_range_m for c in cfg.perception.cameras)
-    summary = summarize_logs(daemon_log, sim_log, max_range_m=max_range)
+    summary = summarize_logs(daemon_log, sim_log, max_range_m=max_range, control=cfg.control)
     dae = read_jsonl(daemon_log)
     end = next((r for r in reversed(dae) if r.get("event") == "run_end"), None)
     summary.update(

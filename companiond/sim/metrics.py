@@ -6,7 +6,9 @@ the true range minus the pole radius minus the vehicle radius; a contact is the 
 touching any scene object (pole, crossarm, wires, ...). Time in each state comes from the daemon's
 ``tick`` records. The *detection rate* is the fraction of detector results that saw the pole among
 those captured while the pole was within the cameras' range (``max_range_m``) of the vehicle:
-out-of-range results are not misses.
+out-of-range results are not misses. The usability figures (``intent_delivered``, ``stalled_s``,
+the stick segments) pair each truth sample's true velocity with the daemon's newest ``tick``
+record at that time (its request, state and pole estimate): :class:`IntentSeries`.
 """
 
 from __future__ import annotations
@@ -14,15 +16,107 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from companiond.config.control import ControlConfig
 from companiond.core import flight_metrics as fm
 from companiond.core.types import InspectState
 
 STATE_KEYS = {int(s): s.short for s in InspectState}
+
+
+def _f(x: Any) -> float:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else math.nan
+
+
+@dataclass
+class IntentSeries:
+    """Per truth sample: the daemon's newest ``tick`` record then and the vehicle's true motion.
+
+    :meth:`add` takes the tick record as the daemon logs it (``state``, ``stick`` heading frame,
+    ``yaw_rad``, ``range_m``, ``bearing_rad``; None before the first tick), so the lockstep run
+    (records in memory) and :func:`summarize_logs` (records from the log) build the same series.
+    """
+
+    t: list[float] = field(default_factory=list)
+    state: list[int] = field(default_factory=list)
+    stick: list[tuple[float, float]] = field(default_factory=list)
+    yaw: list[float] = field(default_factory=list)
+    range_m: list[float] = field(default_factory=list)
+    bearing: list[float] = field(default_factory=list)
+    pos: list[tuple[float, float]] = field(default_factory=list)
+    vel: list[tuple[float, float]] = field(default_factory=list)
+
+    def add(
+        self,
+        t: float,
+        tick: Mapping[str, Any] | None,
+        pos_ned: Sequence[float],
+        vel_ned: Sequence[float],
+    ) -> None:
+        """One truth sample with the tick record in force at ``t``."""
+        tick = tick or {}
+        stick = tick.get("stick")
+        ok = isinstance(stick, list | tuple) and len(stick) >= 2
+        self.t.append(float(t))
+        self.state.append(int(tick.get("state") or 0))
+        self.stick.append((_f(stick[0]), _f(stick[1])) if ok else (math.nan, math.nan))  # type: ignore[index]
+        self.yaw.append(_f(tick.get("yaw_rad")))
+        self.range_m.append(_f(tick.get("range_m")))
+        self.bearing.append(_f(tick.get("bearing_rad")))
+        self.pos.append((float(pos_ned[0]), float(pos_ned[1])))
+        self.vel.append((float(vel_ned[0]), float(vel_ned[1])))
+
+    def figures(
+        self,
+        control: ControlConfig,
+        pole_ne_m: tuple[float, float] | None,
+        range_true_m: Sequence[float] | None = None,
+        t0_s: float = 0.0,
+    ) -> dict[str, Any]:
+        """``intent_delivered``, ``stalled_s``, ``deflected_s`` and the stick segments.
+
+        Segment times are scenario times (``t - t0_s``); their ranges are ``range_true_m`` when
+        given (one per sample), else the daemon's estimate.
+        """
+        if not self.t:
+            return {"intent_delivered": None, "stalled_s": 0.0, "deflected_s": 0.0, "segments": []}
+        t = np.asarray(self.t)
+        yaw = np.asarray(self.yaw)
+        stick = np.asarray(self.stick, dtype=np.float64)
+        vel = np.asarray(self.vel, dtype=np.float64)
+        req = fm.heading_to_ne(stick, yaw)
+        pdir = fm.pole_direction_ne(self.bearing, yaw)
+        approach = np.sum(vel * np.nan_to_num(pdir, nan=0.0), axis=1)
+        bound = fm.approach_bounds_m_s(control, self.state, self.range_m, approach)
+        it = fm.intent(t, self.state, req, vel, pdir, bound, control.max_horizontal_speed_m_s)
+        rng = np.asarray(range_true_m if range_true_m is not None else self.range_m)
+        segs = fm.stick_segments(t, stick, yaw, self.pos, vel, rng, pole_ne_m)
+        return {
+            "intent_delivered": _r(it.intent_delivered),
+            "intent_asked_m": round(it.asked_m, 3),
+            "intent_delivered_m": round(it.delivered_m, 3),
+            "stalled_s": round(it.stalled_s, 3),
+            "deflected_s": round(it.deflected_s, 3),
+            "segments": [
+                {
+                    "start_s": round(g.start_s - t0_s, 2),
+                    "end_s": round(g.end_s - t0_s, 2),
+                    "stick_m_s": [round(g.request_xy_m_s[0], 3), round(g.request_xy_m_s[1], 3)],
+                    "asked_m": round(g.asked_m, 2),
+                    "flown_m": round(g.flown_m, 2),
+                    "along_m": round(g.along_m, 2),
+                    "arc_deg": None if not math.isfinite(g.arc_deg) else round(g.arc_deg, 1),
+                    "range_min_m": _r(g.range_min_m if math.isfinite(g.range_min_m) else None),
+                    "range_max_m": _r(g.range_max_m if math.isfinite(g.range_max_m) else None),
+                }
+                for g in segs
+            ],
+        }
 
 
 def summarize(
@@ -41,8 +135,16 @@ def summarize(
     det_detected: Sequence[bool],
     det_in_range: Sequence[bool],
     extra: Mapping[str, Any] | None = None,
+    intent: IntentSeries | None = None,
+    control: ControlConfig | None = None,
+    pole_ne_m: tuple[float, float] | None = None,
+    t0_s: float = 0.0,
 ) -> dict[str, Any]:
-    """One flight's summary as a plain JSON-able dict (the ``sim_end`` record and CSV row)."""
+    """One flight's summary as a plain JSON-able dict (the ``sim_end`` record and CSV row).
+
+    With ``intent`` (one sample per ``sim_t``) and ``control`` the usability figures are added
+    (:meth:`IntentSeries.figures`).
+    """
     t = np.asarray(sim_t, dtype=np.float64)
     r = np.asarray(range_true_m, dtype=np.float64)
     br = fm.breaches(t, r, protection_radius_m) if t.size else []
@@ -72,6 +174,9 @@ def summarize(
         "detections": int(det.size),
         "detections_in_range": int(inr.sum()),
     }
+    if intent is not None and control is not None:
+        same = len(intent.t) == len(sim_t)
+        out.update(intent.figures(control, pole_ne_m, range_true_m if same else None, t0_s))
     if extra:
         out.update(extra)
     return out
@@ -99,12 +204,16 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
 
 
 def summarize_logs(
-    daemon_log: str | Path, sim_log: str | Path, max_range_m: float = 4.0
+    daemon_log: str | Path,
+    sim_log: str | Path,
+    max_range_m: float = 4.0,
+    control: ControlConfig | None = None,
 ) -> dict[str, Any]:
     """Recompute a flight's summary from its daemon log and its ``.sim.jsonl`` truth.
 
     Detector results are matched to the truth at their capture time (``frame_t``) to decide
-    whether the pole was within range.
+    whether the pole was within range. ``control`` is the flight's control config for the
+    usability figures' bound (default: the defaults with the logged r_z).
     """
     sim = read_jsonl(sim_log)
     dae = read_jsonl(daemon_log)
@@ -130,6 +239,22 @@ def summarize_logs(
     rr = np.interp(det_t, st_t, st_r) if st_t and det_t else np.zeros(len(det_t))
     scene = start.get("scene") or {}
     pole = scene.get("pole") or {}
+    r_z = float(start["protection_radius_m"])
+    if control is None:
+        control = fm.default_control_config(r_z)
+    series = IntentSeries()
+    k = -1
+    for r in states:
+        while k + 1 < len(ticks) and float(ticks[k + 1]["t"]) <= float(r["t"]):
+            k += 1
+        series.add(
+            float(r["t"]),
+            ticks[k] if k >= 0 else None,
+            r.get("pos_ned") or (math.nan, math.nan),
+            r.get("vel_ned") or (math.nan, math.nan),
+        )
+    base = pole.get("base_ned_m")
+    pole_ne = (float(base[0]), float(base[1])) if isinstance(base, list | tuple) else None
     return summarize(
         scenario=str(start.get("scenario")),
         law=str(start.get("law")),
@@ -144,6 +269,10 @@ def summarize_logs(
         det_t=det_t,
         det_detected=[bool(d.get("detected")) for d in dets],
         det_in_range=[bool(x <= max_range_m) for x in rr],
+        intent=series,
+        control=control,
+        pole_ne_m=pole_ne,
+        t0_s=float(start.get("t") or 0.0),
     )
 
 
@@ -167,6 +296,32 @@ def format_summary(s: Mapping[str, Any]) -> str:
         f"({s.get('detections_in_range', 0)} results with the pole in range, "
         f"{s.get('detections', 0)} in all)",
     ]
+    if "intent_delivered" in s:
+        it = s.get("intent_delivered")
+        defl = float(s.get("deflected_s") or 0.0)
+        stalled = float(s.get("stalled_s") or 0.0)
+        share = f"{100.0 * stalled / defl:.1f} %" if defl > 0.0 else "-"
+        lines.append(
+            f"intent delivered  {'-' if it is None else f'{100.0 * it:.1f} %'} of the "
+            f"deliverable request ({s.get('intent_asked_m', 0.0):.1f} m asked, States 1-3)"
+        )
+        lines.append(
+            f"stalled           {stalled:.2f} s ({share} of {defl:.1f} s with the stick "
+            "deflected > 30 %)"
+        )
+    segs = s.get("segments") or []
+    if segs:
+        lines.append(
+            "stick segments    t (s)        stick (m/s)     asked  flown  along   arc  range (m)"
+        )
+        for g in segs:
+            arc = "-" if g.get("arc_deg") is None else f"{g['arc_deg']:+.0f}"
+            lines.append(
+                f"                  {g['start_s']:5.1f}-{g['end_s']:5.1f}  "
+                f"({g['stick_m_s'][0]:+.2f}, {g['stick_m_s'][1]:+.2f})  "
+                f"{g['asked_m']:5.1f}  {g['flown_m']:5.1f}  {g['along_m']:5.1f}  {arc:>4}  "
+                f"{_fmt(g.get('range_min_m'))}..{_fmt(g.get('range_max_m'))}"
+            )
     return "\n".join(lines)
 
 
@@ -178,6 +333,8 @@ def flatten(s: Mapping[str, Any]) -> dict[str, Any]:
     """One CSV row from a summary (nested keys joined with ``_``)."""
     row: dict[str, Any] = {}
     for k, v in s.items():
+        if k == "segments":
+            continue  # per-segment detail: the JSON summary has it, a CSV row cannot
         if isinstance(v, Mapping):
             for k2, v2 in v.items():
                 row[f"{k}_{k2}"] = v2
@@ -227,6 +384,7 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "flights_with_contact": int(np.sum(con > 0)),
         "detection_rate_mean": round(float(np.nanmean(det)), 4) if np.isfinite(det).any() else None,
     }
+    out.update(aggregate_intent(rows))
     if rows and "breach_deepest_pole_known_m" in rows[0]:
         known = np.array([float(r["breach_deepest_pole_known_m"]) for r in rows])
         lost = np.array([float(r["breach_deepest_after_loss_m"]) for r in rows])
@@ -235,6 +393,34 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         out["deepest_breach_after_loss_m"] = round(float(np.max(lost)), 4)
         out["breaches_over_0.1m_after_loss"] = int(np.sum(lost > 0.1))
     return out
+
+
+def aggregate_intent(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Usability over flights: delivered over asked summed over the flights (each flight weighs
+    its asked path), the 10th percentile of the flights' ``intent_delivered``, and the stalled
+    time over the time with the stick deflected, summed (empty when the rows have none)."""
+    rows = [r for r in rows if r.get("intent_asked_m") not in (None, "")]
+    if not rows:
+        return {}
+    asked = np.array([float(r["intent_asked_m"]) for r in rows])
+    got = np.array([float(r.get("intent_delivered_m") or 0.0) for r in rows])
+    per = np.array(
+        [
+            math.nan if r.get("intent_delivered") in (None, "") else float(r["intent_delivered"])
+            for r in rows
+        ]
+    )
+    stalled = np.array([float(r.get("stalled_s") or 0.0) for r in rows])
+    defl = np.array([float(r.get("deflected_s") or 0.0) for r in rows])
+    fin = per[np.isfinite(per)]
+    return {
+        "intent_delivered": round(float(got.sum() / asked.sum()), 4) if asked.sum() > 0 else None,
+        "intent_delivered_p10": round(float(np.percentile(fin, 10)), 4) if fin.size else None,
+        "intent_delivered_min": round(float(np.min(fin)), 4) if fin.size else None,
+        "stalled_s": round(float(stalled.sum()), 2),
+        "stalled_share": round(float(stalled.sum() / defl.sum()), 4) if defl.sum() > 0 else None,
+        "stalled_s_max": round(float(stalled.max()), 2),
+    }
 
 
 def sim_state_record(
