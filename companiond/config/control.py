@@ -40,6 +40,60 @@ class NoDetectionGuardConfig(Section):
     sector_half_angle_deg: float = Field(
         25.0, ge=0.0, le=180.0, description="State 1 motion only within +-this of the nose"
     )
+    turn_to_request: bool = Field(
+        True,
+        description="a request outside the sector turns the nose toward it (at the yaw limit; "
+        "the pilot's yaw stick wins) and moves once it is inside (false: held still)",
+    )
+
+
+class OrbitConfig(Section):
+    """Barrier only, beyond the paper: fly a circle with lateral stick near the pole.
+
+    With mostly lateral stick (the tangential part at least ``min_tangential_fraction`` of the
+    request) closer than ``max_range_m``, the range at which it began is held (never nearer
+    than r_z + standoff margin; forward/back stick moves it) with a radial correction and the
+    centripetal feed-forward, always within the approach bound. The tangential speed is limited
+    to what yaw assistance can follow: v_t <= ``yaw_follow_fraction`` * yaw.rate_max * r_q.
+    """
+
+    hold: bool = Field(True, description="hold the range while orbiting (false: item-1 law only)")
+    max_range_m: float = Field(6.0, gt=0.0, le=50.0, description="orbit hold only closer than this")
+    min_tangential_fraction: float = Field(
+        0.7, gt=0.0, le=1.0, description="'mostly lateral': |tangential| >= this * |request|"
+    )
+    range_gain_1_s: float = Field(
+        1.0, ge=0.0, le=10.0, description="radial correction, m/s per m of range error"
+    )
+    centripetal_lead_s: float = Field(
+        0.4,
+        ge=0.0,
+        le=2.0,
+        description="inward feed-forward (v_t^2 / r_q) * this: the velocity loop's lag, s",
+    )
+    yaw_follow_fraction: float = Field(
+        0.8,
+        ge=0.0,
+        lt=1.0,
+        description="k in v_t <= k * yaw.rate_max * r_q (headroom for the bearing error; 0: off)",
+    )
+
+
+class PoleMemoryConfig(Section):
+    """Barrier only: keep a confirmed pole in the local frame for the whole Inspect session.
+
+    Its position uncertainty grows at ``drift_m_s`` per second since the last detection and the
+    law treats the pole as r_z + uncertainty; forgotten on leaving Inspect, on a new confirmed
+    pole elsewhere or once the uncertainty exceeds ``max_uncertainty_m``.
+    """
+
+    enabled: bool = Field(True, description="false: the detection_hold_s/_range_m rules alone")
+    drift_m_s: float = Field(
+        0.02, ge=0.0, le=1.0, description="odometry drift: uncertainty growth per second unseen"
+    )
+    max_uncertainty_m: float = Field(
+        1.0, ge=0.0, le=10.0, description="forget the pole beyond this uncertainty, m"
+    )
 
 
 class ControlConfig(Section):
@@ -83,8 +137,15 @@ class ControlConfig(Section):
         3, ge=1, le=10, description="agreeing sightings before a new pole is accepted (1 = first)"
     )
     confirm_window_s: float = Field(0.5, gt=0.0, le=5.0, description="... all within this long (s)")
+    split_request: bool = Field(
+        True,
+        description="barrier: bound only the approach component, pass the rest (false: scale "
+        "the whole request, and no orbit hold or yaw-follow limit)",
+    )
     yaw: YawConfig = YawConfig()
     no_detection: NoDetectionGuardConfig = NoDetectionGuardConfig()
+    orbit: OrbitConfig = OrbitConfig()
+    pole_memory: PoleMemoryConfig = PoleMemoryConfig()
 
     @model_validator(mode="after")
     def _guard_leaves_room(self) -> ControlConfig:

@@ -17,7 +17,14 @@ import math
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.laws import apply_law, is_threat, no_detection_guard
+from companiond.core.control.laws import apply_law, is_threat
+from companiond.core.control.look import Latch, look_where_you_go
+from companiond.core.control.orbit import (
+    held_range_m,
+    orbit_engaged,
+    orbit_radial_offset_m_s,
+    yaw_follow_limit,
+)
 from companiond.core.control.state_machine import next_state
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy
@@ -80,11 +87,22 @@ class CoreState:
     fresh_time_s: float | None
     bearing_rate_rad_s: float
     time_s: float  # last finite step time (stands in for a non-finite input time)
+    orbit_range_m: float | None = None  # the range the orbit hold keeps (None: not orbiting)
+    latch: Latch | None = None  # State 1: the earth direction the nose turns to
 
 
 def initial_core_state() -> CoreState:
     """Manual, no pole known."""
     return CoreState(InspectState.MANUAL, initial_tracker_state(), None, None, 0.0, 0.0)
+
+
+def law_config(cfg: ControlConfig, uncertainty_m: float) -> ControlConfig:
+    """``cfg`` with r_z enlarged by a remembered pole's position uncertainty (the pole is
+    treated as a larger one: states, threat, stopping bound, push-out and orbit hold all see
+    r_z + uncertainty). The same object when the uncertainty is 0."""
+    if not uncertainty_m > 0.0 or not math.isfinite(uncertainty_m):
+        return cfg
+    return cfg.model_copy(update={"protection_radius_m": cfg.protection_radius_m + uncertainty_m})
 
 
 def sanitize_stick(cfg: ControlConfig, stick: StickRequest | None) -> StickRequest:
@@ -124,20 +142,26 @@ def measured_approach_m_s(vehicle: VehicleState | None, bearing_rad: float) -> f
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
     """Advance the core by one control step.
 
-    Order: tracker (fresh detection or hold/propagation), bearing rate from consecutive fresh
-    detections, state transition, horizontal law (the barrier also uses the vehicle's measured
-    approach speed), yaw assist (PD plus the orbit feedforward of the commanded velocity). The
-    vertical request always passes. In Manual the command is None (the autopilot flies from
-    the master transmitter) but the tracker keeps running so Inspect starts warm.
+    Order: tracker (fresh detection, hold/propagation or the remembered pole), bearing rate from
+    consecutive fresh detections, the yaw-follow limit on the request's tangential part,
+    state transition, horizontal law (the barrier also uses the vehicle's measured approach
+    speed and the orbit hold's radial offset; a remembered pole's uncertainty enlarges r_z),
+    yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
+    barrier's guard and its turn toward a request outside the cameras' sector. The vertical
+    request always passes. In Manual the command is None (the autopilot flies from the master
+    transmitter) but the tracker keeps running so Inspect starts warm.
     """
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s
-    tracker, pole = update_tracker(cfg, st.tracker, time_s, inp.observation, inp.vehicle)
+    dt_s = time_s - st.time_s
+    tracker, pole = update_tracker(
+        cfg, st.tracker, time_s, inp.observation, inp.vehicle, inp.inspect_enabled
+    )
 
     fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s
     if pole is None:
         fresh_b, fresh_t, rate = None, None, 0.0
-    elif observation_is_fresh_detection(inp.observation):
+    elif observation_is_fresh_detection(inp.observation) and not pole.held:
         rate = bearing_rate_rad_s(fresh_b, fresh_t, pole.bearing_rad, pole.last_seen_s, rate)
         fresh_b, fresh_t = pole.bearing_rad, pole.last_seen_s
     elif pole.held:
@@ -145,26 +169,43 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
 
     threat = False
     approach = 0.0
+    lcfg = cfg
+    vx, vy = req.vx_m_s, req.vy_m_s
     if pole is not None:
+        lcfg = law_config(cfg, pole.uncertainty_m)
+        vx, vy = yaw_follow_limit(cfg, vx, vy, pole.range_m, pole.bearing_rad)
         approach = measured_approach_m_s(inp.vehicle, pole.bearing_rad)
-        threat = is_threat(cfg, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
+        threat = is_threat(lcfg, vx, vy, pole.range_m, pole.bearing_rad, approach)
     state = next_state(
-        cfg, st.state, inp.inspect_enabled, None if pole is None else pole.range_m, threat
+        lcfg, st.state, inp.inspect_enabled, None if pole is None else pole.range_m, threat
     )
     new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s)
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(state, None, pole, threat, 1.0)
     if state is InspectState.S1_NO_DETECTION or pole is None:
-        # No pole known: the paper passes the request; the barrier never outruns the cameras.
-        guard = no_detection_guard(cfg, req.vx_m_s, req.vy_m_s, inp.sensing)
-        cmd = Command(guard.vx_m_s, guard.vy_m_s, req.vz_m_s, req.yaw_rate_rad_s)
+        # No pole known: the paper passes the request; the barrier never outruns the cameras
+        # and turns toward a request outside their sector.
+        yaw = inp.vehicle.yaw_rad if inp.vehicle is not None else None
+        guard, uw, latch = look_where_you_go(
+            cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
+        )
+        cmd = Command(guard.vx_m_s, guard.vy_m_s, req.vz_m_s, uw)
+        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch)
         return new_st, CoreOutput(state, cmd, pole, False, guard.scale)
 
-    law = apply_law(cfg, state, req.vx_m_s, req.vy_m_s, pole.range_m, pole.bearing_rad, approach)
+    engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
+    held = held_range_m(
+        lcfg, st.orbit_range_m, engaged, vx, vy, pole.range_m, pole.bearing_rad, dt_s
+    )
+    offset = 0.0
+    if held is not None:
+        offset = orbit_radial_offset_m_s(lcfg, held, vx, vy, pole.range_m, pole.bearing_rad)
+    law = apply_law(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad, approach, offset)
     ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
     uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)
     cmd = Command(law.vx_m_s, law.vy_m_s, req.vz_m_s, uw)
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
+    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, None)
     return new_st, CoreOutput(state, cmd, pole, law.threat, law.scale)

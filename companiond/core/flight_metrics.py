@@ -477,3 +477,35 @@ def stick_segments(
             )
         i = j + 1
     return out
+
+
+def usability(
+    cfg: ControlConfig,
+    t_s: ArrayLike,
+    state: ArrayLike,
+    stick_xy: ArrayLike,
+    yaw_rad: ArrayLike,
+    range_m: ArrayLike,
+    bearing_rad: ArrayLike,
+    velocity_ne: ArrayLike,
+    pos_ne: ArrayLike,
+    segment_range_m: ArrayLike | None = None,
+    pole_ne: tuple[float, float] | None = None,
+) -> tuple[Intent, list[StickSegment]]:
+    """:func:`intent` and :func:`stick_segments` from the daemon's view and the motion.
+
+    Per sample: the daemon's state, stick (heading frame), yaw, pole range and bearing (NaN: no
+    pole), and the vehicle's north/east velocity and position. The zone's bound uses ``cfg``;
+    the segments' ranges are ``segment_range_m`` when given (the truth), else ``range_m``.
+    """
+    yaw = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+    stick = np.asarray(stick_xy, dtype=np.float64).reshape(-1, 2)
+    vel = np.asarray(velocity_ne, dtype=np.float64).reshape(-1, 2)
+    req = heading_to_ne(stick, yaw)
+    pdir = pole_direction_ne(bearing_rad, yaw)
+    approach = np.sum(np.nan_to_num(vel, nan=0.0) * np.nan_to_num(pdir, nan=0.0), axis=1)
+    bound = approach_bounds_m_s(cfg, state, range_m, approach)
+    it = intent(t_s, state, req, vel, pdir, bound, cfg.max_horizontal_speed_m_s)
+    seg_r = range_m if segment_range_m is None else segment_range_m
+    segs = stick_segments(t_s, stick, yaw, pos_ne, vel, seg_r, pole_ne)
+    return it, segs

@@ -85,38 +85,47 @@ class IntentSeries:
         """
         if not self.t:
             return {"intent_delivered": None, "stalled_s": 0.0, "deflected_s": 0.0, "segments": []}
-        t = np.asarray(self.t)
-        yaw = np.asarray(self.yaw)
-        stick = np.asarray(self.stick, dtype=np.float64)
-        vel = np.asarray(self.vel, dtype=np.float64)
-        req = fm.heading_to_ne(stick, yaw)
-        pdir = fm.pole_direction_ne(self.bearing, yaw)
-        approach = np.sum(vel * np.nan_to_num(pdir, nan=0.0), axis=1)
-        bound = fm.approach_bounds_m_s(control, self.state, self.range_m, approach)
-        it = fm.intent(t, self.state, req, vel, pdir, bound, control.max_horizontal_speed_m_s)
-        rng = np.asarray(range_true_m if range_true_m is not None else self.range_m)
-        segs = fm.stick_segments(t, stick, yaw, self.pos, vel, rng, pole_ne_m)
-        return {
-            "intent_delivered": _r(it.intent_delivered),
-            "intent_asked_m": round(it.asked_m, 3),
-            "intent_delivered_m": round(it.delivered_m, 3),
-            "stalled_s": round(it.stalled_s, 3),
-            "deflected_s": round(it.deflected_s, 3),
-            "segments": [
-                {
-                    "start_s": round(g.start_s - t0_s, 2),
-                    "end_s": round(g.end_s - t0_s, 2),
-                    "stick_m_s": [round(g.request_xy_m_s[0], 3), round(g.request_xy_m_s[1], 3)],
-                    "asked_m": round(g.asked_m, 2),
-                    "flown_m": round(g.flown_m, 2),
-                    "along_m": round(g.along_m, 2),
-                    "arc_deg": None if not math.isfinite(g.arc_deg) else round(g.arc_deg, 1),
-                    "range_min_m": _r(g.range_min_m if math.isfinite(g.range_min_m) else None),
-                    "range_max_m": _r(g.range_max_m if math.isfinite(g.range_max_m) else None),
-                }
-                for g in segs
-            ],
-        }
+        it, segs = fm.usability(
+            control,
+            self.t,
+            self.state,
+            self.stick,
+            self.yaw,
+            self.range_m,
+            self.bearing,
+            self.vel,
+            self.pos,
+            range_true_m,
+            pole_ne_m,
+        )
+        return usability_record(it, segs, t0_s)
+
+
+def usability_record(
+    it: fm.Intent, segs: Sequence[fm.StickSegment], t0_s: float = 0.0
+) -> dict[str, Any]:
+    """The usability figures as summary keys (segment times relative to ``t0_s``)."""
+    return {
+        "intent_delivered": _r(it.intent_delivered),
+        "intent_asked_m": round(it.asked_m, 3),
+        "intent_delivered_m": round(it.delivered_m, 3),
+        "stalled_s": round(it.stalled_s, 3),
+        "deflected_s": round(it.deflected_s, 3),
+        "segments": [
+            {
+                "start_s": round(g.start_s - t0_s, 2),
+                "end_s": round(g.end_s - t0_s, 2),
+                "stick_m_s": [round(g.request_xy_m_s[0], 3), round(g.request_xy_m_s[1], 3)],
+                "asked_m": round(g.asked_m, 2),
+                "flown_m": round(g.flown_m, 2),
+                "along_m": round(g.along_m, 2),
+                "arc_deg": None if not math.isfinite(g.arc_deg) else round(g.arc_deg, 1),
+                "range_min_m": _r(g.range_min_m if math.isfinite(g.range_min_m) else None),
+                "range_max_m": _r(g.range_max_m if math.isfinite(g.range_max_m) else None),
+            }
+            for g in segs
+        ],
+    }
 
 
 def summarize(

@@ -56,12 +56,13 @@ def test_manual_sends_nothing_then_s1_first() -> None:
 
 @pytest.mark.parametrize("law", ["paper", "barrier"])
 def test_s1_s2_pass_through_exactly(law: str) -> None:
-    """S1 (no pole, the barrier's State-1 guard off) and S2 (pole, no threat) pass vx, vy, vz
-    exactly; S1 passes yaw too."""
+    """S1 (no pole, the barrier's State-1 guard off) and S2 (pole, no threat; the barrier's
+    orbit hold off) pass vx, vy, vz exactly; S1 passes yaw too."""
     stick = StickRequest(0.0, 1.3, -0.4, 0.1)
     guard_off = C.no_detection.model_copy(update={"enabled": False})
+    hold_off = C.orbit.model_copy(update={"hold": False})
     _, outs = run(
-        C.model_copy(update={"law": law, "no_detection": guard_off}),
+        C.model_copy(update={"law": law, "no_detection": guard_off, "orbit": hold_off}),
         [
             CoreInputs(0.0, True, stick, veh(), None),
             CoreInputs(0.02, True, stick, veh(), None),

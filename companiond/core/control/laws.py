@@ -105,14 +105,19 @@ def barrier_law(
     range_m: float,
     bearing_rad: float,
     measured_approach_m_s: float = 0.0,
+    radial_offset_m_s: float = 0.0,
 ) -> LawResult:
-    """The barrier law: direction-preserving stopping bound in S3, push-out in S4.
+    """The barrier law: the approach component bounded in S2/S3, push-out in S4.
 
-    S3: the request scaled by the largest s in [0, 1] with s * (u . p_hat) <= v_max(d); under
-    barrier, S3 holds every request whose approach speed exceeds the bound (:func:`is_threat`).
+    S2/S3 (``split_request``, default): the request is split into its component toward the pole
+    and the rest; the approach component is limited to v_max(d) (``s`` = v_max / approach), the
+    rest (tangential, and any outward part) passes unchanged. ``radial_offset_m_s`` (orbit hold:
+    range correction plus centripetal feed-forward, + toward the pole) is added to the approach
+    component before the bound, so the output's approach speed never exceeds v_max(d) whatever
+    is added. With ``split_request`` false (the earlier law) S3 scales the whole request by the
+    largest s in [0, 1] with s * approach <= v_max(d), direction kept, and S2 passes it.
     S4: the component toward the pole is removed and the outward component raised to at least
-    the push-out speed (even for zero stick); the tangential component passes. Requests whose
-    approach speed is within the bound (tangential, outward, slow) pass unchanged.
+    the push-out speed (even for zero stick); the tangential component passes.
 
     In S3 and S4 a measured approach the vehicle can no longer stop from (faster than
     v_max(r_q - r_z - margin), e.g. a gust at the boundary) is also commanded against:
@@ -133,21 +138,39 @@ def barrier_law(
         threat = radial > 0.0
         scale = math.hypot(tx, ty) / speed if threat and speed > ZERO_REQUEST_M_S else 1.0
         return LawResult(tx - outward * px, ty - outward * py, threat, scale)
-    if state is not InspectState.S3_THREAT:
+    offset = radial_offset_m_s if cfg.split_request and math.isfinite(radial_offset_m_s) else 0.0
+    if state is not InspectState.S3_THREAT and (
+        state is not InspectState.S2_DETECTED or offset == 0.0
+    ):
         return LawResult(vx_m_s, vy_m_s, geo.threat, 1.0)
-    # State 3 under barrier covers every request with an approach component above the bound
-    # (is_threat), not only those inside the paper's cone: with yaw assist turning the heading
+    # Every request with an approach component above the bound is held to it (is_threat puts it
+    # in State 3), not only those inside the paper's cone: with yaw assist turning the heading
     # frame, a request that misses the disc now (psi_v > eta) curves into it, and the campaign
     # showed such requests breaching at the zone edge. A request whose approach speed is within
     # v_max(d) passes exactly, so orbiting (psi_v ~ pi/2) still passes unchanged.
     v_max = v_max_m_s(cfg, barrier_distance_m(cfg, range_m, measured_approach_m_s))
-    # A request exactly tangential (psi_v = pi/2) has a rounding-level radial part (~1e-17):
-    # below ZERO_REQUEST_M_S it is no approach, so orbiting passes inside the standoff band too.
-    if geo.radial_m_s <= v_max + ZERO_REQUEST_M_S:
-        ux, uy, threat, s = vx_m_s, vy_m_s, geo.threat, 1.0
+    radial = geo.radial_m_s
+    if cfg.split_request:
+        wanted = radial + offset
+        # A request exactly tangential (psi_v = pi/2) has a rounding-level radial part (~1e-17):
+        # below ZERO_REQUEST_M_S it is no approach, so orbiting passes inside the standoff band.
+        if wanted <= v_max + ZERO_REQUEST_M_S:
+            if offset == 0.0:
+                ux, uy = vx_m_s, vy_m_s  # bit for bit: nothing to bound, nothing added
+            else:
+                ux, uy = vx_m_s + offset * px, vy_m_s + offset * py
+            capped, s = False, 1.0
+        else:
+            # keep the tangential (and outward) part exactly; only the approach is bounded
+            ux, uy = vx_m_s + (v_max - radial) * px, vy_m_s + (v_max - radial) * py
+            capped = True
+            s = max(0.0, v_max / radial) if radial > v_max else 1.0
+    elif radial <= v_max + ZERO_REQUEST_M_S:
+        ux, uy, capped, s = vx_m_s, vy_m_s, False, 1.0
     else:
-        s = max(0.0, v_max / geo.radial_m_s)
-        ux, uy, threat = s * vx_m_s, s * vy_m_s, True
+        s = max(0.0, v_max / radial)
+        ux, uy, capped = s * vx_m_s, s * vy_m_s, True
+    threat = geo.threat or (capped and radial > v_max + ZERO_REQUEST_M_S)
     if counter > 0.0:
         return LawResult(ux - counter * px, uy - counter * py, True, s)
     return LawResult(ux, uy, threat, s)
@@ -237,8 +260,19 @@ def apply_law(
     range_m: float,
     bearing_rad: float,
     measured_approach_m_s: float = 0.0,
+    radial_offset_m_s: float = 0.0,
 ) -> LawResult:
-    """Dispatch to the law selected by ``cfg.law`` (the paper law ignores the measurement)."""
+    """Dispatch to the law selected by ``cfg.law`` (the paper law ignores the measurement and
+    the orbit hold's radial offset)."""
     if cfg.law == "barrier":
-        return barrier_law(cfg, state, vx_m_s, vy_m_s, range_m, bearing_rad, measured_approach_m_s)
+        return barrier_law(
+            cfg,
+            state,
+            vx_m_s,
+            vy_m_s,
+            range_m,
+            bearing_rad,
+            measured_approach_m_s,
+            radial_offset_m_s,
+        )
     return paper_law(cfg, state, vx_m_s, vy_m_s, range_m, bearing_rad)

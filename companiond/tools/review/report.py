@@ -117,6 +117,18 @@ def _rows(s: dict[str, Any]) -> list[tuple[str, str]]:
     sim_rate = (s.get("sim_summary") or {}).get("detection_rate")
     if isinstance(sim_rate, float):
         rows.append(("Detection rate (SITL: pole within camera range)", f"{100 * sim_rate:.1f} %"))
+    u = s.get("usability")
+    if u is not None:
+        rows += [
+            (
+                "Intent delivered (States 1-3)",
+                "n/a" if u["intent_delivered"] is None else f"{100 * u['intent_delivered']:.1f} %",
+            ),
+            (
+                "Stalled (stick deflected > 30 %)",
+                f"{u['stalled_s']:.2f} s of {u['deflected_s']:.1f} s",
+            ),
+        ]
     rows += [
         ("Failsafe activations (in Inspect)", f"{fs['activations']} ({fs['in_inspect']})"),
         ("Contained errors", str(s["errors"])),

@@ -8,7 +8,12 @@ and campaign summaries); this module only chooses the series they are computed f
   the law's own view is always reported too, under ``perceived``;
 - detection rate and gaps from the ``detection`` records (else the ticks' ``detected`` flag);
 - latencies from ``tick.loop_ms``, ``detection.latency_ms`` (else ``tick.perception_ms``) and
-  ``tick.frame_to_setpoint_ms`` (capture of a detection's frame to the setpoint that used it).
+  ``tick.frame_to_setpoint_ms`` (capture of a detection's frame to the setpoint that used it);
+- usability (``intent_delivered``, ``stalled_s``, stick segments) from the ticks' request, state
+  and pole estimate and the vehicle's velocity: the SITL truth's when the run has one (each truth
+  sample with the tick in force then), else LOCAL_POSITION_NED from the .tlog, else the ticks'
+  ``pos_ned`` differenced. The zone's bound uses the control defaults with the logged r_z (the
+  log does not carry the control config).
 """
 
 from __future__ import annotations
@@ -160,6 +165,91 @@ def _failsafes(flight: FlightLog) -> dict[str, Any]:
     }
 
 
+def _held(t_src: Any, t_at: Any) -> Any:
+    """Index of the newest ``t_src`` sample at or before each ``t_at`` (-1: none yet)."""
+    return np.searchsorted(t_src, t_at, side="right") - 1
+
+
+def _take(a: Any, idx: Any) -> Any:
+    """``a[idx]`` with NaN where ``idx`` is -1 (float arrays, 1-D or 2-D)."""
+    out = np.asarray(a, dtype=np.float64)[np.maximum(idx, 0)]
+    out[idx < 0] = np.nan
+    return out
+
+
+def _usability(
+    flight: FlightLog, r_z: float | None, pole: dict[str, Any] | None
+) -> dict[str, Any] | None:
+    """The usability figures of the flight (module docstring); None without ticks or r_z."""
+    tk, sim = flight.ticks, flight.sim
+    if len(tk) == 0 or r_z is None:
+        return None
+    cfg = fm.default_control_config(r_z)
+    tl = flight.tlog
+    if sim is not None and sim.t_s.size:
+        t = sim.t_s
+        k = _held(tk.t_s, t)
+        vel, pos, seg_r, src = (
+            sim.vel_ned_m_s[:, :2],
+            sim.pos_ned_m[:, :2],
+            sim.range_true_m,
+            ("sim truth"),
+        )
+    else:
+        t = tk.t_s
+        k = np.arange(len(tk))
+        seg_r = tk.range_m
+        if tl is not None and tl.aligned and tl.pos_t_s.size > 1:
+            j = _held(tl.pos_t_s, t)
+            vel, pos = _take(tl.vel_ned_m_s[:, :2], j), _take(tl.pos_ned_m[:, :2], j)
+            src = "LOCAL_POSITION_NED (tlog)"
+        else:
+            pos = tk.pos_ned_m[:, :2]
+            dt = np.diff(t)
+            step = np.diff(pos, axis=0) / np.where(dt > 1e-6, dt, np.nan)[:, None]
+            vel = np.vstack([step, step[-1:]]) if step.size else np.full_like(pos, np.nan)
+            src = "tick pos_ned, differenced"
+    state = np.where(k >= 0, tk.state[np.maximum(k, 0)], 0)
+    pole_ne = None if pole is None else (float(pole["north_m"]), float(pole["east_m"]))
+    it, segs = fm.usability(
+        cfg,
+        t,
+        state,
+        _take(tk.stick[:, :2], k),
+        _take(tk.yaw_rad, k),
+        _take(tk.range_m, k),
+        _take(tk.bearing_rad, k),
+        vel,
+        pos,
+        seg_r,
+        pole_ne,
+    )
+    t0 = float(sim.start.get("t") or 0.0) if sim is not None else 0.0
+    return {
+        "velocity_source": src,
+        "bound": f"control defaults with r_z {r_z:g} m",
+        "intent_delivered": it.intent_delivered,
+        "asked_m": it.asked_m,
+        "delivered_m": it.delivered_m,
+        "stalled_s": it.stalled_s,
+        "deflected_s": it.deflected_s,
+        "segments": [
+            {
+                "start_s": g.start_s - t0,
+                "end_s": g.end_s - t0,
+                "stick_m_s": list(g.request_xy_m_s),
+                "asked_m": g.asked_m,
+                "flown_m": g.flown_m,
+                "along_m": g.along_m,
+                "arc_deg": g.arc_deg,
+                "range_min_m": g.range_min_m,
+                "range_max_m": g.range_max_m,
+            }
+            for g in segs
+        ],
+    }
+
+
 def summarize(
     flight: FlightLog,
     *,
@@ -287,6 +377,7 @@ def summarize(
             "setpoints": int(tl.setpoint_t_s.size),
             "statustext": [{"t_s": t, "severity": s, "text": x} for t, s, x in tl.statustext],
         },
+        "usability": _usability(flight, r_z, pole),
         "sim_summary": sim.end if sim is not None else None,
         "warnings": list(flight.warnings),
     }
@@ -364,6 +455,19 @@ def format_summary(s: dict[str, Any]) -> str:
     if d["longest_gap_start_s"] is not None:
         gap += f" from t {d['longest_gap_start_s']:.1f} s"
     rows.append(("detection", f"{rate} of {d['results']} results; {gap}"))
+    u = s.get("usability")
+    if u is not None:
+        share = (
+            f"{100.0 * u['stalled_s'] / u['deflected_s']:.1f} %" if u["deflected_s"] > 0 else "-"
+        )
+        rows.append(
+            (
+                "intent delivered",
+                ("n/a" if u["intent_delivered"] is None else f"{100 * u['intent_delivered']:.1f} %")
+                + f" of {u['asked_m']:.1f} m deliverable; stalled {u['stalled_s']:.2f} s "
+                f"({share} of {u['deflected_s']:.1f} s deflected > 30 %; {u['velocity_source']})",
+            )
+        )
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()

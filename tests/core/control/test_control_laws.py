@@ -79,12 +79,39 @@ def test_barrier_s3_attenuates_to_v_max() -> None:
     assert out.vy_m_s == 0.0
 
 
-def test_barrier_s3_keeps_direction() -> None:
-    """Barrier S3: an oblique threat keeps its direction (both components scale equally)."""
-    c = cfg("barrier")
+def test_barrier_s3_keeps_direction_without_split() -> None:
+    """Barrier S3 with ``split_request`` false (the earlier law): an oblique threat keeps its
+    direction (both components scale equally)."""
+    c = cfg("barrier", split_request=False)
     out = barrier_law(c, S.S3_THREAT, 1.5, 0.3, 2.5, 0.0)
     assert out.scale < 1.0
     assert out.vx_m_s / 1.5 == pytest.approx(out.vy_m_s / 0.3, rel=1e-12)
+
+
+def test_barrier_s3_bounds_only_the_approach() -> None:
+    """Barrier S3 (split, default): an oblique threat's approach component is limited to
+    v_max(d); its tangential component passes exactly."""
+    c = cfg("barrier")
+    out = barrier_law(c, S.S3_THREAT, 1.5, 0.3, 2.5, 0.0)  # pole straight ahead
+    v_max = v_max_m_s(c, 2.5 - RZ - c.standoff_margin_m)
+    assert out.threat and out.scale == pytest.approx(v_max / 1.5, abs=1e-12)
+    assert out.vx_m_s == pytest.approx(v_max, abs=1e-12)
+    assert out.vy_m_s == 0.3
+
+
+def test_barrier_at_the_standoff_a_lateral_request_with_an_inward_part_moves() -> None:
+    """The stall of paper-sim's orbit: at the standoff (v_max = 0) a lateral stick whose
+    direction leans 1.3 deg toward the pole used to be scaled to zero; now its tangential
+    component passes and only the inward component is removed."""
+    c = cfg("barrier")
+    b = math.radians(90.0 - 1.3)  # pole to the right, 1.3 deg toward the stick
+    out = barrier_law(c, S.S3_THREAT, 0.0, 0.947, RZ + c.standoff_margin_m, b)
+    radial = out.vx_m_s * math.cos(b) + out.vy_m_s * math.sin(b)
+    tangential = -out.vx_m_s * math.sin(b) + out.vy_m_s * math.cos(b)
+    assert radial == pytest.approx(0.0, abs=1e-12)
+    assert tangential == pytest.approx(0.947 * math.cos(b), abs=1e-12)
+    old = barrier_law(cfg("barrier", split_request=False), S.S3_THREAT, 0.0, 0.947, 2.2, b)
+    assert math.hypot(old.vx_m_s, old.vy_m_s) == 0.0  # the earlier law: stalled
 
 
 def test_barrier_s3_far_is_untouched() -> None:
@@ -159,13 +186,23 @@ def test_threat_zero_request_and_inside() -> None:
     assert threat_geometry(1.0, 0.0, 2.0, 0.0, RZ).eta_rad == pytest.approx(math.pi / 2)
 
 
-def test_barrier_stops_at_the_standoff_margin() -> None:
+@pytest.mark.parametrize("split", [True, False])
+def test_barrier_stops_at_the_standoff_margin(split: bool) -> None:
     """Barrier S3 inside the standoff band (r_z < r_q <= r_z + margin): no approach at all, the
-    tangential part passes; with margin 0 the same place still allows a small approach."""
-    c = cfg("barrier", standoff_margin_m=0.3)
+    tangential part passes (split; the earlier law scaled the whole request to zero); with
+    margin 0 the same place still allows a small approach."""
+    c = cfg("barrier", standoff_margin_m=0.3, split_request=split)
     out = barrier_law(c, S.S3_THREAT, 1.0, 0.5, RZ + 0.2, 0.0)
-    assert out.vx_m_s == 0.0 and out.vy_m_s == 0.0 and out.scale == 0.0
-    free = barrier_law(cfg("barrier", standoff_margin_m=0.0), S.S3_THREAT, 1.0, 0.0, RZ + 0.2, 0.0)
+    assert out.vx_m_s == 0.0 and out.scale == 0.0
+    assert out.vy_m_s == (0.5 if split else 0.0)
+    free = barrier_law(
+        cfg("barrier", standoff_margin_m=0.0, split_request=split),
+        S.S3_THREAT,
+        1.0,
+        0.0,
+        RZ + 0.2,
+        0.0,
+    )
     assert 0.0 < free.vx_m_s < 1.0
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -87,15 +88,17 @@ def test_barrier_radial_speed_bounded_by_v_max(
 
 
 @settings(max_examples=300, deadline=None)
-@given(law, st.floats(0.0, 2.0), rng, angle, rz, st.floats(1e-6, 1.0), st.booleans())
+@given(law, st.floats(0.0, 2.0), rng, angle, rz, st.floats(1e-6, 1.0), st.booleans(), st.booleans())
 def test_tangential_requests_pass(
-    lw: str, mag: float, r_q: float, b: float, r_z: float, extra: float, left: bool
+    lw: str, mag: float, r_q: float, b: float, r_z: float, extra: float, left: bool, split: bool
 ) -> None:
     """Outside the zone, a request outside the cone (psi_v > eta) passes exactly under paper;
-    under barrier it passes exactly when its approach speed is within v_max(d)."""
+    under barrier it passes exactly when its approach speed is within v_max(d). Beyond it, the
+    barrier (split, default) bounds the approach component to v_max(d) and passes the
+    tangential component exactly; with ``split_request`` false it scales the whole request."""
     if r_q <= r_z:
         r_q = r_z + 0.01 + r_q
-    c = _cfg(r_z, lw)
+    c = _cfg(r_z, lw, split_request=split)
     eta = math.asin(min(1.0, r_z / r_q))
     psi_v = min(math.pi, eta + extra * (math.pi - eta) + 1e-6)
     a = b + (psi_v if left else -psi_v)
@@ -103,8 +106,13 @@ def test_tangential_requests_pass(
     g = threat_geometry(vx, vy, r_q, b, r_z)
     assert not g.threat
     out = apply_law(c, _state_for(r_q, r_z, is_threat(c, vx, vy, r_q, b)), vx, vy, r_q, b)
-    if lw == "paper" or g.radial_m_s <= v_max_m_s(c, r_q - r_z - c.standoff_margin_m):
+    v_max = v_max_m_s(c, r_q - r_z - c.standoff_margin_m)
+    if lw == "paper" or g.radial_m_s <= v_max:
         assert (out.vx_m_s, out.vy_m_s) == (vx, vy)
+    elif split:
+        px, py = math.cos(b), math.sin(b)
+        assert out.vx_m_s * px + out.vy_m_s * py == pytest.approx(v_max, abs=TOL)
+        assert -out.vx_m_s * py + out.vy_m_s * px == pytest.approx(-vx * py + vy * px, abs=TOL)
     else:
         assert math.hypot(out.vx_m_s, out.vy_m_s) < mag  # scaled, direction kept
         assert abs(out.vx_m_s * vy - out.vy_m_s * vx) <= 1e-9

@@ -1,0 +1,133 @@
+"""Orbit hold and the yaw-follow limit (barrier only, beyond the paper; docs/control.md).
+
+With lateral stick next to the pole the pilot wants a circle. A velocity-controlled vehicle whose
+heading-frame command turns with the nose lags behind the turning direction, which is an outward
+drift (the range grows by metres over an orbit). The orbit hold keeps the range at which the
+lateral stick began: a radial correction toward that range plus the centripetal feed-forward
+``(v_t^2 / r_q) * centripetal_lead_s`` (the inward velocity that makes a lagging velocity loop's
+path curve at radius r_q). Both are added to the approach component *before* the barrier's bound,
+so they never make the output approach faster than v_max(d). Forward/back stick moves the held
+range at the requested radial speed; it is never nearer than r_z + standoff margin.
+
+The tangential speed is limited so that yaw assistance can keep the nose on the pole:
+``v_t <= k * yaw.rate_max * r_q`` with ``k = orbit.yaw_follow_fraction`` < 1, so the orbit's own
+bearing rate ``v_t / r_q`` leaves ``(1 - k) * rate_max`` for the PD to absorb the bearing error.
+"""
+
+from __future__ import annotations
+
+import math
+
+from companiond.config.control import ControlConfig
+from companiond.core.control.laws import barrier_edge_m
+from companiond.core.types import InspectState
+
+# Below this request speed there is no orbit to hold (sticks centred).
+MIN_ORBIT_SPEED_M_S = 0.05
+# Longest step the held range integrates the radial stick over (a stalled clock must not jump it).
+MAX_DT_S = 0.1
+
+
+def _split(
+    vx_m_s: float, vy_m_s: float, bearing_rad: float
+) -> tuple[float, tuple[float, float], tuple[float, float]]:
+    """(approach component, unit vector to the pole, tangential vector) of a request."""
+    px, py = math.cos(bearing_rad), math.sin(bearing_rad)
+    radial = vx_m_s * px + vy_m_s * py
+    return radial, (px, py), (vx_m_s - radial * px, vy_m_s - radial * py)
+
+
+def yaw_follow_limit(
+    cfg: ControlConfig, vx_m_s: float, vy_m_s: float, range_m: float, bearing_rad: float
+) -> tuple[float, float]:
+    """The request with its tangential part limited to ``k * yaw.rate_max * r_q`` (barrier).
+
+    The approach/outward component is untouched (the barrier bounds it). Off (the request
+    returned exactly) under ``paper``, with ``split_request`` false, with k = 0, or for a
+    non-finite or non-positive range.
+    """
+    k = cfg.orbit.yaw_follow_fraction
+    if cfg.law != "barrier" or not cfg.split_request or k <= 0.0:
+        return vx_m_s, vy_m_s
+    if not (math.isfinite(range_m) and range_m > 0.0 and math.isfinite(bearing_rad)):
+        return vx_m_s, vy_m_s
+    radial, (px, py), (tx, ty) = _split(vx_m_s, vy_m_s, bearing_rad)
+    v_t = math.hypot(tx, ty)
+    limit = k * math.radians(cfg.yaw.rate_max_deg_s) * range_m
+    if v_t <= limit:
+        return vx_m_s, vy_m_s
+    f = limit / v_t
+    return radial * px + f * tx, radial * py + f * ty
+
+
+def orbit_engaged(
+    cfg: ControlConfig,
+    state: InspectState,
+    vx_m_s: float,
+    vy_m_s: float,
+    range_m: float,
+    bearing_rad: float,
+) -> bool:
+    """Whether the orbit hold flies this step: barrier, ``orbit.hold``, State 2 or 3, the pole
+    closer than ``orbit.max_range_m`` and a mostly lateral request (tangential part at least
+    ``min_tangential_fraction`` of the request's speed)."""
+    o = cfg.orbit
+    if cfg.law != "barrier" or not cfg.split_request or not o.hold:
+        return False
+    if state not in (InspectState.S2_DETECTED, InspectState.S3_THREAT):
+        return False
+    if not (math.isfinite(range_m) and 0.0 < range_m <= o.max_range_m):
+        return False
+    speed = math.hypot(vx_m_s, vy_m_s)
+    if not speed >= MIN_ORBIT_SPEED_M_S:
+        return False
+    _, _, (tx, ty) = _split(vx_m_s, vy_m_s, bearing_rad)
+    return math.hypot(tx, ty) >= o.min_tangential_fraction * speed
+
+
+def held_range_m(
+    cfg: ControlConfig,
+    previous_m: float | None,
+    engaged: bool,
+    vx_m_s: float,
+    vy_m_s: float,
+    range_m: float,
+    bearing_rad: float,
+    dt_s: float,
+) -> float | None:
+    """The range the orbit holds after this step (None: no orbit hold).
+
+    On engaging: the current range. Then the request's approach component moves it
+    (forward stick nearer, back stick farther) over ``dt_s`` (clamped to [0, MAX_DT_S]). Never
+    nearer than r_z + standoff margin (``cfg`` may carry an enlarged r_z for an uncertain pole).
+    """
+    if not engaged:
+        return None
+    edge = barrier_edge_m(cfg)
+    if previous_m is None or not math.isfinite(previous_m):
+        return max(edge, range_m)
+    dt = min(MAX_DT_S, max(0.0, dt_s)) if math.isfinite(dt_s) else 0.0
+    radial, _, _ = _split(vx_m_s, vy_m_s, bearing_rad)
+    return max(edge, previous_m - radial * dt)
+
+
+def orbit_radial_offset_m_s(
+    cfg: ControlConfig,
+    held_m: float,
+    vx_m_s: float,
+    vy_m_s: float,
+    range_m: float,
+    bearing_rad: float,
+) -> float:
+    """What the orbit hold adds to the approach component (+ toward the pole), m/s.
+
+    ``range_gain_1_s * (r_q - held)`` plus the centripetal feed-forward
+    ``(v_t^2 / r_q) * centripetal_lead_s`` of the request's tangential speed. The barrier bounds
+    the sum with the request's own approach component (:func:`barrier_law`).
+    """
+    o = cfg.orbit
+    if not (math.isfinite(range_m) and range_m > 0.0 and math.isfinite(held_m)):
+        return 0.0
+    _, _, (tx, ty) = _split(vx_m_s, vy_m_s, bearing_rad)
+    v_t2 = tx * tx + ty * ty
+    return o.range_gain_1_s * (range_m - held_m) + v_t2 / range_m * o.centripetal_lead_s
