@@ -26,6 +26,9 @@ control:
   confirm_detections: 3          # a new pole is accepted after this many sightings agreeing within
                                  # 0.5 m (a lone false detection is not a pole; 1 = the first) [1, 10]
   confirm_window_s: 0.5          # ... all within this long, s (0, 5]
+  split_request: true            # barrier: only the approach component of a request is bounded, the rest
+                                 # (tangential, outward) passes; false = the whole request scaled (and no
+                                 # orbit hold, no yaw-follow limit), bool
   yaw:
     kp: 3.0                      # yaw PD proportional gain (paper Table I), 1/s [0, 20]
     kd: 4.0                      # yaw PD derivative gain (paper Table I) [0, 20]
@@ -40,6 +43,21 @@ control:
     blind_budget_s: 1.0          # missed detections the State 1 speed limit still absorbs, s [0, 10]
     sector_half_angle_deg: 25.0  # State 1 moves only within +-this of the nose (the rig sees +-30 deg),
                                  # other directions are held; deg [0, 180]
+    turn_to_request: true        # a request outside the sector turns the nose toward it (yaw limit; the
+                                 # pilot's yaw stick wins) and moves once inside; false = held still, bool
+  orbit:                         # barrier only: lateral stick near the pole flies a circle
+    hold: true                   # hold the range at which the lateral stick began (false: no hold), bool
+    max_range_m: 6.0             # orbit hold only with the pole closer than this, m (0, 50]
+    min_tangential_fraction: 0.7 # "mostly lateral": tangential part >= this x request speed (0, 1]
+    range_gain_1_s: 1.0          # radial correction toward the held range, m/s per m, 1/s [0, 10]
+    centripetal_lead_s: 0.4      # inward feed-forward (v_t^2 / r_q) x this (the velocity loop's lag), s [0, 2]
+    yaw_follow_fraction: 0.8     # k: tangential speed <= k x yaw.rate_max x r_q, so yaw assist keeps the
+                                 # nose on the pole with (1 - k) x rate_max to spare; 0 = off, [0, 1)
+  pole_memory:                   # barrier only: a confirmed pole is kept in the local frame all Inspect long
+    enabled: true                # false = only the detection_hold_s / _range_m rules, bool
+    drift_m_s: 0.02              # odometry drift: position uncertainty growth per second unseen; the law
+                                 # treats the pole as r_z + uncertainty, m/s [0, 1]
+    max_uncertainty_m: 1.0       # forget the pole beyond this uncertainty, m [0, 10]
 
 rc:                              # the secondary (pilot's inspect) transmitter, read from RC_CHANNELS
   roll:                          # lateral stick -> body y velocity

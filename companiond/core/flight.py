@@ -194,9 +194,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         return new_st, CoreOutput(state, cmd, pole, False, guard.scale)
 
     engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
-    held = held_range_m(
-        lcfg, st.orbit_range_m, engaged, vx, vy, pole.range_m, pole.bearing_rad, dt_s
-    )
+    held = held_range_m(lcfg, st.orbit_range_m, engaged, req.vx_m_s, pole.range_m, dt_s)
     offset = 0.0
     if held is not None:
         offset = orbit_radial_offset_m_s(lcfg, held, vx, vy, pole.range_m, pole.bearing_rad)

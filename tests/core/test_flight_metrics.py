@@ -106,3 +106,92 @@ def test_percentiles_ignore_nan_and_are_none_when_empty() -> None:
     assert fm.percentiles([math.nan]) is None
     assert fm.nanmin_or_none([math.nan, 4.0, 3.0]) == 3.0
     assert fm.nanmin_or_none([]) is None
+
+
+# --- usability ------------------------------------------------------------------------------------
+
+CFG = fm.default_control_config(2.0)
+
+
+def test_deliverable_request_removes_only_the_excess_approach() -> None:
+    """Pole known: the approach above the bound is removed, tangential and outward kept; no pole:
+    the speed is limited to the bound; a NaN request is zero."""
+    req = np.array([[2.0, 1.0], [-1.0, 0.5], [2.0, 0.0], [np.nan, 0.0]])
+    pdir = np.array([[1.0, 0.0], [1.0, 0.0], [np.nan, np.nan], [1.0, 0.0]])
+    bound = np.array([0.5, 0.0, 0.4, 0.1])
+    got = fm.deliverable_request(req, pdir, bound)
+    np.testing.assert_allclose(got, [[0.5, 1.0], [-1.0, 0.5], [0.4, 0.0], [0.0, 0.0]], atol=1e-12)
+
+
+def test_intent_counts_states_1_to_3_and_caps_over_delivery() -> None:
+    """Delivered over deliverable in States 1-3 only; flying faster than asked counts as asked;
+    Manual and State 4 samples are left out."""
+    t = np.arange(6.0)
+    state = [0, 2, 2, 2, 4, 2]
+    req = np.tile([1.0, 0.0], (6, 1))
+    vel = np.array([[5.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.5, 0.0]])
+    none = np.full((6, 2), np.nan)
+    it = fm.intent(t, state, req, vel, none, np.full(6, np.inf), 2.0)
+    assert it.asked_m == pytest.approx(4.0)
+    assert it.delivered_m == pytest.approx(1.0 + 1.0 + 0.0 + 0.5)
+    assert it.intent_delivered == pytest.approx(2.5 / 4.0)
+
+
+def test_stall_needs_deflection_a_deliverable_request_and_no_motion() -> None:
+    """Stalled: stick > 30 % of full, deliverable >= 0.1 m/s, vehicle < 0.1 m/s; pushing at the
+    pole where the bound is 0 is not a stall (nothing deliverable)."""
+    t = np.arange(4.0)
+    req = np.array([[1.0, 0.0], [1.0, 0.0], [0.4, 0.0], [1.0, 0.0]])
+    vel = np.zeros((4, 2))
+    pdir = np.array([[np.nan, np.nan], [1.0, 0.0], [np.nan, np.nan], [np.nan, np.nan]])
+    bound = np.array([np.inf, 0.0, np.inf, np.inf])
+    it = fm.intent(t, [1, 3, 2, 4], req, vel, pdir, bound, 2.0)
+    assert it.stalled_s == pytest.approx(1.0)  # sample 0 only (1: bound 0, 2: 20 %, 3: S4)
+    assert it.deflected_s == pytest.approx(2.0)  # samples 0 and 1
+
+
+def test_approach_bounds_follow_the_barrier_and_the_state_1_guard() -> None:
+    """Pole known: v_max(d) with the measured approach; State 1 without a pole: the State-1
+    speed; Manual without a pole: no bound."""
+    from companiond.core.control.laws import (
+        barrier_distance_m,
+        no_detection_speed_m_s,
+        v_max_m_s,
+    )
+
+    got = fm.approach_bounds_m_s(CFG, [2, 1, 0], [3.0, np.nan, np.nan], [0.5, 0.0, 0.0])
+    assert got[0] == pytest.approx(v_max_m_s(CFG, barrier_distance_m(CFG, 3.0, 0.5)))
+    assert got[1] == pytest.approx(no_detection_speed_m_s(CFG))
+    assert got[2] == math.inf
+
+
+def test_stick_segments_path_and_arc_of_an_orbit() -> None:
+    """A constant lateral stick flown as a quarter circle of radius 2 m: one segment, path and
+    along-request ~pi m, arc -90 deg (counter-clockwise seen from above), range 2 m."""
+    n = 101
+    t = np.linspace(0.0, 2.0, n)
+    ang = np.linspace(math.pi, math.pi / 2, n)  # from west of the pole to north of it
+    pos = np.stack([2.0 * np.cos(ang), 2.0 * np.sin(ang)], axis=1) * [1.0, -1.0]
+    vel = np.gradient(pos, t, axis=0)
+    yaw = np.arctan2(-pos[:, 1], -pos[:, 0])  # nose on the pole
+    speed = float(np.median(np.hypot(vel[:, 0], vel[:, 1])))
+    side = float(np.sign(np.median(-np.sin(yaw) * vel[:, 0] + np.cos(yaw) * vel[:, 1])))
+    stick = np.tile([0.0, side * speed], (n, 1))
+    (seg,) = fm.stick_segments(t, stick, yaw, pos, vel, np.full(n, 2.0), (0.0, 0.0), 1.0)
+    assert seg.flown_m == pytest.approx(math.pi, rel=0.03)
+    assert seg.along_m == pytest.approx(math.pi, rel=0.03)
+    assert abs(seg.arc_deg) == pytest.approx(90.0, rel=0.03)
+    assert (seg.range_min_m, seg.range_max_m) == (2.0, 2.0)
+    assert fm.stick_segments(t, np.zeros((n, 2)), yaw, pos, vel, np.full(n, 2.0), None) == []
+
+
+def test_intent_rejects_bad_series() -> None:
+    """Mismatched lengths, time going backwards or a non-positive full stick raise."""
+    with pytest.raises(ValueError):
+        fm.intent([0.0, 1.0], [2], np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), [1, 1], 2)
+    with pytest.raises(ValueError):
+        z = np.zeros((2, 2))
+        fm.intent([1.0, 0.0], [2, 2], z, z, z, [1.0, 1.0], 2.0)
+    with pytest.raises(ValueError):
+        z = np.zeros((2, 2))
+        fm.intent([0.0, 1.0], [2, 2], z, z, z, [1.0, 1.0], 0.0)

@@ -156,3 +156,74 @@ def test_scattered_sightings_do_not_confirm() -> None:
         assert est is None
         st, est = update_tracker(cfg, st, t + 0.1, PoleObservation.none(t + 0.1), v)
         assert est is None
+
+
+# --- the remembered pole (barrier, pole_memory, while Inspect is enabled) -------------------------
+
+M = C.model_copy(update={"law": "barrier"})  # C with the default pole_memory (on)
+
+
+def test_remembered_pole_kept_for_the_inspect_session_with_growing_uncertainty() -> None:
+    """In Inspect a confirmed pole outlives detection_hold_s and the hold range: it follows the
+    vehicle's motion, held, its uncertainty drift * time unseen."""
+    st, _ = update_tracker(M, initial_tracker_state(), 1.0, seen(1.0, 4.0), veh(), True)
+    for t in (2.0, 10.0, 30.0):
+        st, est = update_tracker(M, st, t, PoleObservation.none(t), veh(n=-5.0), True)
+        assert est is not None and est.held
+        assert est.range_m == pytest.approx(9.0, abs=1e-9)  # beyond detection_hold_range_m
+        assert est.uncertainty_m == pytest.approx(M.pole_memory.drift_m_s * (t - 1.0))
+    st, est = update_tracker(M, st, 30.5, seen(30.5, 9.0), veh(n=-5.0), True)
+    assert est is not None and not est.held and est.uncertainty_m == 0.0
+
+
+def test_remembered_pole_forgotten_beyond_the_uncertainty_bound() -> None:
+    """Once drift * time unseen exceeds max_uncertainty_m the pole is forgotten."""
+    c = M.model_copy(update={"pole_memory": M.pole_memory.model_copy(update={"drift_m_s": 0.1})})
+    st, _ = update_tracker(c, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
+    st, est = update_tracker(c, st, 9.9, None, veh(), True)
+    assert est is not None and est.uncertainty_m == pytest.approx(0.99)
+    st, est = update_tracker(c, st, 10.1, None, veh(), True)
+    assert est is None
+
+
+def test_remembered_pole_forgotten_on_leaving_inspect() -> None:
+    """Leaving Inspect ends the memory: the ordinary hold rules apply at once (a pole unseen
+    longer than detection_hold_s is dropped)."""
+    st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
+    st, est = update_tracker(M, st, 3.0, PoleObservation.none(3.0), veh(), True)
+    assert est is not None
+    st, est = update_tracker(M, st, 3.02, PoleObservation.none(3.02), veh(), False)
+    assert est is None
+
+
+def test_detection_elsewhere_replaces_the_remembered_pole_only_once_confirmed() -> None:
+    """A detection 2 m from the remembered pole is not a sighting of it: the remembered pole
+    stays (held, aging) until confirm_detections agreeing sightings make the new pole."""
+    c = M.model_copy(update={"confirm_detections": 3})
+    st = initial_tracker_state()
+    for t in (0.0, 0.03, 0.06):
+        st, est = update_tracker(c, st, t, seen(t, 3.0), veh(), True)
+    assert est is not None and est.range_m == pytest.approx(3.0)
+    outs = []
+    for t in (1.0, 1.03, 1.06):
+        st, est = update_tracker(c, st, t, seen(t, 3.0, math.radians(40.0)), veh(), True)
+        outs.append(est)
+    assert outs[0] is not None and outs[0].held and outs[0].bearing_rad == pytest.approx(0.0)
+    assert outs[1] is not None and outs[1].held
+    assert outs[2] is not None and not outs[2].held
+    assert outs[2].bearing_rad == pytest.approx(math.radians(40.0))
+    # a detection within ASSOCIATE_RADIUS_M of the pole updates it at once
+    st, est = update_tracker(c, st, 1.1, seen(1.1, 3.3, math.radians(40.0)), veh(), True)
+    assert est is not None and est.range_m == pytest.approx(3.3)
+
+
+def test_no_memory_under_paper_or_when_disabled() -> None:
+    """The paper law, or pole_memory.enabled false: the detection_hold_s rules alone, no
+    uncertainty."""
+    off = M.model_copy(update={"pole_memory": M.pole_memory.model_copy(update={"enabled": False})})
+    for c in (C.model_copy(update={"law": "paper"}), off):
+        st, _ = update_tracker(c, initial_tracker_state(), 1.0, seen(1.0, 4.0), veh(), True)
+        st, est = update_tracker(c, st, 1.5, PoleObservation.none(1.5), veh(), True)
+        assert est is not None and est.uncertainty_m == 0.0
+        st, est = update_tracker(c, st, 2.01, PoleObservation.none(2.01), veh(), True)
+        assert est is None

@@ -99,3 +99,42 @@ def test_approach_state_sequence(law: str) -> None:
     firsts = [seq.index(s) for s in (1, 2, 3)]
     assert firsts == sorted(firsts)
     assert summary["breaches"]["deepest_m"] <= 0.1  # type: ignore[index]
+
+
+def _lateral_segments(summary: dict[str, object]) -> list[dict[str, object]]:
+    segs = summary["segments"]
+    assert isinstance(segs, list)
+    return [g for g in segs if g["stick_m_s"][0] == 0.0 and abs(g["stick_m_s"][1]) > 0.5]
+
+
+def _assert_orbit_kept(g: dict[str, object], r_z: float) -> None:
+    assert g["flown_m"] >= 0.8 * g["asked_m"], g  # type: ignore[operator]
+    assert r_z <= g["range_min_m"] and g["range_max_m"] <= r_z + 0.5, g  # type: ignore[operator]
+
+
+def test_orbit_at_the_standoff_both_ways() -> None:
+    """orbit-at-standoff (noise, 50 ms latency) under barrier: after the push to the standoff,
+    20 s of lateral stick each way fly >= 80 % of the path asked with the true range within
+    [r_z, r_z + 0.5 m]; no breach."""
+    summary, _ = _fly("orbit-at-standoff", "barrier")
+    segs = _lateral_segments(summary)
+    assert [math.copysign(1.0, g["stick_m_s"][1]) for g in segs] == [1.0, -1.0]  # type: ignore[index]
+    for g in segs:
+        assert g["end_s"] - g["start_s"] >= 19.5  # type: ignore[operator]
+        _assert_orbit_kept(g, 2.0)
+    assert summary["breaches"]["count"] == 0  # type: ignore[index]
+
+
+def test_paper_sim_orbit_segment_is_flown() -> None:
+    """paper-sim's orbit (scenario time 27-47 s, lateral stick only, 0.95 m/s) under barrier:
+    >= 80 % of the path asked, true range within [r_z, r_z + 0.5 m], no breach (the flight is
+    cut after the orbit)."""
+    import dataclasses
+
+    scn = load_scenario("paper-sim")
+    scn = dataclasses.replace(scn, duration_s=48.0)
+    summary, _ = lockstep.fly(scn, scn.config(BASE, "barrier"), seed=scn.seed)
+    (g,) = _lateral_segments(summary)
+    assert 26.5 <= g["start_s"] <= 27.5 and g["end_s"] >= 46.5  # type: ignore[operator]
+    _assert_orbit_kept(g, 2.0)
+    assert summary["breaches"]["count"] == 0  # type: ignore[index]

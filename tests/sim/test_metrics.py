@@ -46,3 +46,51 @@ def test_aggregate_per_law() -> None:
     assert a["deepest_breach_m"] == pytest.approx(0.2)
     assert a["contacts"] == 2 and a["flights_with_contact"] == 1
     assert aggregate([]) == {"flights": 0}
+
+
+def test_usability_figures_in_the_summary_and_the_aggregate() -> None:
+    """A flight whose vehicle flies half the asked speed: intent 50 %, no stall; the CSV row
+    has no per-segment list; the aggregate sums delivered over asked."""
+    from companiond.config.control import ControlConfig
+    from companiond.sim.metrics import IntentSeries, aggregate_intent
+
+    series = IntentSeries()
+    tick = {
+        "state": 2,
+        "stick": [0.0, 1.0, 0.0, 0.0],
+        "yaw_rad": 0.0,
+        "range_m": 3.0,
+        "bearing_rad": 0.0,
+    }
+    t = [i * 0.1 for i in range(101)]
+    for x in t:
+        series.add(x, tick, (-3.0, 0.5 * x), (0.0, 0.5))
+    s = summarize(
+        scenario="x",
+        law="barrier",
+        protection_radius_m=2.0,
+        pole_radius_m=0.2,
+        vehicle_radius_m=0.5,
+        sim_t=t,
+        range_true_m=[3.0] * len(t),
+        contacts=[],
+        tick_t=[0.0],
+        tick_state=[2],
+        det_t=[],
+        det_detected=[],
+        det_in_range=[],
+        intent=series,
+        control=ControlConfig(protection_radius_m=2.0),
+        pole_ne_m=(0.0, 0.0),
+    )
+    assert s["intent_delivered"] == pytest.approx(0.5, abs=1e-3)
+    assert s["stalled_s"] == 0.0 and s["deflected_s"] == pytest.approx(10.1, abs=1e-6)
+    (seg,) = s["segments"]
+    assert seg["asked_m"] == pytest.approx(10.1, abs=1e-2) and seg["flown_m"] == pytest.approx(
+        5.05, abs=1e-2
+    )
+    assert "intent delivered  50.0 %" in format_summary(s)
+    row = flatten(s)
+    assert "segments" not in row and row["intent_delivered"] == s["intent_delivered"]
+    agg = aggregate_intent([row, {**row, "intent_asked_m": 0.0, "intent_delivered_m": 0.0}])
+    assert agg["intent_delivered"] == pytest.approx(0.5, abs=1e-3)

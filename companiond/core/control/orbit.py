@@ -89,17 +89,18 @@ def held_range_m(
     cfg: ControlConfig,
     previous_m: float | None,
     engaged: bool,
-    vx_m_s: float,
-    vy_m_s: float,
+    forward_m_s: float,
     range_m: float,
-    bearing_rad: float,
     dt_s: float,
 ) -> float | None:
     """The range the orbit holds after this step (None: no orbit hold).
 
-    On engaging: the current range. Then the request's approach component moves it
-    (forward stick nearer, back stick farther) over ``dt_s`` (clamped to [0, MAX_DT_S]). Never
-    nearer than r_z + standoff margin (``cfg`` may carry an enlarged r_z for an uncertain pole).
+    On engaging: the current range. Then the pilot's forward/back stick ``forward_m_s``
+    (heading-frame x of the request: the nose is on the pole) moves it at the requested speed,
+    nearer or farther, over ``dt_s`` (clamped to
+    [0, MAX_DT_S]); the lateral stick never does, even where a bearing error gives it a radial
+    projection. Never nearer than r_z + standoff margin (``cfg`` may carry an enlarged r_z for
+    an uncertain pole).
     """
     if not engaged:
         return None
@@ -107,8 +108,9 @@ def held_range_m(
     if previous_m is None or not math.isfinite(previous_m):
         return max(edge, range_m)
     dt = min(MAX_DT_S, max(0.0, dt_s)) if math.isfinite(dt_s) else 0.0
-    radial, _, _ = _split(vx_m_s, vy_m_s, bearing_rad)
-    return max(edge, previous_m - radial * dt)
+    if not math.isfinite(forward_m_s):
+        return previous_m
+    return max(edge, previous_m - forward_m_s * dt)
 
 
 def orbit_radial_offset_m_s(

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from companiond.config.control import ControlConfig, YawConfig
 from companiond.core.control import (
     apply_law,
+    barrier_distance_m,
     is_threat,
     pushout_speed_m_s,
     threat_geometry,
@@ -18,8 +19,10 @@ from companiond.core.control import (
     yaw_command,
 )
 from companiond.core.control.yaw import YAW_TAIL_TAPER_RAD
+from companiond.core.flight import CoreInputs, CoreOutput, initial_core_state, sanitize_stick, step
 from companiond.core.geometry import wrap_pi
 from companiond.core.types import InspectState as S
+from companiond.core.types import PoleObservation, StickRequest, VehicleState
 
 speed = st.floats(-2.0, 2.0, allow_nan=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
@@ -164,3 +167,166 @@ def test_yaw_continuous_across_wrap(y: YawConfig, e1: float, e2: float, rate: fl
     b = yaw_command(y, -math.pi + e2, rate, 0.0)
     lipschitz = y.kp * (math.pi - YAW_TAIL_TAPER_RAD) / YAW_TAIL_TAPER_RAD
     assert abs(a - b) <= lipschitz * (e1 + e2) + 1e-9
+
+
+# --- the pilot's intent under the barrier: split request, orbit hold, remembered pole -----------
+
+
+def _radial_tangential(vx: float, vy: float, b: float) -> tuple[float, float]:
+    """(component toward the pole, tangential component) of a heading-frame vector."""
+    return vx * math.cos(b) + vy * math.sin(b), -vx * math.sin(b) + vy * math.cos(b)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    speed,
+    speed,
+    rng,
+    angle,
+    rz,
+    barrier_params,
+    st.floats(-3.0, 3.0),
+    st.floats(-3.0, 3.0),
+    st.sampled_from([S.S2_DETECTED, S.S3_THREAT, None]),
+)
+def test_barrier_split_bounds_approach_and_passes_tangential(
+    vx: float,
+    vy: float,
+    r_q: float,
+    b: float,
+    r_z: float,
+    p: dict[str, float],
+    meas: float,
+    offset: float,
+    forced: S | None,
+) -> None:
+    """Barrier, split request, any radial offset the orbit hold may add: outside the zone the
+    output's approach speed is <= v_max(d) with d = r_q - r_z - margin - max(0, v_meas) T (in
+    the state the state machine gives, or in State 3 for any request, or State 2 for any
+    non-threat), inside it is <= 0; the output's tangential component equals the request's
+    exactly in every state (the offset, the bound, the counter term and the push-out act along
+    the pole direction only)."""
+    c = _cfg(r_z, "barrier", **p)
+    threat = is_threat(c, vx, vy, r_q, b, meas)
+    s = _state_for(r_q, r_z, threat)
+    if forced is not None and s is not S.S4_INSIDE and not (forced is S.S2_DETECTED and threat):
+        s = forced
+    out = apply_law(c, s, vx, vy, r_q, b, meas, offset)
+    radial, tangential = _radial_tangential(out.vx_m_s, out.vy_m_s, b)
+    if s is S.S4_INSIDE:
+        assert radial <= TOL
+    else:
+        assert radial <= v_max_m_s(c, barrier_distance_m(c, r_q, meas)) + TOL
+    assert tangential == pytest.approx(_radial_tangential(vx, vy, b)[1], abs=TOL)
+
+
+step_mode = st.sampled_from(["item1", "yaw_follow", "orbit_hold"])
+
+
+def _mode_cfg(mode: str, r_z: float, **kw: object) -> ControlConfig:
+    orbit = {
+        "item1": {"hold": False, "yaw_follow_fraction": 0.0},
+        "yaw_follow": {"hold": False},
+        "orbit_hold": {},
+    }[mode]
+    return _cfg(r_z, "barrier", confirm_detections=1, orbit=orbit, **kw)
+
+
+def _pole_then_step(
+    c: ControlConfig,
+    r_q: float,
+    b: float,
+    age_s: float,
+    stick: tuple[float, float],
+    vel: tuple[float, float],
+) -> CoreOutput:
+    """A pole seen at t=0 from the origin, then (unseen for ``age_s``) one step with ``stick``."""
+    v0 = VehicleState(0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    v1 = VehicleState(age_s, 0.0, 0.0, -3.0, vel[0], vel[1], 0.0, 0.0, 0.0, 0.0)
+    seen = PoleObservation(0.0, True, r_q, b)
+    s0, _ = step(c, initial_core_state(), CoreInputs(-0.02, True, None, v0, None))
+    s1, _ = step(c, s0, CoreInputs(0.0, True, None, v0, seen))
+    miss = PoleObservation.none(age_s) if age_s > 0.0 else None
+    _, out = step(c, s1, CoreInputs(age_s, True, StickRequest(*stick, 0.0, 0.0), v1, miss))
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    step_mode,
+    speed,
+    speed,
+    st.floats(0.6, 8.0),
+    angle,
+    st.floats(0.5, 3.0),
+    st.floats(0.0, 60.0),
+    st.floats(0.0, 0.1),
+    st.floats(-2.0, 2.0),
+    st.floats(-2.0, 2.0),
+)
+def test_step_bound_uses_r_z_plus_the_remembered_poles_uncertainty(
+    mode: str,
+    vx: float,
+    vy: float,
+    r_q: float,
+    b: float,
+    r_z: float,
+    age_s: float,
+    drift: float,
+    vn: float,
+    ve: float,
+) -> None:
+    """Through ``step`` (yaw-follow limit, orbit hold, law): a pole unseen for ``age_s`` is
+    remembered with uncertainty drift * age (forgotten beyond the bound: State 1), and the
+    output's approach speed is <= v_max(r_q - (r_z + uncertainty) - margin - max(0, v_meas) T),
+    or <= 0 inside r_z + uncertainty, for any request and measured velocity."""
+    c = _mode_cfg(mode, r_z, pole_memory={"drift_m_s": drift})
+    out = _pole_then_step(c, r_q, b, age_s, (vx, vy), (vn, ve))
+    sigma = drift * age_s
+    if sigma > c.pole_memory.max_uncertainty_m:
+        assert out.pole is None and out.state is S.S1_NO_DETECTION
+        return
+    assert out.pole is not None
+    assert out.pole.uncertainty_m == pytest.approx(sigma, abs=1e-9)
+    assert out.pole.range_m == pytest.approx(r_q, abs=1e-9)
+    cmd = out.command
+    assert cmd is not None
+    radial, _ = _radial_tangential(cmd.vx_m_s, cmd.vy_m_s, out.pole.bearing_rad)
+    big = c.model_copy(update={"protection_radius_m": r_z + sigma})
+    meas = vn * math.cos(b) + ve * math.sin(b)
+    if out.state is S.S4_INSIDE:
+        assert r_q <= r_z + sigma + c.state_hysteresis_m
+        assert radial <= TOL
+    else:
+        assert r_q > r_z + sigma
+        assert radial <= v_max_m_s(big, barrier_distance_m(big, r_q, meas)) + TOL
+
+
+@settings(max_examples=300, deadline=None)
+@given(step_mode, speed, speed, st.floats(0.6, 8.0), angle, st.floats(0.5, 3.0))
+def test_step_tangential_component_per_mode(
+    mode: str, vx: float, vy: float, r_q: float, b: float, r_z: float
+) -> None:
+    """The output's tangential component through ``step`` (pole just seen, States 2-4), for a
+    request within the speed limit: item 1 alone, exactly the request's; with the yaw-follow
+    limit, the request's limited to k * yaw.rate_max * r_q (same sign); with the orbit hold as
+    well, the same (the hold adds its range correction and centripetal feed-forward along the
+    pole direction only)."""
+    c = _mode_cfg(mode, r_z)
+    out = _pole_then_step(c, r_q, b, 0.0, (vx, vy), (0.0, 0.0))
+    assert out.state in (S.S2_DETECTED, S.S3_THREAT, S.S4_INSIDE)
+    cmd = out.command
+    assert cmd is not None
+    req = sanitize_stick(c, StickRequest(vx, vy, 0.0, 0.0))
+    _, t_req = _radial_tangential(req.vx_m_s, req.vy_m_s, b)
+    _, t_out = _radial_tangential(cmd.vx_m_s, cmd.vy_m_s, b)
+    if mode == "item1":
+        assert t_out == pytest.approx(t_req, abs=TOL)
+    else:
+        limit = c.orbit.yaw_follow_fraction * math.radians(c.yaw.rate_max_deg_s) * r_q
+        assert t_out == pytest.approx(math.copysign(min(abs(t_req), limit), t_req), abs=TOL)
+        # the orbit's own bearing rate leaves (1 - k) of the yaw limit to the PD
+        assert (
+            abs(t_out) / r_q
+            <= c.orbit.yaw_follow_fraction * math.radians(c.yaw.rate_max_deg_s) + TOL
+        )
