@@ -33,7 +33,9 @@ The usability figures (beside the safety figures above; docs/sitl.md repeats the
   estimate above the stopping bound ``v_max(d)`` (``d`` = range - r_z - standoff margin, less what
   the measured approach covers in the delay; :func:`approach_bounds_m_s`); with no pole known
   (State 1), the part of the request's speed above the State-1 bound (a pole may appear at the
-  sensor horizon). The tangential and outward parts are always deliverable.
+  sensor horizon), or all of it while no camera delivers frames (blind: nothing is seen, so no
+  motion is known to be safe). The tangential and outward parts are deliverable with a pole
+  known.
 - *intent_delivered* = the integral of ``min(v . u_d / |u_d|, |u_d|)`` (the measured velocity
   along the deliverable request, capped at its speed so that flying faster somewhere does not
   make up for a stall elsewhere; negative when the vehicle moves against it) over the integral of
@@ -297,18 +299,21 @@ def approach_bounds_m_s(
     state: ArrayLike,
     range_m: ArrayLike,
     measured_approach_m_s: ArrayLike,
+    blind: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
     """The zone's bound per sample: the speed toward the pole that is still safe to deliver.
 
     Pole known (finite range): ``v_max(d)`` of the barrier with the measured approach
     (``laws.barrier_distance_m``), whichever law flew, so that both laws are scored against the
     same "safe". No pole and State 1: the State-1 speed bound when ``no_detection.enabled`` (a
-    bound on the whole request's speed), else infinity. Anything else: infinity.
+    bound on the whole request's speed; 0 where ``blind``: no camera delivers frames), else
+    infinity. Anything else: infinity.
     """
     st = np.asarray(state, dtype=np.int64).reshape(-1)
     r = np.asarray(range_m, dtype=np.float64).reshape(-1)
     va = np.asarray(measured_approach_m_s, dtype=np.float64).reshape(-1)
-    if not st.shape == r.shape == va.shape:
+    bl = np.zeros(r.shape, bool) if blind is None else np.asarray(blind, dtype=bool).reshape(-1)
+    if not st.shape == r.shape == va.shape == bl.shape:
         raise ValueError(f"state, range and approach differ in length: {st.shape} {r.shape}")
     s1 = no_detection_speed_m_s(cfg) if cfg.no_detection.enabled else math.inf
     out = np.full(r.shape, math.inf)
@@ -317,7 +322,7 @@ def approach_bounds_m_s(
             v = float(va[i]) if math.isfinite(va[i]) else 0.0
             out[i] = v_max_m_s(cfg, barrier_distance_m(cfg, float(r[i]), v))
         elif st[i] == 1:
-            out[i] = s1
+            out[i] = 0.0 if bl[i] and cfg.no_detection.enabled else s1
     return out
 
 
@@ -491,11 +496,13 @@ def usability(
     pos_ne: ArrayLike,
     segment_range_m: ArrayLike | None = None,
     pole_ne: tuple[float, float] | None = None,
+    blind: ArrayLike | None = None,
 ) -> tuple[Intent, list[StickSegment]]:
     """:func:`intent` and :func:`stick_segments` from the daemon's view and the motion.
 
     Per sample: the daemon's state, stick (heading frame), yaw, pole range and bearing (NaN: no
-    pole), and the vehicle's north/east velocity and position. The zone's bound uses ``cfg``;
+    pole), whether it was blind (no camera delivering frames; None: never), and the vehicle's
+    north/east velocity and position. The zone's bound uses ``cfg``;
     the segments' ranges are ``segment_range_m`` when given (the truth), else ``range_m``.
     """
     yaw = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
@@ -504,7 +511,7 @@ def usability(
     req = heading_to_ne(stick, yaw)
     pdir = pole_direction_ne(bearing_rad, yaw)
     approach = np.sum(np.nan_to_num(vel, nan=0.0) * np.nan_to_num(pdir, nan=0.0), axis=1)
-    bound = approach_bounds_m_s(cfg, state, range_m, approach)
+    bound = approach_bounds_m_s(cfg, state, range_m, approach, blind)
     it = intent(t_s, state, req, vel, pdir, bound, cfg.max_horizontal_speed_m_s)
     seg_r = range_m if segment_range_m is None else segment_range_m
     segs = stick_segments(t_s, stick, yaw, pos_ne, vel, seg_r, pole_ne)

@@ -191,7 +191,7 @@ def fly(
     setpoints = 0
     frame_no = 0
     last_att = (0.0, 0.0)
-    intent = IntentSeries()  # per truth sample: the newest tick record and the true motion
+    intent = IntentSeries(n_cameras=n_cams)  # per truth sample: newest tick, true motion
     last_tick: dict[str, Any] | None = None
 
     if record:

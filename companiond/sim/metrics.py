@@ -50,6 +50,8 @@ class IntentSeries:
     bearing: list[float] = field(default_factory=list)
     pos: list[tuple[float, float]] = field(default_factory=list)
     vel: list[tuple[float, float]] = field(default_factory=list)
+    blind: list[bool] = field(default_factory=list)
+    n_cameras: int = 0  # blind = every one of them in the tick's ``camera_stale`` failsafes
 
     def add(
         self,
@@ -68,6 +70,8 @@ class IntentSeries:
         self.yaw.append(_f(tick.get("yaw_rad")))
         self.range_m.append(_f(tick.get("range_m")))
         self.bearing.append(_f(tick.get("bearing_rad")))
+        stale = sum(1 for f in tick.get("failsafes") or () if str(f).startswith("camera_stale"))
+        self.blind.append(self.n_cameras > 0 and stale >= self.n_cameras)
         self.pos.append((float(pos_ned[0]), float(pos_ned[1])))
         self.vel.append((float(vel_ned[0]), float(vel_ned[1])))
 
@@ -97,6 +101,7 @@ class IntentSeries:
             self.pos,
             range_true_m,
             pole_ne_m,
+            self.blind,
         )
         return usability_record(it, segs, t0_s)
 
@@ -251,7 +256,9 @@ def summarize_logs(
     r_z = float(start["protection_radius_m"])
     if control is None:
         control = fm.default_control_config(r_z)
-    series = IntentSeries()
+    run_start = next((r for r in dae if r.get("event") == "run_start"), {})
+    cams = run_start.get("cameras")
+    series = IntentSeries(n_cameras=cams if isinstance(cams, int) and cams > 0 else 0)
     k = -1
     for r in states:
         while k + 1 < len(ticks) and float(ticks[k + 1]["t"]) <= float(r["t"]):

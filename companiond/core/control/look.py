@@ -5,6 +5,11 @@ cameras look. A request outside that sector used to be held still for as long as
 with ``no_detection.turn_to_request`` the nose turns toward the requested direction instead and
 the vehicle moves once that direction is inside the sector, at the guard's speed limit.
 
+While the nose turns, the vehicle already moves along the sector's edge nearest to the latched
+direction (where the cameras look) at the guard's speed times the cosine of the angle between
+the two, so the turn costs little of the pilot's request; a direction more than 90 deg beyond the
+edge (behind) holds still until the nose has come round.
+
 The requested direction is fixed in the earth frame when it is first seen outside the sector
 (the *latch*): the stick is read in the heading frame, which turns with the nose, so a held
 "right" stick would otherwise never come into view. The latch follows the stick: if the stick
@@ -62,7 +67,8 @@ def look_where_you_go(
     Without the turn (``turn_to_request`` off, ``paper``, guard off, blind, no yaw, zero
     request, or a request inside the sector) this is :func:`no_detection_guard` with the pilot's
     yaw and no latch. Otherwise the nose turns toward the latched direction and the vehicle
-    moves along it, at the guard's speed, once it is within the sector.
+    moves along it, at the guard's speed, once it is within the sector (along the sector's edge,
+    slower, while it is not).
     """
     guard = cfg.no_detection
     speed = math.hypot(vx_m_s, vy_m_s)
@@ -91,7 +97,14 @@ def look_where_you_go(
     else:
         rate_max = math.radians(cfg.yaw.rate_max_deg_s)
         uw = max(-rate_max, min(rate_max, cfg.yaw.kp * err))
-    if abs(err) > sector:
-        return LawResult(0.0, 0.0, False, 0.0), uw, latch
     v = min(speed, no_detection_speed_m_s(cfg))
+    if abs(err) > sector:
+        # still turning: move along the nearer sector edge, by the part of the latched
+        # direction that lies along it (none when it is more than 90 deg beyond the edge)
+        along = math.cos(abs(err) - sector)
+        if along <= 0.0:
+            return LawResult(0.0, 0.0, False, 0.0), uw, latch
+        edge = math.copysign(sector, err)
+        v_e = v * along
+        return LawResult(v_e * math.cos(edge), v_e * math.sin(edge), False, v_e / speed), uw, latch
     return LawResult(v * math.cos(err), v * math.sin(err), False, v / speed), uw, latch

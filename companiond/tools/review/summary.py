@@ -177,6 +177,28 @@ def _take(a: Any, idx: Any) -> Any:
     return out
 
 
+def _blind_at(flight: FlightLog, t: Any) -> Any:
+    """Whether every camera was stale (``camera_stale`` failsafes active) at each time in ``t``;
+    all False when run_start does not give the number of cameras."""
+    n = (flight.run_start or {}).get("cameras")
+    out = np.zeros(np.shape(t), dtype=bool)
+    if not isinstance(n, int) or isinstance(n, bool) or n <= 0:
+        return out
+    stale = 0
+    times, counts = [], []
+    for rec in flight.failsafes:
+        if rec.get("kind") != "camera_stale":
+            continue
+        # one event per camera going stale or fresh (a cleared one does not name its camera)
+        stale = stale + 1 if rec.get("active") is True else max(0, stale - 1)
+        times.append(float(rec["t"]))
+        counts.append(stale)
+    if not times:
+        return out
+    i = _held(np.asarray(times), t)
+    return np.where(i >= 0, np.asarray(counts)[np.maximum(i, 0)] >= n, False)
+
+
 def _usability(
     flight: FlightLog, r_z: float | None, pole: dict[str, Any] | None
 ) -> dict[str, Any] | None:
@@ -210,6 +232,7 @@ def _usability(
             vel = np.vstack([step, step[-1:]]) if step.size else np.full_like(pos, np.nan)
             src = "tick pos_ned, differenced"
     state = np.where(k >= 0, tk.state[np.maximum(k, 0)], 0)
+    blind = _blind_at(flight, t)
     pole_ne = None if pole is None else (float(pole["north_m"]), float(pole["east_m"]))
     it, segs = fm.usability(
         cfg,
@@ -223,6 +246,7 @@ def _usability(
         pos,
         seg_r,
         pole_ne,
+        blind,
     )
     t0 = float(sim.start.get("t") or 0.0) if sim is not None else 0.0
     return {

@@ -16,13 +16,19 @@ C = ControlConfig(protection_radius_m=2.0)
 RATE_MAX = math.radians(C.yaw.rate_max_deg_s)
 
 
-def test_request_outside_the_sector_turns_the_nose_and_holds_position() -> None:
-    """A right stick (90 deg off the nose) is held still while the nose turns right at the
-    yaw limit; the earth direction is latched."""
+def test_request_outside_the_sector_turns_the_nose_and_moves_along_the_edge() -> None:
+    """A right stick (90 deg off the nose) turns the nose right at the yaw limit while the
+    vehicle moves along the sector's right edge (25 deg) at v_s1 cos(65 deg); the earth
+    direction is latched. A request behind (more than 90 deg beyond the edge) holds still."""
     out, uw, latch = look_where_you_go(C, 0.0, 1.0, 0.0, 0.0, True, None)
-    assert (out.vx_m_s, out.vy_m_s) == (0.0, 0.0)
+    v = no_detection_speed_m_s(C) * math.cos(math.radians(65.0))
+    edge = math.radians(C.no_detection.sector_half_angle_deg)
+    assert out.vx_m_s == pytest.approx(v * math.cos(edge), abs=1e-12)
+    assert out.vy_m_s == pytest.approx(v * math.sin(edge), abs=1e-12)
     assert uw == pytest.approx(RATE_MAX)
     assert latch is not None and latch.azimuth_rad == pytest.approx(math.pi / 2)
+    back, uw, _ = look_where_you_go(C, -1.0, -0.05, 0.0, 0.0, True, None)
+    assert (back.vx_m_s, back.vy_m_s) == (0.0, 0.0) and uw == pytest.approx(-RATE_MAX)
 
 
 def test_moves_along_the_latched_direction_once_inside_the_sector() -> None:
@@ -72,7 +78,8 @@ def test_without_the_turn_the_guard_alone(cfg: ControlConfig, sensing: bool) -> 
 
 def test_closed_loop_right_stick_with_no_pole_in_view_goes_right() -> None:
     """No pole anywhere (State 1), right stick for 10 s from facing north: the nose turns east
-    and the vehicle flies east at the State-1 speed (it used to stay where it was)."""
+    and the vehicle flies east at the State-1 speed (it used to stay where it was), never
+    outside the cameras' sector."""
     v = KinematicVehicle(north_m=0.0)
     rows = run_closed_loop(
         C,
@@ -86,4 +93,9 @@ def test_closed_loop_right_stick_with_no_pole_in_view_goes_right() -> None:
     assert rows[-1].yaw_rad == pytest.approx(math.pi / 2, abs=math.radians(3.0))
     east = rows[-1].east_m
     assert east >= 0.8 * no_detection_speed_m_s(C) * 7.0  # > 7 s of motion after the turn
-    assert abs(rows[-1].north_m) <= 0.2 * east
+    assert abs(rows[-1].north_m) <= 0.3 * east
+    sector = math.radians(C.no_detection.sector_half_angle_deg)
+    for r in rows:
+        c = r.command
+        if c is not None and math.hypot(c.vx_m_s, c.vy_m_s) > 0.0:
+            assert abs(math.atan2(c.vy_m_s, c.vx_m_s)) <= sector + 1e-9
