@@ -177,6 +177,32 @@ def _take(a: Any, idx: Any) -> Any:
     return out
 
 
+DIFF_HALF_WINDOW_S = 0.1
+
+
+def _differenced(t: Any, pos: Any) -> Any:
+    """Velocity from positions by a central difference over +-DIFF_HALF_WINDOW_S.
+
+    Ticks come faster than LOCAL_POSITION_NED (every detection adds one), so consecutive ticks
+    often carry the same position; differencing neighbours would alternate 0 and double speed.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    out = np.full(pos.shape, np.nan)
+    if t.size < 2:
+        return out
+    lo, hi = t - DIFF_HALF_WINDOW_S, t + DIFF_HALF_WINDOW_S
+    lo, hi = np.maximum(lo, t[0]), np.minimum(hi, t[-1])
+    span = hi - lo
+    for k in range(2):
+        ok = np.isfinite(pos[:, k])
+        if np.count_nonzero(ok) < 2:
+            continue
+        p_lo = np.interp(lo, t[ok], pos[ok, k])
+        p_hi = np.interp(hi, t[ok], pos[ok, k])
+        out[:, k] = np.where(span > 1e-6, (p_hi - p_lo) / np.where(span > 1e-6, span, 1.0), np.nan)
+    return out
+
+
 def _blind_at(flight: FlightLog, t: Any) -> Any:
     """Whether every camera was stale (``camera_stale`` failsafes active) at each time in ``t``;
     all False when run_start does not give the number of cameras."""
@@ -227,9 +253,7 @@ def _usability(
             src = "LOCAL_POSITION_NED (tlog)"
         else:
             pos = tk.pos_ned_m[:, :2]
-            dt = np.diff(t)
-            step = np.diff(pos, axis=0) / np.where(dt > 1e-6, dt, np.nan)[:, None]
-            vel = np.vstack([step, step[-1:]]) if step.size else np.full_like(pos, np.nan)
+            vel = _differenced(t, pos)
             src = "tick pos_ned, differenced"
     state = np.where(k >= 0, tk.state[np.maximum(k, 0)], 0)
     blind = _blind_at(flight, t)
