@@ -154,8 +154,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s
     dt_s = time_s - st.time_s
+    # The remembered pole only while the cameras deliver frames: blind, the ordinary hold
+    # ends and State 1 holds the vehicle (no camera sees what else is there).
     tracker, pole = update_tracker(
-        cfg, st.tracker, time_s, inp.observation, inp.vehicle, inp.inspect_enabled
+        cfg, st.tracker, time_s, inp.observation, inp.vehicle, inp.inspect_enabled and inp.sensing
     )
 
     fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s

@@ -246,14 +246,42 @@ def test_barrier_s1_guard_limits_speed_to_the_sensor_horizon() -> None:
     assert out.scale == pytest.approx(v_lim / math.hypot(1.6, 0.4), rel=1e-12)
 
 
+NO_TURN = C.model_copy(
+    update={"no_detection": C.no_detection.model_copy(update={"turn_to_request": False})}
+)
+
+
 @pytest.mark.parametrize("deg", [26.0, 90.0, -60.0, 180.0])
 def test_barrier_s1_guard_holds_requests_outside_the_camera_sector(deg: float) -> None:
-    """Barrier S1: a request more than sector_half_angle_deg (25) off the nose is held at zero
-    horizontally (the cameras do not look there); the vertical request passes."""
+    """Barrier S1 with turn_to_request off: a request more than sector_half_angle_deg (25) off
+    the nose is held at zero horizontally (the cameras do not look there); the vertical request
+    passes."""
     a = math.radians(deg)
-    cmd = _s1_command(C, StickRequest(0.3 * math.cos(a), 0.3 * math.sin(a), 0.5, 0.0)).command
+    req = StickRequest(0.3 * math.cos(a), 0.3 * math.sin(a), 0.5, 0.0)
+    cmd = _s1_command(NO_TURN, req).command
     assert cmd is not None
     assert (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s) == (0.0, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("deg", [26.0, 90.0, -60.0, 180.0])
+def test_barrier_s1_request_outside_the_sector_turns_toward_it(deg: float) -> None:
+    """Barrier S1 (turn_to_request, default): a request outside the sector turns the nose
+    toward it at the yaw limit and moves only within the sector (along its edge, slower; held
+    for a request behind); the vertical request passes."""
+    a = math.radians(deg)
+    cmd = _s1_command(C, StickRequest(0.3 * math.cos(a), 0.3 * math.sin(a), 0.5, 0.0)).command
+    assert cmd is not None and cmd.vz_m_s == 0.5
+    rate_max = math.radians(C.yaw.rate_max_deg_s)
+    if deg == 180.0:  # dead astern: either way round, at the limit
+        assert abs(cmd.yaw_rate_rad_s) == pytest.approx(rate_max)
+    else:
+        assert cmd.yaw_rate_rad_s == pytest.approx(math.copysign(rate_max, deg))
+    speed = math.hypot(cmd.vx_m_s, cmd.vy_m_s)
+    if abs(deg) >= 25.0 + 90.0:
+        assert speed == 0.0
+    else:
+        assert 0.0 < speed <= 0.3
+        assert abs(math.atan2(cmd.vy_m_s, cmd.vx_m_s)) <= math.radians(25.0) + 1e-9
 
 
 def test_barrier_s1_guard_slow_request_in_sector_passes_exactly() -> None:
