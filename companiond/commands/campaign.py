@@ -62,6 +62,11 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("contact_rate_upper_95", "  rate, 95 % upper bound", _pct),
     ("flights_needed_contact", "  flights more for target", "{:,}"),
     ("detection_rate_mean", "detection rate (mean)", "{:.1%}"),
+    ("intent_delivered", "intent delivered", "{:.1%}"),
+    ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),
+    ("intent_delivered_min", "  worst flight", "{:.1%}"),
+    ("stalled_share", "stalled / stick deflected", "{:.2%}"),
+    ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
 )
 
 # The per-pilot lines: (key in the per-pilot summary, format string or callable), per law.
@@ -71,8 +76,13 @@ PILOT_COLUMNS: tuple[tuple[str, str | Callable[[Any], str]], ...] = (
     ("contacts", "{:>3}"),
     ("breach_rate_upper_95", lambda v: f"{_pct(v):>7}"),
     ("contact_rate_upper_95", lambda v: f"{_pct(v):>7}"),
+    ("intent_delivered", lambda v: f"{100 * v:>6.1f}%"),
+    ("stalled_share", lambda v: f"{100 * v:>6.2f}%"),
 )
-PILOT_HEADER = "flights / breaches > 0.1 m / contacts / breach, contact rate 95 % upper bounds"
+PILOT_HEADER = (
+    "flights / breaches > 0.1 m / contacts / breach, contact rate 95 % upper bounds / "
+    "intent delivered / stalled share"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -8,7 +8,12 @@ and campaign summaries); this module only chooses the series they are computed f
   the law's own view is always reported too, under ``perceived``;
 - detection rate and gaps from the ``detection`` records (else the ticks' ``detected`` flag);
 - latencies from ``tick.loop_ms``, ``detection.latency_ms`` (else ``tick.perception_ms``) and
-  ``tick.frame_to_setpoint_ms`` (capture of a detection's frame to the setpoint that used it).
+  ``tick.frame_to_setpoint_ms`` (capture of a detection's frame to the setpoint that used it);
+- usability (``intent_delivered``, ``stalled_s``, stick segments) from the ticks' request, state
+  and pole estimate and the vehicle's velocity: the SITL truth's when the run has one (each truth
+  sample with the tick in force then), else LOCAL_POSITION_NED from the .tlog, else the ticks'
+  ``pos_ned`` differenced. The zone's bound uses the control defaults with the logged r_z (the
+  log does not carry the control config).
 """
 
 from __future__ import annotations
@@ -160,6 +165,139 @@ def _failsafes(flight: FlightLog) -> dict[str, Any]:
     }
 
 
+def _held(t_src: Any, t_at: Any) -> Any:
+    """Index of the newest ``t_src`` sample at or before each ``t_at`` (-1: none yet)."""
+    return np.searchsorted(t_src, t_at, side="right") - 1
+
+
+def _take(a: Any, idx: Any) -> Any:
+    """``a[idx]`` with NaN where ``idx`` is -1 (float arrays, 1-D or 2-D)."""
+    out = np.asarray(a, dtype=np.float64)[np.maximum(idx, 0)]
+    out[idx < 0] = np.nan
+    return out
+
+
+DIFF_HALF_WINDOW_S = 0.1
+
+
+def _differenced(t: Any, pos: Any) -> Any:
+    """Velocity from positions by a central difference over +-DIFF_HALF_WINDOW_S.
+
+    Ticks come faster than LOCAL_POSITION_NED (every detection adds one), so consecutive ticks
+    often carry the same position; differencing neighbours would alternate 0 and double speed.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    out = np.full(pos.shape, np.nan)
+    if t.size < 2:
+        return out
+    lo, hi = t - DIFF_HALF_WINDOW_S, t + DIFF_HALF_WINDOW_S
+    lo, hi = np.maximum(lo, t[0]), np.minimum(hi, t[-1])
+    span = hi - lo
+    for k in range(2):
+        ok = np.isfinite(pos[:, k])
+        if np.count_nonzero(ok) < 2:
+            continue
+        p_lo = np.interp(lo, t[ok], pos[ok, k])
+        p_hi = np.interp(hi, t[ok], pos[ok, k])
+        out[:, k] = np.where(span > 1e-6, (p_hi - p_lo) / np.where(span > 1e-6, span, 1.0), np.nan)
+    return out
+
+
+def _blind_at(flight: FlightLog, t: Any) -> Any:
+    """Whether every camera was stale (``camera_stale`` failsafes active) at each time in ``t``;
+    all False when run_start does not give the number of cameras."""
+    n = (flight.run_start or {}).get("cameras")
+    out = np.zeros(np.shape(t), dtype=bool)
+    if not isinstance(n, int) or isinstance(n, bool) or n <= 0:
+        return out
+    stale = 0
+    times, counts = [], []
+    for rec in flight.failsafes:
+        if rec.get("kind") != "camera_stale":
+            continue
+        # one event per camera going stale or fresh (a cleared one does not name its camera)
+        stale = stale + 1 if rec.get("active") is True else max(0, stale - 1)
+        times.append(float(rec["t"]))
+        counts.append(stale)
+    if not times:
+        return out
+    i = _held(np.asarray(times), t)
+    return np.where(i >= 0, np.asarray(counts)[np.maximum(i, 0)] >= n, False)
+
+
+def _usability(
+    flight: FlightLog, r_z: float | None, pole: dict[str, Any] | None
+) -> dict[str, Any] | None:
+    """The usability figures of the flight (module docstring); None without ticks or r_z."""
+    tk, sim = flight.ticks, flight.sim
+    if len(tk) == 0 or r_z is None:
+        return None
+    cfg = fm.default_control_config(r_z)
+    tl = flight.tlog
+    if sim is not None and sim.t_s.size:
+        t = sim.t_s
+        k = _held(tk.t_s, t)
+        vel, pos, seg_r, src = (
+            sim.vel_ned_m_s[:, :2],
+            sim.pos_ned_m[:, :2],
+            sim.range_true_m,
+            ("sim truth"),
+        )
+    else:
+        t = tk.t_s
+        k = np.arange(len(tk))
+        seg_r = tk.range_m
+        if tl is not None and tl.aligned and tl.pos_t_s.size > 1:
+            j = _held(tl.pos_t_s, t)
+            vel, pos = _take(tl.vel_ned_m_s[:, :2], j), _take(tl.pos_ned_m[:, :2], j)
+            src = "LOCAL_POSITION_NED (tlog)"
+        else:
+            pos = tk.pos_ned_m[:, :2]
+            vel = _differenced(t, pos)
+            src = "tick pos_ned, differenced"
+    state = np.where(k >= 0, tk.state[np.maximum(k, 0)], 0)
+    blind = _blind_at(flight, t)
+    pole_ne = None if pole is None else (float(pole["north_m"]), float(pole["east_m"]))
+    it, segs = fm.usability(
+        cfg,
+        t,
+        state,
+        _take(tk.stick[:, :2], k),
+        _take(tk.yaw_rad, k),
+        _take(tk.range_m, k),
+        _take(tk.bearing_rad, k),
+        vel,
+        pos,
+        seg_r,
+        pole_ne,
+        blind,
+    )
+    t0 = float(sim.start.get("t") or 0.0) if sim is not None else 0.0
+    return {
+        "velocity_source": src,
+        "bound": f"control defaults with r_z {r_z:g} m",
+        "intent_delivered": it.intent_delivered,
+        "asked_m": it.asked_m,
+        "delivered_m": it.delivered_m,
+        "stalled_s": it.stalled_s,
+        "deflected_s": it.deflected_s,
+        "segments": [
+            {
+                "start_s": g.start_s - t0,
+                "end_s": g.end_s - t0,
+                "stick_m_s": list(g.request_xy_m_s),
+                "asked_m": g.asked_m,
+                "flown_m": g.flown_m,
+                "along_m": g.along_m,
+                "arc_deg": g.arc_deg,
+                "range_min_m": g.range_min_m,
+                "range_max_m": g.range_max_m,
+            }
+            for g in segs
+        ],
+    }
+
+
 def summarize(
     flight: FlightLog,
     *,
@@ -287,6 +425,7 @@ def summarize(
             "setpoints": int(tl.setpoint_t_s.size),
             "statustext": [{"t_s": t, "severity": s, "text": x} for t, s, x in tl.statustext],
         },
+        "usability": _usability(flight, r_z, pole),
         "sim_summary": sim.end if sim is not None else None,
         "warnings": list(flight.warnings),
     }
@@ -364,6 +503,19 @@ def format_summary(s: dict[str, Any]) -> str:
     if d["longest_gap_start_s"] is not None:
         gap += f" from t {d['longest_gap_start_s']:.1f} s"
     rows.append(("detection", f"{rate} of {d['results']} results; {gap}"))
+    u = s.get("usability")
+    if u is not None:
+        share = (
+            f"{100.0 * u['stalled_s'] / u['deflected_s']:.1f} %" if u["deflected_s"] > 0 else "-"
+        )
+        rows.append(
+            (
+                "intent delivered",
+                ("n/a" if u["intent_delivered"] is None else f"{100 * u['intent_delivered']:.1f} %")
+                + f" of {u['asked_m']:.1f} m deliverable; stalled {u['stalled_s']:.2f} s "
+                f"({share} of {u['deflected_s']:.1f} s deflected > 30 %; {u['velocity_source']})",
+            )
+        )
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
