@@ -437,6 +437,7 @@ class Daemon:
             version=__version__,
             law=cfg.control.law,
             protection_radius_m=cfg.control.protection_radius_m,
+            control=cfg.control.model_dump(mode="json"),
             config=self.config_path,
             connection=cfg.mavlink.connection,
             cameras=len(cfg.perception.cameras),

@@ -221,6 +221,7 @@ def fly(
                 "schema": 1,
                 "law": law,
                 "protection_radius_m": r_z,
+                "control": cfg.control.model_dump(mode="json"),
                 "connection": "lockstep",
                 "cameras": n_cams,
                 "scene": scene_record(scn),

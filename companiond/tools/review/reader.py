@@ -82,6 +82,7 @@ class Ticks:
     pole_held: BOOL
     detected: BOOL
     pos_ned_m: F64  # (n, 3)
+    vel_ned_m_s: F64  # (n, 3) LOCAL_POSITION_NED velocity (NaN in logs older than the key)
     yaw_rad: F64
     threat: BOOL
     loop_ms: F64
@@ -323,6 +324,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         pole_held=np.array([bad.flag(r, "pole_held") for r in recs], dtype=bool),
         detected=np.array([bad.flag(r, "detected") for r in recs], dtype=bool),
         pos_ned_m=np.array([bad.vec(r, "pos_ned", 3) for r in recs]).reshape(n, 3),
+        vel_ned_m_s=np.array([bad.vec(r, "vel_ned", 3) for r in recs]).reshape(n, 3),
         yaw_rad=np.array([bad.num(r, "yaw_rad") for r in recs]),
         threat=np.array([bad.flag(r, "threat") for r in recs], dtype=bool),
         loop_ms=np.array([bad.num(r, "loop_ms") for r in recs]),

@@ -225,6 +225,20 @@ def _blind_at(flight: FlightLog, t: Any) -> Any:
     return np.where(i >= 0, np.asarray(counts)[np.maximum(i, 0)] >= n, False)
 
 
+def _flight_control(flight: FlightLog, r_z: float) -> Any:
+    """The flight's own control settings from ``run_start.control`` (the bound it flew with),
+    with this r_z; the control defaults when the log predates the key or the section is bad."""
+    from companiond.config.control import ControlConfig
+
+    section = flight.run_start.get("control") if flight.run_start else None
+    if isinstance(section, dict):
+        try:
+            return ControlConfig.model_validate({**section, "protection_radius_m": r_z})
+        except ValueError:
+            pass
+    return fm.default_control_config(r_z)
+
+
 def _usability(
     flight: FlightLog, r_z: float | None, pole: dict[str, Any] | None
 ) -> dict[str, Any] | None:
@@ -232,7 +246,7 @@ def _usability(
     tk, sim = flight.ticks, flight.sim
     if len(tk) == 0 or r_z is None:
         return None
-    cfg = fm.default_control_config(r_z)
+    cfg = _flight_control(flight, r_z)
     tl = flight.tlog
     if sim is not None and sim.t_s.size:
         t = sim.t_s
@@ -247,7 +261,10 @@ def _usability(
         t = tk.t_s
         k = np.arange(len(tk))
         seg_r = tk.range_m
-        if tl is not None and tl.aligned and tl.pos_t_s.size > 1:
+        if np.isfinite(tk.vel_ned_m_s[:, :2]).all(axis=1).mean() > 0.5:
+            vel, pos = tk.vel_ned_m_s[:, :2], tk.pos_ned_m[:, :2]
+            src = "tick vel_ned (LOCAL_POSITION_NED)"
+        elif tl is not None and tl.aligned and tl.pos_t_s.size > 1:
             j = _held(tl.pos_t_s, t)
             vel, pos = _take(tl.vel_ned_m_s[:, :2], j), _take(tl.pos_ned_m[:, :2], j)
             src = "LOCAL_POSITION_NED (tlog)"
