@@ -50,14 +50,18 @@ def test_a_wall_ahead_fills_the_sectors_it_spans() -> None:
 
 
 def test_the_crossarm_is_reported_in_the_heading_frame() -> None:
-    """The crossarm (6 m pole, arm along east) seen from 3 m south at 5.5 m: its height above
-    the vehicle and its axis (east = 90 deg from the nose when facing north), wires seen."""
+    """The crossarm (6 m pole, arm along east) seen from 3 m south at 5 m: its height above the
+    vehicle and its axis (east = 90 deg from the nose when facing north), wires seen; not in the
+    gap between the two cameras."""
     from dataclasses import replace
 
     scene = Scene()
     assert scene.crossarm is not None
     east = replace(scene, crossarm=replace(scene.crossarm, yaw_deg=90.0))
-    arm = TruthDetector(east, RIG).at(pose(-3.0, 0.0, -5.5)).detect(FRAMES).crossarm
+    det = TruthDetector(east, RIG)
+    # 0.35 m above at 3 m is 6.7 deg up: inside the rig's 7 deg gap between its cameras
+    assert det.at(pose(-3.0, 0.0, -5.5)).detect(FRAMES).crossarm is None
+    arm = det.at(pose(-3.0, 0.0, -5.0)).detect(FRAMES).crossarm
     assert arm is not None
-    assert arm.height_above_vehicle_m == pytest.approx(6.0 - 0.15 - 5.5, abs=1e-6)
+    assert arm.height_above_vehicle_m == pytest.approx(6.0 - 0.15 - 5.0, abs=1e-6)
     assert arm.azimuth_rad == pytest.approx(math.pi / 2, abs=1e-6) and arm.wires_seen
