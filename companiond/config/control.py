@@ -104,6 +104,57 @@ class PoleMemoryConfig(Section):
     )
 
 
+class TZoneConfig(Section):
+    """Barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md, "T-zone").
+
+    The wire box runs along the wires without end, ``box_height_m`` (h_z) tall, centred on the
+    crossarm's axis, and ``box_half_width_m`` (d_z) either side of the pole centreline across the
+    wires (along the crossarm); the crossarm between the pole and the box is protected as the
+    part of the box within r_z of the crossarm. Until perception has confirmed the crossarm's
+    orientation the operator's ``wire_azimuth_deg`` places the box, else the box swept over every
+    orientation (a disc of radius d_z) is protected; ``crossarm_height_m`` stands in for the
+    crossarm's height until perception measures it.
+    """
+
+    enabled: bool = Field(True, description="false: the pole's cylinder alone (as the paper)")
+    box_height_m: float = Field(
+        4.0, gt=0.0, le=50.0, description="h_z: full height of the wire box, centred on the arm"
+    )
+    box_half_width_m: float = Field(
+        2.2,
+        gt=0.0,
+        le=50.0,
+        description="d_z: half-width across the wires, from the pole centreline along the arm",
+    )
+    wire_azimuth_deg: float | None = Field(
+        None,
+        ge=0.0,
+        lt=360.0,
+        description="the wires' direction this flight, earth frame (from north toward east); "
+        "null: unknown",
+    )
+    crossarm_height_m: float | None = Field(
+        None,
+        ge=-100.0,
+        le=200.0,
+        description="the crossarm's axis height above the local frame's origin (home) this "
+        "flight; null: unknown",
+    )
+    confirm_sightings: int = Field(
+        3, ge=1, le=20, description="crossarm sightings that must agree before it is placed"
+    )
+    confirm_window_s: float = Field(1.0, gt=0.0, le=10.0, description="... all within this long, s")
+    agree_height_m: float = Field(
+        0.3, gt=0.0, le=5.0, description="sightings agree in height within this, m"
+    )
+    agree_azimuth_deg: float = Field(
+        10.0, gt=0.0, le=90.0, description="... and in the arm's azimuth within this, deg"
+    )
+    min_confidence: float = Field(
+        0.5, ge=0.0, le=1.0, description="crossarm sightings below this confidence are ignored"
+    )
+
+
 class ControlConfig(Section):
     """The inspect-mode control law (paper Section V; docs/control.md)."""
 
@@ -154,6 +205,7 @@ class ControlConfig(Section):
     no_detection: NoDetectionGuardConfig = NoDetectionGuardConfig()
     orbit: OrbitConfig = OrbitConfig()
     pole_memory: PoleMemoryConfig = PoleMemoryConfig()
+    tzone: TZoneConfig = TZoneConfig()
 
     @model_validator(mode="after")
     def _guard_leaves_room(self) -> ControlConfig:

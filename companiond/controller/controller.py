@@ -679,6 +679,7 @@ class Controller:
             "yaw_rad": None if att is None else round(att.yaw_rad, 5),
             "threat": core.threat,
             "scale": round(core.scale, 4),
+            "tzone": _tzone_record(core),
             "failsafes": sorted(fs),
             "perception_ms": None if self._perception_ms is None else round(self._perception_ms, 3),
             "rc_age_s": None if self._rc_t is None else round(t - self._rc_t, 4),
@@ -711,6 +712,22 @@ def _text(severity: Severity, text: str) -> StatusText:
 
 def _num(x: float) -> float | None:
     return None if not math.isfinite(x) else round(float(x), 5)
+
+
+def _tzone_record(core: CoreOutput) -> dict[str, Any] | None:
+    """The tick's ``tzone``: where the T-zone's box is and what it changed (None: not placed)."""
+    p = core.tzone
+    if p is None:
+        return None
+    return {
+        "case": p.case,
+        "height_from": p.height_from,
+        "down_m": round(p.down_m, 3),
+        "azimuth_rad": None if p.azimuth_rad is None else round(p.azimuth_rad, 4),
+        "half_width_m": round(p.half_width_m, 3),
+        "half_height_m": round(p.half_height_m, 3),
+        "active": list(core.constrained_by),
+    }
 
 
 def _vec4(v: Any) -> list[float]:

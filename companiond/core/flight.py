@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
+from companiond.core.control.constraints import enforce
 from companiond.core.control.laws import apply_law, is_threat
 from companiond.core.control.look import Latch, look_where_you_go
 from companiond.core.control.orbit import (
@@ -27,6 +28,15 @@ from companiond.core.control.orbit import (
     yaw_follow_limit,
 )
 from companiond.core.control.state_machine import next_state
+from companiond.core.control.tzone import (
+    NO_CROSSARM,
+    CrossarmMemory,
+    TZonePlacement,
+    placement,
+    tzone_active,
+    tzone_constraints,
+    update_crossarm_memory,
+)
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy
 from companiond.core.tracker import (
@@ -76,6 +86,8 @@ class CoreOutput:
     pole: PoleEstimate | None
     threat: bool  # the request was inside the threat cone
     scale: float  # magnitude factor the law applied (1.0 = untouched)
+    tzone: TZonePlacement | None = None  # where the T-zone's box is (None: not placed / off)
+    constrained_by: tuple[str, ...] = ()  # protected volumes beyond the pole that changed u
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,6 +102,7 @@ class CoreState:
     time_s: float  # last finite step time (stands in for a non-finite input time)
     orbit_range_m: float | None = None  # the range the orbit hold keeps (None: not orbiting)
     latch: Latch | None = None  # State 1: the earth direction the nose turns to
+    crossarm: CrossarmMemory = NO_CROSSARM  # where the T is, remembered with the pole
 
 
 def initial_core_state() -> CoreState:
@@ -182,7 +195,20 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     state = next_state(
         lcfg, st.state, inp.inspect_enabled, None if pole is None else pole.range_m, threat
     )
-    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s)
+    # Where the T is: learnt from every fresh sighting of the pole (in Manual too, so Inspect
+    # starts warm) and remembered with it.
+    arm = update_crossarm_memory(
+        cfg,
+        st.crossarm,
+        time_s,
+        inp.observation,
+        inp.vehicle,
+        tracker.anchor_ne_m,
+        pole is not None,
+        pole is not None and not pole.held and observation_is_fresh_detection(inp.observation),
+        0.0 if pole is None else pole.uncertainty_m,
+    )
+    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, crossarm=arm)
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(state, None, pole, threat, 1.0)
     if state is InspectState.S1_NO_DETECTION or pole is None:
@@ -193,7 +219,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
         cmd = Command(guard.vx_m_s, guard.vy_m_s, req.vz_m_s, uw)
-        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch)
+        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm)
         return new_st, CoreOutput(state, cmd, pole, False, guard.scale)
 
     engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
@@ -203,11 +229,17 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         vx, vy = orbit_hold_limit(lcfg, vx, vy, pole.range_m, pole.bearing_rad)
         offset = orbit_radial_offset_m_s(lcfg, held, vx, vy, pole.range_m, pole.bearing_rad)
     law = apply_law(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad, approach, offset)
-    ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)
+    # Protected volumes beyond the pole's cylinder bound the 3D command (the T-zone's wire box
+    # and crossarm; docs/control.md, "T-zone").
+    place = placement(lcfg, arm, pole.uncertainty_m) if tzone_active(cfg) else None
+    extra = [*tzone_constraints(lcfg, place, inp.vehicle, pole.range_m, pole.bearing_rad)]
+    (ux, uy, uz), active = enforce(lcfg, (law.vx_m_s, law.vy_m_s, req.vz_m_s), extra)
+    ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
     uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)
-    cmd = Command(law.vx_m_s, law.vy_m_s, req.vz_m_s, uw)
+    cmd = Command(ux, uy, uz, uw)
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
-    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, None)
-    return new_st, CoreOutput(state, cmd, pole, law.threat, law.scale)
+    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, None, arm)
+    out = CoreOutput(state, cmd, pole, law.threat or bool(active), law.scale, place, active)
+    return new_st, out

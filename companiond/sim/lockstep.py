@@ -31,7 +31,7 @@ import numpy as np
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.config import Config
 from companiond.controller.events import CameraFrame, Detection, Event, Tick
-from companiond.core.types import DepthFrame, PoleObservation
+from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams
 from companiond.sim.metrics import IntentSeries, sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
@@ -44,6 +44,11 @@ TRUTH_RATE_HZ = 100.0
 SIM_LOG_RATE_HZ = TRUTH_RATE_HZ  # every truth sample: the summary is what the log recomputes
 
 DetectFn = Callable[[Sequence[DepthFrame | None], float, float, float], PoleObservation]
+# A detector that also sees the vehicle's true pose at capture (the scenario's ``sensor.detector``
+# ``truth`` or ``hybrid``): frames, roll, pitch, capture time, true pose.
+TruthDetectFn = Callable[
+    [Sequence[DepthFrame | None], float, float, float, VehicleState], PoleObservation
+]
 
 
 @dataclass
@@ -130,6 +135,36 @@ def sensor_noise(scn: Scenario) -> Any:
     )
 
 
+def truth_detect_fn(scn: Scenario, cfg: Config, detect: DetectFn | None) -> TruthDetectFn:
+    """The scenario's ``sensor.detector`` ``truth`` or ``hybrid`` as a detector of the true pose.
+
+    ``truth``: :class:`~companiond.sim.truth_detector.TruthDetector` (frames without any valid
+    depth, a blanked dropout, are a miss, as they are for the flight detector). ``hybrid``:
+    ``detect`` (the flight detector) for the pole; when it and the truth both see the pole, the
+    truth's crossarm and pole top are added to its result.
+    """
+    from dataclasses import replace
+
+    from companiond.sim.truth_detector import TruthDetector
+
+    truth = TruthDetector(scn.scene, cfg.perception)
+    mode = scn.sensor.detector
+
+    def run(
+        frames: Sequence[DepthFrame | None], r: float, p: float, t: float, pose: VehicleState
+    ) -> PoleObservation:
+        live = [f if f is not None and bool(f.depth.any()) else None for f in frames]
+        ideal = truth.at(pose).detect(live, r, p, time_s=t)
+        if mode == "truth" or detect is None:
+            return ideal
+        obs = detect(frames, r, p, t)
+        if not (obs.detected and ideal.detected):
+            return obs
+        return replace(obs, crossarm=ideal.crossarm, top_above_vehicle_m=ideal.top_above_vehicle_m)
+
+    return run
+
+
 def fly(
     scn: Scenario,
     cfg: Config,
@@ -140,9 +175,24 @@ def fly(
 ) -> tuple[dict[str, Any], FlightLog]:
     """Fly one scenario in lockstep with the daemon config ``cfg`` (already the scenario's, see
     :meth:`Scenario.config`); return the summary and the logs (``record`` False keeps only what
-    the summary needs)."""
+    the summary needs). ``detect`` replaces the flight detector; without it the scenario's
+    ``sensor.detector`` chooses (:func:`truth_detect_fn`)."""
     from companiond.sim.render import DepthRenderer, render_rig
 
+    truth_detect: TruthDetectFn | None = None
+    if detect is None and scn.sensor.detector != "real":
+        flight_detect = None
+        if scn.sensor.detector == "hybrid":
+            from companiond.core.perception.detector import Detector
+
+            hdet = Detector(cfg.perception)
+
+            def flight_detect(
+                frames: Sequence[DepthFrame | None], r: float, p: float, t: float
+            ) -> PoleObservation:
+                return hdet.detect(frames, r, p, time_s=t)
+
+        truth_detect = truth_detect_fn(scn, cfg, flight_detect)
     if detect is None:
         from companiond.core.perception.detector import Detector
 
@@ -175,7 +225,7 @@ def fly(
     link_delay = scn.link_delay_s
     to_daemon: deque[tuple[float, Any]] = deque()
     to_ap: deque[tuple[float, Any]] = deque()
-    frames_due: deque[tuple[float, float, list[DepthFrame]]] = deque()
+    frames_due: deque[tuple[float, float, list[DepthFrame], VehicleState]] = deque()
     cam_period = 1.0 / scn.sensor.rate_hz
     latency = scn.sensor.latency_s
     next_cap = 0.0
@@ -189,6 +239,8 @@ def fly(
     sim_t: list[float] = []
     sim_r: list[float] = []
     sim_state: list[int] = []
+    sim_pos: list[tuple[float, float, float]] = []
+    tick_tz: list[str | None] = []
     tick_t: list[float] = []
     tick_s: list[int] = []
     det_t: list[float] = []
@@ -238,6 +290,8 @@ def fly(
             if rec.event == "tick":
                 tick_t.append(rec.time_s)
                 tick_s.append(int(rec.fields["state"]))
+                tz = rec.fields.get("tzone")
+                tick_tz.append(tz.get("case") if isinstance(tz, dict) else None)
                 last_tick = rec.as_dict()
                 if record:
                     log.daemon.append(last_tick)
@@ -293,17 +347,20 @@ def fly(
                     frame_no,
                 )
             frame_no += 1
-            frames_due.append((tc + latency, tc, frames))
+            frames_due.append((tc + latency, tc, frames, vehicle.state()))
         # frames arriving at the detector
         while frames_due and frames_due[0][0] <= t + 1e-9:
-            _, tc, frames = frames_due.popleft()
+            _, tc, frames, pose_tc = frames_due.popleft()
             for f in frames:
                 route(t, link.event(CameraFrame(t, f.camera, tc)))
             ok = ctl.cameras_ok(t)
             use = [f if ok[f.camera] else None for f in frames]
             pose = ctl.vehicle(t)
             roll, pitch = (0.0, 0.0) if pose is None else (pose.roll_rad, pose.pitch_rad)
-            obs = detect(use, roll, pitch, tc)
+            if truth_detect is not None:
+                obs = truth_detect(use, roll, pitch, tc, pose_tc)
+            else:
+                obs = detect(use, roll, pitch, tc)
             route(t, link.event(Detection(t, obs, tc)))
             det_t.append(tc)
             det_hit.append(bool(obs.detected))
@@ -321,6 +378,7 @@ def fly(
             sim_t.append(t)
             sim_r.append(rq)
             sim_state.append(int(ctl.state))
+            sim_pos.append(pos)  # type: ignore[arg-type]
             intent.add(t, last_tick, vehicle.truth.pos, vehicle.truth.vel)
             for c in contacts.check(t, pos):  # type: ignore[arg-type]
                 if record:
@@ -362,6 +420,9 @@ def fly(
         intent=intent,
         control=cfg.control,
         pole_ne_m=scn.pole_ne_m() if scn.scene.pole is not None else None,
+        pos_ned=sim_pos,
+        scene=scn.scene,
+        tick_tzone=tick_tz,
         extra={
             "seed": seed,
             "setpoints": setpoints,

@@ -25,8 +25,127 @@ import numpy as np
 from companiond.config.control import ControlConfig
 from companiond.core import flight_metrics as fm
 from companiond.core.types import InspectState
+from companiond.sim.scene import Scene
 
 STATE_KEYS = {int(s): s.short for s in InspectState}
+CONTACT_KINDS = ("pole", "crossarm", "wire")  # always reported, with any other kind touched
+TZONE_CASES = ("crossarm", "operator", "operator_above", "swept", "swept_above")
+
+
+def object_kind(name: str) -> str:
+    """A scene object's kind from its solid name: ``wire2`` -> ``wire``."""
+    return name.rstrip("0123456789") or name
+
+
+@dataclass(frozen=True, slots=True)
+class WireBox:
+    """The true T-zone's wire box of a scene (docs/control.md, "T-zone"), NED: centred on the
+    crossarm's axis, ``half_width_m`` across the wires (along the crossarm; d_z, at least the
+    crossarm's half-length), ``half_height_m`` (h_z / 2), without end along the wires."""
+
+    centre_ned_m: tuple[float, float, float]
+    axis_ne: tuple[float, float]  # the crossarm's axis (unit, north/east)
+    half_width_m: float
+    half_height_m: float
+
+    @staticmethod
+    def of(scene: Scene, control: ControlConfig) -> WireBox | None:
+        """The box of ``scene``'s crossarm with ``control``'s h_z and d_z (None: no crossarm)."""
+        if scene.pole is None or scene.crossarm is None:
+            return None
+        arm = scene.crossarm
+        top = scene.pole.top_ned_m()
+        a = math.radians(arm.yaw_deg)
+        return WireBox(
+            (top[0], top[1], top[2] + arm.below_top_m),
+            (math.cos(a), math.sin(a)),
+            max(control.tzone.box_half_width_m, arm.half_length_m),
+            0.5 * control.tzone.box_height_m,
+        )
+
+    def depth_m(self, pos_ned_m: Sequence[float]) -> float:
+        """How deep a point is inside the box (> 0), or minus its distance to it (<= 0)."""
+        c = self.centre_ned_m
+        a = abs((pos_ned_m[0] - c[0]) * self.axis_ne[0] + (pos_ned_m[1] - c[1]) * self.axis_ne[1])
+        z = abs(pos_ned_m[2] - c[2])
+        da, dz = a - self.half_width_m, z - self.half_height_m
+        if da <= 0.0 and dz <= 0.0:
+            return min(-da, -dz)
+        return -math.hypot(max(da, 0.0), max(dz, 0.0))
+
+
+def tzone_figures(t_s: Sequence[float], depth_m: Sequence[float]) -> dict[str, Any]:
+    """T-zone breaches from the true depth inside the wire box per sample.
+
+    A breach is a run of samples inside (depth > 0); one already under way at the first sample
+    (the flight started inside) is reported as ``start_inside_m`` (its deepest) and not counted.
+    ``min_distance_m`` is the closest the vehicle's centre came to the box from outside (0 when
+    it was inside).
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    t = np.asarray(t_s, dtype=np.float64)
+    out: dict[str, Any] = {
+        "breaches": 0,
+        "deepest_m": 0.0,
+        "longest_s": 0.0,
+        "start_inside_m": 0.0,
+        "start_inside_s": 0.0,
+        "min_distance_m": None,
+    }
+    if d.size == 0:
+        return out
+    inside = d > 0.0
+    out["min_distance_m"] = round(float(max(0.0, -np.max(d))), 4)
+    i, n = 0, d.size
+    while i < n:
+        if not inside[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and inside[j + 1]:
+            j += 1
+        end = t[j + 1] if j + 1 < n else t[j]
+        deep = float(np.max(d[i : j + 1]))
+        if i == 0:
+            out["start_inside_m"] = round(deep, 4)
+            out["start_inside_s"] = round(float(end - t[0]), 3)
+        else:
+            out["breaches"] += 1
+            out["deepest_m"] = round(max(out["deepest_m"], deep), 4)
+            out["longest_s"] = round(max(out["longest_s"], float(end - t[i])), 3)
+        i = j + 1
+    return out
+
+
+def object_clearances_m(
+    scene: Scene, pos_ned: Sequence[Sequence[float]], vehicle_radius_m: float
+) -> dict[str, float]:
+    """The smallest clearance (surface distance less the vehicle radius) to each kind of object
+    of :data:`CONTACT_KINDS` in the scene, over the positions."""
+    from companiond.sim.vehicle import SceneGeometry
+
+    geo = SceneGeometry(scene)
+    best: dict[str, float] = {}
+    for p in pos_ned:
+        for name, dist in geo.distances((float(p[0]), float(p[1]), float(p[2]))).items():
+            kind = object_kind(name)
+            if kind in CONTACT_KINDS:
+                best[kind] = min(best.get(kind, math.inf), dist - vehicle_radius_m)
+    return {k: round(v, 4) for k, v in best.items()}
+
+
+def case_times_s(tick_t: Sequence[float], tick_case: Sequence[str | None]) -> dict[str, float]:
+    """Seconds of ticks in each T-zone case (each tick holds until the next; the last one holds
+    for the median period); ticks without a placement are not counted."""
+    if not tick_t:
+        return {}
+    t = np.asarray(tick_t, dtype=np.float64)
+    dt = np.diff(t, append=t[-1] + (float(np.median(np.diff(t))) if t.size > 1 else 0.0))
+    out: dict[str, float] = {}
+    for case, w in zip(tick_case, dt, strict=True):
+        if case:
+            out[case] = out.get(case, 0.0) + float(w)
+    return {k: round(v, 3) for k, v in sorted(out.items())}
 
 
 def _f(x: Any) -> float:
@@ -153,11 +272,17 @@ def summarize(
     control: ControlConfig | None = None,
     pole_ne_m: tuple[float, float] | None = None,
     t0_s: float = 0.0,
+    pos_ned: Sequence[Sequence[float]] | None = None,
+    scene: Scene | None = None,
+    tick_tzone: Sequence[str | None] | None = None,
 ) -> dict[str, Any]:
     """One flight's summary as a plain JSON-able dict (the ``sim_end`` record and CSV row).
 
     With ``intent`` (one sample per ``sim_t``) and ``control`` the usability figures are added
-    (:meth:`IntentSeries.figures`).
+    (:meth:`IntentSeries.figures`). With the true positions ``pos_ned`` (one per ``sim_t``), the
+    ``scene`` and ``control``: the clearance to the pole, the crossarm and the wires, and the
+    T-zone breaches (:func:`tzone_figures`, the wire box of :class:`WireBox`, whatever the law
+    enforces); with ``tick_tzone`` (each tick's T-zone case) the time in each case.
     """
     t = np.asarray(sim_t, dtype=np.float64)
     r = np.asarray(range_true_m, dtype=np.float64)
@@ -183,6 +308,7 @@ def summarize(
         },
         "contacts": len(contacts),
         "contact_objects": sorted({str(c["object"]) for c in contacts}),
+        "contacts_by_object": _contacts_by_kind(contacts),
         "deepest_contact_m": round(max((float(c["depth_m"]) for c in contacts), default=0.0), 4),
         "detection_rate": None if rate is None else round(rate, 4),
         "detections": int(det.size),
@@ -191,8 +317,27 @@ def summarize(
     if intent is not None and control is not None:
         same = len(intent.t) == len(sim_t)
         out.update(intent.figures(control, pole_ne_m, range_true_m if same else None, t0_s))
+    if pos_ned is not None and scene is not None and len(pos_ned) == len(sim_t):
+        ok = [i for i, p in enumerate(pos_ned) if all(math.isfinite(float(x)) for x in p[:3])]
+        pos = [pos_ned[i] for i in ok]
+        out["min_clearance_by_object_m"] = object_clearances_m(scene, pos, vehicle_radius_m)
+        box = None if control is None else WireBox.of(scene, control)
+        if box is not None:
+            out["tzone"] = tzone_figures([sim_t[i] for i in ok], [box.depth_m(p) for p in pos])
+    if tick_tzone is not None and len(tick_tzone) == len(tick_t):
+        out["tzone_case_s"] = case_times_s(tick_t, tick_tzone)
     if extra:
         out.update(extra)
+    return out
+
+
+def _contacts_by_kind(contacts: Sequence[Mapping[str, Any]]) -> dict[str, int]:
+    """Contacts per kind of object: always the pole, the crossarm and the wires, then any other
+    kind touched."""
+    out = dict.fromkeys(CONTACT_KINDS, 0)
+    for c in contacts:
+        k = object_kind(str(c["object"]))
+        out[k] = out.get(k, 0) + 1
     return out
 
 
@@ -254,9 +399,9 @@ def summarize_logs(
     scene = start.get("scene") or {}
     pole = scene.get("pole") or {}
     r_z = float(start["protection_radius_m"])
-    if control is None:
-        control = fm.default_control_config(r_z)
     run_start = next((r for r in dae if r.get("event") == "run_start"), {})
+    if control is None:
+        control = _logged_control(run_start.get("control")) or fm.default_control_config(r_z)
     cams = run_start.get("cameras")
     series = IntentSeries(n_cameras=cams if isinstance(cams, int) and cams > 0 else 0)
     k = -1
@@ -289,7 +434,37 @@ def summarize_logs(
         control=control,
         pole_ne_m=pole_ne,
         t0_s=float(start.get("t") or 0.0),
+        pos_ned=[r.get("pos_ned") or (math.nan,) * 3 for r in states],
+        scene=_scene_of(scene),
+        tick_tzone=[_case_of(r.get("tzone")) for r in ticks],
     )
+
+
+def _logged_control(data: Any) -> ControlConfig | None:
+    """The control config a daemon logged in ``run_start`` (None: absent or not valid now)."""
+    if not isinstance(data, Mapping):
+        return None
+    try:
+        return ControlConfig.model_validate(data, strict=False)
+    except ValueError:
+        return None
+
+
+def _scene_of(data: Any) -> Scene | None:
+    """The scene of a ``sim_start`` record (None: absent or not readable)."""
+    from companiond.sim.scenario import ScenarioError, scene_from_dict
+
+    if not isinstance(data, Mapping) or not data:
+        return None
+    try:
+        return scene_from_dict({k: v for k, v in data.items() if k != "name"}, "sim_start.scene")
+    except (ScenarioError, TypeError, ValueError):
+        return None
+
+
+def _case_of(tzone: Any) -> str | None:
+    """The T-zone case of a tick record's ``tzone`` (None: not placed)."""
+    return str(tzone.get("case")) if isinstance(tzone, Mapping) and tzone.get("case") else None
 
 
 def format_summary(s: Mapping[str, Any]) -> str:

@@ -120,13 +120,21 @@ class Dropout:
     duration_s: float
 
 
+DETECTORS = ("real", "truth", "hybrid")
+
+
 @dataclass(frozen=True, slots=True)
 class SensorSpec:
-    """The simulated cameras: rate, latency, resolution, noise and dropout bursts.
+    """The simulated cameras: rate, latency, resolution, noise, dropout bursts, detector.
 
     ``dropout_mode`` ``blank``: the frames arrive but hold no valid depth (a missed detection, the
     camera stays healthy); ``drop``: the frames do not arrive at all (camera staleness).
     ``random_fraction`` of the flight's time is lost in bursts of mean ``random_burst_s``.
+    ``detector``: ``real`` (the flight detector on the rendered frames), ``truth`` (the ideal
+    :class:`~companiond.sim.truth_detector.TruthDetector` from the scene and the true pose:
+    pole, columns, crossarm, pole top, sectors; frames without depth are a miss) or ``hybrid``
+    (the flight detector for the pole, the crossarm and pole top from the truth when both see
+    the pole: what a detector with a crossarm fit would add).
     """
 
     rate_hz: float = 30.0
@@ -142,8 +150,12 @@ class SensorSpec:
     random_fraction: float = 0.0
     random_burst_s: float = 0.5
     dropout_mode: str = "blank"
+    # out of the repr: the campaign's (seed, run) flights hash their scenario's repr
+    detector: str = field(default="real", repr=False)
 
     def __post_init__(self) -> None:
+        if self.detector not in DETECTORS:
+            raise ValueError(f"detector must be {' or '.join(DETECTORS)}, got {self.detector!r}")
         if not 1.0 <= self.rate_hz <= 120.0:
             raise ValueError(f"rate_hz must be in [1, 120], got {self.rate_hz}")
         if not 0.0 <= self.latency_s <= 1.0:

@@ -37,23 +37,31 @@ class Constraint:
 
     ``direction`` is a unit vector (heading frame) from the vehicle toward the volume;
     ``distance_m`` the distance to its surface less the standoff margin (<= 0: inside or within
-    the margin); ``name`` says which volume, for logs.
+    the margin); ``name`` says which volume, for logs. ``counter_m_s`` (>= 0) is commanded away
+    from the volume on top of the bound: the barrier's counter to a measured approach the
+    vehicle can no longer stop from (``approach_feedback_gain``); like the pole's, everything
+    the bound adds outward is capped at ``pushout_max_m_s``.
     """
 
     name: str
     direction: Vec3
     distance_m: float
+    counter_m_s: float = 0.0
 
 
 def bound_m_s(cfg: ControlConfig, c: Constraint) -> float:
     """The largest allowed speed toward the volume: v_max(d) outside, minus the push-out inside.
 
-    Inside (d <= 0) the push-out grows with the depth as the pole's does (``pushout_*``).
+    Inside (d <= 0) the push-out grows with the depth as the pole's does (``pushout_*``). A
+    ``counter_m_s`` lowers the bound by that much (capped with the push-out at
+    ``pushout_max_m_s``).
     """
+    counter = c.counter_m_s if math.isfinite(c.counter_m_s) and c.counter_m_s > 0.0 else 0.0
     if c.distance_m > 0.0:
-        return v_max_m_s(cfg, c.distance_m)
+        return v_max_m_s(cfg, c.distance_m) - min(cfg.pushout_max_m_s, counter)
     # pushout_speed_m_s takes a range and r_z: express the depth against r_z
-    return -pushout_speed_m_s(cfg, cfg.protection_radius_m + c.distance_m)
+    out = pushout_speed_m_s(cfg, cfg.protection_radius_m + c.distance_m) + counter
+    return -min(cfg.pushout_max_m_s, out)
 
 
 def _dot(a: Vec3, b: Vec3) -> float:

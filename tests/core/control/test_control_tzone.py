@@ -1,0 +1,441 @@
+"""The T-zone: where the crossarm is (confirmed, remembered with the pole, or the conservative
+volume), and the wire box and crossarm as 3D bounds on the command (property-tested)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companiond.config.control import ControlConfig
+from companiond.core.control.constraints import enforce
+from companiond.core.control.laws import v_max_m_s
+from companiond.core.control.tzone import (
+    NO_CROSSARM,
+    CrossarmMemory,
+    TZonePlacement,
+    azimuth_diff_rad,
+    placement,
+    tzone_active,
+    tzone_constraints,
+    update_crossarm_memory,
+)
+from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy
+from companiond.core.types import CrossarmObservation, PoleObservation, VehicleState
+
+CFG = ControlConfig(protection_radius_m=2.0)
+TOL = 1e-6  # m/s: the projections' float slack
+ARM_DOWN = -6.0  # the crossarm's axis, NED down (6 m up)
+D, H = 2.2, 2.0  # d_z and h_z / 2 of the defaults
+
+
+def veh(
+    n: float = -4.0,
+    e: float = 0.0,
+    d: float = -6.0,
+    yaw: float = 0.0,
+    vel: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> VehicleState:
+    return VehicleState(0.0, n, e, d, *vel, 0.0, 0.0, yaw)
+
+
+def pole_seen(v: VehicleState) -> tuple[float, float]:
+    """Range and heading-frame bearing of a pole at the origin seen from ``v``."""
+    hx, hy = ned_to_heading_xy(-v.north_m, -v.east_m, v.yaw_rad)
+    return math.hypot(hx, hy), math.atan2(hy, hx)
+
+
+def box(az_deg: float = 0.0, down: float = ARM_DOWN, case: str = "crossarm") -> TZonePlacement:
+    """The box of a crossarm along ``az_deg`` (the wires across it) at ``down``."""
+    az = None if case.startswith("swept") else math.radians(az_deg) % math.pi
+    return TZonePlacement(case, down, az, D, H, CFG.protection_radius_m)
+
+
+def cons(p: TZonePlacement, v: VehicleState, cfg: ControlConfig = CFG) -> list:
+    r, b = pole_seen(v)
+    return list(tzone_constraints(cfg, p, v, r, b))
+
+
+def heading(v: VehicleState, vn: float, ve: float, vd: float) -> tuple[float, float, float]:
+    hx, hy = ned_to_heading_xy(vn, ve, v.yaw_rad)
+    return (hx, hy, vd)
+
+
+def to_ned(v: VehicleState, out: tuple[float, float, float]) -> tuple[float, float, float]:
+    n, e = heading_to_ned_xy(out[0], out[1], v.yaw_rad)
+    return (n, e, out[2])
+
+
+def test_only_under_barrier_and_enabled() -> None:
+    """The T-zone applies to the barrier law with tzone.enabled; the paper law stays 2D."""
+    assert tzone_active(CFG)
+    assert not tzone_active(CFG.model_copy(update={"law": "paper"}))
+    off = CFG.tzone.model_copy(update={"enabled": False})
+    assert not tzone_active(CFG.model_copy(update={"tzone": off}))
+
+
+def test_above_the_box_the_bound_is_vertical() -> None:
+    """Over the wire line 3 m above the crossarm (1 m above the box): one constraint straight
+    down, distance 1 m less the margin; a descent is held to v_max of it, the horizontal passes."""
+    v = veh(n=0.0, e=-4.0, d=ARM_DOWN - 3.0)
+    cs = cons(box(0.0), v)
+    assert len(cs) == 1
+    assert cs[0].direction == pytest.approx((0.0, 0.0, 1.0))
+    assert cs[0].distance_m == pytest.approx(1.0 - CFG.standoff_margin_m)
+    out, active = enforce(CFG, (0.5, 0.3, 1.0), cs)
+    assert out[2] == pytest.approx(v_max_m_s(CFG, 0.8)) and out[:2] == (0.5, 0.3)
+    assert active == ("wire box",)
+
+
+def test_beside_the_box_the_bound_is_across_the_wires() -> None:
+    """At the crossarm's height, 3.5 m from the pole along the arm (the box's side 1.3 m away):
+    the constraint points along the arm, toward the wires; flying along the wires passes."""
+    v = veh(n=-3.5, e=0.0, d=ARM_DOWN, yaw=0.0)  # arm north-south, wires east-west
+    cs = cons(box(0.0), v)
+    assert len(cs) == 1
+    assert cs[0].direction == pytest.approx((1.0, 0.0, 0.0))
+    assert cs[0].distance_m == pytest.approx(3.5 - D - CFG.standoff_margin_m)
+    along = (0.0, 1.7, 0.0)
+    assert enforce(CFG, along, cs) == (along, ())
+    out, _ = enforce(CFG, (1.5, 0.0, 0.0), cs)
+    assert out[0] == pytest.approx(v_max_m_s(CFG, 3.5 - D - 0.2))
+
+
+def test_inside_the_box_out_vertically_and_across_held() -> None:
+    """Between the wires 5 m along them, 0.5 m below the crossarm: pushed down at the push-out
+    speed of the depth (2 - 0.5 + margin), motion across the wires held, along passes."""
+    v = veh(n=0.0, e=-5.0, d=ARM_DOWN + 0.5, yaw=math.pi / 2)  # facing east, toward the pole
+    cs = cons(box(0.0), v)
+    out, active = enforce(CFG, (0.8, 0.8, -0.5), cs)  # forward (east: along), right (south)
+    ned = to_ned(v, out)
+    depth = H - 0.5 + CFG.standoff_margin_m
+    push = min(CFG.pushout_max_m_s, max(CFG.pushout_min_m_s, CFG.pushout_gain_1_s * depth))
+    assert ned[2] == pytest.approx(push)  # down, whatever the stick asked
+    assert ned[0] == pytest.approx(0.0, abs=1e-8)  # across the wires: held
+    assert ned[1] == pytest.approx(0.8)  # along the wires: passes (the crossarm is 5 m away)
+    assert "wire box" in active
+
+
+def test_inside_above_the_crossarm_out_upward() -> None:
+    """Inside the box above the crossarm's axis the way out is up."""
+    v = veh(n=0.5, e=-5.0, d=ARM_DOWN - 0.3)
+    out, _ = enforce(CFG, (0.0, 0.0, 0.0), cons(box(0.0), v))
+    assert out[2] < -CFG.pushout_min_m_s + 1e-9
+
+
+def test_inside_the_box_the_crossarm_bounds_motion_along_the_wires() -> None:
+    """Inside the box 3 m from the pole along the wires: flying along them toward the crossarm
+    is held to v_max of the distance to the crossarm's volume (r_z of its plane); away passes."""
+    v = veh(n=0.0, e=-3.0, d=ARM_DOWN, yaw=math.pi / 2)
+    cs = cons(box(0.0), v)
+    arm = [c for c in cs if c.name == "crossarm"]
+    assert len(arm) == 1 and arm[0].direction == pytest.approx((1.0, 0.0, 0.0))
+    out, _ = enforce(CFG, (1.5, 0.0, 0.0), cs)
+    assert out[0] == pytest.approx(v_max_m_s(CFG, 3.0 - 2.0 - 0.2))
+    back, _ = enforce(CFG, (-1.5, 0.0, 0.0), cs)
+    assert back[0] == pytest.approx(-1.5)
+
+
+def test_swept_disc_is_radial_and_holds_all_horizontal_inside() -> None:
+    """Orientation unknown: beside the disc the bound points at the pole; inside it only the
+    vertical way out is left."""
+    v = veh(n=-3.0, e=0.0, d=ARM_DOWN)
+    cs = cons(box(case="swept"), v)
+    assert len(cs) == 1 and cs[0].direction == pytest.approx((1.0, 0.0, 0.0))
+    assert cs[0].distance_m == pytest.approx(3.0 - D - 0.2)
+    inside = veh(n=-1.0, e=0.5, d=ARM_DOWN + 1.0)
+    out, _ = enforce(CFG, (1.0, -1.0, -0.5), cons(box(case="swept"), inside))
+    assert out[0] == pytest.approx(0.0, abs=1e-8) and out[1] == pytest.approx(0.0, abs=1e-8)
+    assert out[2] > 0.0
+
+
+def test_above_cases_reach_up_without_end() -> None:
+    """Height unknown: the volume reaches up from the floor; under it within d_z a climb is
+    bounded by the distance to the floor, far above it the vehicle is inside (pushed down)."""
+    floor = -5.0
+    p = TZonePlacement("swept_above", floor, None, D, H, 2.0, "above")
+    under = veh(n=-1.5, e=0.0, d=floor + 1.0)
+    cs = cons(p, under)
+    assert cs[0].direction == pytest.approx((0.0, 0.0, -1.0))
+    out, _ = enforce(CFG, (0.0, 0.0, -1.0), cs)
+    assert out[2] == pytest.approx(-v_max_m_s(CFG, 0.8))
+    high = veh(n=-1.5, e=0.0, d=floor - 20.0)
+    out, _ = enforce(CFG, (0.0, 0.0, -1.0), cons(p, high))
+    assert out[2] > 0.0
+
+
+def test_measured_approach_and_counter() -> None:
+    """A measured descent toward the box shortens the distance by what it covers over the delay
+    and, faster than it can stop from, is commanded against (up) even with centred sticks."""
+    v = veh(n=0.0, e=-4.0, d=ARM_DOWN - 2.5, vel=(0.0, 0.0, 1.5))
+    (c,) = cons(box(0.0), v)
+    assert c.distance_m == pytest.approx(max(1e-9, 0.5 - 0.2 - 1.5 * CFG.delay_s))
+    assert c.counter_m_s == pytest.approx(CFG.approach_feedback_gain * (1.5 - v_max_m_s(CFG, 0.3)))
+    out, _ = enforce(CFG, (0.0, 0.0, 0.0), [c])
+    assert out[2] < 0.0
+
+
+def test_nothing_placed_or_no_pose_builds_nothing() -> None:
+    """No placement, no pose, or non-finite values: no constraints (nothing places the T)."""
+    v = veh()
+    assert tzone_constraints(CFG, None, v, 4.0, 0.0) == ()
+    assert tzone_constraints(CFG, box(), None, 4.0, 0.0) == ()
+    assert tzone_constraints(CFG, box(), veh(d=math.nan), 4.0, 0.0) == ()
+    assert tzone_constraints(CFG, box(), v, math.inf, 0.0) == ()
+
+
+# --- where the T is ------------------------------------------------------------------------------
+
+
+def arm_obs(
+    t: float,
+    v: VehicleState,
+    arm_az_deg: float = 0.0,
+    arm_down: float = ARM_DOWN,
+    wires: bool = True,
+    conf: float = 1.0,
+    top: float | None = None,
+) -> PoleObservation:
+    """The pole at the origin seen from ``v`` with a crossarm along ``arm_az_deg`` (NED)."""
+    r, b = pole_seen(v)
+    az = (math.radians(arm_az_deg) - v.yaw_rad) % math.pi
+    arm = CrossarmObservation(v.down_m - arm_down, az, 1.5, conf, wires)
+    return PoleObservation(t, True, r, b, top, crossarm=arm)
+
+
+def remember(
+    obs: list[PoleObservation], v: VehicleState, cfg: ControlConfig = CFG
+) -> CrossarmMemory:
+    mem = NO_CROSSARM
+    for o in obs:
+        mem = update_crossarm_memory(cfg, mem, o.time_s, o, v, (0.0, 0.0), True, True)
+    return mem
+
+
+def test_confirmed_after_agreeing_sightings_with_wires() -> None:
+    """Three agreeing sightings with wires: the crossarm is placed and oriented (the box); two
+    are not enough (the conservative volume above the highest point seen)."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    two = remember([arm_obs(0.03 * i, v, 30.0) for i in range(2)], v)
+    p2 = placement(CFG, two)
+    assert p2 is not None and p2.case == "swept_above" and p2.down_m == v.down_m
+    three = remember([arm_obs(0.03 * i, v, 30.0) for i in range(3)], v)
+    p3 = placement(CFG, three)
+    assert p3 is not None and p3.case == "crossarm" and p3.height_from == "crossarm"
+    assert p3.down_m == pytest.approx(ARM_DOWN)
+    assert p3.azimuth_rad == pytest.approx(math.radians(30.0))
+
+
+def test_without_wires_twice_as_many_sightings_orient_it() -> None:
+    """No wires seen: the height is known after three sightings (the swept disc there), the
+    orientation after six."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    m3 = remember([arm_obs(0.03 * i, v, 30.0, wires=False) for i in range(3)], v)
+    p = placement(CFG, m3)
+    assert p is not None and p.case == "swept" and p.down_m == pytest.approx(ARM_DOWN)
+    m6 = remember([arm_obs(0.03 * i, v, 30.0, wires=False) for i in range(6)], v)
+    p = placement(CFG, m6)
+    assert p is not None and p.case == "crossarm"
+
+
+def test_azimuth_is_an_axis_across_zero_and_pi() -> None:
+    """Sightings at 179 and 1 deg agree (an axis, modulo pi) and average to about 0."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    mem = remember([arm_obs(0.03 * i, v, az) for i, az in enumerate((179.0, 1.0, 179.5))], v)
+    assert mem.azimuth_rad is not None
+    assert abs(azimuth_diff_rad(mem.azimuth_rad, 0.0)) < math.radians(1.0)
+
+
+def test_disagreeing_or_unsure_sightings_are_not_confirmed() -> None:
+    """Sightings 30 deg apart, or below the confidence floor, or non-finite: nothing placed."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    apart = remember([arm_obs(0.03 * i, v, 30.0 * i) for i in range(5)], v)
+    assert apart.down_m is None
+    unsure = remember([arm_obs(0.03 * i, v, conf=0.2) for i in range(5)], v)
+    assert unsure.down_m is None
+    nan = PoleObservation(0.0, True, 3.0, 0.0, crossarm=CrossarmObservation(math.nan, 0, 1, 1))
+    assert remember([nan] * 5, v).down_m is None
+
+
+def test_forgotten_with_the_pole_and_for_another_pole() -> None:
+    """No pole known: forgotten; a pole anchored 3 m away: another pole, started again."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    mem = remember([arm_obs(0.03 * i, v) for i in range(3)], v)
+    assert mem.down_m is not None
+    gone = update_crossarm_memory(CFG, mem, 1.0, None, v, None, False, False)
+    assert gone == NO_CROSSARM
+    other = update_crossarm_memory(CFG, mem, 1.0, None, v, (3.0, 0.0), True, False)
+    assert other.down_m is None and other.anchor_ne_m == (3.0, 0.0)
+    same = update_crossarm_memory(CFG, mem, 1.0, None, v, (0.3, 0.0), True, False)
+    assert same.down_m == mem.down_m
+
+
+def test_a_pole_top_gives_the_height_alone() -> None:
+    """The pole top seen 1.2 m above: the swept disc at that height (no orientation)."""
+    v = veh(n=-3.0, d=-4.0)
+    obs = PoleObservation(0.0, True, 3.0, 0.0, top_above_vehicle_m=1.2)
+    p = placement(CFG, remember([obs], v))
+    assert p is not None and p.case == "swept" and p.height_from == "top"
+    assert p.down_m == pytest.approx(-5.2)
+
+
+def test_operator_orientation_and_height_until_perception_knows() -> None:
+    """The operator's wire azimuth (earth frame) orients the box; the operator's height places
+    it; a crossarm confirmed by perception takes over both."""
+    tz = CFG.tzone.model_copy(update={"wire_azimuth_deg": 90.0, "crossarm_height_m": 5.5})
+    cfg = CFG.model_copy(update={"tzone": tz})
+    v = veh(n=-3.0, d=-4.0)
+    seen = remember([PoleObservation(0.0, True, 3.0, 0.0)], v, cfg)
+    p = placement(cfg, seen)
+    assert p is not None and p.case == "operator" and p.height_from == "operator"
+    assert p.down_m == -5.5 and p.azimuth_rad == pytest.approx(0.0)  # wires east: arm north
+    no_height = placement(cfg.model_copy(update={"tzone": tz.model_copy(
+        update={"crossarm_height_m": None})}), seen)  # fmt: skip
+    assert no_height is not None and no_height.case == "operator_above"
+    confirmed = remember([arm_obs(0.03 * i, v, 40.0) for i in range(3)], v, cfg)
+    p = placement(cfg, confirmed)
+    assert p is not None and p.case == "crossarm" and p.azimuth_rad == pytest.approx(
+        math.radians(40.0)
+    )
+
+
+def test_uncertainty_and_a_long_arm_enlarge_the_box() -> None:
+    """The remembered pole's uncertainty widens and heightens the box; an arm seen longer than
+    d_z widens it to the arm."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    mem = remember([arm_obs(0.03 * i, v) for i in range(3)], v)
+    p = placement(CFG, mem, 0.4)
+    assert p is not None
+    assert p.half_width_m == pytest.approx(D + 0.4) and p.half_height_m == pytest.approx(H + 0.4)
+    long_arm = CrossarmMemory(down_m=ARM_DOWN, azimuth_rad=0.0, oriented=True, half_length_m=3.0)
+    p = placement(CFG, long_arm)
+    assert p is not None and p.half_width_m == 3.0
+
+
+# --- properties ----------------------------------------------------------------------------------
+
+placements = st.builds(
+    lambda case, az, down: TZonePlacement(
+        case,
+        down,
+        None if case.startswith("swept") else az,
+        D,
+        H,
+        2.0,
+        "above" if case.endswith("_above") else "crossarm",
+    ),
+    st.sampled_from(["crossarm", "operator_above", "swept", "swept_above"]),
+    st.floats(0.0, math.pi, exclude_max=True),
+    st.floats(-8.0, -4.0),
+)
+vehicles = st.builds(
+    lambda n, e, d, yaw, vel: veh(n, e, d, yaw, vel),
+    st.floats(-8.0, 8.0),
+    st.floats(-8.0, 8.0),
+    st.floats(-12.0, -1.0),
+    st.floats(-math.pi, math.pi),
+    st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-1, 1)),
+)
+requests = st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-1, 1))
+
+
+def _nearest(p: TZonePlacement, v: VehicleState) -> tuple[tuple[float, float, float], float]:
+    """Independent geometry: the NED unit vector from the vehicle to the volume's nearest point
+    and the distance (0 inside)."""
+    top = -math.inf if p.above else p.down_m - p.half_height_m
+    bottom = p.down_m if p.above else p.down_m + p.half_height_m
+    dz = min(max(v.down_m, top), bottom) - v.down_m
+    if p.azimuth_rad is None:
+        rho = math.hypot(v.north_m, v.east_m)
+        k = max(0.0, rho - p.half_width_m) / rho if rho > 0 else 0.0
+        dn, de = -k * v.north_m, -k * v.east_m
+    else:
+        c = (math.cos(p.azimuth_rad), math.sin(p.azimuth_rad))
+        a = v.north_m * c[0] + v.east_m * c[1]
+        da = min(max(a, -p.half_width_m), p.half_width_m) - a
+        dn, de = da * c[0], da * c[1]
+    dist = math.sqrt(dn * dn + de * de + dz * dz)
+    if dist == 0.0:
+        return (0.0, 0.0, 0.0), 0.0
+    return (dn / dist, de / dist, dz / dist), dist
+
+
+@settings(max_examples=400, deadline=None)
+@given(placements, vehicles, requests)
+def test_speed_toward_the_volume_never_exceeds_v_max_of_the_3d_distance(
+    p: TZonePlacement, v: VehicleState, u: tuple[float, float, float]
+) -> None:
+    """Outside the volume: the output's speed toward its nearest point (NED, computed here
+    independently) is at most v_max of the 3D distance less the margin and the measured
+    approach over the delay (and below the hold when that is spent)."""
+    n, dist = _nearest(p, v)
+    if dist < 1e-6:
+        return
+    out, _ = enforce(CFG, u, cons(p, v))
+    ned = to_ned(v, out)
+    toward = sum(a * b for a, b in zip(ned, n, strict=True))
+    meas = sum(a * b for a, b in zip((v.vn_m_s, v.ve_m_s, v.vd_m_s), n, strict=True))
+    d = dist - CFG.standoff_margin_m
+    if d > 0.0:
+        d = max(1e-9, d - max(0.0, meas) * CFG.delay_s)
+        assert toward <= v_max_m_s(CFG, d) + TOL
+    else:
+        assert toward <= -CFG.pushout_min_m_s + TOL  # within the margin: moving out
+
+
+hovering = st.builds(
+    lambda n, e, d, yaw: veh(n, e, d, yaw),
+    st.floats(-8.0, 8.0),
+    st.floats(-8.0, 8.0),
+    st.floats(-12.0, -1.0),
+    st.floats(-math.pi, math.pi),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(placements.filter(lambda p: p.azimuth_rad is not None), hovering, st.floats(-2, 2))
+def test_motion_parallel_to_the_wires_passes(
+    p: TZonePlacement, v: VehicleState, speed: float
+) -> None:
+    """Outside the box and clear of its margin (not already moving toward it), a request along
+    the wires (any speed, either way) passes exactly: the box runs along them without end."""
+    n, dist = _nearest(p, v)
+    if dist <= CFG.standoff_margin_m + 1e-6:
+        return
+    assert p.azimuth_rad is not None
+    wire = p.azimuth_rad + math.pi / 2
+    u = heading(v, speed * math.cos(wire), speed * math.sin(wire), 0.0)
+    out, active = enforce(CFG, u, cons(p, v))
+    assert out == pytest.approx(u, abs=1e-12) and active == ()
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    placements.filter(lambda p: not p.above),
+    st.floats(-2.0, 2.0),
+    st.floats(0.0, 3.0),
+    st.sampled_from([-1.0, 1.0]),
+    st.floats(-1.0, 1.0),
+)
+def test_vertical_requests_are_bounded_near_the_box(
+    p: TZonePlacement, across: float, gap: float, side: float, vz: float
+) -> None:
+    """Over or under the box (within its footprint), a vertical request toward it is held to
+    v_max of the vertical gap less the margin; away from it passes."""
+    az = 0.0 if p.azimuth_rad is None else p.azimuth_rad
+    n, e = across * math.cos(az), across * math.sin(az)
+    d = p.down_m + side * (p.half_height_m + gap)  # side +1: under the box, -1: over it
+    v = veh(n, e, d)
+    out, _ = enforce(CFG, (0.0, 0.0, vz), cons(p, v))
+    toward = -side * out[2]  # under the box, toward it is up (negative down)
+    margin = gap - CFG.standoff_margin_m
+    if gap <= 1e-6:
+        return
+    if margin > 0.0:
+        assert toward <= v_max_m_s(CFG, margin) + TOL
+    else:
+        assert toward <= -CFG.pushout_min_m_s + TOL
+    if -side * vz <= 0.0 and margin > 0.0:  # a request away from the box passes
+        assert out[2] == pytest.approx(vz)
