@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from typing import Any
 
 HELP = "fly a SITL scenario: simulated autopilot + vehicle + scene, the real daemon over loopback"
@@ -69,7 +68,9 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from companiond import resources
+    from companiond.adapters import console
     from companiond.config import load_config
+    from companiond.errors import CompaniondError, UsageError
     from companiond.sim.metrics import format_summary
     from companiond.sim.scenario import load_scenario, resolve_scenario
 
@@ -78,8 +79,7 @@ def main(args: argparse.Namespace) -> int:
     base = load_config(args.config or resources.config_path("sitl.yaml"))
     cfg = scn.config(base, args.law)
     if not 0.1 <= args.speedup <= 50.0:
-        print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)
-        return 2
+        raise UsageError("--speedup must be in [0.1, 50]")
     log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
     try:
         if args.lockstep:
@@ -103,14 +103,15 @@ def main(args: argparse.Namespace) -> int:
                 )
             )
     except (RuntimeError, ValueError, OSError) as exc:
-        print(f"sitl: {exc}", file=sys.stderr)
-        return 1
+        raise CompaniondError(str(exc)) from None
     if args.json:
-        print(json.dumps(summary))
+        console.out(json.dumps(summary))
     else:
-        print(format_summary(summary))
-        print(f"logs              {summary['daemon_log']}\n                  {summary['sim_log']}")
-        print(
+        console.out(format_summary(summary))
+        console.out(
+            f"logs              {summary['daemon_log']}\n                  {summary['sim_log']}"
+        )
+        console.out(
             f"wall              {summary.get('wall_flight_s', 0):.1f} s of flight "
             f"(speedup {summary.get('speedup')})"
         )
