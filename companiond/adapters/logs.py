@@ -538,15 +538,17 @@ class RunLog:
         log_cfg: LogConfig,
         directory: str | Path | None = None,
         on_error: ErrorCallback | None = None,
+        opener: Opener = open_exclusive,
     ) -> RunLog:
         """The run log of ``service.log`` (``directory`` overrides ``log_cfg.directory``; the
-        budget ``max_total_mb`` is in MB of 10^6 bytes)."""
+        budget ``max_total_mb`` is in MB of 10^6 bytes; ``opener`` creates the files: tests)."""
         mb = log_cfg.max_total_mb
         return cls(
             log_cfg.directory if directory is None else directory,
             log_cfg.level,
             on_error=on_error,
             max_total_bytes=None if mb is None else mb * 1_000_000,
+            opener=opener,
         )
 
     @property

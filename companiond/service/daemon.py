@@ -40,7 +40,7 @@ from companiond import __version__
 from companiond.adapters import console
 from companiond.adapters.cameras import CameraSource, PoseProvider
 from companiond.adapters.clock import ServiceClock
-from companiond.adapters.logs import SCHEMA, RunLog
+from companiond.adapters.logs import SCHEMA, Opener, RunLog, open_exclusive
 from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.adapters.rc import RcSource
@@ -95,6 +95,7 @@ class Daemon:
     ``on_setpoint`` observers get (setpoint, uptime of the send, MAVLink seq) after each
     SET_POSITION_TARGET_LOCAL_NED is written (the seq lets a receiver tell the scheduled stream
     from the extra setpoints). ``dry_run`` perceives, decides and logs but never sends a setpoint.
+    ``log_opener`` creates the run log and .tlog files (tests inject a disk that fills up).
     """
 
     def __init__(
@@ -112,6 +113,7 @@ class Daemon:
         log_directory: Path | None = None,
         force_exit: Callable[[int], None] = os._exit,
         dry_run: bool = False,
+        log_opener: Opener = open_exclusive,
     ) -> None:
         self.cfg = cfg
         self.config_path = config_path
@@ -135,6 +137,7 @@ class Daemon:
         self._rc_source_factory = rc_source_factory
         self._log_directory = log_directory or cfg.service.log.directory
         self._force_exit = force_exit
+        self._log_opener = log_opener
         self._stop = asyncio.Event()
         self._stop_reason = ""
         self._signals = 0
@@ -421,10 +424,12 @@ class Daemon:
         cfg = self.cfg
         log_cfg = cfg.service.log
         self.log = RunLog.from_config(
-            log_cfg, self._log_directory, on_error=self._storage_error("log")
+            log_cfg, self._log_directory, self._storage_error("log"), self._log_opener
         )
         if log_cfg.tlog:
-            self.tlog = TlogWriter(self.log.tlog_path, on_error=self._storage_error("tlog"))
+            self.tlog = TlogWriter(
+                self.log.tlog_path, on_error=self._storage_error("tlog"), opener=self._log_opener
+            )
         self.endpoint = MavlinkEndpoint.for_autopilot(
             cfg.mavlink,
             on_message=self._on_message,

@@ -14,12 +14,18 @@ Scripting: mutate :attr:`state` (an :class:`AutopilotState`), toggle :attr:`hear
 ``send_*`` methods, or raw bytes with :meth:`send_raw`. A simulator reuses it by updating
 ``state`` from its vehicle model, reading setpoints through :attr:`on_message` (called for every
 received message) and supplying ``time_boot_s`` (its simulated clock; time_boot_ms follows it).
+
+``speedup`` makes it a sped-up SITL autopilot on its own: its clock (time_boot_ms) runs ``speedup``
+times wall time from ``boot_s``, and HEARTBEAT and the streams go out at their rates in autopilot
+seconds (``heartbeat_hz`` and the SET_MESSAGE_INTERVAL rates are multiplied by ``speedup`` on the
+wall clock), so 60 s of autopilot time pass in 60 / ``speedup`` wall seconds.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -95,7 +101,11 @@ class FakeAutopilot:
         time_boot_s: Callable[[], float] | None = None,
         signing_key: bytes | None = None,
         record: bool = True,
+        speedup: float = 1.0,
+        boot_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(speedup) and speedup > 0.0):
+            raise ValueError(f"FakeAutopilot: speedup must be a positive number, got {speedup}")
         self.state = AutopilotState()
         self.endpoint = MavlinkEndpoint(connection, sysid, compid, on_message=self._on_message)
         if signing_key is not None:
@@ -112,8 +122,11 @@ class FakeAutopilot:
         self.received: list[Received] = []
         self.interval_requests: list[tuple[int, float]] = []  # (msg id, interval us)
         self.on_message: Callable[[Any], None] | None = None
+        self.speedup = float(speedup)
         self._t0 = time.monotonic()
-        self._time_boot_s = time_boot_s or (lambda: time.monotonic() - self._t0)
+        self._time_boot_s = time_boot_s or (
+            lambda: boot_s + self.speedup * (time.monotonic() - self._t0)
+        )
         self._task: asyncio.Task[None] | None = None
         self._wake = asyncio.Event()
         self._next_due: dict[str, float] = {}
@@ -152,6 +165,10 @@ class FakeAutopilot:
     def connection_for_daemon(self) -> str:
         """The connection string the daemon should use to reach this peer."""
         return f"udpout:127.0.0.1:{self.port}"
+
+    def time_boot_s(self) -> float:
+        """The autopilot's time since boot, s (its simulated clock when sped up)."""
+        return float(self._time_boot_s())
 
     def time_boot_ms(self) -> int:
         """The autopilot's time since boot, ms (from ``time_boot_s``)."""
@@ -304,8 +321,8 @@ class FakeAutopilot:
         loop = asyncio.get_running_loop()
         while True:
             now = loop.time()
-            rates = dict(self.rates_hz)
-            rates["HEARTBEAT"] = self.heartbeat_hz
+            rates = {name: hz * self.speedup for name, hz in self.rates_hz.items()}
+            rates["HEARTBEAT"] = self.heartbeat_hz * self.speedup
             earliest = now + 1.0
             for name, hz in rates.items():
                 if hz <= 0.0:
