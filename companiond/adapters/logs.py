@@ -308,6 +308,11 @@ class LogWriter:
             self._thread.join(timeout_s)
 
     @property
+    def queued(self) -> int:
+        """Records waiting for the writer thread now (bounded by ``max_queue``)."""
+        return len(self._q)
+
+    @property
     def stats(self) -> WriterStats:
         """The counters now."""
         return WriterStats(

@@ -1,4 +1,5 @@
-"""``companiond bench perception|loop``: perception latency/accuracy, daemon loop timing."""
+"""``companiond bench perception|loop|soak``: perception latency/accuracy, daemon loop timing,
+resource growth over hours of simulated flight."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ import os
 import sys
 from typing import Any
 
-HELP = "benchmarks: 'perception' (detector vs the Open3D reference) and 'loop' (daemon timing)"
+HELP = (
+    "benchmarks: 'perception' (detector vs the Open3D reference), 'loop' (daemon timing) and "
+    "'soak' (hours of simulated flight: resource growth)"
+)
 
 # Issue 3 targets, checked and printed by `bench perception`.
 TARGETS = {
@@ -81,6 +85,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     pl.add_argument("loop_args", nargs="*", help="arguments of bench loop (see bench loop --help)")
     pl.set_defaults(_bench=_loop)
+    from companiond.tools import soak
+
+    ps = sub.add_parser(
+        "soak",
+        help="fly the real daemon for hours of simulated time; memory, files, threads, log size",
+        description="The real daemon (signing on, logs and .tlog written) against the fake "
+        "autopilot on a sped-up clock, a scripted pilot, cheap synthetic cameras; samples the "
+        "process's resident memory, open file descriptors, threads, asyncio tasks and the log "
+        "folder's size, prints start/middle/end and the growth per simulated hour "
+        "(companiond.tools.soak explains each figure). Exit 1 when a growth exceeds its bound.",
+    )
+    soak.add_arguments(ps)
+    ps.set_defaults(_bench=soak.main)
 
 
 def main(args: argparse.Namespace) -> int:

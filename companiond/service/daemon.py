@@ -400,7 +400,8 @@ class Daemon:
     # -- lifecycle ------------------------------------------------------------------------------
     def _storage_error(self, what: str) -> Callable[[str], None]:
         """A log writer's one-time error report (from its thread): a console line and a notice
-        (logged when the log works again, and told to the GCS). Setpoints never wait for it."""
+        (told to the GCS; its log line is lost with the others while the run log itself is the
+        one failing, and ``log_gap`` counts them when it works again). Setpoints never wait."""
         loop = asyncio.get_running_loop()
 
         def report(message: str) -> None:

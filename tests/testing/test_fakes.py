@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 from typing import Any
 
 import pytest
@@ -75,3 +76,37 @@ def test_fake_autopilot_mute_and_heartbeat_toggle() -> None:
             await ap.close()
 
     asyncio.run(asyncio.wait_for(body(), 30.0))
+
+
+def test_fake_autopilot_speedup_runs_clock_and_streams_on_autopilot_time() -> None:
+    """speedup=20: time_boot_ms starts at boot_s and runs 20x wall time, and a stream asked for
+    at 10 Hz arrives every 100 ms of autopilot time (median step, 20 % tolerance)."""
+
+    async def body() -> None:
+        ap = FakeAutopilot(heartbeat_hz=1.0, speedup=20.0, boot_s=100.0)
+        await ap.start()
+        seen: list[Any] = []
+        ep = MavlinkEndpoint(ap.connection_for_daemon, 1, 191, on_message=seen.append)
+        await ep.start()
+        try:
+            assert 100.0 <= ap.time_boot_s() < 140.0
+            ep.mav.heartbeat_send(18, 8, 0, 0, 4)
+            ep.mav.command_long_send(1, 1, 511, 0, 30, 100_000, 0, 0, 0, 0, 0)  # ATTITUDE 10 Hz
+            for _ in range(40):
+                await ep.wait_for(lambda m: m.get_type() == "ATTITUDE", 5.0)
+        finally:
+            await ep.close()
+            await ap.close()
+        stamps = [m.time_boot_ms for m in seen if m.get_type() == "ATTITUDE"]
+        steps = sorted(b - a for a, b in itertools.pairwise(stamps))
+        assert steps[len(steps) // 2] == pytest.approx(100, rel=0.2)
+        assert ap.rates_hz["ATTITUDE"] == pytest.approx(10.0)  # in autopilot seconds
+
+    asyncio.run(asyncio.wait_for(body(), 30.0))
+
+
+@pytest.mark.parametrize("speedup", [0.0, -1.0, float("nan"), float("inf")])
+def test_fake_autopilot_refuses_a_bad_speedup(speedup: float) -> None:
+    """A speedup that is not a positive finite number is a ValueError."""
+    with pytest.raises(ValueError, match="speedup"):
+        FakeAutopilot(speedup=speedup)

@@ -68,6 +68,11 @@ class TlogWriter:
         return self._writer.sync(timeout_s)
 
     @property
+    def queued(self) -> int:
+        """Packets waiting for the writer thread now."""
+        return self._writer.queued
+
+    @property
     def stats(self) -> WriterStats:
         """The writer's counters (written, dropped, errors, degraded)."""
         return self._writer.stats
