@@ -72,7 +72,7 @@ def test_joystick_source_from_config() -> None:
 @pytest.mark.parametrize(
     ("rc", "needle"),
     [
-        ({"source": "crsf"}, "rc: Value error, source crsf needs device"),
+        ({"source": "crsf"}, "rc: source crsf needs device"),
         ({"source": "sbus"}, "source sbus needs device"),
         ({"source": "joystick"}, "source joystick needs device"),
         ({"source": "ibus", "device": "/dev/x"}, "rc.source: Input should be"),
