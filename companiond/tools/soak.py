@@ -12,8 +12,9 @@ runs on a cheap synthetic source (two blank 16 x 16 depth cameras at ``camera_hz
 time) with a fixed detector, or with the flight Detector (``detector="real"``).
 
 So that hours fly in minutes, the autopilot streams RC_CHANNELS, ATTITUDE and LOCAL_POSITION_NED at
-10 Hz each (the flight default asks for 50 Hz); the control loop, the setpoint schedule, the
-feedback messages and the logs run at their flight rates.
+10 Hz each (the flight default asks for 50 Hz); the setpoint schedule, the feedback messages and
+the logs run at their flight rates in simulated time (the control timer's own ticks run at
+``service.control_rate_hz`` of wall time, so fewer of them fall in a simulated second).
 
 At ``samples`` even steps of simulated time the soak reads, for this process: the resident set
 (``VmRSS``), open file descriptors (``/proc/self/fd``, the smallest of three reads so that a file
@@ -415,8 +416,7 @@ def format_table(result: dict[str, Any]) -> str:
         f"soak: {result['sim_seconds']:.0f} s simulated in {result['wall_seconds']:.0f} s wall "
         f"(x{result['achieved_speedup']}), detector {result['detector']}; "
         f"{result['setpoints_per_sim_s']} setpoints and {result['steps_per_sim_s']} control "
-        f"steps per simulated second (flight: {result['setpoint_rate_hz']:g} Hz in Inspect, "
-        f"{result['control_rate_hz']:g} Hz steps at least)",
+        f"steps per simulated second (setpoints at {result['setpoint_rate_hz']:g} Hz in Inspect)",
         head,
     ]
     for name, s in rows:
