@@ -104,6 +104,30 @@ class PoleMemoryConfig(Section):
     )
 
 
+class ObstaclesConfig(Section):
+    """Barrier only, beyond the paper: every confirmed column that is not the pole is protected.
+
+    The tracker keeps every column the detector confirms (a trunk, a mast, a second pole) in the
+    local frame as it keeps the pole; the law bounds the approach toward each one with the
+    pole's stopping bound, at ``column_radius_m`` plus the column's fitted radius and position
+    uncertainty about its axis (plus the standoff margin), and pushes out inside it.
+    """
+
+    enabled: bool = Field(True, description="false: only the pole is protected (as the paper)")
+    column_radius_m: float = Field(
+        1.0,
+        ge=0.0,
+        le=20.0,
+        description="protection radius about another column's surface (fitted radius added), m",
+    )
+    max_columns: int = Field(
+        8, ge=1, le=64, description="columns tracked at most (the farthest others are forgotten)"
+    )
+    forget_range_m: float = Field(
+        15.0, gt=0.0, le=200.0, description="a column (not the pole) farther than this is forgotten"
+    )
+
+
 class ControlConfig(Section):
     """The inspect-mode control law (paper Section V; docs/control.md)."""
 
@@ -154,6 +178,7 @@ class ControlConfig(Section):
     no_detection: NoDetectionGuardConfig = NoDetectionGuardConfig()
     orbit: OrbitConfig = OrbitConfig()
     pole_memory: PoleMemoryConfig = PoleMemoryConfig()
+    obstacles: ObstaclesConfig = ObstaclesConfig()
 
     @model_validator(mode="after")
     def _guard_leaves_room(self) -> ControlConfig:

@@ -17,8 +17,10 @@ import math
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
+from companiond.core.control.constraints import enforce
 from companiond.core.control.laws import apply_law, is_threat
 from companiond.core.control.look import Latch, look_where_you_go
+from companiond.core.control.obstacles import column_constraints, pole_guard
 from companiond.core.control.orbit import (
     held_range_m,
     orbit_engaged,
@@ -30,6 +32,8 @@ from companiond.core.control.state_machine import next_state
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy
 from companiond.core.tracker import (
+    DEFAULT_POLE_RADIUS_RANGE_M,
+    ColumnEstimate,
     PoleEstimate,
     TrackerState,
     initial_tracker_state,
@@ -65,6 +69,9 @@ class CoreInputs:
     vehicle: VehicleState | None  # newest ATTITUDE/LOCAL_POSITION_NED, None if unknown
     observation: PoleObservation | None  # a NEW detector result since the last step, else None
     sensing: bool = True  # at least one camera delivers frames (False: blind, State 1 holds)
+    # the detector's credible pole radii (perception.detector.min/max_radius_m): which column
+    # fits a pole best
+    pole_radius_range_m: tuple[float, float] = DEFAULT_POLE_RADIUS_RANGE_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +83,8 @@ class CoreOutput:
     pole: PoleEstimate | None
     threat: bool  # the request was inside the threat cone
     scale: float  # magnitude factor the law applied (1.0 = untouched)
+    columns: tuple[ColumnEstimate, ...] = ()  # every confirmed column, the pole among them
+    constraints: tuple[str, ...] = ()  # the protected volumes that changed the command
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +149,36 @@ def measured_approach_m_s(vehicle: VehicleState | None, bearing_rad: float) -> f
     return hx * math.cos(bearing_rad) + hy * math.sin(bearing_rad)
 
 
+def velocity_heading_m_s(vehicle: VehicleState | None) -> tuple[float, float]:
+    """The vehicle's measured horizontal velocity in the heading frame ((0, 0) when unknown)."""
+    if vehicle is None:
+        return (0.0, 0.0)
+    vals = (vehicle.vn_m_s, vehicle.ve_m_s, vehicle.yaw_rad)
+    if not all(math.isfinite(x) for x in vals):
+        return (0.0, 0.0)
+    return ned_to_heading_xy(vehicle.vn_m_s, vehicle.ve_m_s, vehicle.yaw_rad)
+
+
+def _protected(
+    cfg: ControlConfig,
+    velocity: tuple[float, float, float],
+    pole: PoleEstimate | None,
+    columns: tuple[ColumnEstimate, ...],
+    vehicle: VehicleState | None,
+) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+    """The command with every protected volume beyond the pole's cylinder enforced
+    (:func:`companiond.core.control.constraints.enforce`); the same floats when there is none.
+
+    The pole's own law has already run on ``velocity``; with a pole known its guard keeps the
+    other bounds from pushing the command toward the pole (core/control/obstacles.py).
+    """
+    extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle))]
+    if not extra:
+        return velocity, ()
+    guard = [] if pole is None else [pole_guard(cfg, velocity[0], velocity[1], pole.bearing_rad)]
+    return enforce(cfg, velocity, [*guard, *extra])
+
+
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
     """Advance the core by one control step.
 
@@ -158,10 +197,19 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # The remembered pole only while the cameras deliver frames: blind, the ordinary hold
     # ends and State 1 holds the vehicle (no camera sees what else is there).
     tracker, pole = update_tracker(
-        cfg, st.tracker, time_s, inp.observation, inp.vehicle, inp.inspect_enabled and inp.sensing
+        cfg,
+        st.tracker,
+        time_s,
+        inp.observation,
+        inp.vehicle,
+        inp.inspect_enabled and inp.sensing,
+        inp.pole_radius_range_m,
     )
+    columns = tracker.estimates
 
     fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s
+    if tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None:
+        fresh_b, fresh_t, rate = None, None, 0.0  # another column became the pole
     if pole is None:
         fresh_b, fresh_t, rate = None, None, 0.0
     elif observation_is_fresh_detection(inp.observation) and not pole.held:
@@ -184,7 +232,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     )
     new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s)
     if state is InspectState.MANUAL:
-        return new_st, CoreOutput(state, None, pole, threat, 1.0)
+        return new_st, CoreOutput(state, None, pole, threat, 1.0, columns)
     if state is InspectState.S1_NO_DETECTION or pole is None:
         # No pole known: the paper passes the request; the barrier never outruns the cameras
         # and turns toward a request outside their sector.
@@ -192,9 +240,12 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         guard, uw, latch = look_where_you_go(
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
-        cmd = Command(guard.vx_m_s, guard.vy_m_s, req.vz_m_s, uw)
+        (gx, gy, gz), active = _protected(
+            cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle
+        )
+        cmd = Command(gx, gy, gz, uw)
         new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch)
-        return new_st, CoreOutput(state, cmd, pole, False, guard.scale)
+        return new_st, CoreOutput(state, cmd, pole, False, guard.scale, columns, active)
 
     engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
     held = held_range_m(lcfg, st.orbit_range_m, engaged, req.vx_m_s, pole.range_m, dt_s)
@@ -203,11 +254,14 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         vx, vy = orbit_hold_limit(lcfg, vx, vy, pole.range_m, pole.bearing_rad)
         offset = orbit_radial_offset_m_s(lcfg, held, vx, vy, pole.range_m, pole.bearing_rad)
     law = apply_law(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad, approach, offset)
-    ff = orbit_feedforward_rad_s(law.vx_m_s, law.vy_m_s, pole.range_m, pole.bearing_rad)
+    (ux, uy, uz), active = _protected(
+        cfg, (law.vx_m_s, law.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle
+    )
+    ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
     uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)
-    cmd = Command(law.vx_m_s, law.vy_m_s, req.vz_m_s, uw)
+    cmd = Command(ux, uy, uz, uw)
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
     new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, None)
-    return new_st, CoreOutput(state, cmd, pole, law.threat, law.scale)
+    return new_st, CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active)
