@@ -35,8 +35,12 @@ socket: every event carries the service time. What it decides (docs/daemon.md):
   changed the law's output). The extra setpoints do not shift the schedule.
 - **Feedback**: STATUSTEXT on state changes ("INSPECT S3 2.4m", at most one per
   :data:`STATE_TEXT_MIN_INTERVAL_S`, the newest state wins) and on failsafes while Inspect is
-  enabled; NAMED_VALUE_FLOAT pole range/bearing/state at ``mavlink.named_value_rate_hz``;
-  OBSTACLE_DISTANCE at :data:`OBSTACLE_DISTANCE_RATE_HZ` when ``mavlink.obstacle_distance``.
+  enabled; NAMED_VALUE_FLOAT pole range/bearing/state at ``mavlink.named_value_rate_hz`` (and,
+  once the detector reports columns, ``obst_rng``: the nearest column that is not the pole);
+  STATUSTEXT "OBST column 2.1m" once per newly confirmed column beside the pole and "POLE now
+  3.2m" when another column becomes the pole (Inspect only); OBSTACLE_DISTANCE at
+  :data:`OBSTACLE_DISTANCE_RATE_HZ` when ``mavlink.obstacle_distance``, and at once on each
+  detection that carries obstacle sectors (so at the camera rate, never below 10 Hz).
 - **Housekeeping**: our HEARTBEAT at 1 Hz; the streams of ``mavlink.streams`` asked for at start
   and again while one does not arrive.
 - **Log records** (docs/log-format.md): ``detection``, the step's events, then its ``tick``.
@@ -68,7 +72,7 @@ from companiond.controller.events import (
     RcOrigin,
     Tick,
 )
-from companiond.controller.obstacle import obstacle_distance
+from companiond.controller.obstacle import OBSTACLE_BINS, obstacle_distance
 from companiond.controller.outputs import (
     CompanionHeartbeat,
     LogRecord,
@@ -84,11 +88,13 @@ from companiond.controller.outputs import (
 from companiond.core.flight import CoreInputs, CoreOutput, PoleEstimate, initial_core_state, step
 from companiond.core.geometry import heading_to_ned_xy
 from companiond.core.rc import RcResult, map_rc
+from companiond.core.tracker import ColumnEstimate
 from companiond.core.types import Command, InspectState, PoleObservation, VehicleState
 
 ATTITUDE_STALE_S = 0.5
 STATE_TEXT_MIN_INTERVAL_S = 0.5
 OBSTACLE_DISTANCE_RATE_HZ = 10.0  # ArduPilot drops proximity data 0.5 s after the last message
+SECTORS_MAX_AGE_S = 0.5  # obstacle sectors older than this are not sent (ArduPilot's own timeout)
 HEARTBEAT_PERIOD_S = 1.0
 STREAM_CHECK_PERIOD_S = 2.0  # ask again for a stream not seen for this long
 SETPOINT_CHANGE_M_S = 0.05  # a velocity change at least this big is sent at once
@@ -187,6 +193,11 @@ class Controller:
         self._pending_frame_t: float | None = None
         self._last_obs: PoleObservation | None = None
         self._perception_ms: float | None = None
+        self._sectors: tuple[float, tuple[float, ...]] | None = None  # (capture time, 72 values)
+        self._sectors_new = False  # a detection brought sectors not yet sent
+        self._columns_seen = False  # the detector reports columns: obst_rng is streamed
+        self._announced: set[int] = set()  # columns told to the GCS
+        self._pole_id: int | None = None
         # the core and what was last reported
         self._core = initial_core_state()
         self._state = InspectState.MANUAL
@@ -363,6 +374,9 @@ class Controller:
         self._pending_frame_t = d.frame_time_s
         self._last_obs = obs
         self._perception_ms = latency_ms
+        if obs.sectors_m is not None and len(obs.sectors_m) == OBSTACLE_BINS:
+            self._sectors = (d.frame_time_s, tuple(float(x) for x in obs.sectors_m))
+            self._sectors_new = True
         self._fresh = True
         return LogRecord(
             "detection",
@@ -399,6 +413,7 @@ class Controller:
         mode = "manual" if core.state is InspectState.MANUAL else "inspect"
         outs: list[Output] = []
         self._report_changes(t, fs, gate, core, mode, outs)
+        self._column_texts(core, mode, outs)
         setpoint, cmd_ned = self._setpoint(t, gate, core.state, command, fresh)
         if setpoint is not None:
             outs.append(setpoint)
@@ -472,6 +487,10 @@ class Controller:
                 vehicle=self.vehicle(t),
                 observation=obs,
                 sensing=sensing,
+                pole_radius_range_m=(
+                    self.cfg.perception.detector.min_radius_m,
+                    self.cfg.perception.detector.max_radius_m,
+                ),
             ),
         )
         return out
@@ -551,6 +570,26 @@ class Controller:
                     outs.append(_text("warning", FAILSAFE_TEXT[kind].format(detail=detail)))
         self._failsafes = fs
 
+    def _column_texts(self, core: CoreOutput, mode: str, outs: list[Output]) -> None:
+        """STATUSTEXT naming the columns in Inspect: each newly confirmed column that is not the
+        pole once ("OBST column 2.1m", one per step), and another column becoming the pole."""
+        pole = next((c for c in core.columns if c.is_pole), None)
+        ids = {c.id for c in core.columns}
+        self._announced &= ids
+        if mode != "inspect":
+            self._pole_id = None if pole is None else pole.id
+            return
+        if pole is not None and self._pole_id is not None and pole.id != self._pole_id:
+            outs.append(_text("notice", f"POLE now {pole.range_m:.1f}m"))
+        self._pole_id = None if pole is None else pole.id
+        for c in core.columns:
+            if not c.is_pole and c.id not in self._announced:
+                self._announced.add(c.id)
+                outs.append(_text("info", f"OBST column {c.range_m:.1f}m"))
+                break
+        if pole is not None:
+            self._announced.add(pole.id)  # a pole that becomes a column later is not new
+
     def _setpoint(
         self,
         t: float,
@@ -623,12 +662,28 @@ class Controller:
                 NamedValue("pole_brg", 0.0 if pole is None else math.degrees(pole.bearing_rad))
             )
             outs.append(NamedValue("insp_st", float(int(core.state))))
-        if self._od_period_s is not None and (self._next_od is None or t >= self._next_od):
-            self._next_od = _advance(self._next_od, t, self._od_period_s)
-            outs.append(self._obstacles(t, pole))
+            self._columns_seen = self._columns_seen or bool(core.columns)
+            if self._columns_seen:
+                outs.append(NamedValue("obst_rng", _nearest_column_m(core.columns)))
+        if self._od_period_s is not None and (
+            self._next_od is None or t >= self._next_od or self._sectors_new
+        ):
+            if self._sectors_new:
+                self._next_od = t + self._od_period_s  # sent with the detection: restart
+            else:
+                self._next_od = _advance(self._next_od, t, self._od_period_s)
+            self._sectors_new = False
+            outs.append(self._obstacles(t, core))
 
-    def _obstacles(self, t: float, pole: PoleEstimate | None) -> ObstacleDistance:
-        return obstacle_distance(self.cfg.perception, any(self.cameras_ok(t)), pole)
+    def _obstacles(self, t: float, core: CoreOutput) -> ObstacleDistance:
+        """OBSTACLE_DISTANCE from the newest obstacle sectors (while younger than
+        :data:`SECTORS_MAX_AGE_S` and a camera delivers frames) and the tracked columns."""
+        sensing = any(self.cameras_ok(t))
+        sectors = None
+        if self._sectors is not None and sensing and t - self._sectors[0] <= SECTORS_MAX_AGE_S:
+            sectors = self._sectors[1]
+        others = tuple(c for c in core.columns if not c.is_pole)
+        return obstacle_distance(self.cfg.perception, sensing, core.pole, others, sectors)
 
     def _housekeeping(self, t: float, outs: list[Output]) -> None:
         """Our HEARTBEAT at 1 Hz; the telemetry streams asked for at start and while missing."""
@@ -682,6 +737,8 @@ class Controller:
             "failsafes": sorted(fs),
             "perception_ms": None if self._perception_ms is None else round(self._perception_ms, 3),
             "rc_age_s": None if self._rc_t is None else round(t - self._rc_t, 4),
+            "columns": [_column_record(c) for c in core.columns],
+            "constraints": list(core.constraints),
         }
         if self.dry_run:
             rec["dry_run"] = True
@@ -715,6 +772,23 @@ def _num(x: float) -> float | None:
 
 def _vec4(v: Any) -> list[float]:
     return [round(v.vx_m_s, 4), round(v.vy_m_s, 4), round(v.vz_m_s, 4), round(v.yaw_rate_rad_s, 5)]
+
+
+def _column_record(c: ColumnEstimate) -> dict[str, Any]:
+    """One tracked column in the tick record (docs/log-format.md)."""
+    return {
+        "id": c.id,
+        "range_m": _num(round(c.range_m, 3)),
+        "bearing_rad": _num(c.bearing_rad),
+        "radius_m": _num(round(c.radius_m, 3)),
+        "role": "pole" if c.is_pole else "column",
+    }
+
+
+def _nearest_column_m(columns: tuple[ColumnEstimate, ...]) -> float:
+    """Range to the nearest column that is not the pole (-1: none, as pole_rng)."""
+    ranges = [c.range_m for c in columns if not c.is_pole and math.isfinite(c.range_m)]
+    return float(min(ranges)) if ranges else -1.0
 
 
 def _matters(a: tuple[float, float, float, float], b: tuple[float, ...] | None) -> bool:
