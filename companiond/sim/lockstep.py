@@ -44,11 +44,6 @@ TRUTH_RATE_HZ = 100.0
 SIM_LOG_RATE_HZ = TRUTH_RATE_HZ  # every truth sample: the summary is what the log recomputes
 
 DetectFn = Callable[[Sequence[DepthFrame | None], float, float, float], PoleObservation]
-# A detector that also sees the vehicle's true pose at capture (the scenario's ``sensor.detector``
-# ``truth`` or ``hybrid``): frames, roll, pitch, capture time, true pose.
-TruthDetectFn = Callable[
-    [Sequence[DepthFrame | None], float, float, float, VehicleState], PoleObservation
-]
 
 
 @dataclass
@@ -135,36 +130,6 @@ def sensor_noise(scn: Scenario) -> Any:
     )
 
 
-def truth_detect_fn(scn: Scenario, cfg: Config, detect: DetectFn | None) -> TruthDetectFn:
-    """The scenario's ``sensor.detector`` ``truth`` or ``hybrid`` as a detector of the true pose.
-
-    ``truth``: :class:`~companiond.sim.truth_detector.TruthDetector` (frames without any valid
-    depth, a blanked dropout, are a miss, as they are for the flight detector). ``hybrid``:
-    ``detect`` (the flight detector) for the pole; when it and the truth both see the pole, the
-    truth's crossarm and pole top are added to its result.
-    """
-    from dataclasses import replace
-
-    from companiond.sim.truth_detector import TruthDetector
-
-    truth = TruthDetector(scn.scene, cfg.perception)
-    mode = scn.sensor.detector
-
-    def run(
-        frames: Sequence[DepthFrame | None], r: float, p: float, t: float, pose: VehicleState
-    ) -> PoleObservation:
-        live = [f if f is not None and bool(f.depth.any()) else None for f in frames]
-        ideal = truth.at(pose).detect(live, r, p, time_s=t)
-        if mode == "truth" or detect is None:
-            return ideal
-        obs = detect(frames, r, p, t)
-        if not (obs.detected and ideal.detected):
-            return obs
-        return replace(obs, crossarm=ideal.crossarm, top_above_vehicle_m=ideal.top_above_vehicle_m)
-
-    return run
-
-
 def fly(
     scn: Scenario,
     cfg: Config,
@@ -172,28 +137,34 @@ def fly(
     record: bool = True,
     detect: DetectFn | None = None,
     ap_params: AutopilotParams | None = None,
+    truth_detect: bool | None = None,
 ) -> tuple[dict[str, Any], FlightLog]:
     """Fly one scenario in lockstep with the daemon config ``cfg`` (already the scenario's, see
     :meth:`Scenario.config`); return the summary and the logs (``record`` False keeps only what
-    the summary needs). ``detect`` replaces the flight detector; without it the scenario's
-    ``sensor.detector`` chooses (:func:`truth_detect_fn`)."""
+    the summary needs).
+
+    ``truth_detect`` (None: ``service.camera_source.truth_detector`` of ``cfg``): perception is
+    :class:`~companiond.sim.truth_detector.TruthDetector` at the true pose of each capture
+    instead of the detector on rendered frames (nothing is rendered; a capture in a dropout
+    burst is seen as no frames); ``detect`` is then ignored."""
     from companiond.sim.render import DepthRenderer, render_rig
 
-    truth_detect: TruthDetectFn | None = None
-    if detect is None and scn.sensor.detector != "real":
-        flight_detect = None
-        if scn.sensor.detector == "hybrid":
-            from companiond.core.perception.detector import Detector
+    if truth_detect is None:
+        truth_detect = cfg.service.camera_source.truth_detector
 
-            hdet = Detector(cfg.perception)
+    truth_pose: dict[float, VehicleState | None] = {}  # capture time -> true pose (truth_detect)
+    if truth_detect:
+        from companiond.sim.truth_detector import TruthDetector
 
-            def flight_detect(
-                frames: Sequence[DepthFrame | None], r: float, p: float, t: float
-            ) -> PoleObservation:
-                return hdet.detect(frames, r, p, time_s=t)
+        truth = TruthDetector(scn.scene, cfg.perception)
 
-        truth_detect = truth_detect_fn(scn, cfg, flight_detect)
-    if detect is None:
+        def detect(frames: Sequence[DepthFrame | None], r: float, p: float, t: float) -> Any:
+            pose = truth_pose.pop(t, None)
+            if pose is None:
+                return truth.detect([None] * len(frames), r, p, time_s=t)
+            return truth.at(pose).detect(frames, r, p, time_s=t)
+
+    elif detect is None:
         from companiond.core.perception.detector import Detector
 
         det = Detector(cfg.perception)
@@ -225,7 +196,7 @@ def fly(
     link_delay = scn.link_delay_s
     to_daemon: deque[tuple[float, Any]] = deque()
     to_ap: deque[tuple[float, Any]] = deque()
-    frames_due: deque[tuple[float, float, list[DepthFrame], VehicleState]] = deque()
+    frames_due: deque[tuple[float, float, list[DepthFrame]]] = deque()
     cam_period = 1.0 / scn.sensor.rate_hz
     latency = scn.sensor.latency_s
     next_cap = 0.0
@@ -240,7 +211,7 @@ def fly(
     sim_r: list[float] = []
     sim_state: list[int] = []
     sim_pos: list[tuple[float, float, float]] = []
-    tick_tz: list[str | None] = []
+    tick_tz: list[str | None] = []  # each tick's T-zone case
     tick_t: list[float] = []
     tick_s: list[int] = []
     det_t: list[float] = []
@@ -329,6 +300,18 @@ def fly(
                     continue
                 empty = [np.zeros((c.height, c.width), np.uint16) for c in cfg.perception.cameras]
                 frames = [DepthFrame(i, tc, d, frame_no) for i, d in enumerate(empty)]
+                if truth_detect:
+                    truth_pose[tc] = None  # blank frames: the ideal detector sees nothing either
+            elif truth_detect:
+                s = vehicle.truth
+                truth_pose[tc] = VehicleState(
+                    tc, s.pos[0], s.pos[1], s.pos[2], s.vel[0], s.vel[1], s.vel[2],
+                    s.roll_rad, s.pitch_rad, s.yaw_rad,
+                )  # fmt: skip
+                frames = [
+                    DepthFrame(i, tc, np.zeros((1, 1), np.uint16), frame_no)
+                    for i in range(len(cfg.perception.cameras))
+                ]
             else:
                 s = vehicle.truth
                 frames = render_rig(
@@ -347,20 +330,17 @@ def fly(
                     frame_no,
                 )
             frame_no += 1
-            frames_due.append((tc + latency, tc, frames, vehicle.state()))
+            frames_due.append((tc + latency, tc, frames))
         # frames arriving at the detector
         while frames_due and frames_due[0][0] <= t + 1e-9:
-            _, tc, frames, pose_tc = frames_due.popleft()
+            _, tc, frames = frames_due.popleft()
             for f in frames:
                 route(t, link.event(CameraFrame(t, f.camera, tc)))
             ok = ctl.cameras_ok(t)
             use = [f if ok[f.camera] else None for f in frames]
             pose = ctl.vehicle(t)
             roll, pitch = (0.0, 0.0) if pose is None else (pose.roll_rad, pose.pitch_rad)
-            if truth_detect is not None:
-                obs = truth_detect(use, roll, pitch, tc, pose_tc)
-            else:
-                obs = detect(use, roll, pitch, tc)
+            obs = detect(use, roll, pitch, tc)
             route(t, link.event(Detection(t, obs, tc)))
             det_t.append(tc)
             det_hit.append(bool(obs.detected))

@@ -29,7 +29,6 @@ from companiond.sim.scene import Scene
 
 STATE_KEYS = {int(s): s.short for s in InspectState}
 CONTACT_KINDS = ("pole", "crossarm", "wire")  # always reported, with any other kind touched
-TZONE_CASES = ("crossarm", "operator", "operator_above", "swept", "swept_above")
 
 
 def object_kind(name: str) -> str:

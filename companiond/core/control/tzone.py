@@ -17,11 +17,13 @@ d_z: a "T" in vertical section. Here (docs/control.md, "T-zone"):
 crossarm sightings (height of the bar's axis, its azimuth) are confirmed by
 ``confirm_sightings`` agreeing sightings within ``confirm_window_s``; the orientation counts as
 known once wires were seen along it (or twice as many sightings agree). A pole top seen gives the
-height alone. Until the orientation is known the operator's ``wire_azimuth_deg`` places the box;
-without it the box swept over every orientation is protected, a disc of radius d_z and height
-h_z at the crossarm's height; when the height is unknown too, that disc (or, with the operator's
-orientation, the box) reaches up without end from the highest point at which the pole was seen.
-:func:`placement` says which case applies (:data:`CASES`).
+height alone, as does the operator's ``crossarm_height_m``. Until the orientation is known the
+operator's ``wire_azimuth_deg`` places the box; without it the box swept over every orientation
+is protected, a disc of radius d_z and height h_z at the crossarm's height. While no height is
+known (no crossarm, no pole top seen, none configured) nothing is placed: the detector does not
+report how high up it saw a pole whose top is out of view, and the vehicle's own height as the
+floor of an endless volume would hold it d_z from every bare pole. :func:`placement` says which
+case applies (:data:`CASES`).
 
 **Bounds** (:func:`tzone_constraints`): outside a volume, one constraint toward its nearest point
 in 3D (the barrier's delay- and braking-aware bound on the distance less the standoff margin and
@@ -52,16 +54,13 @@ SMOOTHING = 0.3
 # Below this distance to a volume's surface the vehicle counts as inside it.
 INSIDE_EPS_M = 1e-9
 
-CASES = ("crossarm", "operator", "operator_above", "swept", "swept_above")
+CASES = ("crossarm", "operator", "swept")
 """Where the T-zone's box came from this step:
 
 - ``crossarm``: perception confirmed the crossarm's height and orientation: the box there;
 - ``operator``: height known (crossarm or pole top seen, else ``crossarm_height_m``),
   orientation from ``wire_azimuth_deg``;
-- ``operator_above``: the operator's orientation, height unknown: the box from the highest point
-  the pole was seen at upward;
 - ``swept``: height known, orientation unknown: the disc of radius d_z, height h_z, there;
-- ``swept_above``: nothing known above the pole: that disc from the highest point seen upward.
 """
 
 
@@ -83,8 +82,7 @@ class CrossarmMemory:
 
     ``anchor_ne_m`` is the pole it belongs to; ``down_m``/``azimuth_rad`` the confirmed crossarm
     (None: not confirmed); ``oriented`` whether its orientation counts as known; ``top_down_m``
-    the pole top seen; ``seen_down_m`` the highest vehicle position (smallest NED down) at which
-    the pole was freshly detected.
+    the pole top seen.
     """
 
     anchor_ne_m: tuple[float, float] | None = None
@@ -95,7 +93,6 @@ class CrossarmMemory:
     wires: bool = False
     half_length_m: float = 0.0
     top_down_m: float | None = None
-    seen_down_m: float | None = None
     pending: tuple[CrossarmSighting, ...] = ()
 
 
@@ -106,8 +103,7 @@ NO_CROSSARM = CrossarmMemory()  # nothing known
 class TZonePlacement:
     """The T-zone's box this step, in the local NED frame (for the constraints, logs, review).
 
-    ``case`` one of :data:`CASES`; ``down_m`` the box's centre height (the crossarm's axis) or,
-    for the ``*_above`` cases, the floor of the volume (it reaches up without end);
+    ``case`` one of :data:`CASES`; ``down_m`` the box's centre height (the crossarm's axis);
     ``azimuth_rad`` the crossarm's axis (the wires run across it), None for the swept disc;
     ``half_width_m`` d_z (widened to the arm seen, plus the pole's uncertainty),
     ``half_height_m`` h_z / 2 (plus the uncertainty); ``arm_half_thickness_m`` the crossarm
@@ -120,12 +116,7 @@ class TZonePlacement:
     half_width_m: float
     half_height_m: float
     arm_half_thickness_m: float
-    height_from: str = "crossarm"  # crossarm | top | operator | above
-
-    @property
-    def above(self) -> bool:
-        """The height is unknown: the volume reaches up from ``down_m`` without end."""
-        return self.case.endswith("_above")
+    height_from: str = "crossarm"  # crossarm | top | operator
 
 
 def tzone_active(cfg: ControlConfig) -> bool:
@@ -237,8 +228,8 @@ def update_crossarm_memory(
 
     No pole known: forgotten. A pole anchored farther than :data:`ASSOCIATE_RADIUS_M` (plus its
     uncertainty) from the one the memory belongs to is another pole: forgotten and started
-    again. ``fresh_sighting`` (the observation updated the pole this step, with a pose): the
-    vehicle's height raises the highest point seen, a pole top seen sets the top, and a
+    again. ``fresh_sighting`` (the observation updated the pole this step, with a pose): a pole
+    top seen sets the top, and a
     crossarm seen goes through the confirmation. Without a finite pose nothing is learnt.
     """
     if not pole_known:
@@ -261,7 +252,6 @@ def update_crossarm_memory(
         or not _finite(v.down_m, v.yaw_rad, v.north_m, v.east_m)
     ):
         return mem
-    seen = v.down_m if mem.seen_down_m is None else min(mem.seen_down_m, v.down_m)
     top = mem.top_down_m
     t_above = observation.top_above_vehicle_m
     if t_above is None and observation.columns:
@@ -269,7 +259,7 @@ def update_crossarm_memory(
     if t_above is not None and math.isfinite(t_above):
         new_top = v.down_m - t_above
         top = new_top if top is None else top + SMOOTHING * (new_top - top)
-    mem = replace(mem, top_down_m=top, seen_down_m=seen)
+    mem = replace(mem, top_down_m=top)
     s = _sighting(cfg, observation, v, time_s)
     return mem if s is None else _with_sighting(cfg, mem, s)
 
@@ -299,11 +289,7 @@ def placement(
         return TZonePlacement(source, mem.top_down_m, az, half_w, half_h, arm, "top")
     if tz.crossarm_height_m is not None:
         return TZonePlacement(source, -tz.crossarm_height_m, az, half_w, half_h, arm, "operator")
-    if mem.seen_down_m is None:
-        return None
-    floor = mem.seen_down_m + unc  # NED down: the uncertain floor is taken lower
-    case = "operator_above" if source == "operator" else "swept_above"
-    return TZonePlacement(case, floor, az, half_w, half_h, arm, "above")
+    return None  # no height known: nothing placed (module docstring)
 
 
 def _unit(x: float, y: float, z: float) -> tuple[float, float, float] | None:
@@ -366,12 +352,8 @@ def tzone_constraints(
     qx, qy = -pole_range_m * math.cos(pole_bearing_rad), -pole_range_m * math.sin(pole_bearing_rad)
     w_half = place.half_width_m
     # vertical extent of the volume, NED down: [top, bottom]
-    if place.above:
-        top, bottom = -math.inf, place.down_m
-        exit_down = True
-    else:
-        top, bottom = place.down_m - place.half_height_m, place.down_m + place.half_height_m
-        exit_down = v.down_m >= place.down_m
+    top, bottom = place.down_m - place.half_height_m, place.down_m + place.half_height_m
+    exit_down = v.down_m >= place.down_m
     if v.down_m < top:
         dz = top - v.down_m
     elif v.down_m > bottom:
@@ -407,15 +389,14 @@ def tzone_constraints(
         out += _holds(name, ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))
         return tuple(out)
     out += _holds(name, ((c[0], c[1], 0.0),))
-    if not place.above:
-        # the crossarm: within r_z of its vertical plane, measured along the wires
-        wire = (-c[1], c[0])
-        s = qx * wire[0] + qy * wire[1]
-        reach = place.arm_half_thickness_m
-        if abs(s) > reach:
-            sign = -1.0 if s > 0.0 else 1.0
-            n_arm = (sign * wire[0], sign * wire[1], 0.0)
-            out.append(_toward(cfg, "crossarm", n_arm, abs(s) - reach, v_meas))
-        else:
-            out += _holds("crossarm", ((wire[0], wire[1], 0.0),))
+    # the crossarm: within r_z of its vertical plane, measured along the wires
+    wire = (-c[1], c[0])
+    s = qx * wire[0] + qy * wire[1]
+    reach = place.arm_half_thickness_m
+    if abs(s) > reach:
+        sign = -1.0 if s > 0.0 else 1.0
+        n_arm = (sign * wire[0], sign * wire[1], 0.0)
+        out.append(_toward(cfg, "crossarm", n_arm, abs(s) - reach, v_meas))
+    else:
+        out += _holds("crossarm", ((wire[0], wire[1], 0.0),))
     return tuple(out)

@@ -151,21 +151,6 @@ def test_swept_disc_is_radial_and_holds_all_horizontal_inside() -> None:
     assert out[2] > 0.0
 
 
-def test_above_cases_reach_up_without_end() -> None:
-    """Height unknown: the volume reaches up from the floor; under it within d_z a climb is
-    bounded by the distance to the floor, far above it the vehicle is inside (pushed down)."""
-    floor = -5.0
-    p = TZonePlacement("swept_above", floor, None, D, H, 2.0, "above")
-    under = veh(n=-1.5, e=0.0, d=floor + 1.0)
-    cs = cons(p, under)
-    assert cs[0].direction == pytest.approx((0.0, 0.0, -1.0))
-    out, _ = enforce(CFG, (0.0, 0.0, -1.0), cs)
-    assert out[2] == pytest.approx(-v_max_m_s(CFG, 0.8))
-    high = veh(n=-1.5, e=0.0, d=floor - 20.0)
-    out, _ = enforce(CFG, (0.0, 0.0, -1.0), cons(p, high))
-    assert out[2] > 0.0
-
-
 def test_measured_approach_and_counter() -> None:
     """A measured descent toward the box shortens the distance by what it covers over the delay
     and, faster than it can stop from, is commanded against (up) even with centred sticks."""
@@ -216,11 +201,11 @@ def remember(
 
 def test_confirmed_after_agreeing_sightings_with_wires() -> None:
     """Three agreeing sightings with wires: the crossarm is placed and oriented (the box); two
-    are not enough (the conservative volume above the highest point seen)."""
+    are not enough (no height known yet: nothing placed)."""
     v = veh(n=-3.0, d=ARM_DOWN + 1.5)
     two = remember([arm_obs(0.03 * i, v, 30.0) for i in range(2)], v)
     p2 = placement(CFG, two)
-    assert p2 is not None and p2.case == "swept_above" and p2.down_m == v.down_m
+    assert p2 is None
     three = remember([arm_obs(0.03 * i, v, 30.0) for i in range(3)], v)
     p3 = placement(CFG, three)
     assert p3 is not None and p3.case == "crossarm" and p3.height_from == "crossarm"
@@ -293,7 +278,7 @@ def test_operator_orientation_and_height_until_perception_knows() -> None:
     assert p.down_m == -5.5 and p.azimuth_rad == pytest.approx(0.0)  # wires east: arm north
     no_height = placement(cfg.model_copy(update={"tzone": tz.model_copy(
         update={"crossarm_height_m": None})}), seen)  # fmt: skip
-    assert no_height is not None and no_height.case == "operator_above"
+    assert no_height is None  # no height known: nothing placed
     confirmed = remember([arm_obs(0.03 * i, v, 40.0) for i in range(3)], v, cfg)
     p = placement(cfg, confirmed)
     assert p is not None and p.case == "crossarm" and p.azimuth_rad == pytest.approx(
@@ -324,9 +309,9 @@ placements = st.builds(
         D,
         H,
         2.0,
-        "above" if case.endswith("_above") else "crossarm",
+        "crossarm",
     ),
-    st.sampled_from(["crossarm", "operator_above", "swept", "swept_above"]),
+    st.sampled_from(["crossarm", "operator", "swept"]),
     st.floats(0.0, math.pi, exclude_max=True),
     st.floats(-8.0, -4.0),
 )
@@ -344,8 +329,8 @@ requests = st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-1, 1))
 def _nearest(p: TZonePlacement, v: VehicleState) -> tuple[tuple[float, float, float], float]:
     """Independent geometry: the NED unit vector from the vehicle to the volume's nearest point
     and the distance (0 inside)."""
-    top = -math.inf if p.above else p.down_m - p.half_height_m
-    bottom = p.down_m if p.above else p.down_m + p.half_height_m
+    top = p.down_m - p.half_height_m
+    bottom = p.down_m + p.half_height_m
     dz = min(max(v.down_m, top), bottom) - v.down_m
     if p.azimuth_rad is None:
         rho = math.hypot(v.north_m, v.east_m)
@@ -413,7 +398,7 @@ def test_motion_parallel_to_the_wires_passes(
 
 @settings(max_examples=300, deadline=None)
 @given(
-    placements.filter(lambda p: not p.above),
+    placements,
     st.floats(-2.0, 2.0),
     st.floats(0.0, 3.0),
     st.sampled_from([-1.0, 1.0]),
@@ -435,6 +420,8 @@ def test_vertical_requests_are_bounded_near_the_box(
         return
     if margin > 0.0:
         assert toward <= v_max_m_s(CFG, margin) + TOL
+    elif margin > -1e-9:
+        assert toward <= TOL  # on the margin (to rounding): no motion toward the box
     else:
         assert toward <= -CFG.pushout_min_m_s + TOL
     if -side * vz <= 0.0 and margin > 0.0:  # a request away from the box passes
