@@ -281,8 +281,10 @@ def test_operator_orientation_and_height_until_perception_knows() -> None:
     assert no_height is None  # no height known: nothing placed
     confirmed = remember([arm_obs(0.03 * i, v, 40.0) for i in range(3)], v, cfg)
     p = placement(cfg, confirmed)
-    assert p is not None and p.case == "crossarm" and p.azimuth_rad == pytest.approx(
-        math.radians(40.0)
+    assert (
+        p is not None
+        and p.case == "crossarm"
+        and p.azimuth_rad == pytest.approx(math.radians(40.0))
     )
 
 
@@ -386,7 +388,7 @@ def test_motion_parallel_to_the_wires_passes(
 ) -> None:
     """Outside the box and clear of its margin (not already moving toward it), a request along
     the wires (any speed, either way) passes exactly: the box runs along them without end."""
-    n, dist = _nearest(p, v)
+    _n, dist = _nearest(p, v)
     if dist <= CFG.standoff_margin_m + 1e-6:
         return
     assert p.azimuth_rad is not None
