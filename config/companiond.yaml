@@ -60,6 +60,25 @@ control:
     drift_m_s: 0.02              # odometry drift: position uncertainty growth per second unseen; the law
                                  # treats the pole as r_z + uncertainty, m/s [0, 1]
     max_uncertainty_m: 1.0       # forget the pole beyond this uncertainty, m [0, 10]
+  obstacles:                     # barrier only: every confirmed column beside the pole (a trunk, a mast)
+    enabled: true                # false = only the pole is protected (as the paper), bool
+    column_radius_m: 1.0         # protected beyond such a column's surface (its fitted radius and
+                                 # position uncertainty added; stops standoff_margin_m farther), m [0, 20]
+    max_columns: 8               # columns tracked at most, the pole first, then the nearest [1, 64]
+    forget_range_m: 15.0         # a column (not the pole) farther than this is forgotten, m (0, 200]
+  tzone:                         # barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md)
+    enabled: true                # false = the pole's cylinder alone (as the paper), bool
+    box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]
+    box_half_width_m: 2.2        # d_z: its reach either side of the pole across the wires (along the
+                                 # crossarm; widened to the longest arm seen), m (0, 50]
+    wire_azimuth_deg: null       # the wires' direction this flight, earth frame from north toward east,
+                                 # deg [0, 360) or null (unknown: the swept disc until perception orients it)
+    crossarm_height_m: null      # the crossarm's axis height above home this flight, m [-100, 200] or null
+    confirm_sightings: 3         # agreeing crossarm sightings before it is placed [1, 20]
+    confirm_window_s: 1.0        # ... all within this long, s (0, 10]
+    agree_height_m: 0.3          # sightings agree in height within this, m (0, 5]
+    agree_azimuth_deg: 10.0      # ... and in the arm's azimuth within this, deg (0, 90]
+    min_confidence: 0.5          # crossarm sightings below this confidence are ignored [0, 1]
 
 rc:                              # the secondary (pilot's inspect) transmitter
   source: mavlink                # where its channels come from: mavlink (the autopilot's RC_CHANNELS) |
@@ -212,6 +231,8 @@ service:
                                  # this resolution: 6, 15, 30, 60 or 90)
     latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
     seed: 0                      # noise seed of synthetic/scene sources
+    truth_detector: false        # scene only: the simulator's ideal detector (the scene's geometry at
+                                 # each frame's pose) instead of the flight detector, bool
     realsense:                   # the RealSense cameras (kind: realsense; docs/hardware.md)
       visual_preset: default     # default | high_accuracy | high_density | medium_density | hand |
                                  # custom (custom: leave the camera's own settings alone)

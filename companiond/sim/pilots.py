@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from companiond.config.control import ChannelConfig, RcConfig
@@ -97,16 +97,33 @@ class RcEncoder:
 
 @dataclass(frozen=True, slots=True)
 class Segment:
-    """Hold these sticks for ``duration_s`` (a scripted pilot is a list of segments)."""
+    """Hold these sticks for ``duration_s`` (a scripted pilot is a list of segments).
+
+    ``earth_ne`` (north, east) is a horizontal deflection in the earth frame, turned into forward
+    and right by the vehicle's yaw at each call and added to ``sticks`` (a pilot flying a fixed
+    direction, e.g. along the wires, while yaw assist turns the nose)."""
 
     duration_s: float
     sticks: PilotInput
+    earth_ne: tuple[float, float] = (0.0, 0.0)
 
 
 def parse_segments(items: Sequence[Mapping[str, Any]], where: str) -> tuple[Segment, ...]:
-    """Segments from YAML: ``{duration_s, forward, right, up, yaw, inspect, radio_lost}``."""
+    """Segments from YAML: ``{duration_s, forward, right, up, yaw, north, east, inspect,
+    radio_lost}`` (``north``/``east``: :attr:`Segment.earth_ne`)."""
     out = []
-    allowed = {"duration_s", "forward", "right", "up", "yaw", "inspect", "radio_lost", "note"}
+    allowed = {
+        "duration_s",
+        "forward",
+        "right",
+        "up",
+        "yaw",
+        "north",
+        "east",
+        "inspect",
+        "radio_lost",
+        "note",
+    }
     for i, it in enumerate(items):
         if not isinstance(it, Mapping):
             raise ValueError(f"{where}[{i}]: a segment is a mapping")
@@ -117,7 +134,7 @@ def parse_segments(items: Sequence[Mapping[str, Any]], where: str) -> tuple[Segm
         if not isinstance(d, int | float) or not d > 0:
             raise ValueError(f"{where}[{i}].duration_s: a number > 0 is required, got {d!r}")
         vals = {}
-        for k in ("forward", "right", "up", "yaw"):
+        for k in ("forward", "right", "up", "yaw", "north", "east"):
             v = it.get(k, 0.0)
             if not isinstance(v, int | float) or not -1.0 <= v <= 1.0:
                 raise ValueError(f"{where}[{i}].{k}: a number in [-1, 1] is required, got {v!r}")
@@ -126,7 +143,9 @@ def parse_segments(items: Sequence[Mapping[str, Any]], where: str) -> tuple[Segm
         lost = it.get("radio_lost", False)
         if not isinstance(insp, bool) or not isinstance(lost, bool):
             raise ValueError(f"{where}[{i}]: inspect and radio_lost are booleans")
-        out.append(Segment(float(d), PilotInput(**vals, inspect=insp, radio_lost=lost)))
+        earth = (vals.pop("north"), vals.pop("east"))
+        sticks = PilotInput(**vals, inspect=insp, radio_lost=lost)
+        out.append(Segment(float(d), sticks, earth))
     if not out:
         raise ValueError(f"{where}: at least one segment is required")
     return tuple(out)
@@ -153,7 +172,12 @@ class ScriptedPilot:
     def __call__(self, t: float, v: VehicleState) -> PilotInput:
         for end, s in zip(self._ends, self.segments, strict=True):
             if t < end:
-                return s.sticks
+                if s.earth_ne == (0.0, 0.0) or not math.isfinite(v.yaw_rad):
+                    return s.sticks
+                fx, fy = ned_to_heading_xy(s.earth_ne[0], s.earth_ne[1], v.yaw_rad)
+                return replace(
+                    s.sticks, forward=_clip(s.sticks.forward + fx), right=_clip(s.sticks.right + fy)
+                )
         last = self.segments[-1].sticks
         return PilotInput(inspect=last.inspect, radio_lost=last.radio_lost)
 
