@@ -69,8 +69,10 @@ control:
   tzone:                         # barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md)
     enabled: true                # false = the pole's cylinder alone (as the paper), bool
     box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]
-    box_half_width_m: 2.2        # d_z: its reach either side of the pole across the wires (along the
-                                 # crossarm; widened to the longest arm seen), m (0, 50]
+    box_half_width_m: 4.5        # d_z: its reach either side of the pole across the wires (along the
+                                 # crossarm; widened to the longest arm seen), m (0, 50]; 4.5 >= the
+                                 # 4.45 `companiond coverage` derives for this rig (r_c 1.5 + r_z 2.75
+                                 # + r_p 0.2); check-config warns below it
     wire_azimuth_deg: null       # the wires' direction this flight, earth frame from north toward east,
                                  # deg [0, 360) or null (unknown: the swept disc until perception orients it)
     crossarm_height_m: null      # the crossarm's axis height above home this flight, m [-100, 200] or null

@@ -73,11 +73,15 @@ class WireBox:
         return -math.hypot(max(da, 0.0), max(dz, 0.0))
 
 
-def tzone_figures(t_s: Sequence[float], depth_m: Sequence[float]) -> dict[str, Any]:
+def tzone_figures(
+    t_s: Sequence[float], depth_m: Sequence[float], manual: Sequence[bool] | None = None
+) -> dict[str, Any]:
     """T-zone breaches from the true depth inside the wire box per sample.
 
-    A breach is a run of samples inside (depth > 0); one already under way at the first sample
-    (the flight started inside) is reported as ``start_inside_m`` (its deepest) and not counted.
+    A breach is a run of samples inside (depth > 0) entered under Inspect; one already under way
+    at the first sample (the flight started inside) or entered in Manual (``manual`` per sample:
+    the pilot flew it in by hand) is reported as ``start_inside_m`` (the deepest such) and
+    ``start_inside_s`` (the longest) and not counted.
     ``min_distance_m`` is the closest the vehicle's centre came to the box from outside (0 when
     it was inside).
     """
@@ -105,9 +109,9 @@ def tzone_figures(t_s: Sequence[float], depth_m: Sequence[float]) -> dict[str, A
             j += 1
         end = t[j + 1] if j + 1 < n else t[j]
         deep = float(np.max(d[i : j + 1]))
-        if i == 0:
-            out["start_inside_m"] = round(deep, 4)
-            out["start_inside_s"] = round(float(end - t[0]), 3)
+        if i == 0 or (manual is not None and manual[i]):
+            out["start_inside_m"] = round(max(out["start_inside_m"], deep), 4)
+            out["start_inside_s"] = round(max(out["start_inside_s"], float(end - t[i])), 3)
         else:
             out["breaches"] += 1
             out["deepest_m"] = round(max(out["deepest_m"], deep), 4)
@@ -322,12 +326,24 @@ def summarize(
         out["min_clearance_by_object_m"] = object_clearances_m(scene, pos, vehicle_radius_m)
         box = None if control is None else WireBox.of(scene, control)
         if box is not None:
-            out["tzone"] = tzone_figures([sim_t[i] for i in ok], [box.depth_m(p) for p in pos])
+            man = _manual_at([sim_t[i] for i in ok], tick_t, tick_state)
+            out["tzone"] = tzone_figures([sim_t[i] for i in ok], [box.depth_m(p) for p in pos], man)
     if tick_tzone is not None and len(tick_tzone) == len(tick_t):
         out["tzone_case_s"] = case_times_s(tick_t, tick_tzone)
     if extra:
         out.update(extra)
     return out
+
+
+def _manual_at(
+    t_s: Sequence[float], tick_t: Sequence[float], tick_state: Sequence[int]
+) -> list[bool]:
+    """Per time: whether the newest tick at or before it was in Manual (no tick yet: Manual)."""
+    if not len(tick_t) or len(tick_t) != len(tick_state):
+        return [True] * len(t_s)
+    k = np.searchsorted(np.asarray(tick_t, dtype=np.float64), np.asarray(t_s), side="right") - 1
+    manual = int(InspectState.MANUAL)
+    return [bool(j < 0 or int(tick_state[j]) == manual) for j in k]
 
 
 def _contacts_by_kind(contacts: Sequence[Mapping[str, Any]]) -> dict[str, int]:
@@ -486,6 +502,20 @@ def format_summary(s: Mapping[str, Any]) -> str:
         f"({s.get('detections_in_range', 0)} results with the pole in range, "
         f"{s.get('detections', 0)} in all)",
     ]
+    near = s.get("min_clearance_by_object_m")
+    if near:
+        lines.append(
+            "closest           "
+            + ", ".join(f"{k} {v:.2f} m" for k, v in near.items())
+            + " (surface to surface, vehicle radius included)"
+        )
+    tz = s.get("tzone")
+    if tz:
+        cases = ", ".join(f"{k} {v:.1f} s" for k, v in (s.get("tzone_case_s") or {}).items())
+        lines.append(
+            f"T-zone breaches   {tz['breaches']} (deepest {tz['deepest_m']:.3f} m; started or "
+            f"flown in by hand {tz['start_inside_m']:.2f} m deep); placed: {cases or 'never'}"
+        )
     if "intent_delivered" in s:
         it = s.get("intent_delivered")
         defl = float(s.get("deflected_s") or 0.0)

@@ -14,8 +14,8 @@ pilot:
   kind: script
   segments:
     - {duration_s: 2, inspect: false, note: "LOITER 1.5 m under the crossarm: it is in view"}
-    - {duration_s: 3, up: 0.25, inspect: false, note: "climb in LOITER to the wires' height"}
-    - {duration_s: 1, inspect: false}
+    - {duration_s: 1.5, up: 0.5, inspect: false, note: "climb in LOITER to the wires' height"}
+    - {duration_s: 2.5, inspect: false}
     - {duration_s: 2, inspect: true, note: "Inspect at the wires' height"}
     - {duration_s: 10, right: 0.4, note: "lateral stick 0.4 (0.8 m/s)"}
     - {duration_s: 3}

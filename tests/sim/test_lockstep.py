@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from companiond import resources
-from companiond.config import load_config
+from companiond.config import load_config, with_overrides
 from companiond.sim import lockstep
 from companiond.sim.metrics import summarize_logs
 from companiond.sim.scenario import load_scenario
@@ -139,3 +139,18 @@ def test_paper_sim_orbit_segment_is_flown() -> None:
     assert 26.5 <= g["start_s"] <= 27.5 and g["end_s"] >= 46.5  # type: ignore[operator]
     _assert_orbit_kept(g, 2.0)
     assert summary["breaches"]["count"] == 0  # type: ignore[index]
+
+
+def test_tzone_keeps_the_wire_height_orbit_off_the_wires() -> None:
+    """The orbit at the wires' height between them (crossarm seen on the climb, ideal detector):
+    the barrier with the T-zone touches nothing and breaches no box it did not start in; with
+    the T-zone off (the pole's cylinder alone) the same flight strikes a wire."""
+    scn = load_scenario("tzone-wire-lateral")
+    base = scn.config(BASE, "barrier")
+    on, _ = lockstep.fly(scn, base, seed=scn.seed, record=False, truth_detect=True)
+    assert on["contacts"] == 0
+    assert on["tzone"]["breaches"] == 0  # type: ignore[index]
+    assert on["tzone_case_s"].get("crossarm", 0.0) > 10.0  # type: ignore[union-attr]
+    off_cfg = with_overrides(base, {"control.tzone.enabled": False}, source="test")
+    off, _ = lockstep.fly(scn, off_cfg, seed=scn.seed, record=False, truth_detect=True)
+    assert off["contacts_by_object"]["wire"] >= 1  # type: ignore[index]

@@ -2,9 +2,22 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
-from companiond.sim.metrics import aggregate, flatten, format_summary, summarize
+from companiond.config.control import ControlConfig
+from companiond.sim.metrics import (
+    WireBox,
+    aggregate,
+    flatten,
+    format_summary,
+    object_clearances_m,
+    object_kind,
+    summarize,
+    tzone_figures,
+)
+from companiond.sim.scene import Scene
 
 
 def _summary(rmin: float = 1.8, contacts: int = 0) -> dict[str, object]:
@@ -94,3 +107,40 @@ def test_usability_figures_in_the_summary_and_the_aggregate() -> None:
     assert "segments" not in row and row["intent_delivered"] == s["intent_delivered"]
     agg = aggregate_intent([row, {**row, "intent_asked_m": 0.0, "intent_delivered_m": 0.0}])
     assert agg["intent_delivered"] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_wire_box_depth_of_the_paper_scene() -> None:
+    """The shipped scene's box: centred on the crossarm (5.85 m up), d_z across the wires (north),
+    h_z / 2 up and down, endless along the wires (east); depth inside > 0, minus the distance
+    outside."""
+    box = WireBox.of(Scene(), ControlConfig(protection_radius_m=2.0))
+    assert box is not None
+    assert box.depth_m((0.0, -30.0, -5.85)) == pytest.approx(2.0)  # along the wires: inside
+    assert box.depth_m((3.2, 0.0, -5.85)) == pytest.approx(-1.0)  # beside it, across the wires
+    assert box.depth_m((0.0, 5.0, -8.85)) == pytest.approx(-1.0)  # over it
+    assert box.depth_m((3.2, 0.0, -8.85)) == pytest.approx(-math.sqrt(2.0))  # off the corner
+    assert WireBox.of(Scene(crossarm=None), ControlConfig(protection_radius_m=2.0)) is None
+
+
+def test_tzone_breaches_count_only_runs_entered_under_inspect() -> None:
+    """A run inside at the first sample or entered in Manual is reported apart, not counted; a
+    run entered under Inspect is a breach with its depth and length."""
+    t = [0.1 * i for i in range(10)]
+    d = [0.3, 0.2, -0.1, 0.05, 0.08, -0.2, 0.4, -0.1, -0.1, -0.1]
+    man = [True] * 7 + [False] * 3
+    f = tzone_figures(t, d, man)
+    assert f["breaches"] == 0 and f["start_inside_m"] == pytest.approx(0.4)
+    f = tzone_figures(t, d, [True] * 2 + [False] * 8)
+    assert f["breaches"] == 2 and f["deepest_m"] == pytest.approx(0.4)
+    assert f["longest_s"] == pytest.approx(0.2) and f["start_inside_m"] == pytest.approx(0.3)
+    assert tzone_figures([], [])["min_distance_m"] is None
+
+
+def test_clearance_per_kind_of_object() -> None:
+    """Closest approach per kind: wire1 and wire2 are both ``wire``; the vehicle radius is
+    taken off."""
+    assert object_kind("wire2") == "wire" and object_kind("pole") == "pole"
+    near = object_clearances_m(Scene(), [(0.0, -3.0, -3.0), (1.35, -3.0, -7.0)], 0.5)
+    assert set(near) == {"pole", "crossarm", "wire"}
+    assert near["pole"] == pytest.approx(3.0 - 0.2 - 0.5, abs=1e-3)
+    assert 0.0 < near["wire"] < 1.0

@@ -72,12 +72,27 @@ def test_scripted_pilot_plays_segments_in_order() -> None:
     assert p.duration_s == 3.0
 
 
+def test_earth_frame_segment_turns_with_the_nose() -> None:
+    """``east: 0.4`` is right stick facing north, forward facing east, left facing south."""
+    p = ScriptedPilot(parse_segments([{"duration_s": 1, "east": 0.4, "up": 0.2}], "x"))
+    north = p(0.5, _v(yaw=0.0))
+    assert north.right == pytest.approx(0.4) and north.forward == pytest.approx(0.0, abs=1e-12)
+    assert north.up == 0.2
+    east = p(0.5, _v(yaw=math.pi / 2))
+    assert east.forward == pytest.approx(0.4) and east.right == pytest.approx(0.0, abs=1e-12)
+    south = p(0.5, _v(yaw=math.pi))
+    assert south.right == pytest.approx(-0.4)
+    blind = p(0.5, _v(yaw=math.nan))  # no heading: the body-frame sticks alone
+    assert blind.forward == 0.0 and blind.right == 0.0
+
+
 @pytest.mark.parametrize(
     "bad",
     [
         [],
         [{"duration_s": 0}],
         [{"duration_s": 1, "forward": 1.5}],
+        [{"duration_s": 1, "north": -1.5}],
         [{"duration_s": 1, "throttle": 0.5}],
         [{"duration_s": 1, "inspect": "yes"}],
     ],

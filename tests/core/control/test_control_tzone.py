@@ -428,3 +428,36 @@ def test_vertical_requests_are_bounded_near_the_box(
         assert toward <= -CFG.pushout_min_m_s + TOL
     if -side * vz <= 0.0 and margin > 0.0:  # a request away from the box passes
         assert out[2] == pytest.approx(vz)
+
+
+# --- through the control step ---------------------------------------------------------------------
+
+
+def _climb_under_the_arm(law: str) -> list[float]:
+    """Inspect 2.5 m under the crossarm's end, the arm seen each step, full climb stick: the
+    commanded vz per step (NED, negative is up)."""
+    from companiond.core.flight import CoreInputs, initial_core_state, step
+    from companiond.core.types import StickRequest
+
+    cfg = ControlConfig(protection_radius_m=1.0, law=law, confirm_detections=1)  # type: ignore[arg-type]
+    v = veh(n=1.2, e=0.0, d=ARM_DOWN + 2.5, yaw=math.pi)  # north of the pole, facing it
+    st_, out_vz = initial_core_state(), []
+    for i in range(20):
+        t = 0.05 * i
+        obs = arm_obs(t, v, 0.0)
+        st_, out = step(cfg, st_, CoreInputs(t, True, StickRequest(0.0, 0.0, -1.0, 0.0), v, obs))
+        if out.command is not None:
+            out_vz.append(out.command.vz_m_s)
+    return out_vz
+
+
+def test_step_bounds_the_climb_under_barrier_and_the_paper_passes_it() -> None:
+    """Through ``step``: 0.5 m under the box (arm seen and confirmed) a full climb is held to
+    v_max of the gap less the margin under ``barrier``; the ``paper`` law passes u_z (2D)."""
+    barrier = _climb_under_the_arm("barrier")
+    paper = _climb_under_the_arm("paper")
+    assert barrier and paper
+    gap = 2.5 - H - CFG.standoff_margin_m  # 0.3 m
+    assert -barrier[-1] <= v_max_m_s(ControlConfig(protection_radius_m=1.0), gap) + TOL
+    assert -barrier[-1] < 0.9
+    assert paper[-1] == pytest.approx(-1.0)
