@@ -1,12 +1,12 @@
-# Along the wires outside the box: 3 m north of the pole line (across the wires), at crossarm
-# height, the pilot flies east past the pole in the earth frame. Nothing bounds that: the pilot
-# flies (intent_delivered).
+# Along the wires outside the box: 3 m north of the pole line (across the wires), 1.5 m under the
+# crossarm (where the up camera sees it: the box is placed), the pilot flies east past the pole in
+# the earth frame. Nothing bounds that: the pilot flies (intent_delivered).
 name: tzone-along-wires
 description: "fly along the wires beside the box: passes"
 duration_s: 18
 scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
-start: {ned_m: [3.0, -5.0, -5.85]}
+start: {ned_m: [3.0, -5.0, -4.35]}
 control: {protection_radius_m: 2.0}
 sensor: {noise: false, latency_s: 0.03}
 pilot:
