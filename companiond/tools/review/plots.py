@@ -326,6 +326,37 @@ def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
     return handles
 
 
+def _draw_wire_box(
+    ax: Axes, scene: Any, pole: dict[str, Any] | None, run_start: dict[str, Any] | None
+) -> list[Any]:
+    """The T-zone's wire box seen from above (SITL scenes with a crossarm, the T-zone on in the
+    logged control section): the band within d_z of the pole across the wires, along the wires
+    without end (docs/control.md, "T-zone"). Returns legend handles."""
+    from matplotlib.lines import Line2D
+
+    ctl = (run_start or {}).get("control")
+    if pole is None or not isinstance(ctl, dict) or ctl.get("law") != "barrier":
+        return []
+    tz = ctl.get("tzone")
+    ca = scene.get("crossarm") if isinstance(scene, dict) else None
+    if not isinstance(tz, dict) or not tz.get("enabled") or not isinstance(ca, dict):
+        return []
+    d_z, yaw = _size(tz.get("box_half_width_m")), _angle_deg(ca.get("yaw_deg", 0.0))
+    half = _size(ca.get("half_length_m")) or 0.0
+    if d_z is None or yaw is None:
+        return []
+    d_z = max(d_z, half)
+    a = math.radians(yaw)  # the crossarm's axis (NED, from north toward east): across the wires
+    an, ae = math.cos(a), math.sin(a)
+    wn, we = -ae, an  # along the wires
+    pn, pe = pole["north_m"], pole["east_m"]
+    for side in (-1.0, 1.0):
+        cn, ce = pn + side * d_z * an, pe + side * d_z * ae
+        # endless along the wires: axline does not widen the axes' limits
+        ax.axline((ce, cn), (ce + we, cn + wn), color="#b8860b", lw=1.2, ls="-.", zorder=2)
+    return [Line2D([], [], color="#b8860b", ls="-.", label=f"T-zone wire box ($d_z$ = {d_z:g} m)")]
+
+
 def plot_path(
     flight: FlightLog,
     r_z: float | None,
@@ -391,6 +422,7 @@ def plot_path(
             scene = rec["scene"]
             break
     handles += _draw_scene(ax, scene, pole)
+    handles += _draw_wire_box(ax, scene, pole, flight.run_start)
     if pole is not None:
         pe, pn = pole["east_m"], pole["north_m"]
         rp = pole.get("radius_m")
