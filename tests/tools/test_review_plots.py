@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from companiond.tools.review import plots  # noqa: E402
+from companiond.tools.review import plots
 
 SCENE = {"crossarm": {"half_length_m": 1.5, "yaw_deg": 0.0}}
 POLE = {"north_m": 0.0, "east_m": 0.0, "source": "sim truth"}
