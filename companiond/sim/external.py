@@ -187,6 +187,8 @@ def scenario_to_dict(scn: Scenario) -> dict[str, Any]:
                 {
                     "duration_s": s.duration_s,
                     **{f.name: getattr(s.sticks, f.name) for f in fields(PilotInput)},
+                    "north": s.earth_ne[0],
+                    "east": s.earth_ne[1],
                 }
                 for s in segs
             ],
