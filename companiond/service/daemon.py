@@ -418,7 +418,8 @@ class Daemon:
     def _link_event(self, event: str, level: str, fields: dict[str, Any]) -> None:
         """The link's own reports (waiting for a serial device, down, up again)."""
         if level == "warning":
-            console.warn("run", f"{event}: {fields}")
+            detail = ", ".join(f"{k} {v}" for k, v in fields.items() if k != "link")
+            console.warn("run", f"{event}: {fields.get('link', '')}: {detail}")
         self.notice(event, level, "", **fields)
 
     async def _start(self) -> CameraSource | None:

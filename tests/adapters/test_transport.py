@@ -227,6 +227,9 @@ def test_serial_device_missing_at_start_is_waited_for(tmp_path: Path) -> None:
             assert not ep.link.connected.is_set()
             assert events.names() == ["link_waiting"]
             assert "No such file" in events.seen[0][2]["error"]
+            # retries with the same error are not said again (one line on the terminal, not two)
+            await until(lambda: ep.link.attempts >= 3)  # type: ignore[attr-defined]
+            assert events.names() == ["link_waiting"]
             path.symlink_to(os.ttyname(slave))
             await asyncio.wait_for(ep.link.connected.wait(), T)
             hb = await _read_until(ep, lambda: os.write(master, _heartbeat_bytes()))

@@ -397,7 +397,7 @@ class SerialLink(ByteLink):
             self.errors += 1
             self._down_since = time.monotonic()
             self._event("link_waiting", "warning", error=_err(exc), retry_s=self.retry_s)
-            self._reopen_later()
+            self._reopen_later(_err(exc))
 
     def _open(self) -> None:
         self.attempts += 1
@@ -428,16 +428,16 @@ class SerialLink(ByteLink):
         )
         self.attempts = 0
 
-    def _reopen_later(self) -> None:
+    def _reopen_later(self, reported: str = "") -> None:
+        """Retry opening in the background; ``reported``: the error already said (not repeated)."""
         if self._closing or (self._task is not None and not self._task.done()):
             return
         self._task = asyncio.get_running_loop().create_task(
-            self._reopen_loop(), name=f"serial {self.spec.device}"
+            self._reopen_loop(reported), name=f"serial {self.spec.device}"
         )
 
-    async def _reopen_loop(self) -> None:
+    async def _reopen_loop(self, last_error: str = "") -> None:
         delay = self.retry_s
-        last_error = ""
         while not self._closing and self._fd is None:
             await asyncio.sleep(delay)
             if self._closing:
