@@ -213,8 +213,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     state transition, horizontal law (the barrier also uses the vehicle's measured approach
     speed and the orbit hold's radial offset; a remembered pole's uncertainty enlarges r_z),
     yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
-    barrier's guard and its turn toward a request outside the cameras' sector. The vertical
-    request always passes. In Manual the command is None (the autopilot flies from the master
+    barrier's guard and its turn toward a request outside the cameras' sector. Then, under the
+    barrier, the other columns and the T-zone bound the 3D command together (the vertical
+    request passes unless the T-zone bounds it; under the paper law it always passes). In Manual the command is None (the autopilot flies from the master
     transmitter) but the tracker keeps running so Inspect starts warm.
     """
     req = sanitize_stick(cfg, inp.stick)
