@@ -34,6 +34,7 @@ from companiond.core.control.tzone import (
     NO_CROSSARM,
     CrossarmMemory,
     TZonePlacement,
+    inside_tzone,
     placement,
     tzone_active,
     tzone_constraints,
@@ -189,8 +190,20 @@ def _protected(
     extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle)), *tzone]
     if not extra:
         return velocity, ()
-    guard = [] if pole is None else [pole_guard(cfg, velocity[0], velocity[1], pole.bearing_rad)]
-    return enforce(cfg, velocity, [*guard, *extra])
+    if pole is None:
+        return enforce(cfg, velocity, extra)
+    gx, gy = velocity[0], velocity[1]
+    if inside_tzone(tuple(tzone)):
+        # Inside the T-zone the way out is vertical and motion across the wires is held: the
+        # pole's guard still forbids any approach but does not demand the pole's horizontal
+        # push-out, which could cross a wire (the bounds would contradict: a hover). Once out
+        # of the box the pole's push-out applies again.
+        c, s = math.cos(pole.bearing_rad), math.sin(pole.bearing_rad)
+        toward = gx * c + gy * s
+        if toward < 0.0:
+            gx, gy = gx - toward * c, gy - toward * s
+    guard = pole_guard(cfg, gx, gy, pole.bearing_rad)
+    return enforce(cfg, velocity, [guard, *extra])
 
 
 def _tzone(
@@ -215,8 +228,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
     barrier's guard and its turn toward a request outside the cameras' sector. Then, under the
     barrier, the other columns and the T-zone bound the 3D command together (the vertical
-    request passes unless the T-zone bounds it; under the paper law it always passes). In Manual the command is None (the autopilot flies from the master
-    transmitter) but the tracker keeps running so Inspect starts warm.
+    request passes unless the T-zone bounds it; under the paper law it always passes). In
+    Manual the command is None (the autopilot flies from the master transmitter) but the
+    tracker keeps running so Inspect starts warm.
     """
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s

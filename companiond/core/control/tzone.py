@@ -53,6 +53,8 @@ ASSOCIATE_RADIUS_M = 1.0
 SMOOTHING = 0.3
 # Below this distance to a volume's surface the vehicle counts as inside it.
 INSIDE_EPS_M = 1e-9
+# The name of the vertical way out of the box (or disc) while inside it: ``wire box exit``.
+EXIT_SUFFIX = " exit"
 
 CASES = ("crossarm", "operator", "swept")
 """Where the T-zone's box came from this step:
@@ -327,6 +329,12 @@ def _holds(name: str, axes: tuple[tuple[float, float, float], ...]) -> list[Cons
     return out
 
 
+def inside_tzone(constraints: tuple[Constraint, ...]) -> bool:
+    """Whether :func:`tzone_constraints` found the vehicle inside the box (or disc): its way out
+    is then vertical and motion across the wires is held."""
+    return any(c.name.endswith(EXIT_SUFFIX) for c in constraints)
+
+
 def tzone_constraints(
     cfg: ControlConfig,
     place: TZonePlacement | None,
@@ -381,10 +389,10 @@ def tzone_constraints(
     # the motion that could meet a wire.
     if exit_down:
         depth = (bottom - v.down_m) + cfg.standoff_margin_m
-        out: list[Constraint] = [Constraint(name, (0.0, 0.0, -1.0), -depth)]
+        out: list[Constraint] = [Constraint(name + EXIT_SUFFIX, (0.0, 0.0, -1.0), -depth)]
     else:
         depth = (v.down_m - top) + cfg.standoff_margin_m
-        out = [Constraint(name, (0.0, 0.0, 1.0), -depth)]
+        out = [Constraint(name + EXIT_SUFFIX, (0.0, 0.0, 1.0), -depth)]
     if place.azimuth_rad is None:
         out += _holds(name, ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))
         return tuple(out)

@@ -461,3 +461,22 @@ def test_step_bounds_the_climb_under_barrier_and_the_paper_passes_it() -> None:
     assert -barrier[-1] <= v_max_m_s(ControlConfig(protection_radius_m=1.0), gap) + TOL
     assert -barrier[-1] < 0.9
     assert paper[-1] == pytest.approx(-1.0)
+
+
+def test_inside_the_cylinder_and_the_box_out_vertically_not_a_hover() -> None:
+    """Inside r_z and inside the box (1 m from the pole, 0.5 m under the arm, zero stick): the
+    pole's push-out across the wires would contradict the box's hold; the command leaves the box
+    downward at the push-out speed instead of hovering, and does not approach the pole."""
+    from companiond.core.flight import CoreInputs, initial_core_state, step
+    from companiond.core.types import StickRequest
+
+    cfg = ControlConfig(protection_radius_m=2.0, confirm_detections=1)
+    v = veh(n=1.0, e=0.0, d=ARM_DOWN + 0.5, yaw=math.pi)
+    st_ = initial_core_state()
+    for i in range(20):
+        t = 0.05 * i
+        st_, out = step(cfg, st_, CoreInputs(t, True, StickRequest.zero(), v, arm_obs(t, v, 0.0)))
+    assert out.command is not None and out.tzone is not None and out.tzone.case == "crossarm"
+    assert "hold: bounds not met together" not in out.constraints
+    assert out.command.vz_m_s == pytest.approx(cfg.pushout_max_m_s)  # down, out of the box
+    assert out.command.vx_m_s <= TOL  # the pole is ahead (+x): no approach
