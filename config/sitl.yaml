@@ -60,6 +60,12 @@ control:
     drift_m_s: 0.02              # odometry drift: position uncertainty growth per second unseen; the law
                                  # treats the pole as r_z + uncertainty, m/s [0, 1]
     max_uncertainty_m: 1.0       # forget the pole beyond this uncertainty, m [0, 10]
+  obstacles:                     # barrier only: every confirmed column beside the pole (a trunk, a mast)
+    enabled: true                # false = only the pole is protected (as the paper), bool
+    column_radius_m: 1.0         # protected beyond such a column's surface (its fitted radius and
+                                 # position uncertainty added; stops standoff_margin_m farther), m [0, 20]
+    max_columns: 8               # columns tracked at most, the pole first, then the nearest [1, 64]
+    forget_range_m: 15.0         # a column (not the pole) farther than this is forgotten, m (0, 200]
 
 rc:                              # the secondary (pilot's inspect) transmitter
   source: mavlink                # where its channels come from: mavlink (the autopilot's RC_CHANNELS) |
@@ -205,6 +211,8 @@ service:
     rate_hz: 30.0                # frame rate of synthetic/scene sources, Hz
     latency_s: 0.03              # simulated capture-to-delivery latency of synthetic/scene sources, s
     seed: 0                      # noise seed of synthetic/scene sources
+    truth_detector: false        # scene only: the simulator's ideal detector (the scene's geometry at
+                                 # each frame's pose) instead of the flight detector, bool
     realsense:                   # the RealSense cameras (kind: realsense; docs/hardware.md)
       visual_preset: default     # default | high_accuracy | high_density | medium_density | hand |
                                  # custom (custom: leave the camera's own settings alone)

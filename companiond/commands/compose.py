@@ -85,6 +85,35 @@ def camera_source(
     return synthetic_source(cfg, clock)
 
 
+def camera_source_and_detector(cfg: Config) -> tuple[Callable[..., CameraSource], Any | None]:
+    """The camera source factory for the daemon and the detector to give it (None: the daemon
+    builds the flight detector itself).
+
+    With ``service.camera_source.truth_detector`` (kind ``scene``) the detector is the
+    simulator's ideal one, fed the pose each frame pair was rendered from by the source the
+    factory builds (:class:`companiond.sim.scene_camera.SceneTruthDetector`).
+    """
+    src = cfg.service.camera_source
+    if not (src.kind == "scene" and src.truth_detector):
+        return camera_source, None
+    from companiond.sim.scene_camera import SceneCameraSource, SceneTruthDetector, scene_of
+
+    truth = SceneTruthDetector(cfg, scene_of(cfg))
+
+    def factory(
+        cfg: Config,
+        clock: Clock,
+        pose_provider: PoseProvider,
+        notice: Callable[..., None] = _no_notice,
+    ) -> CameraSource:
+        source = camera_source(cfg, clock, pose_provider, notice)
+        if isinstance(source, SceneCameraSource):
+            truth.attach(source)
+        return source
+
+    return factory, truth
+
+
 def synthetic_source(cfg: Config, clock: Clock) -> SyntheticCameraSource:
     """Noisy renders of the configured scene (or the default one) at :data:`SYNTHETIC_POSE`."""
     from companiond.sim import render as simrender

@@ -27,7 +27,7 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from companiond.adapters.rc import make_rc_source
-    from companiond.commands.compose import camera_source
+    from companiond.commands.compose import camera_source_and_detector
     from companiond.config import load_flight_config
     from companiond.errors import CompaniondError
     from companiond.service.daemon import Daemon
@@ -36,11 +36,13 @@ def main(args: argparse.Namespace) -> int:
     # exactly what check-config validates; a ConfigError is reported by cli.main (exit 2)
     cfg = load_flight_config(args.config)
     log_dir = Path(args.log_dir) if args.log_dir else None
+    sources, detector = camera_source_and_detector(cfg)
     try:
         daemon = Daemon(
             cfg,
             config_path=str(args.config),
-            camera_source_factory=camera_source,
+            camera_source_factory=sources,
+            detector=detector,
             rc_source_factory=make_rc_source,
             log_directory=log_dir,
             dry_run=args.dry_run,

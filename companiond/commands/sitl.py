@@ -56,6 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(default), or a simulated CRSF/SBUS receiver on a pseudo-terminal (rc.source)",
     )
     p.add_argument(
+        "--truth-detector",
+        action="store_true",
+        help="perceive with the simulator's ideal detector (the scene's geometry: pole, columns, "
+        "crossarm, obstacle sectors) instead of the flight detector "
+        "(service.camera_source.truth_detector)",
+    )
+    p.add_argument(
         "--lockstep",
         action="store_true",
         help="fly in lockstep on simulated time (the campaign's simulator, bit-exact replay) "
@@ -77,6 +84,14 @@ def main(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario)
     base = load_config(args.config or resources.config_path("sitl.yaml"))
     cfg = scn.config(base, args.law)
+    if args.truth_detector:
+        from companiond.config import with_overrides
+
+        cfg = with_overrides(
+            cfg,
+            {"service.camera_source.kind": "scene", "service.camera_source.truth_detector": True},
+            source="--truth-detector",
+        )
     if not 0.1 <= args.speedup <= 50.0:
         print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)
         return 2
@@ -105,6 +120,10 @@ def main(args: argparse.Namespace) -> int:
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"sitl: {exc}", file=sys.stderr)
         return 1
+    if scn.scene.walls or scn.scene.extra_poles or scn.scene.blobs:
+        from companiond.sim.metrics import closest_objects_m
+
+        summary["closest_m"] = closest_objects_m(summary["sim_log"])
     if args.json:
         print(json.dumps(summary))
     else:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from companiond.config.base import Section
 
@@ -111,7 +111,20 @@ class CameraSourceConfig(Section):
     rate_hz: float = Field(30.0, gt=0.0, le=120.0)
     latency_s: float = Field(0.03, ge=0.0, le=1.0)
     seed: int = 0
+    truth_detector: bool = Field(
+        False,
+        description="scene only: perceive with the simulator's ideal detector (the scene's "
+        "geometry at the pose each frame was rendered from) instead of the flight detector",
+    )
     realsense: RealSenseConfig = RealSenseConfig()
+
+    @model_validator(mode="after")
+    def _truth_needs_scene(self) -> CameraSourceConfig:
+        if self.truth_detector and self.kind != "scene":
+            raise ValueError(
+                f"truth_detector: true needs kind: scene (the scene's geometry), got {self.kind}"
+            )
+        return self
 
 
 class LogConfig(Section):

@@ -4,7 +4,8 @@
 -I k -w`` in a fresh temporary folder (ArduPilot writes eeprom.bin, logs/ and terrain/ into its
 working directory), where ``copter.parm`` is ArduPilot's own default parameter file found beside
 the binary and ``ours`` is :data:`PARM_FILE` (the modes, GUID_OPTIONS, SYSID_MYGCS, RC7, ... each
-line commented) plus any extra ``NAME VALUE`` lines the caller gives. ``-w`` wipes the stored
+line commented), then any further parameter files the caller gives (a scenario's
+``ardupilot_parm``), plus any extra ``NAME VALUE`` lines. ``-w`` wipes the stored
 parameters, so every start begins from those files.
 
 Instance ``k`` shifts every port by ``10 k``: SERIAL0 is TCP 5760 + 10 k (the ground station; the
@@ -145,6 +146,7 @@ class ArduPilotSitl:
         params: Mapping[str, float] | None = None,
         model: str = "+",
         defaults: Sequence[Path] | None = None,
+        extra_defaults: Sequence[Path] = (),
     ) -> None:
         if not 0.1 <= speedup <= 1000.0:
             raise ValueError(f"ArduPilot --speedup must be in [0.1, 1000], got {speedup}")
@@ -159,7 +161,7 @@ class ArduPilotSitl:
         if defaults is None:
             own = binary.parent / DEFAULTS_NAME
             defaults = [own, PARM_FILE] if own.is_file() else [PARM_FILE]
-        self.defaults = list(defaults)
+        self.defaults = [*defaults, *extra_defaults]  # later files win
         self.workdir: Path | None = None
         self.proc: subprocess.Popen[bytes] | None = None
         self.started_monotonic: float | None = None

@@ -59,11 +59,16 @@ def fly_ardupilot_sitl(
     on_progress: Any = None,
 ) -> FlightResult:
     """Start ArduPilot, fly ``scn`` from a cold start, land, stop ArduPilot (module docstring).
+    The scenario's ``ardupilot_parm`` is loaded after the shipped parameter files.
 
     Runs its own event loop (call it from synchronous code, the main thread). SIGTERM ends it as
     Ctrl-C does (SystemExit through the ``with``): ArduPilot is stopped, its folder deleted."""
     boot = max(speedup, BOOT_SPEEDUP)
-    with _sigterm_exits(), ArduPilotSitl(binary, instance, speedup=boot) as sitl:
+    extra = () if scn.ardupilot_parm is None else (scn.ardupilot_parm,)
+    with (
+        _sigterm_exits(),
+        ArduPilotSitl(binary, instance, speedup=boot, extra_defaults=extra) as sitl,
+    ):
         if on_progress is not None:
             on_progress(f"ArduPilot SITL instance {sitl.instance} in {sitl.workdir}")
         try:

@@ -76,6 +76,8 @@ COMMAND_RETRY_S = 1.0
 SETTLED_FOR_S = 1.0
 RC_PERIOD_S = 0.05  # RC_CHANNELS_OVERRIDE at 20 Hz at least (RC_OVERRIDE_TIME is 3 s)
 HEARTBEAT_PERIOD_S = 1.0  # the GCS's own HEARTBEAT, as a ground station sends it
+PROXIMITY_STUB_PERIOD_S = 0.1  # OBSTACLE_DISTANCE before the daemon runs (PRX1_TYPE 2)
+PROXIMITY_STUB_MAX_CM = 400
 TARGET_PERIOD_S = 0.1
 WIND_PERIOD_S = 0.1  # SIM_WIND_* updated 10 times a simulated second (gusts last 1-3 s)
 WIND_TOLERANCE = {"SIM_WIND_SPD": 0.02, "SIM_WIND_DIR": 0.5, "SIM_WIND_DIR_Z": 0.5}
@@ -209,6 +211,7 @@ def scenario_to_dict(scn: Scenario) -> dict[str, Any]:
             "control": dict(scn.control),
             "pilot": pilot,
             "seed": scn.seed,
+            **({} if scn.ardupilot_parm is None else {"ardupilot_parm": str(scn.ardupilot_parm)}),
         }
     )
 
@@ -294,6 +297,9 @@ class GcsLink:
         self._param_sent: dict[str, float] = {}
         self.on_truth: Callable[[Truth], None] | None = None
         self._tick = asyncio.Event()
+        # OBSTACLE_DISTANCE "nothing there" while no companion runs yet (proximity_stub_needed)
+        self.proximity_stub = False
+        self._stub_sent_s = -math.inf
 
     # -- receive -------------------------------------------------------------------------------
     def _on(self, msg: Any) -> None:
@@ -498,6 +504,22 @@ class GcsLink:
                     )
                 )
             self._target_sent_s = t
+        if self.proximity_stub and t - self._stub_sent_s >= PROXIMITY_STUB_PERIOD_S:
+            with contextlib.suppress(OSError):
+                self.endpoint.send(
+                    mavlink2.MAVLink_obstacle_distance_message(
+                        time_usec=0,
+                        sensor_type=mavlink2.MAV_DISTANCE_SENSOR_UNKNOWN,
+                        distances=[PROXIMITY_STUB_MAX_CM + 1] * 72,
+                        increment=5,
+                        min_distance=20,
+                        max_distance=PROXIMITY_STUB_MAX_CM,
+                        increment_f=5.0,
+                        angle_offset=0.0,
+                        frame=mavlink2.MAV_FRAME_BODY_FRD,
+                    )
+                )
+            self._stub_sent_s = t
 
     def send_param(self, name: str, value: float, tolerance: float | None = None) -> None:
         """PARAM_SET (fire and forget; the PARAM_VALUE echo updates :attr:`params`); with a
@@ -581,6 +603,37 @@ class GcsLink:
             lambda: command in self.acks, timeout_s, what or f"COMMAND_ACK {command}", resend
         )
         return self.acks[command][0]
+
+    async def read_param(self, name: str, timeout_s: float = 10.0) -> float:
+        """PARAM_REQUEST_READ until its PARAM_VALUE arrives; the value."""
+        self.params.pop(name, None)
+        last = [-math.inf]
+
+        def resend() -> None:
+            t = self.time_boot_s or 0.0
+            if t - last[0] >= COMMAND_RETRY_S:
+                self.endpoint.send(
+                    mavlink2.MAVLink_param_request_read_message(
+                        target_system=self.target[0],
+                        target_component=self.target[1],
+                        param_id=name.encode(),
+                        param_index=-1,
+                    )
+                )
+                last[0] = t
+
+        await self.until(lambda: name in self.params, timeout_s, f"parameter {name}", resend)
+        return self.params[name]
+
+    async def proximity_stub_needed(self) -> bool:
+        """True when the autopilot takes proximity data over MAVLink (PRX1_TYPE 2): ArduPilot
+        then refuses to arm ("PRX1: No Data") until OBSTACLE_DISTANCE arrives, and the daemon
+        starts only after the takeoff, so the ground station sends "nothing there" until the
+        daemon's first HEARTBEAT."""
+        try:
+            return round(await self.read_param("PRX1_TYPE", timeout_s=5.0)) == 2
+        except AutopilotTimeout:
+            return False  # an autopilot without the parameter has no proximity library
 
     async def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> None:
         """PARAM_SET until the PARAM_VALUE echo carries the value."""
@@ -873,6 +926,9 @@ async def fly_scenario(
                     f"{DAEMON_START_WALL_S:g} s"
                 )
             await gcs._next_tick()
+        # the ground station's "nothing there" stops with the daemon's first heartbeat: two
+        # sources of OBSTACLE_DISTANCE would overwrite each other's bins
+        gcs.proximity_stub = False
         daemon_start = time.monotonic() - t_popen
         gcs.set_target(0, 0, 0, None)  # the pilot flies from here (LOITER, then Inspect)
         state["t0"] = gcs.time_boot_s
@@ -1051,6 +1107,7 @@ async def fly_external(
     try:
         say("waiting for the autopilot and its EKF")
         await gcs.wait_ready()
+        gcs.proximity_stub = await gcs.proximity_stub_needed()
         say(f"EKF ready at {gcs.time_boot_s:.1f} s of autopilot time; taking off")
         rel = await prepare_start(gcs, scn, cfg, params)
         if speedup is not None:

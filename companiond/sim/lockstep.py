@@ -31,7 +31,7 @@ import numpy as np
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.config import Config
 from companiond.controller.events import CameraFrame, Detection, Event, Tick
-from companiond.core.types import DepthFrame, PoleObservation
+from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams
 from companiond.sim.metrics import IntentSeries, sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
@@ -137,13 +137,34 @@ def fly(
     record: bool = True,
     detect: DetectFn | None = None,
     ap_params: AutopilotParams | None = None,
+    truth_detect: bool | None = None,
 ) -> tuple[dict[str, Any], FlightLog]:
     """Fly one scenario in lockstep with the daemon config ``cfg`` (already the scenario's, see
     :meth:`Scenario.config`); return the summary and the logs (``record`` False keeps only what
-    the summary needs)."""
+    the summary needs).
+
+    ``truth_detect`` (None: ``service.camera_source.truth_detector`` of ``cfg``): perception is
+    :class:`~companiond.sim.truth_detector.TruthDetector` at the true pose of each capture
+    instead of the detector on rendered frames (nothing is rendered; a capture in a dropout
+    burst is seen as no frames); ``detect`` is then ignored."""
     from companiond.sim.render import DepthRenderer, render_rig
 
-    if detect is None:
+    if truth_detect is None:
+        truth_detect = cfg.service.camera_source.truth_detector
+
+    truth_pose: dict[float, VehicleState | None] = {}  # capture time -> true pose (truth_detect)
+    if truth_detect:
+        from companiond.sim.truth_detector import TruthDetector
+
+        truth = TruthDetector(scn.scene, cfg.perception)
+
+        def detect(frames: Sequence[DepthFrame | None], r: float, p: float, t: float) -> Any:
+            pose = truth_pose.pop(t, None)
+            if pose is None:
+                return truth.detect([None] * len(frames), r, p, time_s=t)
+            return truth.at(pose).detect(frames, r, p, time_s=t)
+
+    elif detect is None:
         from companiond.core.perception.detector import Detector
 
         det = Detector(cfg.perception)
@@ -275,6 +296,18 @@ def fly(
                     continue
                 empty = [np.zeros((c.height, c.width), np.uint16) for c in cfg.perception.cameras]
                 frames = [DepthFrame(i, tc, d, frame_no) for i, d in enumerate(empty)]
+                if truth_detect:
+                    truth_pose[tc] = None  # blank frames: the ideal detector sees nothing either
+            elif truth_detect:
+                s = vehicle.truth
+                truth_pose[tc] = VehicleState(
+                    tc, s.pos[0], s.pos[1], s.pos[2], s.vel[0], s.vel[1], s.vel[2],
+                    s.roll_rad, s.pitch_rad, s.yaw_rad,
+                )  # fmt: skip
+                frames = [
+                    DepthFrame(i, tc, np.zeros((1, 1), np.uint16), frame_no)
+                    for i in range(len(cfg.perception.cameras))
+                ]
             else:
                 s = vehicle.truth
                 frames = render_rig(

@@ -292,6 +292,31 @@ def summarize_logs(
     )
 
 
+def closest_objects_m(sim_log: str | Path) -> dict[str, float]:
+    """Per object of the flight's scene (not the ground), the closest its surface came to the
+    vehicle's, from the ``.sim.jsonl`` truth: distance less the vehicle radius, negative in
+    contact (the scene as ``sim_start`` recorded it, i.e. where it stood in the autopilot's
+    frame)."""
+    from companiond.sim.scenario import scene_from_dict
+    from companiond.sim.vehicle import SceneGeometry
+
+    recs = read_jsonl(sim_log)
+    start = next((r for r in recs if r.get("event") == "sim_start"), None)
+    if start is None or not isinstance(start.get("scene"), Mapping):
+        return {}
+    radius = float(start.get("vehicle_radius_m") or 0.0)
+    geo = SceneGeometry(scene_from_dict(start["scene"], where=f"{sim_log}: sim_start.scene"))
+    best: dict[str, float] = {}
+    for r in recs:
+        pos = r.get("pos_ned") if r.get("event") == "sim_state" else None
+        if not isinstance(pos, list) or len(pos) != 3:
+            continue
+        for name, d in geo.distances((float(pos[0]), float(pos[1]), float(pos[2]))).items():
+            if name != "ground":
+                best[name] = min(best.get(name, math.inf), d - radius)
+    return {k: round(v, 4) for k, v in sorted(best.items())}
+
+
 def format_summary(s: Mapping[str, Any]) -> str:
     """The human-readable summary ``companiond sitl`` prints."""
     b = s["breaches"]
@@ -312,6 +337,9 @@ def format_summary(s: Mapping[str, Any]) -> str:
         f"({s.get('detections_in_range', 0)} results with the pole in range, "
         f"{s.get('detections', 0)} in all)",
     ]
+    if s.get("closest_m"):
+        near = ", ".join(f"{k} {v:.2f} m" for k, v in s["closest_m"].items())
+        lines.append(f"closest           {near} (surface to surface, vehicle radius included)")
     if "intent_delivered" in s:
         it = s.get("intent_delivered")
         defl = float(s.get("deflected_s") or 0.0)

@@ -199,6 +199,9 @@ class Scenario:
     pilot: Mapping[str, Any] = field(default_factory=dict)
     seed: int = 0
     source: str = "<dict>"
+    # against ArduPilot's SITL (``--autopilot ardupilot``): a parameter file loaded after the
+    # shipped ones (e.g. proximity avoidance); the simulated autopilot ignores it
+    ardupilot_parm: Path | None = None
 
     @property
     def protection_radius_m(self) -> float | None:
@@ -271,7 +274,22 @@ _TOP = {
     "control",
     "pilot",
     "seed",
+    "ardupilot_parm",
 }
+ARDUPILOT_DIR = resources.data_path("sitl_fixtures", "ardupilot")
+
+
+def resolve_parm(value: Any, base_dir: Path, where: str) -> Path:
+    """``ardupilot_parm``: a shipped parameter set's name (``proximity-avoidance`` ->
+    sitl_fixtures/ardupilot/proximity-avoidance.parm) or a path relative to the scenario file."""
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(f"{where}.ardupilot_parm: a parameter file name or path is required")
+    named = not (Path(value).suffix or "/" in value)
+    path = ARDUPILOT_DIR / f"{value}.parm" if named else (base_dir / value).resolve()
+    if not path.is_file():
+        shipped = ", ".join(resources.shipped_names(ARDUPILOT_DIR, ".parm"))
+        raise ScenarioError(f"{where}.ardupilot_parm: no such file {path}; shipped: {shipped}")
+    return path
 
 
 def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scenario:
@@ -393,6 +411,8 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
     seed = d.get("seed", 0)
     if not isinstance(seed, int):
         raise ScenarioError(f"{where}.seed: an integer is required")
+    parm = d.get("ardupilot_parm")
+    parm_path = None if parm is None else resolve_parm(parm, base_dir, where)
     return Scenario(
         name=str(d.get("name", Path(where).stem)),
         description=str(d.get("description", "")),
@@ -409,6 +429,7 @@ def scenario_from_dict(d: Mapping[str, Any], base_dir: Path, where: str) -> Scen
         pilot=pilot,
         seed=seed,
         source=where,
+        ardupilot_parm=parm_path,
     )
 
 

@@ -24,12 +24,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections import deque
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from companiond.core.types import DepthFrame, VehicleState
+from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.errors import UsageError
 
 if TYPE_CHECKING:
@@ -39,6 +39,7 @@ if TYPE_CHECKING:
 
 Clock = Callable[[], float]
 PoseProvider = Callable[[], VehicleState | None]
+POSES_KEPT = 256  # frame pairs whose render pose is remembered (seconds at camera rate)
 
 
 class SceneCameraSource:
@@ -77,6 +78,9 @@ class SceneCameraSource:
         self.frame_number = 0
         self.errors = 0
         self.dropped = 0
+        # the pose each recent frame pair was rendered from (None: blanked by a dropout), for
+        # the ideal detector (SceneTruthDetector)
+        self._poses: dict[int, VehicleState | None] = {}
         self._t0: float | None = None  # service time of the first pose
         self._closed = asyncio.Event()
 
@@ -98,6 +102,15 @@ class SceneCameraSource:
     async def close(self) -> None:
         """Stop delivering."""
         self._closed.set()
+
+    def _remember_pose(self, frame_number: int, pose: VehicleState | None) -> None:
+        self._poses[frame_number] = pose
+        while len(self._poses) > POSES_KEPT:
+            del self._poses[next(iter(self._poses))]  # oldest first (insertion order)
+
+    def pose_of(self, frame_number: int) -> VehicleState | None:
+        """The pose frame pair ``frame_number`` was rendered from (None: unknown, or blanked)."""
+        return self._poses.get(frame_number)
 
     def _in_dropout(self, t: float) -> bool:
         if self._t0 is None:
@@ -154,6 +167,7 @@ class SceneCameraSource:
                     next_cap = now + self.period_s  # fell behind: skip captures, never burst
                 n = self.frame_number
                 self.frame_number += 1
+                self._remember_pose(n, None if self._in_dropout(t_cap) else pose)
                 if self._in_dropout(t_cap):
                     if self.dropout_mode == "drop":
                         self.dropped += 1
@@ -217,3 +231,49 @@ def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) ->
         dropouts=dropouts,
         dropout_mode=mode,
     )
+
+
+class SceneTruthDetector:
+    """The ideal detector for the daemon (``service.camera_source.truth_detector``): what
+    :class:`~companiond.sim.truth_detector.TruthDetector` reports from the scene's geometry at
+    the pose the frames were rendered from (the pose the autopilot reported at the capture).
+
+    :meth:`attach` it to the :class:`SceneCameraSource` that renders the frames; frames it did
+    not render, or blanked by a dropout burst, are seen as nothing.
+    """
+
+    def __init__(self, cfg: Config, scene: Scene) -> None:
+        from companiond.sim.truth_detector import TruthDetector
+
+        self.truth = TruthDetector(scene, cfg.perception)
+        self.source: SceneCameraSource | None = None
+
+    def attach(self, source: SceneCameraSource) -> None:
+        """Use the render poses of ``source``."""
+        self.source = source
+
+    def detect(
+        self,
+        frames: Sequence[DepthFrame | None],
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        time_s: float | None = None,
+    ) -> PoleObservation:
+        """The detector's shape: the ideal observation for the frames' render pose."""
+        present = [f for f in frames if f is not None]
+        pose = None
+        if self.source is not None and present:
+            pose = self.source.pose_of(present[0].frame_number)
+        if pose is None:
+            return self.truth.detect([None] * len(frames), roll_rad, pitch_rad, time_s)
+        return self.truth.at(pose).detect(frames, roll_rad, pitch_rad, time_s)
+
+
+def scene_of(cfg: Config) -> Scene:
+    """The scene of ``service.camera_source.path`` (a scene file or a scenario's scene)."""
+    from companiond.sim.scenario import load_scene
+
+    src = cfg.service.camera_source
+    if src.path is None:
+        raise UsageError("service.camera_source.path: the scene source needs a scene file")
+    return load_scene(src.path)
