@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from typing import Any
 
 HELP = "fly a SITL scenario: simulated autopilot + vehicle + scene, the real daemon over loopback"
@@ -76,7 +75,9 @@ def main(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from companiond import resources
+    from companiond.adapters import console
     from companiond.config import load_config
+    from companiond.errors import CompaniondError, UsageError
     from companiond.sim.metrics import format_summary
     from companiond.sim.scenario import load_scenario, resolve_scenario
 
@@ -93,8 +94,7 @@ def main(args: argparse.Namespace) -> int:
             source="--truth-detector",
         )
     if not 0.1 <= args.speedup <= 50.0:
-        print("sitl: --speedup must be in [0.1, 50]", file=sys.stderr)
-        return 2
+        raise UsageError("--speedup must be in [0.1, 50]")
     log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
     try:
         if args.lockstep:
@@ -118,18 +118,19 @@ def main(args: argparse.Namespace) -> int:
                 )
             )
     except (RuntimeError, ValueError, OSError) as exc:
-        print(f"sitl: {exc}", file=sys.stderr)
-        return 1
+        raise CompaniondError(str(exc)) from None
     if scn.scene.walls or scn.scene.extra_poles or scn.scene.blobs:
         from companiond.sim.metrics import closest_objects_m
 
         summary["closest_m"] = closest_objects_m(summary["sim_log"])
     if args.json:
-        print(json.dumps(summary))
+        console.out(json.dumps(summary))
     else:
-        print(format_summary(summary))
-        print(f"logs              {summary['daemon_log']}\n                  {summary['sim_log']}")
-        print(
+        console.out(format_summary(summary))
+        console.out(
+            f"logs              {summary['daemon_log']}\n                  {summary['sim_log']}"
+        )
+        console.out(
             f"wall              {summary.get('wall_flight_s', 0):.1f} s of flight "
             f"(speedup {summary.get('speedup')})"
         )
