@@ -90,15 +90,16 @@ def camera_source_and_detector(cfg: Config) -> tuple[Callable[..., CameraSource]
     builds the flight detector itself).
 
     With ``service.camera_source.truth_detector`` (kind ``scene``) the detector is the
-    simulator's ideal one, fed the pose each frame pair was rendered from by the source the
-    factory builds (:class:`companiond.sim.scene_camera.SceneTruthDetector`).
+    simulator's ideal one (:class:`companiond.sim.scene_camera.SceneTruthDetector`), fed the
+    scene and the pose of each capture by the source the factory builds (which then renders
+    nothing).
     """
     src = cfg.service.camera_source
     if not (src.kind == "scene" and src.truth_detector):
         return camera_source, None
-    from companiond.sim.scene_camera import SceneCameraSource, SceneTruthDetector, scene_of
+    from companiond.sim.scene_camera import SceneCameraSource, SceneTruthDetector
 
-    truth = SceneTruthDetector(cfg, scene_of(cfg))
+    truth = SceneTruthDetector(cfg)
 
     def factory(
         cfg: Config,

@@ -42,7 +42,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -57,7 +57,7 @@ from companiond.core.types import VehicleState
 from companiond.errors import CompaniondError
 from companiond.sim.autopilot import AutopilotParams
 from companiond.sim.loopback import _die_with_parent, _find_log, daemon_config
-from companiond.sim.metrics import read_jsonl, sim_state_record, summarize_logs
+from companiond.sim.metrics import is_column_text, read_jsonl, sim_state_record, summarize_logs
 from companiond.sim.pilots import PilotInput, RcEncoder, Segment
 from companiond.sim.scenario import Scenario
 from companiond.sim.scene import Scene
@@ -78,6 +78,11 @@ RC_PERIOD_S = 0.05  # RC_CHANNELS_OVERRIDE at 20 Hz at least (RC_OVERRIDE_TIME i
 HEARTBEAT_PERIOD_S = 1.0  # the GCS's own HEARTBEAT, as a ground station sends it
 PROXIMITY_STUB_PERIOD_S = 0.1  # OBSTACLE_DISTANCE before the daemon runs (PRX1_TYPE 2)
 PROXIMITY_STUB_MAX_CM = 400
+# ArduPilot reports its proximity library's 8 horizontal faces (orientations 0-7, 45 deg apart
+# clockwise from the nose) as DISTANCE_SENSOR when asked for the message: what it made of the
+# daemon's OBSTACLE_DISTANCE
+PROXIMITY_REPORT_HZ = 5.0
+PROXIMITY_FACES = 8
 TARGET_PERIOD_S = 0.1
 WIND_PERIOD_S = 0.1  # SIM_WIND_* updated 10 times a simulated second (gusts last 1-3 s)
 WIND_TOLERANCE = {"SIM_WIND_SPD": 0.02, "SIM_WIND_DIR": 0.5, "SIM_WIND_DIR_Z": 0.5}
@@ -285,6 +290,10 @@ class GcsLink:
         self.seen: set[str] = set()
         self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, time)
         self.texts: list[tuple[float, str]] = []
+        # (autopilot time, face 0-7, distance m) of the autopilot's proximity DISTANCE_SENSOR
+        self.proximity: list[tuple[float, int, float]] = []
+        # (autopilot time, text) of the companion's STATUSTEXTs naming columns (column_texts)
+        self.companion_texts: list[tuple[float, str]] = []
         self.params: dict[str, float] = {}
         self.companion_heartbeat_s: float | None = None
         self.rc_frame: list[int] | None = None
@@ -322,6 +331,11 @@ class GcsLink:
             self.custom_mode = int(msg.custom_mode)
             self.armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self.system_status = int(msg.system_status)
+        elif kind == "STATUSTEXT" and msg.get_srcComponent() == self.companion_component:
+            if is_column_text(str(msg.text)):
+                self.companion_texts.append((self.time_boot_s or 0.0, str(msg.text)))
+                del self.companion_texts[:-200]
+            return
         elif msg.get_srcComponent() != self.target[1]:
             return
         elif kind in ("SYSTEM_TIME", "ATTITUDE", "LOCAL_POSITION_NED"):
@@ -348,6 +362,15 @@ class GcsLink:
             del self.texts[:-50]
         elif kind == "PARAM_VALUE":
             self.params[str(msg.param_id)] = float(msg.param_value)
+        elif (
+            kind == "DISTANCE_SENSOR"
+            and 0 <= int(msg.orientation) < PROXIMITY_FACES
+            # only faces with an obstacle within range (ArduPilot sends max_distance otherwise)
+            and 0 < int(msg.current_distance) < int(msg.max_distance)
+        ):
+            face = int(msg.orientation)
+            self.proximity.append((self.time_boot_s or 0.0, face, msg.current_distance / 100.0))
+            del self.proximity[:-20000]
         if timed:
             self._keep_alive()
             self._tick.set()
@@ -983,6 +1006,12 @@ async def fly_scenario(
         "ekf_error_p50_m": round(float(np.median(ekf_err)), 4) if ekf_err else None,
         "ekf_error_max_m": round(max(ekf_err), 4) if ekf_err else None,
         "daemon_exit": proc.returncode,
+        **proximity_figures(gcs.proximity, state["t0"]),
+        "column_texts": [
+            [round(t - state["t0"], 2), text]
+            for t, text in gcs.companion_texts
+            if state["t0"] is not None and t >= state["t0"]
+        ],
     }
     head = {
         "event": "sim_start",
@@ -998,6 +1027,25 @@ async def fly_scenario(
     return await asyncio.to_thread(
         _write_logs, log_dir, proc.pid, t_wall0, head, sim, contacts, cfg, extra
     )
+
+
+def proximity_figures(
+    reports: Sequence[tuple[float, int, float]], t0_s: float | None
+) -> dict[str, Any]:
+    """What the autopilot's proximity library reported during the scenario (from ``t0_s``):
+    nothing when it reported no obstacle (no PRX1_TYPE 2, or nothing in range)."""
+    if t0_s is None:
+        return {}
+    during = [(t, face, d) for t, face, d in reports if t >= t0_s]
+    if not during:
+        return {}
+    t, face, d = min(during, key=lambda r: r[2])
+    return {
+        "autopilot_proximity_reports": len(during),
+        "autopilot_proximity_min_m": round(d, 3),
+        "autopilot_proximity_min_face_deg": face * 45,
+        "autopilot_proximity_min_t_s": round(t - t0_s, 2),
+    }
 
 
 def _write_logs(
@@ -1108,6 +1156,8 @@ async def fly_external(
         say("waiting for the autopilot and its EKF")
         await gcs.wait_ready()
         gcs.proximity_stub = await gcs.proximity_stub_needed()
+        if gcs.proximity_stub:
+            gcs.request_streams({mavlink2.MAVLINK_MSG_ID_DISTANCE_SENSOR: PROXIMITY_REPORT_HZ})
         say(f"EKF ready at {gcs.time_boot_s:.1f} s of autopilot time; taking off")
         rel = await prepare_start(gcs, scn, cfg, params)
         if speedup is not None:

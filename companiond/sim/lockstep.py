@@ -33,7 +33,7 @@ from companiond.config import Config
 from companiond.controller.events import CameraFrame, Detection, Event, Tick
 from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams
-from companiond.sim.metrics import IntentSeries, sim_state_record, summarize
+from companiond.sim.metrics import IntentSeries, is_column_text, sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
@@ -217,6 +217,7 @@ def fly(
     det_in: list[bool] = []
     cap_range: dict[float, float] = {}
     setpoints = 0
+    column_texts: list[list[Any]] = []  # the STATUSTEXTs naming columns, [t, text]
     frame_no = 0
     intent = IntentSeries(n_cameras=n_cams)  # per truth sample: newest tick, true motion
     last_tick: dict[str, Any] | None = None
@@ -254,6 +255,12 @@ def fly(
         nonlocal setpoints, last_tick
         for msg in em.messages:
             to_ap.append((t + link_delay, msg))
+            if msg.get_type() == "STATUSTEXT":
+                text = (
+                    msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text
+                )
+                if is_column_text(text):
+                    column_texts.append([round(t, 2), text])
         setpoints += len(em.setpoints)
         for rec in em.records:
             if rec.event == "tick":
@@ -399,6 +406,7 @@ def fly(
             "seed": seed,
             "setpoints": setpoints,
             "dropout_bursts": len(bursts),
+            "column_texts": column_texts,
             **breach_causes(sim_t, sim_r, sim_state, r_z),
         },
     )

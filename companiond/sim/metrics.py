@@ -292,6 +292,12 @@ def summarize_logs(
     )
 
 
+def is_column_text(text: str) -> bool:
+    """Whether a companion STATUSTEXT names a column ("OBST column 2.1m", "POLE now 3.2m"): the
+    summary's ``column_texts``."""
+    return text.startswith(("OBST ", "POLE "))
+
+
 def closest_objects_m(sim_log: str | Path) -> dict[str, float]:
     """Per object of the flight's scene (not the ground), the closest its surface came to the
     vehicle's, from the ``.sim.jsonl`` truth: distance less the vehicle radius, negative in
@@ -340,6 +346,17 @@ def format_summary(s: Mapping[str, Any]) -> str:
     if s.get("closest_m"):
         near = ", ".join(f"{k} {v:.2f} m" for k, v in s["closest_m"].items())
         lines.append(f"closest           {near} (surface to surface, vehicle radius included)")
+    if s.get("column_texts"):
+        said = ", ".join(f'{t:.1f} s "{x}"' for t, x in s["column_texts"][:6])
+        more = len(s["column_texts"]) - 6
+        lines.append(f"GCS told          {said}" + (f" (+{more})" if more > 0 else ""))
+    if s.get("autopilot_proximity_reports"):
+        lines.append(
+            f"autopilot prox    {s['autopilot_proximity_reports']} DISTANCE_SENSOR faces "
+            f"with an obstacle; nearest {s['autopilot_proximity_min_m']:.2f} m at "
+            f"{s['autopilot_proximity_min_face_deg']} deg, "
+            f"t {s['autopilot_proximity_min_t_s']:.1f} s"
+        )
     if "intent_delivered" in s:
         it = s.get("intent_delivered")
         defl = float(s.get("deflected_s") or 0.0)

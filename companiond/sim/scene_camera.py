@@ -58,6 +58,7 @@ class SceneCameraSource:
         dropouts: tuple[Dropout, ...] = (),
         dropout_mode: str = "blank",
         poll_s: float = 0.001,
+        render: bool = True,
     ) -> None:
         from companiond.sim.render import DepthRenderer
 
@@ -74,7 +75,9 @@ class SceneCameraSource:
         self.dropouts = dropouts
         self.dropout_mode = dropout_mode
         self.poll_s = poll_s
-        self.renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
+        # render False (the ideal detector perceives): 1x1 blank frames, no rendering cost
+        self.render = render
+        self.renderers = [DepthRenderer(c) for c in cfg.perception.cameras] if render else []
         self.frame_number = 0
         self.errors = 0
         self.dropped = 0
@@ -94,6 +97,8 @@ class SceneCameraSource:
     def _warm(self) -> None:
         from companiond.core.perception.detector import Detector
 
+        if not self.render:
+            return
         pose = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         frames = self._render(pose, 0.0, -1)
         # numba dispatchers are per process: one detection compiles/loads them for the daemon's
@@ -176,6 +181,11 @@ class SceneCameraSource:
                         DepthFrame(i, t_cap, np.zeros((c.height, c.width), np.uint16), n)
                         for i, c in enumerate(self.cfg.perception.cameras)
                     ]
+                elif not self.render:
+                    frames = [
+                        DepthFrame(i, t_cap, np.zeros((1, 1), np.uint16), n)
+                        for i in range(len(self.cfg.perception.cameras))
+                    ]
                 else:
                     try:
                         frames = await loop.run_in_executor(None, self._render, pose, t_cap, n)
@@ -230,27 +240,31 @@ def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) ->
         seed=src.seed,
         dropouts=dropouts,
         dropout_mode=mode,
+        render=not src.truth_detector,
     )
 
 
 class SceneTruthDetector:
     """The ideal detector for the daemon (``service.camera_source.truth_detector``): what
     :class:`~companiond.sim.truth_detector.TruthDetector` reports from the scene's geometry at
-    the pose the frames were rendered from (the pose the autopilot reported at the capture).
+    the pose the frames were captured at (the pose the autopilot reported at the capture).
 
-    :meth:`attach` it to the :class:`SceneCameraSource` that renders the frames; frames it did
-    not render, or blanked by a dropout burst, are seen as nothing.
+    :meth:`attach` it to the :class:`SceneCameraSource` that delivers the frames (its scene is
+    the one perceived); before that, for frames that source did not capture, and for frames
+    blanked by a dropout burst, it sees nothing.
     """
 
-    def __init__(self, cfg: Config, scene: Scene) -> None:
-        from companiond.sim.truth_detector import TruthDetector
-
-        self.truth = TruthDetector(scene, cfg.perception)
+    def __init__(self, cfg: Config) -> None:
+        self.perception = cfg.perception
         self.source: SceneCameraSource | None = None
+        self.truth: Any = None
 
     def attach(self, source: SceneCameraSource) -> None:
-        """Use the render poses of ``source``."""
+        """Perceive ``source``'s scene at its capture poses."""
+        from companiond.sim.truth_detector import TruthDetector
+
         self.source = source
+        self.truth = TruthDetector(source.scene, self.perception)
 
     def detect(
         self,
@@ -259,21 +273,13 @@ class SceneTruthDetector:
         pitch_rad: float = 0.0,
         time_s: float | None = None,
     ) -> PoleObservation:
-        """The detector's shape: the ideal observation for the frames' render pose."""
+        """The detector's shape: the ideal observation for the frames' capture pose."""
         present = [f for f in frames if f is not None]
         pose = None
         if self.source is not None and present:
             pose = self.source.pose_of(present[0].frame_number)
+        if self.truth is None:
+            return PoleObservation(0.0 if time_s is None else time_s, False)
         if pose is None:
             return self.truth.detect([None] * len(frames), roll_rad, pitch_rad, time_s)
         return self.truth.at(pose).detect(frames, roll_rad, pitch_rad, time_s)
-
-
-def scene_of(cfg: Config) -> Scene:
-    """The scene of ``service.camera_source.path`` (a scene file or a scenario's scene)."""
-    from companiond.sim.scenario import load_scene
-
-    src = cfg.service.camera_source
-    if src.path is None:
-        raise UsageError("service.camera_source.path: the scene source needs a scene file")
-    return load_scene(src.path)

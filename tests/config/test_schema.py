@@ -258,6 +258,12 @@ REFUSED: list[tuple[str, Mutation, str, str]] = [
         "greater than or equal to 1",
     ),
     (
+        "truth-detector-without-scene",
+        _set("service.camera_source.truth_detector", True),
+        "service.camera_source.truth_detector",
+        "true needs kind: scene",
+    ),
+    (
         "trusted-network-string",
         _set("mavlink.trusted_network", "yes"),
         "mavlink.trusted_network",

@@ -143,3 +143,32 @@ def test_campaign_on_ardupilot_writes_the_lockstep_rows(
         "r_z_m",
     ):
         assert key in rows[0], key
+
+
+# the ideal detector renders nothing, so the daemon keeps up at a higher speedup
+PROXIMITY_SPEEDUP = 4.0
+WALL_SHORT_M = 0.2  # measured 0.50-0.64 m surface to surface (docs/sitl.md)
+
+
+def test_arducopter_proximity_avoidance_stops_short_of_the_wall(
+    binary: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """wall-beside-pole with its proximity-avoidance parameters and the ideal detector: ArduPilot
+    reports the daemon's OBSTACLE_DISTANCE back as proximity faces (DISTANCE_SENSOR), its AC_Avoid
+    stops full right stick at least WALL_SHORT_M short of the wall (no contact), and the pole's
+    zone still holds."""
+    code = cli_main(
+        [
+            "sitl", "--autopilot", "ardupilot", "--ardupilot-bin", str(binary),
+            "--scenario", "wall-beside-pole", "--truth-detector",
+            "--speedup", str(PROXIMITY_SPEEDUP), "--json", "--log-dir", str(tmp_path),
+        ]
+    )  # fmt: skip
+    assert code == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["autopilot_proximity_reports"] > 10
+    assert s["autopilot_proximity_min_m"] < 4.0
+    assert s["contacts"] == 0
+    assert s["closest_m"]["wall"] >= WALL_SHORT_M, s["closest_m"]
+    assert s["breaches"]["deepest_m"] <= 0.1
+    assert s["daemon_clean_end"] is True

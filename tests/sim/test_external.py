@@ -19,6 +19,7 @@ from companiond.sim.external import (
     GcsLink,
     default_daemon_connection,
     hover_frames,
+    proximity_figures,
     relocate,
     scenario_to_dict,
     wind_params,
@@ -275,3 +276,36 @@ def test_wind_params_are_where_the_wind_comes_from() -> None:
         "SIM_WIND_DIR": 0.0,
         "SIM_WIND_DIR_Z": 0.0,
     }
+
+
+def test_autopilot_proximity_reports_and_column_texts_are_kept() -> None:
+    """The autopilot's proximity faces (DISTANCE_SENSOR orientations 0-7 with an obstacle in
+    range) and the companion's column STATUSTEXTs are recorded; a face at max_distance (nothing
+    there), a downward sensor and other companion texts are not."""
+    gcs, _ = _gcs()
+    gcs._on(_lpn(60.0))
+    ds = mavlink2.MAVLink_distance_sensor_message
+    gcs._on(_from_autopilot(ds(60000, 20, 400, 150, 0, 10, 2, 0)))  # 1.5 m at 90 deg
+    gcs._on(_from_autopilot(ds(60000, 20, 400, 400, 0, 11, 3, 0)))  # nothing there
+    gcs._on(_from_autopilot(ds(60000, 20, 400, 90, 0, 12, 25, 0)))  # downward (PITCH_270)
+    text = mavlink2.MAVLink_statustext_message
+    gcs._on(_from_autopilot(text(6, b"OBST column 2.1m"), src=(1, 191)))
+    gcs._on(_from_autopilot(text(4, b"companiond: camera up stale"), src=(1, 191)))
+    assert gcs.proximity == [(60.0, 2, 1.5)]
+    assert gcs.companion_texts == [(60.0, "OBST column 2.1m")]
+
+
+def test_proximity_figures_name_the_nearest_report_after_the_start() -> None:
+    """The nearest face reported from the scenario's start (earlier ones are the ground
+    station's stub); nothing before the start or no reports give no figures."""
+    reports = [(10.0, 0, 0.5), (20.0, 2, 1.8), (21.0, 1, 1.2), (22.0, 2, 3.0)]
+    f = proximity_figures(reports, 15.0)
+    assert f == {
+        "autopilot_proximity_reports": 3,
+        "autopilot_proximity_min_m": 1.2,
+        "autopilot_proximity_min_face_deg": 45,
+        "autopilot_proximity_min_t_s": 6.0,
+    }
+    assert proximity_figures(reports, None) == {}
+    assert proximity_figures(reports, 30.0) == {}
+    assert proximity_figures([], 0.0) == {}

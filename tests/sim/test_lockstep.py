@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from companiond import resources
-from companiond.config import load_config
+from companiond.config import load_config, with_overrides
 from companiond.sim import lockstep
-from companiond.sim.metrics import summarize_logs
+from companiond.sim.metrics import closest_objects_m, summarize_logs
 from companiond.sim.scenario import load_scenario
 
 BASE = load_config(resources.config_path("sitl.yaml"))
@@ -139,3 +139,58 @@ def test_paper_sim_orbit_segment_is_flown() -> None:
     assert 26.5 <= g["start_s"] <= 27.5 and g["end_s"] >= 46.5  # type: ignore[operator]
     _assert_orbit_kept(g, 2.0)
     assert summary["breaches"]["count"] == 0  # type: ignore[index]
+
+
+def _column_positions(tick: dict[str, object]) -> list[tuple[str, float, float]]:
+    """(role, north, east) of each tracked column of a tick record (range and bearing in the
+    heading frame, from the logged position and yaw)."""
+    pos, yaw = tick["pos_ned"], tick["yaw_rad"]
+    assert isinstance(pos, list) and isinstance(yaw, float)
+    out = []
+    for c in tick["columns"]:  # type: ignore[attr-defined]
+        a = yaw + c["bearing_rad"]
+        out.append(
+            (c["role"], pos[0] + c["range_m"] * math.cos(a), pos[1] + c["range_m"] * math.sin(a))
+        )
+    return out
+
+
+@pytest.mark.parametrize("obstacles", [True, False])
+def test_trunk_beside_the_pole_is_a_protected_column_never_the_pole(
+    obstacles: bool, tmp_path: Path
+) -> None:
+    """trunk-beside-pole with the ideal detector: the vehicle orbits straight at a 0.06 m trunk.
+    Protected (control.obstacles), its centre stays at least column_radius_m (less 0.05 m) from
+    the trunk's surface, the tracked pole is always the real pole (within 0.3 m) and the trunk a
+    column, and the GCS is told "OBST column"; unprotected (the test can fail) it comes closer
+    than that."""
+    scn = load_scenario("trunk-beside-pole")
+    cfg = scn.config(BASE, "barrier")
+    cfg = with_overrides(cfg, {"control.obstacles.enabled": obstacles}, source="test")
+    summary, log = lockstep.fly(scn, cfg, seed=scn.seed, truth_detect=True)
+    trunk = scn.scene.extra_poles[0]
+    sim_log = tmp_path / "f.sim.jsonl"
+    sim_log.write_text("".join(json.dumps(r) + "\n" for r in log.sim))
+    centre_to_trunk_surface_m = closest_objects_m(sim_log)["extra_pole"] + scn.vehicle.radius_m
+    radius = cfg.control.obstacles.column_radius_m
+    if not obstacles:
+        assert centre_to_trunk_surface_m < radius - 0.05
+        return
+    assert centre_to_trunk_surface_m >= radius - 0.05
+    assert summary["contacts"] == 0 and summary["breaches"]["deepest_m"] <= 0.05  # type: ignore[index]
+    seen = 0
+    for r in log.daemon:
+        if r.get("event") != "tick" or r.get("pos_ned") is None or r.get("yaw_rad") is None:
+            continue
+        for role, n, e in _column_positions(r):
+            at_pole = math.hypot(n, e) <= 0.3
+            at_trunk = math.hypot(n - trunk.base_ned_m[0], e - trunk.base_ned_m[1]) <= 0.3
+            assert (role == "pole") == at_pole and (role == "column") == at_trunk, (
+                r["t"],
+                role,
+                n,
+                e,
+            )
+            seen += role == "column"
+    assert seen > 100  # the trunk was tracked, not just passed by
+    assert any(text.startswith("OBST column") for _, text in summary["column_texts"])  # type: ignore[attr-defined]

@@ -2,9 +2,21 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
+from pathlib import Path
+
 import pytest
 
-from companiond.sim.metrics import aggregate, flatten, format_summary, summarize
+from companiond.sim.metrics import (
+    aggregate,
+    closest_objects_m,
+    flatten,
+    format_summary,
+    is_column_text,
+    summarize,
+)
+from companiond.sim.scene import Pole, Scene, Wall
 
 
 def _summary(rmin: float = 1.8, contacts: int = 0) -> dict[str, object]:
@@ -94,3 +106,49 @@ def test_usability_figures_in_the_summary_and_the_aggregate() -> None:
     assert "segments" not in row and row["intent_delivered"] == s["intent_delivered"]
     agg = aggregate_intent([row, {**row, "intent_asked_m": 0.0, "intent_delivered_m": 0.0}])
     assert agg["intent_delivered"] == pytest.approx(0.5, abs=1e-3)
+
+
+def _sim_log(tmp: Path, records: list[dict[str, object]]) -> Path:
+    p = tmp / "f.sim.jsonl"
+    p.write_text("".join(json.dumps(r) + "\n" for r in records))
+    return p
+
+
+def test_closest_objects_per_object_from_a_tiny_truth_log(tmp_path: Path) -> None:
+    """Per object (never the ground) the closest surface-to-surface approach over the truth
+    samples, the vehicle radius taken off: a pole of radius 0.2 at the origin and a wall facing
+    west 2 m east of it, passed at 3 m and 2.5 m north of the pole, 1.5 m from the wall."""
+    scene = Scene(
+        pole=Pole(radius_m=0.2, height_m=6.0),
+        crossarm=None,
+        wires=None,
+        walls=(Wall((0.0, 2.0, -2.0), 270.0, 8.0, 4.0),),
+    )
+    start = {"event": "sim_start", "t": 0.0, "scene": asdict(scene), "vehicle_radius_m": 0.5}
+    states = [
+        {"event": "sim_state", "t": 0.0, "pos_ned": [3.0, 0.0, -2.0]},
+        {"event": "sim_state", "t": 0.1, "pos_ned": [2.5, 0.5, -2.0]},
+        {"event": "sim_state", "t": 0.2, "pos_ned": None},  # skipped, not a crash
+        {"event": "contact", "t": 0.2, "object": "wall"},
+    ]
+    got = closest_objects_m(_sim_log(tmp_path, [start, *states]))
+    assert set(got) == {"pole", "wall"}
+    assert got["pole"] == pytest.approx((2.5**2 + 0.5**2) ** 0.5 - 0.2 - 0.5, abs=1e-3)
+    assert got["wall"] == pytest.approx(1.5 - 0.5, abs=1e-3)
+    s = _summary()
+    s["closest_m"] = got
+    assert "closest           pole 1.85 m, wall 1.00 m" in format_summary(s)
+
+
+def test_closest_objects_without_a_scene_is_empty(tmp_path: Path) -> None:
+    """A truth log without sim_start (or its scene) gives no figures rather than an error."""
+    state = {"event": "sim_state", "t": 0.0, "pos_ned": [3.0, 0.0, -2.0]}
+    assert closest_objects_m(_sim_log(tmp_path, [state])) == {}
+    start = {"event": "sim_start", "t": 0.0, "scene": None}
+    assert closest_objects_m(_sim_log(tmp_path, [start, state])) == {}
+
+
+def test_column_texts_are_the_obst_and_pole_notices() -> None:
+    """OBST and POLE STATUSTEXTs name columns; other companion texts do not."""
+    assert is_column_text("OBST column 2.1m") and is_column_text("POLE now 3.2m")
+    assert not is_column_text("INSPECT S2 3.0m") and not is_column_text("POLES")

@@ -118,3 +118,34 @@ def test_random_dropouts_cover_about_the_fraction() -> None:
     lost = sum(b.duration_s for b in bursts) / 2000.0
     assert lost == pytest.approx(0.2, abs=0.03)
     assert bursts == dropout_schedule(spec, 2000.0, seed=3)
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        (5, r"ardupilot_parm: a parameter file name or path is required"),
+        ("", r"ardupilot_parm: a parameter file name or path is required"),
+        ("no-such-set", r"ardupilot_parm: no such file .*no-such-set\.parm; shipped: .*proximity"),
+        ("missing.parm", r"ardupilot_parm: no such file .*missing\.parm"),
+    ],
+)
+def test_bad_ardupilot_parm_names_the_key(tmp_path: Path, value: object, match: str) -> None:
+    """A scenario's ardupilot_parm that is not a file is a ScenarioError naming the key (and the
+    shipped parameter sets, for a name)."""
+    d = _minimal()
+    d["ardupilot_parm"] = value
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(_write(tmp_path, d))
+
+
+def test_ardupilot_parm_by_shipped_name_or_relative_path(tmp_path: Path) -> None:
+    """A bare name is a shipped parameter set; a path is relative to the scenario file; absent
+    is None (the shipped files only)."""
+    d = _minimal()
+    assert load_scenario(_write(tmp_path, d)).ardupilot_parm is None
+    d["ardupilot_parm"] = "proximity-avoidance"
+    shipped = load_scenario(_write(tmp_path, d)).ardupilot_parm
+    assert shipped is not None and shipped.name == "proximity-avoidance.parm" and shipped.is_file()
+    (tmp_path / "mine.parm").write_text("AVOID_MARGIN 1.5\n")
+    d["ardupilot_parm"] = "mine.parm"
+    assert load_scenario(_write(tmp_path, d)).ardupilot_parm == (tmp_path / "mine.parm").resolve()

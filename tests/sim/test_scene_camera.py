@@ -6,6 +6,9 @@ import asyncio
 import dataclasses
 import math
 
+import numpy as np
+import pytest
+
 from companiond import resources
 from companiond.commands.compose import camera_source
 from companiond.config import load_config, with_overrides
@@ -124,3 +127,46 @@ def test_no_pose_no_frames_and_the_factory_hook() -> None:
         assert isinstance(made, SceneCameraSource)
     assert isinstance(made, SceneCameraSource) and made.dropouts == ()
     assert dataclasses.is_dataclass(scn)
+
+
+def test_truth_detector_sees_the_scene_at_each_capture_pose() -> None:
+    """truth_detector: the factory's source renders nothing (1x1 blank frames) and the ideal
+    detector reports the pole at the pose each frame was captured at (3 m, dead ahead, within
+    1 cm and 0.01 rad); frames it has no pose for, or before it is attached, see nothing."""
+    from companiond.commands.compose import camera_source_and_detector
+    from companiond.sim.scene_camera import SceneTruthDetector
+
+    scn = load_scenario("orbit")
+    cfg = with_overrides(
+        scn.config(BASE, "barrier"),
+        {
+            "service.camera_source.kind": "scene",
+            "service.camera_source.path": str(resources.scenarios_dir() / "orbit.yaml"),
+            "service.camera_source.truth_detector": True,
+        },
+    )
+    assert (
+        camera_source_and_detector(
+            with_overrides(cfg, {"service.camera_source.truth_detector": False})
+        )[1]
+        is None
+    )
+    factory, det = camera_source_and_detector(cfg)
+    assert isinstance(det, SceneTruthDetector)
+    unattached = det.detect([DepthFrame(0, 0.0, np.zeros((1, 1), np.uint16), 0)], time_s=0.0)
+    assert not unattached.detected
+    clock = StepClock()
+    pole_n, pole_e = scn.pole_ne_m()
+    pose = VehicleState(0.0, pole_n - 3.0, pole_e, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    src = factory(cfg, clock, lambda: pose)
+    assert isinstance(src, SceneCameraSource) and not src.render
+    src.poll_s = 0.0
+    frames = _collect(src, clock, 0.3)
+    assert frames and all(f.depth.shape == (1, 1) for f in frames)
+    pair = [f for f in frames if f.frame_number == frames[0].frame_number]
+    obs = det.detect(pair, time_s=pair[0].time_s)
+    assert obs.detected
+    assert obs.range_m == pytest.approx(3.0, abs=0.01)
+    assert obs.bearing_rad == pytest.approx(0.0, abs=0.01)
+    unknown = [DepthFrame(0, 0.0, np.zeros((1, 1), np.uint16), 10_000)]
+    assert not det.detect(unknown, time_s=0.0).detected
