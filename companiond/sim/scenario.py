@@ -201,7 +201,8 @@ class Scenario:
     source: str = "<dict>"
     # against ArduPilot's SITL (``--autopilot ardupilot``): a parameter file loaded after the
     # shipped ones (e.g. proximity avoidance); the simulated autopilot ignores it
-    ardupilot_parm: Path | None = None
+    # (left out of the repr: the campaign's seeded scenarios hash their repr, and have none)
+    ardupilot_parm: Path | None = field(default=None, repr=False)
 
     @property
     def protection_radius_m(self) -> float | None:
@@ -285,7 +286,7 @@ def resolve_parm(value: Any, base_dir: Path, where: str) -> Path:
     if not isinstance(value, str) or not value:
         raise ScenarioError(f"{where}.ardupilot_parm: a parameter file name or path is required")
     named = not (Path(value).suffix or "/" in value)
-    path = ARDUPILOT_DIR / f"{value}.parm" if named else (base_dir / value).resolve()
+    path = (ARDUPILOT_DIR / f"{value}.parm" if named else base_dir / value).resolve()
     if not path.is_file():
         shipped = ", ".join(resources.shipped_names(ARDUPILOT_DIR, ".parm"))
         raise ScenarioError(f"{where}.ardupilot_parm: no such file {path}; shipped: {shipped}")
