@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 Clock = Callable[[], float]
 PoseProvider = Callable[[], VehicleState | None]
-POSES_KEPT = 256  # frame pairs whose render pose is remembered (seconds at camera rate)
+POSES_KEPT = 256  # frame pairs whose capture pose is remembered (about 8 s at 30 Hz)
 
 
 class SceneCameraSource:
