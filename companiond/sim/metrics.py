@@ -482,6 +482,37 @@ def _case_of(tzone: Any) -> str | None:
     return str(tzone.get("case")) if isinstance(tzone, Mapping) and tzone.get("case") else None
 
 
+def is_column_text(text: str) -> bool:
+    """Whether a companion STATUSTEXT names a column ("OBST column 2.1m", "POLE now 3.2m"): the
+    summary's ``column_texts``."""
+    return text.startswith(("OBST ", "POLE "))
+
+
+def closest_objects_m(sim_log: str | Path) -> dict[str, float]:
+    """Per object of the flight's scene (not the ground), the closest its surface came to the
+    vehicle's, from the ``.sim.jsonl`` truth: distance less the vehicle radius, negative in
+    contact (the scene as ``sim_start`` recorded it, i.e. where it stood in the autopilot's
+    frame)."""
+    from companiond.sim.scenario import scene_from_dict
+    from companiond.sim.vehicle import SceneGeometry
+
+    recs = read_jsonl(sim_log)
+    start = next((r for r in recs if r.get("event") == "sim_start"), None)
+    if start is None or not isinstance(start.get("scene"), Mapping):
+        return {}
+    radius = float(start.get("vehicle_radius_m") or 0.0)
+    geo = SceneGeometry(scene_from_dict(start["scene"], where=f"{sim_log}: sim_start.scene"))
+    best: dict[str, float] = {}
+    for r in recs:
+        pos = r.get("pos_ned") if r.get("event") == "sim_state" else None
+        if not isinstance(pos, list) or len(pos) != 3:
+            continue
+        for name, d in geo.distances((float(pos[0]), float(pos[1]), float(pos[2]))).items():
+            if name != "ground":
+                best[name] = min(best.get(name, math.inf), d - radius)
+    return {k: round(v, 4) for k, v in sorted(best.items())}
+
+
 def format_summary(s: Mapping[str, Any]) -> str:
     """The human-readable summary ``companiond sitl`` prints."""
     b = s["breaches"]
@@ -503,7 +534,7 @@ def format_summary(s: Mapping[str, Any]) -> str:
         f"{s.get('detections', 0)} in all)",
     ]
     near = s.get("min_clearance_by_object_m")
-    if near:
+    if near and not s.get("closest_m"):  # the per-object line below when there is one
         lines.append(
             "closest           "
             + ", ".join(f"{k} {v:.2f} m" for k, v in near.items())
@@ -515,6 +546,20 @@ def format_summary(s: Mapping[str, Any]) -> str:
         lines.append(
             f"T-zone breaches   {tz['breaches']} (deepest {tz['deepest_m']:.3f} m; started or "
             f"flown in by hand {tz['start_inside_m']:.2f} m deep); placed: {cases or 'never'}"
+        )
+    if s.get("closest_m"):
+        near = ", ".join(f"{k} {v:.2f} m" for k, v in s["closest_m"].items())
+        lines.append(f"closest           {near} (surface to surface, vehicle radius included)")
+    if s.get("column_texts"):
+        said = ", ".join(f'{t:.1f} s "{x}"' for t, x in s["column_texts"][:6])
+        more = len(s["column_texts"]) - 6
+        lines.append(f"GCS told          {said}" + (f" (+{more})" if more > 0 else ""))
+    if s.get("autopilot_proximity_reports"):
+        lines.append(
+            f"autopilot prox    {s['autopilot_proximity_reports']} DISTANCE_SENSOR faces "
+            f"with an obstacle; nearest {s['autopilot_proximity_min_m']:.2f} m at "
+            f"{s['autopilot_proximity_min_face_deg']} deg, "
+            f"t {s['autopilot_proximity_min_t_s']:.1f} s"
         )
     if "intent_delivered" in s:
         it = s.get("intent_delivered")

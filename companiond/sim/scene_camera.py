@@ -24,12 +24,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections import deque
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from companiond.core.types import DepthFrame, VehicleState
+from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.errors import UsageError
 
 if TYPE_CHECKING:
@@ -39,6 +39,7 @@ if TYPE_CHECKING:
 
 Clock = Callable[[], float]
 PoseProvider = Callable[[], VehicleState | None]
+POSES_KEPT = 256  # frame pairs whose capture pose is remembered (about 8 s at 30 Hz)
 
 
 class SceneCameraSource:
@@ -57,6 +58,7 @@ class SceneCameraSource:
         dropouts: tuple[Dropout, ...] = (),
         dropout_mode: str = "blank",
         poll_s: float = 0.001,
+        render: bool = True,
     ) -> None:
         from companiond.sim.render import DepthRenderer
 
@@ -73,10 +75,15 @@ class SceneCameraSource:
         self.dropouts = dropouts
         self.dropout_mode = dropout_mode
         self.poll_s = poll_s
-        self.renderers = [DepthRenderer(c) for c in cfg.perception.cameras]
+        # render False (the ideal detector perceives): 1x1 blank frames, no rendering cost
+        self.render = render
+        self.renderers = [DepthRenderer(c) for c in cfg.perception.cameras] if render else []
         self.frame_number = 0
         self.errors = 0
         self.dropped = 0
+        # the pose each recent frame pair was rendered from (None: blanked by a dropout), for
+        # the ideal detector (SceneTruthDetector)
+        self._poses: dict[int, VehicleState | None] = {}
         self._t0: float | None = None  # service time of the first pose
         self._closed = asyncio.Event()
 
@@ -90,6 +97,8 @@ class SceneCameraSource:
     def _warm(self) -> None:
         from companiond.core.perception.detector import Detector
 
+        if not self.render:
+            return
         pose = VehicleState(0.0, -3.0, 0.0, -3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         frames = self._render(pose, 0.0, -1)
         # numba dispatchers are per process: one detection compiles/loads them for the daemon's
@@ -98,6 +107,15 @@ class SceneCameraSource:
     async def close(self) -> None:
         """Stop delivering."""
         self._closed.set()
+
+    def _remember_pose(self, frame_number: int, pose: VehicleState | None) -> None:
+        self._poses[frame_number] = pose
+        while len(self._poses) > POSES_KEPT:
+            del self._poses[next(iter(self._poses))]  # oldest first (insertion order)
+
+    def pose_of(self, frame_number: int) -> VehicleState | None:
+        """The pose frame pair ``frame_number`` was rendered from (None: unknown, or blanked)."""
+        return self._poses.get(frame_number)
 
     def _in_dropout(self, t: float) -> bool:
         if self._t0 is None:
@@ -154,6 +172,7 @@ class SceneCameraSource:
                     next_cap = now + self.period_s  # fell behind: skip captures, never burst
                 n = self.frame_number
                 self.frame_number += 1
+                self._remember_pose(n, None if self._in_dropout(t_cap) else pose)
                 if self._in_dropout(t_cap):
                     if self.dropout_mode == "drop":
                         self.dropped += 1
@@ -161,6 +180,11 @@ class SceneCameraSource:
                     frames = [
                         DepthFrame(i, t_cap, np.zeros((c.height, c.width), np.uint16), n)
                         for i, c in enumerate(self.cfg.perception.cameras)
+                    ]
+                elif not self.render:
+                    frames = [
+                        DepthFrame(i, t_cap, np.zeros((1, 1), np.uint16), n)
+                        for i in range(len(self.cfg.perception.cameras))
                     ]
                 else:
                     try:
@@ -216,4 +240,46 @@ def make_scene_source(cfg: Config, clock: Clock, pose_provider: PoseProvider) ->
         seed=src.seed,
         dropouts=dropouts,
         dropout_mode=mode,
+        render=not src.truth_detector,
     )
+
+
+class SceneTruthDetector:
+    """The ideal detector for the daemon (``service.camera_source.truth_detector``): what
+    :class:`~companiond.sim.truth_detector.TruthDetector` reports from the scene's geometry at
+    the pose the frames were captured at (the pose the autopilot reported at the capture).
+
+    :meth:`attach` it to the :class:`SceneCameraSource` that delivers the frames (its scene is
+    the one perceived); before that, for frames that source did not capture, and for frames
+    blanked by a dropout burst, it sees nothing.
+    """
+
+    def __init__(self, cfg: Config) -> None:
+        self.perception = cfg.perception
+        self.source: SceneCameraSource | None = None
+        self.truth: Any = None
+
+    def attach(self, source: SceneCameraSource) -> None:
+        """Perceive ``source``'s scene at its capture poses."""
+        from companiond.sim.truth_detector import TruthDetector
+
+        self.source = source
+        self.truth = TruthDetector(source.scene, self.perception)
+
+    def detect(
+        self,
+        frames: Sequence[DepthFrame | None],
+        roll_rad: float = 0.0,
+        pitch_rad: float = 0.0,
+        time_s: float | None = None,
+    ) -> PoleObservation:
+        """The detector's shape: the ideal observation for the frames' capture pose."""
+        present = [f for f in frames if f is not None]
+        pose = None
+        if self.source is not None and present:
+            pose = self.source.pose_of(present[0].frame_number)
+        if self.truth is None:
+            return PoleObservation(0.0 if time_s is None else time_s, False)
+        if pose is None:
+            return self.truth.detect([None] * len(frames), roll_rad, pitch_rad, time_s)
+        return self.truth.at(pose).detect(frames, roll_rad, pitch_rad, time_s)
