@@ -23,6 +23,21 @@ TARGETS = {
     "bearing_err_p95_deg": 0.5,
     "false_detection_rate": 0.005,
 }
+# The rows of --accuracy beside the default suite: the same targets on the wall and tilted
+# rows; the crossarm's (docs/perception.md "Crossarm").
+ROW_TARGETS = {
+    "wall.detection_rate": 0.99,
+    "wall.range_err_p95_m": 0.03,
+    "wall.bearing_err_p95_deg": 0.5,
+    "wall.false_detection_rate": 0.005,
+    "tilted.detection_rate": 0.99,
+    "tilted.range_err_p95_m": 0.03,
+    "tilted.bearing_err_p95_deg": 0.5,
+    "tilted.false_detection_rate": 0.005,
+    "crossarm.detection_rate": 0.95,
+    "crossarm.height_err_p95_m": 0.05,
+    "crossarm.azimuth_err_p95_deg": 3.0,
+}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -46,6 +61,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--empty", type=int, default=100, metavar="N", help="suite scenes without a pole (100)"
     )
     pp.add_argument("--seed", type=int, default=3, help="suite and frame seed (3)")
+    pp.add_argument(
+        "--rows",
+        default="wall,tilted,trees,crossarm",
+        metavar="LIST",
+        help="with --accuracy: the rows beside the default suite, comma-separated, from "
+        "wall (pole beside a wall or fence), tilted (rolled/pitched 5-15 deg), trees, crossarm; "
+        "'none' for none (default: all)",
+    )
     pp.add_argument(
         "--repeats", type=int, default=300, metavar="N", help="timed calls per pipeline (300)"
     )
@@ -136,7 +159,11 @@ def _no_nan(v: Any) -> Any:
     return v
 
 
-def _check(latency: dict[str, Any], accuracy: dict[str, Any] | None) -> dict[str, Any]:
+def _check(
+    latency: dict[str, Any],
+    accuracy: dict[str, Any] | None,
+    rows: dict[str, dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     got: dict[str, float] = {
         "A_median_ms": latency["A"]["ours_median_ms"],
         "B_median_ms": latency["B"]["ours_median_ms"],
@@ -148,10 +175,18 @@ def _check(latency: dict[str, Any], accuracy: dict[str, Any] | None) -> dict[str
         for key in ("detection_rate", "range_err_p95_m", "bearing_err_p95_deg"):
             got[key] = ours[key]
         got["false_detection_rate"] = ours["false_detection_rate"]
+    targets = dict(TARGETS)
+    for key, target in ROW_TARGETS.items():
+        row, what = key.split(".", 1)
+        if rows is None or row not in rows:
+            continue
+        figures = rows[row]["crossarm"] if row == "crossarm" else rows[row]["summary"]
+        got[key] = figures[what]
+        targets[key] = target
     out = {}
     for key, value in got.items():
-        target = TARGETS[key]
-        higher_is_better = key.endswith("speedup") or key == "detection_rate"
+        target = targets[key]
+        higher_is_better = key.endswith(("speedup", "detection_rate"))
         ok = (value >= target) if higher_is_better else (value <= target)
         out[key] = {
             "measured": value,
@@ -180,6 +215,15 @@ def _perception(args: argparse.Namespace) -> int:
     if args.scenes < 0 or args.empty < 0 or args.repeats < 1 or args.pairs < 1:
         print("bench perception: --scenes/--empty >= 0, --repeats/--pairs >= 1", file=sys.stderr)
         return 2
+    row_names = [r for r in args.rows.split(",") if r and r != "none"]
+    unknown = [r for r in row_names if r not in bp.ROWS]
+    if unknown:
+        print(
+            f"bench perception: --rows: unknown {', '.join(unknown)}; known: "
+            f"{', '.join(bp.ROWS)}",
+            file=sys.stderr,
+        )
+        return 2
     cfg = PerceptionConfig()
     if args.config:
         cfg = load_config(args.config).perception
@@ -189,7 +233,7 @@ def _perception(args: argparse.Namespace) -> int:
     latency = bp.latency_benchmark(
         cfg, repeats=args.repeats, n_pairs=args.pairs, seed=args.seed, progress=progress
     )
-    accuracy = above = None
+    accuracy = above = rows = None
     if args.accuracy:
         from companiond.sim.scenegen import ABOVE_TOP
 
@@ -200,7 +244,10 @@ def _perception(args: argparse.Namespace) -> int:
         _, above = bp.accuracy_suite(
             cfg, args.seed + 1000, max(1, args.scenes // 5), 0, progress=progress, env=ABOVE_TOP
         )
-    targets = _check(latency, accuracy)
+        rows = bp.accuracy_rows(
+            cfg, args.seed, args.scenes, args.empty, row_names, progress=progress
+        )
+    targets = _check(latency, accuracy, rows)
     threads = os.environ.get("OMP_NUM_THREADS", "Open3D default")
     if args.json:
         out: dict[str, Any] = {
@@ -215,6 +262,7 @@ def _perception(args: argparse.Namespace) -> int:
                 "min_pole_pixels": bp.MIN_POLE_PIXELS,
                 "pipelines": accuracy,
                 "above_top_informational": above,
+                "rows": rows,
             }
         print(json.dumps(_no_nan(out), indent=2, allow_nan=False))
         return 0
@@ -234,9 +282,16 @@ def _perception(args: argparse.Namespace) -> int:
                 "1.5 m above the pole top (seed + 1000):"
             )
             print(bp.format_accuracy(above))
+        if rows:
+            print()
+            print(
+                "The suite's rows (each its own seed; wall: pole 0.1-0.8 m from a wall or fence; "
+                "tilted: rolled and pitched 5-15 deg; trees; crossarm):"
+            )
+            print(bp.format_rows(accuracy["ours"], rows))
     print()
     print("Targets:")
     for key, t in targets.items():
         mark = "met" if t["met"] else "NOT MET"
-        print(f"  {key:24} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}")
+        print(f"  {key:30} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}")
     return 0

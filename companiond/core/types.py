@@ -81,7 +81,12 @@ class ColumnObservation:
     ``range_m``/``bearing_rad`` as :class:`PoleObservation`'s (horizontal, to the column's axis);
     ``radius_m`` its fitted radius; ``top_above_vehicle_m`` its highest point seen above the
     vehicle (positive up) when its top is in view, else None; ``extent_m`` the vertical length
-    seen; ``confidence`` in [0, 1].
+    seen; ``confidence`` in [0, 1] (of the fit).
+
+    ``pole_likeness`` in [0, 1]: how well it fits a pole (a crossarm at its top, its top out of
+    view, a bare top, a crown above it; radius against the pole prior; height seen), the
+    detector's pole being the most pole-like (nearest among near-equals); ``crowned``: a tree's
+    crown seen above its top (a trunk, an obstacle, not the pole).
     """
 
     range_m: float
@@ -90,6 +95,8 @@ class ColumnObservation:
     extent_m: float
     confidence: float
     top_above_vehicle_m: float | None = None
+    pole_likeness: float = 1.0
+    crowned: bool = False
 
 
 @dataclass(frozen=True, slots=True)

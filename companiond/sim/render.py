@@ -4,7 +4,8 @@ RealSense-like noise, output uint16 depth in the camera's depth units (0 = inval
 How it works (docs/perception.md, "Synthetic depth"):
 1. The scene is expanded into solids (:func:`scene_solids`, NED): the pole (finite cylinder,
    tilt allowed, closed caps), the crossarm (oriented box), the wires (thin cylinders perpendicular
-   to the crossarm, resting on it), extra poles, walls (rectangles), blobs (spheres) and the ground
+   to the crossarm, resting on it), extra poles, walls (rectangles), blobs (spheres), trees (a
+   trunk cylinder under a crown sphere), fences (boxes: posts, rails, boards) and the ground
    plane (down = 0).
 2. Per frame each solid is moved into the optical frame and given a conservative pixel rectangle
    (its bounding box clipped to the depth window, projected); cylinders and spheres are further cut
@@ -35,7 +36,7 @@ from companiond.config.perception import CameraConfig, PerceptionConfig
 from companiond.core.geometry import body_to_ned
 from companiond.core.perception.camera import camera_to_body
 from companiond.core.types import DepthFrame
-from companiond.sim.scene import Pole, Scene
+from companiond.sim.scene import Fence, Pole, Scene
 
 # Solid kinds in the parameter table (one row of _NPARAM floats each, optical frame).
 PLANE = 0  # n(0:3), c(3): points p with n . p = c
@@ -168,6 +169,51 @@ def scene_solids(scene: Scene) -> list[Solid]:
         )
     for b in scene.blobs:
         out.append(Solid(SPHERE, (*b.centre_ned_m, b.radius_m), "blob"))
+    for tree in scene.trees:
+        base = tree.base_ned_m
+        trunk = (*base, 0.0, 0.0, -1.0, tree.trunk_radius_m, tree.trunk_height_m)
+        out.append(Solid(CYLINDER, trunk, "trunk"))
+        if tree.crown_radius_m > 0.0:
+            out.append(Solid(SPHERE, (*tree.crown_centre_ned_m(), tree.crown_radius_m), "crown"))
+    for fence in scene.fences:
+        out.extend(fence_solids(fence))
+    return out
+
+
+def fence_solids(fence: Fence) -> list[Solid]:
+    """A fence's posts, rails and boards as boxes (NED, label ``fence``)."""
+    (n0, e0), (n1, e1) = fence.start_ne_m, fence.end_ne_m
+    length = math.hypot(n1 - n0, e1 - e0)
+    if length < 1e-9:
+        return []
+    u = ((n1 - n0) / length, (e1 - e0) / length, 0.0)  # along the fence
+    v = (-u[1], u[0], 0.0)  # across it
+    up = (0.0, 0.0, 1.0)
+    out: list[Solid] = []
+
+    def box(s_m: float, down_m: float, half: tuple[float, float, float]) -> None:
+        c = (n0 + s_m * u[0], e0 + s_m * u[1], down_m)
+        out.append(Solid(BOX, (*c, *u, *v, *up, *half), "fence"))
+
+    h = fence.height_m
+    pw = 0.5 * fence.post_width_m
+    n_posts = max(1, math.ceil(length / fence.post_spacing_m - 1e-9)) + 1
+    for i in range(n_posts):
+        box(min(length, i * fence.post_spacing_m), -0.5 * h, (pw, pw, 0.5 * h))
+    t = 0.5 * fence.thickness_m
+    for j in range(fence.rails):
+        z = -h * (j + 1) / (fence.rails + 1)
+        box(0.5 * length, z, (0.5 * length, t, 0.5 * fence.rail_height_m))
+    if fence.board_width_m > 0.0:
+        pitch = fence.board_width_m + fence.board_gap_m
+        n_boards = max(1, math.floor((length - fence.board_width_m) / pitch + 1e-9) + 1)
+        for i in range(n_boards):
+            s_m = 0.5 * fence.board_width_m + i * pitch
+            # boards on the face of the rails, just in front of them
+            c_off = 2.0 * t
+            c = (n0 + s_m * u[0] + c_off * v[0], e0 + s_m * u[1] + c_off * v[1], -0.5 * h)
+            half = (0.5 * fence.board_width_m, t, 0.5 * h)
+            out.append(Solid(BOX, (*c, *u, *v, *up, *half), "fence"))
     return out
 
 

@@ -52,8 +52,15 @@ from numpy.typing import NDArray
 
 from companiond.config.perception import PerceptionConfig
 from companiond.core.perception import kernels as k
+from companiond.core.perception import structure as st
 from companiond.core.perception.camera import body_to_level, camera_to_body
-from companiond.core.types import DepthFrame, PoleObservation
+from companiond.core.types import (
+    OBSTACLE_SECTORS,
+    ColumnObservation,
+    CrossarmObservation,
+    DepthFrame,
+    PoleObservation,
+)
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
@@ -75,6 +82,51 @@ _GROUND_MIN_DEPTH_M = 0.3  # the ground lies at least this far below the vehicle
 _GROUND_SHARE = 0.15  # a ground slab holds at least this share of the points (voxels)
 _GROUND_MIN_FILL = 0.3  # ... fills at least this share of its x-y bounding box (a surface)
 _GROUND_SPAN_BINS = 4  # ... and spans this many bin_m cells both ways
+_PLANE_MIN_LENGTH_M = 0.8  # a straight run of tall cells at least this long is a wall ...
+_TRIM_CAP = 3.0  # the fit's trimming keeps at most this many RMS allowances at the range
+_PLANE_BAND = 2.0  # a wall's noise band, in RMS allowances of the cylinder fit at that range
+_PLANE_MAX_GAP_M = 0.25  # ... with gaps up to this (a board fence's gaps, holes)
+_PLANE_ITERATIONS = 128  # RANSAC pairs per wall
+_MAX_PLANES = 4  # walls sought per frame pair
+# The cameras' blind band at the vehicle's height (the paper rig: 14 deg, 1 m at 4 m) and a
+# crossarm or a wire in front leave gaps in a pole's support; two things stacked leave more.
+_MAX_SUPPORT_GAP_M = 1.5
+_MAX_PIECES = 3  # connected pieces of a candidate's column cells fitted at most
+# Is it a tree? (structure.mass_above) Points within this of the axis, up to this above the top:
+_CROWN_REACH_M = 1.5
+_CROWN_RISE_M = 3.0
+_CROWN_GAP_M = 0.05  # (counted from this above the column's highest point)
+_CROWN_MIN_SLICES = 5  # a crown fills this many height slices; a crossarm and its wires 1-3
+# The crossarm (structure.crossarm_fit): sought from this above to this below the top seen
+# (from below, the bar hides the top; from above, the bar's centre is under the top) ...
+_CROSSARM_ABOVE_M = 1.0
+_CROSSARM_BELOW_M = 0.3
+_CROSSARM_REACH_M = 2.2  # ... up to this from the axis (the paper's r_c is 1.1-1.5 m)
+_CROSSARM_BAND_M = 0.1  # the bar's points lie within this of its line (10 cm wide, noise)
+_CROSSARM_MIN_VOXELS = 12  # a bar holds at least this many voxels ...
+_CROSSARM_MAX_FLATNESS = 0.15  # ... spread along a line (smaller / larger spread at most)
+_CROSSARM_MIN_REACH_M = 0.2  # ... reaching at least this beyond the pole's surface ...
+_CROSSARM_MIN_HALF_M = 0.5  # ... and this from its axis ...
+_CROSSARM_MIN_SHARE = 0.4  # ... holding this share of its layer's points (not a crown's)
+_CROSSARM_WIRE_TOL_RAD = math.radians(12.0)  # a wire runs this close to across the bar
+# How pole-like a column is: the shape term, then radius and height seen (docs/perception.md).
+_LIKE_CROSSARM = 1.0  # a crossarm at its top
+_LIKE_OPEN_TOP = 0.8  # its top out of view
+_LIKE_BARE_TOP = 0.5  # its top in view, bare (a post, a stump, a mast)
+_LIKE_CROWNED = 0.15  # a crown above its top: a tree
+_LIKE_EXTENT_M = 3.0  # height seen for the full extent term
+_LIKE_TIE = 0.85  # columns within this share of the most pole-like count as equal: nearest wins
+# Near the cameras a voxel must hold this share of the points a facing surface puts in it
+# (structure.dense_near): speckle, one point per voxel, survives the radius filter there.
+_SPECKLE_SHARE = 0.03
+# Obstacle sectors (structure.obstacle_sectors, sector_coverage).
+_SECTOR_KTH = 3  # a sector's distance is its third-nearest voxel (not a lone stray one)
+# ... among the voxels within this above or below the vehicle: what a horizontal move can
+# reach (and not the ground far below where the ground test cannot call it ground)
+SECTOR_BAND_M = 2.0
+_SECTOR_SUB = 5  # coverage is checked at 1 deg (5 parts of a 5 deg sector)
+_SECTOR_MAX_ELEV = math.radians(80.0)  # image rows steeper than this have no useful azimuth
+_EDGE_ROW_STEP_PX = 16  # image rows sampled for the coverage
 # The coarse test asks for more: skipping needs a ground beyond doubt (a pole's top cap or a
 # crossarm seen from close above holds many pixels but few voxels), anything less takes the
 # full cloud and the voxel test.
@@ -92,6 +144,7 @@ class RigCamera:
     pixels: k.PixelSample  # every pixel_stride-th pixel each way: the full voxel pass
     coarse: k.PixelSample  # every coarse_step-th of those: the ground-first pass
     coarse_step: int
+    edge_rays_body: NDArray[np.float64]  # (rows, 2, 3) left and right end of sampled rows
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -104,10 +157,12 @@ class DetectorParams:
     rms_scale: float  # the RMS allowance's factor for a camera coarser than the paper's
     cam_mean_body_m: NDArray[np.float64]  # where the camera rays start, on average (body frame)
     top_rays_body: NDArray[np.float64]  # (n, 3) every camera's top-row directions, body frame
+    edge_rays_body: NDArray[np.float64]  # every camera's RigCamera.edge_rays_body, concatenated
     min_slices: int  # height slices a candidate's block must occupy (min_extent_m)
     push_m: float  # centroid refinement: (2/pi) r, a visible half-circle's arc centroid
     skip_margin_m: float  # ground first: the full pass keeps points up to ground - this
     skip_ground: bool  # ground first is worth a coarse pass on this rig
+    speckle_px_m2: float  # a voxel at distance d holds at least this / d^2 points (speckle)
     kernel: NDArray  # the kernels' :data:`kernels.DETECTOR_PARAMS` record
 
     @classmethod
@@ -137,6 +192,12 @@ class DetectorParams:
                 "voxel_m": det.voxel_m,
             }
             top_rays.append(top @ r.T)
+            rows = np.unique(np.r_[np.arange(0, c.height, _EDGE_ROW_STEP_PX), c.height - 1])
+            ends = np.array([(0.0 - c.cx) / c.fx, (c.width - 1.0 - c.cx) / c.fx])
+            edge = np.empty((rows.size, 2, 3))
+            edge[:, :, 0] = ends[None, :]
+            edge[:, :, 1] = ((rows - c.cy) / c.fy)[:, None]
+            edge[:, :, 2] = 1.0
             cams.append(
                 RigCamera(
                     index=i,
@@ -148,6 +209,7 @@ class DetectorParams:
                         ray_x[::step].copy(), ray_y[::step].copy(), stride=s * step, **ranges
                     ),
                     coarse_step=step,
+                    edge_rays_body=np.ascontiguousarray(edge @ r.T),
                 )
             )
         # Histogram extent: every camera's farthest point plus its offset, rounded up to bins
@@ -163,6 +225,9 @@ class DetectorParams:
         )
         reach = min(reach, _MAX_REACH_M) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         half_m = math.ceil(reach / det.bin_m) * det.bin_m
+        # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper
+        # camera's 554 px focal length) grows for a lower-resolution camera.
+        rms_scale = max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras))
         # The full pass leaves out everything lower than ``ground - skip_margin``: every voxel
         # above the ground clearance, and its radius neighbourhood, stays as the full cloud has
         # it.
@@ -178,17 +243,31 @@ class DetectorParams:
             pole_radius_m=det.pole_radius_m,
             fit_iterations=_FIT_ITERATIONS,
             trim_m=det.trim_m,
+            # The trimming never keeps more than _TRIM_CAP RMS allowances at the range.
+            trim_cap_m=_TRIM_CAP * det.max_rms_m,
+            trim_cap_per_m2=_TRIM_CAP * rms_scale * det.rms_per_m2,
             ground_min_depth_m=_GROUND_MIN_DEPTH_M,
             ground_min_fill=_GROUND_MIN_FILL,
+            # A wall's noise band: a multiple of the fit's RMS allowance at that range (stereo
+            # noise, along the rays, spreads a wall's voxels that far either side of it).
+            plane_band_m=_PLANE_BAND * det.max_rms_m,
+            plane_band_per_m2=_PLANE_BAND * rms_scale * det.rms_per_m2,
+            # Longer than any credible pole's surface is straight within the band.
+            plane_min_length_m=max(_PLANE_MIN_LENGTH_M, 2.0 * det.max_radius_m),
+            plane_max_gap_m=_PLANE_MAX_GAP_M,
+            plane_iterations=_PLANE_ITERATIONS,
+            max_planes=_MAX_PLANES,
+            crossarm_window_m=0.5 * (_CROSSARM_ABOVE_M + _CROSSARM_BELOW_M),
+            crossarm_reach_m=_CROSSARM_REACH_M,
+            crossarm_band_m=_CROSSARM_BAND_M,
         )
         return cls(
             cameras=tuple(cams),
             half_extent_m=half_m,
-            # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper
-            # camera's 554 px focal length) grows for a lower-resolution camera.
-            rms_scale=max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras)),
+            rms_scale=rms_scale,
             cam_mean_body_m=np.mean([c.t_cb for c in cams], axis=0),
             top_rays_body=np.concatenate(top_rays),
+            edge_rays_body=np.concatenate([c.edge_rays_body for c in cams]),
             min_slices=max(1, math.ceil(det.min_extent_m / det.slice_m)),
             push_m=(2.0 / math.pi) * det.pole_radius_m,
             skip_margin_m=skip_margin,
@@ -198,6 +277,8 @@ class DetectorParams:
                 and skip_margin > 0.0
                 and min(c.coarse_step for c in cams) >= _MIN_COARSE_STEP
             ),
+            speckle_px_m2=_SPECKLE_SHARE
+            * (det.voxel_m * min(c.fx for c in cfg.cameras) / det.pixel_stride) ** 2,
             kernel=kernel,
         )
 
@@ -225,8 +306,15 @@ class _Cloud(NamedTuple):
     n_kept: int  # voxels after the radius filter
 
 
+def found_here(columns: Sequence[_Pole], c: _Pole) -> bool:
+    """``c`` overlaps one of ``columns`` (centres nearer than the two radii together)."""
+    return any(
+        math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) < c.radius_m + o.radius_m for o in columns
+    )
+
+
 class _Pole(NamedTuple):
-    """A credible column: where the pole is (heading frame) and how well it is supported."""
+    """A credible column: where it is (heading frame) and how well it is supported."""
 
     x_m: float
     y_m: float
@@ -234,6 +322,19 @@ class _Pole(NamedTuple):
     n_support: int  # supporting voxels
     confidence: float
     top_above_vehicle_m: float | None
+    lean_x: float = 0.0  # centreline shift per metre of z (down)
+    lean_y: float = 0.0
+    extent_m: float = 0.0  # height of its supporting points
+    z_top_m: float = math.nan  # its highest point seen (levelled z, down)
+
+
+class _Column(NamedTuple):
+    """A credible column judged: how pole-like, and the crossarm at its top if one is seen."""
+
+    pole: _Pole
+    likeness: float
+    crowned: bool
+    crossarm: CrossarmObservation | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,6 +365,8 @@ class DetectionDetail:
     radius_m: float  # fitted pole radius (nan when none)
     candidates: tuple[Candidate, ...]
     rejected: tuple[str, ...]  # frames that could not be used, and why
+    # walls and fences found (nx, ny, c, s_lo, s_hi: structure.vertical_planes), heading frame
+    planes: tuple[tuple[float, ...], ...] = ()
 
 
 class Detector:
@@ -329,8 +432,7 @@ class Detector:
         cloud = self._cloud(views, z_skip, rejected)
         n_used = cloud.n_kept
         full = cloud  # the paper's cloud, ground included
-        none = PoleObservation.none(t_obs, n_used)
-        paper = none
+        paper = PoleObservation.none(t_obs, n_used)
         if want_paper or det.refine == "none":
             if skipped:
                 # The paper's pipeline on the full cloud (ground included), as before skipping.
@@ -343,6 +445,7 @@ class Detector:
             obs: PoleObservation,
             radius_m: float = math.nan,
             candidates: tuple[Candidate, ...] = (),
+            planes: tuple[tuple[float, ...], ...] = (),
         ) -> DetectionDetail:
             return DetectionDetail(
                 observation=obs,
@@ -353,10 +456,9 @@ class Detector:
                 radius_m=radius_m,
                 candidates=candidates,
                 rejected=tuple(rejected),
+                planes=planes,
             )
 
-        if n_used < det.min_points:
-            return detail(none)
         if det.refine == "none":
             return detail(paper)
         pts, keep = cloud.pts, cloud.keep
@@ -364,21 +466,39 @@ class Detector:
             above = keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
         else:
             above = self._above_ground(pts, keep)
-        counts, occ = k.column_histogram(pts, above, self.params.kernel)
+        o = level @ self.params.cam_mean_body_m
+        above = st.dense_near(
+            pts, cloud.wts, above, o[0], o[1], o[2], self.params.speckle_px_m2
+        )
+        sectors = self._sectors(pts, above, [v.camera.edge_rays_body for v in views], level)
+        if n_used < det.min_points:
+            return detail(PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors))
+        # Walls and fences leave the scoring and the fits (they stay in the sectors).
+        planar, planes = st.vertical_planes(pts, above, self.params.kernel)
+        cols = above & ~planar
+        counts, occ = k.column_histogram(pts, cols, self.params.kernel)
         extent = k.block_extent(occ, counts)
-        best, cands = self._examine(cloud, above, counts, extent, level)
-        if best is None:
-            return detail(none, candidates=cands)
+        found, cands = self._examine(cloud, cols, counts, extent, level)
+        plane_rows = tuple(tuple(float(x) for x in row) for row in planes)
+        if not found:
+            obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors)
+            return detail(obs, candidates=cands, planes=plane_rows)
+        judged = [self._judge(pts, cloud.wts, cols, c) for c in found]
+        best = self._choose(judged)
+        b = best.pole
         obs = PoleObservation(
             time_s=t_obs,
             detected=True,
-            range_m=math.hypot(best.x_m, best.y_m),
-            bearing_rad=math.atan2(best.y_m, best.x_m),
-            top_above_vehicle_m=best.top_above_vehicle_m,
-            n_points=best.n_support,
-            confidence=best.confidence,
+            range_m=math.hypot(b.x_m, b.y_m),
+            bearing_rad=math.atan2(b.y_m, b.x_m),
+            top_above_vehicle_m=b.top_above_vehicle_m,
+            n_points=b.n_support,
+            confidence=b.confidence,
+            columns=tuple(self._column(c) for c in judged),
+            crossarm=best.crossarm,
+            sectors_m=sectors,
         )
-        return detail(obs, best.radius_m, cands)
+        return detail(obs, b.radius_m, cands, plane_rows)
 
     # -- steps ------------------------------------------------------------------------------
 
@@ -509,8 +629,8 @@ class Detector:
         counts: NDArray[np.int64],
         extent: NDArray[np.int64],
         level: NDArray[np.float64],
-    ) -> tuple[_Pole | None, tuple[Candidate, ...]]:
-        """The candidates best score first, and the nearest credible pole among them."""
+    ) -> tuple[list[_Pole], tuple[Candidate, ...]]:
+        """The candidates best score first, and the distinct credible columns among them."""
         det = self.det
         pts = cloud.pts
         # Where the camera rays start (x-y, levelled): the fit measures residuals along them.
@@ -526,30 +646,155 @@ class Detector:
                 break
             # Centre of mass of the 3x3 block's points as the gathering centre.
             x0, y0 = self._block_centroid(counts, bx, by)
-            idx = k.column_points(pts, keep, x0, y0, self.params.kernel)
-            cand, pole = self._refine(pts, cloud.wts, idx, keep, level, origin)
-            cands.append(cand)
+            idx, piece = k.column_points(pts, keep, x0, y0, self.params.kernel)
+            # Each connected piece of column cells is fitted on its own (largest first): a
+            # wall, a fence or a trunk in the same neighbourhood does not pull the pole's fit.
+            sx, sy = x0, y0
+            n_fitted = 0
+            for rank in range(_MAX_PIECES):
+                sub = idx[piece == rank]
+                if sub.size < det.min_points and (n_fitted > 0 or rank > 0):
+                    break
+                cand, pole = self._refine(pts, cloud.wts, sub, keep, level, origin)
+                cands.append(cand)
+                n_fitted += 1
+                if pole is not None:
+                    if not found_here(found, pole):
+                        sx, sy = pole.x_m, pole.y_m
+                    found.append(pole)
+                if sub.size < det.min_points:
+                    break
             # Suppress every bin within the gathering radius of this candidate.
-            self._suppress(
-                score,
-                cand.x_m if cand.credible else x0,
-                cand.y_m if cand.credible else y0,
-                det.gather_radius_m + det.bin_m,
-            )
+            self._suppress(score, sx, sy, det.gather_radius_m + det.bin_m)
             score[bx, by] = -1.0
-            if pole is not None:
-                found.append(pole)
-        # Of the credible columns the nearest wins; a weaker fit within a gathering radius of a
-        # better-supported one is the same pole seen in pieces.
+        # Fits that overlap (centres nearer than their radii together) are one column seen in
+        # pieces: the better supported stands for it.
         found.sort(key=lambda c: -c.n_support)
         distinct: list[_Pole] = []
         for c in found:
-            if all(
-                math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) > det.gather_radius_m for o in distinct
-            ):
+            if not found_here(distinct, c):
                 distinct.append(c)
-        best = min(distinct, key=lambda c: math.hypot(c.x_m, c.y_m)) if distinct else None
-        return best, tuple(cands)
+        return distinct, tuple(cands)
+
+    def _judge(
+        self,
+        pts: NDArray[np.float64],
+        wts: NDArray[np.float64],
+        cols: NDArray[np.bool_],
+        c: _Pole,
+    ) -> _Column:
+        """How pole-like a credible column is: a crown above its top (a tree), the crossarm at
+        its top, or a top out of view; then its radius against the pole prior and the height
+        seen (docs/perception.md "Columns")."""
+        det = self.det
+        z_top = c.z_top_m
+        crowned = False
+        crossarm = None
+        # Only with its top in view: otherwise the view upward ends at the column's highest
+        # point seen, but reaches higher farther out (the crossarm, the wires, anything).
+        if c.top_above_vehicle_m is not None and math.isfinite(z_top):
+            n_above, n_slices = st.mass_above(
+                pts,
+                cols,
+                c.x_m,
+                c.y_m,
+                c.lean_x,
+                c.lean_y,
+                c.radius_m + _CROWN_REACH_M,
+                z_top - _CROWN_GAP_M,
+                _CROWN_RISE_M,
+                det.slice_m,
+            )
+            crowned = n_above >= det.min_points and n_slices >= _CROWN_MIN_SLICES
+        if not crowned and math.isfinite(z_top):
+            crossarm = self._crossarm(pts, wts, cols, c)
+        if crowned:
+            shape = _LIKE_CROWNED
+        elif crossarm is not None:
+            shape = _LIKE_CROSSARM
+        elif c.top_above_vehicle_m is None:
+            shape = _LIKE_OPEN_TOP
+        else:
+            shape = _LIKE_BARE_TOP
+        like = (
+            shape
+            * (0.7 + 0.3 * min(1.0, c.radius_m / det.pole_radius_m))
+            * (0.8 + 0.2 * min(1.0, c.extent_m / _LIKE_EXTENT_M))
+        )
+        return _Column(c, like, crowned, crossarm)
+
+    def _crossarm(
+        self, pts: NDArray[np.float64], wts: NDArray[np.float64], cols: NDArray[np.bool_], c: _Pole
+    ) -> CrossarmObservation | None:
+        """The horizontal bar at the column's top (structure.crossarm_fit), or None."""
+        z_c = c.z_top_m - 0.5 * (_CROSSARM_ABOVE_M - _CROSSARM_BELOW_M)
+        n_bar, z_m, theta, half, flat, share, n_wires, wire_err = st.crossarm_fit(
+            pts, wts, cols, c.x_m, c.y_m, c.lean_x, c.lean_y, c.radius_m, z_c, self.params.kernel
+        )
+        if (
+            n_bar < _CROSSARM_MIN_VOXELS
+            or flat > _CROSSARM_MAX_FLATNESS
+            or share < _CROSSARM_MIN_SHARE
+            or half < max(_CROSSARM_MIN_HALF_M, c.radius_m + _CROSSARM_MIN_REACH_M)
+        ):
+            return None
+        wires = n_wires > 0 and wire_err <= _CROSSARM_WIRE_TOL_RAD
+        conf = min(1.0, n_bar / (_FULL_CONFIDENCE * _CROSSARM_MIN_VOXELS)) * (
+            1.0 - flat / _CROSSARM_MAX_FLATNESS * 0.5
+        )
+        if wires:
+            conf = min(1.0, conf + 0.2)
+        return CrossarmObservation(
+            height_above_vehicle_m=-float(z_m),
+            azimuth_rad=float(theta) % math.pi,
+            half_length_m=float(half),
+            confidence=float(conf),
+            wires_seen=bool(wires),
+        )
+
+    @staticmethod
+    def _choose(judged: Sequence[_Column]) -> _Column:
+        """The pole among the columns: the most pole-like; among those within ``_LIKE_TIE`` of
+        it, the nearest (the one the vehicle can hit)."""
+        top = max(c.likeness for c in judged)
+        alike = [c for c in judged if c.likeness >= _LIKE_TIE * top]
+        return min(alike, key=lambda c: math.hypot(c.pole.x_m, c.pole.y_m))
+
+    @staticmethod
+    def _column(c: _Column) -> ColumnObservation:
+        p = c.pole
+        return ColumnObservation(
+            range_m=math.hypot(p.x_m, p.y_m),
+            bearing_rad=math.atan2(p.y_m, p.x_m),
+            radius_m=p.radius_m,
+            extent_m=p.extent_m,
+            confidence=p.confidence,
+            top_above_vehicle_m=p.top_above_vehicle_m,
+            pole_likeness=float(c.likeness),
+            crowned=c.crowned,
+        )
+
+    def _sectors(
+        self,
+        pts: NDArray[np.float64],
+        above: NDArray[np.bool_],
+        edges: Sequence[NDArray[np.float64]],
+        level: NDArray[np.float64],
+    ) -> tuple[float, ...]:
+        """Nearest horizontal distance per sector of everything above the ground and within
+        ``SECTOR_BAND_M`` above or below the vehicle (the ``_SECTOR_KTH``-th nearest voxel); nan
+        where no camera sees the sector, or sees only part of it and nothing in that part."""
+        if not edges:
+            return (math.nan,) * OBSTACLE_SECTORS
+        if len(edges) == len(self.params.cameras):
+            rays = self.params.edge_rays_body  # every camera: concatenated once
+        else:
+            rays = edges[0] if len(edges) == 1 else np.concatenate(edges)
+        cover = st.sector_coverage(rays, level, OBSTACLE_SECTORS, _SECTOR_SUB, _SECTOR_MAX_ELEV)
+        near = above & (np.abs(pts[:, 2]) <= SECTOR_BAND_M)
+        dist, count = st.obstacle_sectors(pts, near, OBSTACLE_SECTORS, _SECTOR_KTH)
+        dist[(cover == 0) | ((cover == 1) & (count == 0))] = math.nan
+        return tuple(dist.tolist())
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
         """Count-weighted centre of the 3x3 block of bins around (bx, by)."""
@@ -644,6 +889,13 @@ class Detector:
             reason = "too little height"
         elif math.hypot(cx, cy) <= fit.mean_dist_m:
             reason = "surface faces away"
+        elif (
+            gap := k.support_gap(
+                pts, fit_idx, cx, cy, ax, ay, r, max(det.trim_m, 3.0 * rms), det.slice_m
+            )
+        ) > _MAX_SUPPORT_GAP_M:
+            # A pole is continuous; two things stacked (a blob over the ground's edge) are not.
+            reason = f"a {gap:.1f} m gap in its height"
         credible = reason == "ok"
         conf = 0.0
         if credible:
@@ -656,8 +908,9 @@ class Detector:
             if conf < det.min_confidence:
                 credible, reason = False, f"confidence {conf:.2f}"
         top = None
+        z_top = math.nan
         if credible:
-            top = self._top(pts, keep, cx, cy, ax, ay, r, level)
+            z_top, top = self._top(pts, keep, cx, cy, ax, ay, r, level)
             if top is not None and top < 0.0:
                 # The vehicle is above the top: the nearest part of the pole is its top.
                 cx, cy = cx - ax * top, cy - ay * top
@@ -669,7 +922,10 @@ class Detector:
             return cand, None
         # Supporting points: the column points the inlier share of the (subsampled) fit stands for.
         n_sup = round(nin * n / max(1, fit_idx.size))
-        return cand, _Pole(float(cx), float(cy), float(r), int(n_sup), float(conf), top)
+        pole = _Pole(
+            float(cx), float(cy), float(r), int(n_sup), float(conf), top, ax, ay, extent, z_top
+        )
+        return cand, pole
 
     def _centroid_pole(
         self,
@@ -684,7 +940,7 @@ class Detector:
         """``refine: centroid``: the pushed-back column centroid, judged by its height only."""
         det = self.det
         ok = z_extent >= det.min_extent_m
-        top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
+        z_top, top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
         conf = min(1.0, z_extent / (_FULL_CONFIDENCE * det.min_extent_m)) if ok else 0.0
         cand = Candidate(
             float(cx0),
@@ -696,7 +952,8 @@ class Detector:
             ok,
             "ok" if ok else "too little height",
         )
-        return cand, (_Pole(cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
+        pole = _Pole(cx0, cy0, det.pole_radius_m, n, conf, top, 0.0, 0.0, z_extent, z_top)
+        return cand, (pole if ok else None)
 
     def _top(
         self,
@@ -708,18 +965,19 @@ class Detector:
         ay: float,
         r: float,
         level: NDArray[np.float64],
-    ) -> float | None:
-        """Height of the pole top above the vehicle when the cameras could see above it."""
-        z_top = k.column_top(pts, keep, cx, cy, ax, ay, r + _TOP_REACH_M)
+    ) -> tuple[float, float | None]:
+        """The column's highest point seen (levelled z, down; nan when none), and the height of
+        its top above the vehicle when the cameras could see above it (else None)."""
+        z_top = float(k.column_top(pts, keep, cx, cy, ax, ay, r + _TOP_REACH_M))
         if not math.isfinite(z_top):
-            return None
-        top_h = -float(z_top)
+            return math.nan, None
+        top_h = -z_top
         rng = math.hypot(cx, cy)
         bearing = math.atan2(cy, cx)
         # Highest elevation any camera's top image row reaches near this bearing.
         best = k.max_elevation_near(self.params.top_rays_body, level, bearing, _BEARING_TOL)
         if not math.isfinite(best):
-            return None
+            return z_top, None
         if math.atan2(top_h, max(rng - r, _MIN_TOP_DIST_M)) < best - _TOP_MARGIN_RAD:
-            return top_h
-        return None
+            return z_top, top_h
+        return z_top, None

@@ -77,8 +77,21 @@ DETECTOR_PARAMS = np.dtype(
         ("pole_radius_m", np.float64),  # cylinder fit: starting radius
         ("fit_iterations", np.int64),  # cylinder fit: Gauss-Newton iterations at most
         ("trim_m", np.float64),  # cylinder fit: residual beyond which a point is out
+        ("trim_cap_m", np.float64),  # cylinder fit: ... at most this plus trim_cap_per_m2 ...
+        ("trim_cap_per_m2", np.float64),  # ... per m^2 of range, whatever its RMS
         ("ground_min_depth_m", np.float64),  # ground test: the ground lies below this z
         ("ground_min_fill", np.float64),  # ground test: share of its bounding box it fills
+        # walls (structure.vertical_planes)
+        ("plane_band_m", np.float64),  # a wall's noise band: half-width near the vehicle ...
+        ("plane_band_per_m2", np.float64),  # ... plus this per m^2 of range
+        ("plane_min_length_m", np.float64),  # a straight run of tall cells this long is a wall
+        ("plane_max_gap_m", np.float64),  # ... with gaps up to this
+        ("plane_iterations", np.int64),  # RANSAC pairs per wall
+        ("max_planes", np.int64),  # walls sought per frame pair at most
+        # the crossarm (structure.crossarm_fit)
+        ("crossarm_window_m", np.float64),  # sought within this height of the top seen
+        ("crossarm_reach_m", np.float64),  # ... and this far from the axis
+        ("crossarm_band_m", np.float64),  # the bar's points lie this close to its line
     ],
     align=True,
 )
@@ -107,8 +120,19 @@ def detector_params(
     pole_radius_m: float,
     fit_iterations: int,
     trim_m: float,
+    trim_cap_m: float,
+    trim_cap_per_m2: float,
     ground_min_depth_m: float,
     ground_min_fill: float,
+    plane_band_m: float,
+    plane_band_per_m2: float,
+    plane_min_length_m: float,
+    plane_max_gap_m: float,
+    plane_iterations: int,
+    max_planes: int,
+    crossarm_window_m: float,
+    crossarm_reach_m: float,
+    crossarm_band_m: float,
 ) -> NDArray:
     """The :data:`DETECTOR_PARAMS` record (read-only, one element) for the kernels."""
     return _record(DETECTOR_PARAMS, dict(locals()))  # the keyword arguments, by field name
@@ -807,8 +831,9 @@ def block_extent(occ, counts):
 def column_points(pts, keep, cx, cy, params):
     """Indices of the kept points within ``gather_radius_m`` of (cx, cy) that sit in a
     ``column_cell_m`` x-y cell occupied at ``column_min_slices`` or more ``slice_m`` height
-    slices (vertical structure, not ground, crossarm or wires). ``params``: the
-    :data:`DETECTOR_PARAMS` record."""
+    slices (vertical structure, not ground, crossarm or wires), and per index the connected
+    piece of column cells it belongs to, ranked by point count (0: the largest). ``params``:
+    the :data:`DETECTOR_PARAMS` record."""
     p = params[0]
     gather_m = p.gather_radius_m
     cell_m = p.column_cell_m
@@ -851,13 +876,51 @@ def column_points(pts, keep, cx, cy, params):
         for j in range(nc):
             for w in range(N_WORDS):
                 ncount[i, j] += _popcount(occ[i, j, w])
+    # Connected pieces of the column cells (8-neighbours): the pole apart from a wall, a fence
+    # or a trunk beside it, which the same neighbourhood gathers.
+    label = np.full((nc, nc), -1, dtype=np.int64)
+    stack = np.empty(nc * nc, dtype=np.int64)
+    n_lab = 0
+    for i0 in range(nc):
+        for j0 in range(nc):
+            if label[i0, j0] >= 0 or ncount[i0, j0] < min_slices:
+                continue
+            label[i0, j0] = n_lab
+            top = 0
+            stack[0] = i0 * nc + j0
+            top = 1
+            while top > 0:
+                top -= 1
+                i, j = divmod(stack[top], nc)
+                for di in range(-1, 2):
+                    for dj in range(-1, 2):
+                        a, b = i + di, j + dj
+                        if 0 <= a < nc and 0 <= b < nc and label[a, b] < 0:
+                            if ncount[a, b] >= min_slices:
+                                label[a, b] = n_lab
+                                stack[top] = a * nc + b
+                                top += 1
+            n_lab += 1
+    size = np.zeros(max(1, n_lab), dtype=np.int64)
+    for q in range(nk):
+        lab = label[ccell[q, 0], ccell[q, 1]]
+        if lab >= 0:
+            size[lab] += 1
+    # Rank the pieces by point count (largest first; ties by label, so deterministic).
+    order = np.argsort(-size, kind="mergesort")
+    rank = np.empty(max(1, n_lab), dtype=np.int64)
+    for r in range(n_lab):
+        rank[order[r]] = r
     out = np.empty(nk, dtype=np.int64)
+    comp = np.empty(nk, dtype=np.int64)
     m = 0
     for q in range(nk):
-        if ncount[ccell[q, 0], ccell[q, 1]] >= min_slices:
+        lab = label[ccell[q, 0], ccell[q, 1]]
+        if lab >= 0:
             out[m] = cand[q]
+            comp[m] = rank[lab]
             m += 1
-    return out[:m]
+    return out[:m], comp[:m]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -952,7 +1015,8 @@ def _fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
     inliers' height extent and mean horizontal distance from the origin. It starts at
     (cx0, cy0) with the radius ``pole_radius_m`` and runs at most ``fit_iterations``
     iterations (``params``: the :data:`DETECTOR_PARAMS` record). Points farther than
-    ``max(trim_m, 3 rms)`` from the surface are dropped after the first iterations.
+    ``max(trim_m, min(3 rms, trim_cap_m + trim_cap_per_m2 range^2))`` from the surface are
+    dropped after the first iterations.
     ``fit_tilt`` False holds ax = ay = 0 (too little height to see a lean). ``wts`` weighs each
     point (the voxel's point count: sparse voxels in the tails of the depth noise would
     otherwise count as much as the dense ones on the surface). ``(ox, oy)`` is where the camera
@@ -1053,7 +1117,10 @@ def _fit_tilted_cylinder(pts, wts, idx, cx0, cy0, fit_tilt, ox, oy, params):
             return cx, cy, ax, ay, r, np.inf, nin, 0.0, 0.0, False
         small = step < 1e-4 and it >= 5  # 0.1 mm: well below the noise
         if it >= 2:
-            thr = max(trim_m, 3.0 * rms)
+            # 3 RMS, but never more than the noise allows at this range: a wall or a fence
+            # beside the pole would otherwise widen the RMS enough to keep itself in.
+            cap = p.trim_cap_m + p.trim_cap_per_m2 * (cx * cx + cy * cy)
+            thr = max(trim_m, min(3.0 * rms, cap))
             changed = False
             for q in range(n):
                 k = idx[q]
@@ -1139,6 +1206,43 @@ def radius_curvature(pts, idx, cx, cy, ax, ay, reach):
         a[i, i] += 1e-9
     c = _solve_spd(a, b)
     return c[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def support_gap(pts, idx, cx, cy, ax, ay, r, tol, step):
+    """The longest stretch of height (m, to ``step``) without a point among ``pts[idx]``
+    within ``tol`` of the leaning cylinder's surface, between its lowest and highest such
+    point (height bins of ``step``: no sort)."""
+    n = idx.shape[0]
+    zlo = np.inf
+    zhi = -np.inf
+    for q in range(n):
+        z = pts[idx[q], 2]
+        zlo = min(zlo, z)
+        zhi = max(zhi, z)
+    if n < 2:
+        return 0.0
+    nb = min(4096, int((zhi - zlo) / step) + 1)
+    occ = np.zeros(nb, dtype=np.bool_)
+    for q in range(n):
+        k = idx[q]
+        z = pts[k, 2]
+        ex = pts[k, 0] - cx - ax * z
+        ey = pts[k, 1] - cy - ay * z
+        if abs(math.sqrt(ex * ex + ey * ey) - r) <= tol:
+            occ[min(nb - 1, int((z - zlo) / step))] = True
+    gap = 0
+    run = 0
+    seen = False
+    for b in range(nb):
+        if occ[b]:
+            if seen:
+                gap = max(gap, run)
+            seen = True
+            run = 0
+        else:
+            run += 1
+    return gap * step
 
 
 @numba.njit(cache=True, nogil=True)
