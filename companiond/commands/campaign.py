@@ -62,6 +62,11 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("contact_rate_upper_95", "  rate, 95 % upper bound", _pct),
     ("flights_needed_contact", "  flights more for target", "{:,}"),
     ("detection_rate_mean", "detection rate (mean)", "{:.1%}"),
+    ("intent_delivered", "intent delivered", "{:.1%}"),
+    ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),
+    ("intent_delivered_min", "  worst flight", "{:.1%}"),
+    ("stalled_share", "stalled / stick deflected", "{:.2%}"),
+    ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
 )
 
 # The per-pilot lines: (key in the per-pilot summary, format string or callable), per law.
@@ -71,8 +76,13 @@ PILOT_COLUMNS: tuple[tuple[str, str | Callable[[Any], str]], ...] = (
     ("contacts", "{:>3}"),
     ("breach_rate_upper_95", lambda v: f"{_pct(v):>7}"),
     ("contact_rate_upper_95", lambda v: f"{_pct(v):>7}"),
+    ("intent_delivered", lambda v: f"{100 * v:>6.1f}%"),
+    ("stalled_share", lambda v: f"{100 * v:>6.2f}%"),
 )
-PILOT_HEADER = "flights / breaches > 0.1 m / contacts / breach, contact rate 95 % upper bounds"
+PILOT_HEADER = (
+    "flights / breaches > 0.1 m / contacts / breach, contact rate 95 % upper bounds / "
+    "intent delivered / stalled share"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -138,6 +148,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="RATE",
         help="also print how many more flights (none breaching) bound the rates below RATE, "
         "e.g. 1e-4",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("ardupilot",),
+        default=None,
+        help="fly every flight with the real daemon against ArduPilot's SITL (one per worker, "
+        "docs/sitl.md) instead of in lockstep",
+    )
+    p.add_argument(
+        "--speedup", type=float, default=4.0, help="with --autopilot: simulated s per wall s"
+    )
+    p.add_argument(
+        "--ardupilot-bin", default=None, metavar="PATH", help="with --autopilot: the SITL binary"
     )
 
 
@@ -297,6 +320,14 @@ def main(args: argparse.Namespace) -> int:
     total = args.runs * len(laws)
     journal = ResultsJournal(out, prior_cols, prior)
     engine = make_engine(args.engine, args.workers, args.address)
+    flight: Any = fly_job
+    setup: Any = None
+    if args.autopilot == "ardupilot":
+        # every worker owns one ArduPilot SITL (its instance probed free) for all its flights
+        from companiond.sim.ardupilot_flight import ardupilot_worker_setup, fly_campaign_job
+
+        flight = fly_campaign_job
+        setup = ardupilot_worker_setup(args.speedup, args.ardupilot_bin)
     t0 = time.monotonic()
     errors = 0
     flown = 0
@@ -308,7 +339,7 @@ def main(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     try:
-        for job, row in engine.run(fly_job, jobs):
+        for job, row in engine.run(flight, jobs, setup=setup):
             if isinstance(row, BaseException):  # a crashed flight is reported, never dropped
                 errors += 1
                 console.warn("campaign", f"run {job.run} law {job.law} failed: {row!r}")
@@ -340,6 +371,7 @@ def main(args: argparse.Namespace) -> int:
         "wall_s": round(wall, 1),
         "flown": flown,
         "resumed": len(prior),
+        "autopilot": args.autopilot or "lockstep",
         "failed_flights": errors,
         "csv": str(out),
         "parquet": str(journal.parquet_path),
@@ -352,7 +384,8 @@ def main(args: argparse.Namespace) -> int:
         result,
         f"campaign: {args.runs} random flights x {len(laws)} law(s), {duration:g} s each, "
         f"seed {seed}, {engine.describe()}, {wall:.0f} s wall{resumed} -> {out}, "
-        f"{journal.parquet_path}",
+        f"{journal.parquet_path}"
+        + (f" (ArduPilot SITL at {args.speedup:g}x)" if args.autopilot else ""),
         args.json,
     )
     if errors and not args.json:

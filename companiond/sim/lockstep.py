@@ -33,7 +33,7 @@ from companiond.config import Config
 from companiond.controller.events import CameraFrame, Detection, Event, Tick
 from companiond.core.types import DepthFrame, PoleObservation
 from companiond.sim.autopilot import AutopilotCore, AutopilotParams
-from companiond.sim.metrics import sim_state_record, summarize
+from companiond.sim.metrics import IntentSeries, sim_state_record, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario, dropout_schedule, in_dropout
 from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, horizontal_range_m
@@ -197,6 +197,8 @@ def fly(
     cap_range: dict[float, float] = {}
     setpoints = 0
     frame_no = 0
+    intent = IntentSeries(n_cameras=n_cams)  # per truth sample: newest tick, true motion
+    last_tick: dict[str, Any] | None = None
 
     if record:
         log.sim.append(
@@ -219,6 +221,7 @@ def fly(
                 "schema": 1,
                 "law": law,
                 "protection_radius_m": r_z,
+                "control": cfg.control.model_dump(mode="json"),
                 "connection": "lockstep",
                 "cameras": n_cams,
                 "scene": scene_record(scn),
@@ -227,7 +230,7 @@ def fly(
 
     def route(t: float, em: Emission) -> None:
         """What the daemon would put on the link and in its log, after one input."""
-        nonlocal setpoints
+        nonlocal setpoints, last_tick
         for msg in em.messages:
             to_ap.append((t + link_delay, msg))
         setpoints += len(em.setpoints)
@@ -235,7 +238,10 @@ def fly(
             if rec.event == "tick":
                 tick_t.append(rec.time_s)
                 tick_s.append(int(rec.fields["state"]))
-            if record:
+                last_tick = rec.as_dict()
+                if record:
+                    log.daemon.append(last_tick)
+            elif record:
                 log.daemon.append(rec.as_dict())
 
     t = 0.0
@@ -315,6 +321,7 @@ def fly(
             sim_t.append(t)
             sim_r.append(rq)
             sim_state.append(int(ctl.state))
+            intent.add(t, last_tick, vehicle.truth.pos, vehicle.truth.vel)
             for c in contacts.check(t, pos):  # type: ignore[arg-type]
                 if record:
                     log.sim.append(
@@ -352,6 +359,9 @@ def fly(
         det_t=det_t,
         det_detected=det_hit,
         det_in_range=det_in,
+        intent=intent,
+        control=cfg.control,
+        pole_ne_m=scn.pole_ne_m() if scn.scene.pole is not None else None,
         extra={
             "seed": seed,
             "setpoints": setpoints,

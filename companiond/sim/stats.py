@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from companiond.sim.metrics import aggregate
+from companiond.sim.metrics import aggregate, aggregate_intent
 
 CONFIDENCE = 0.95
 BREACH_DEPTH_M = 0.1  # a breach deeper than this counts against the bound
@@ -177,5 +177,6 @@ def summarise(
                 "contacts": sum(int(r["contacts"]) for r in pr),
                 "flights_with_contact": sum(1 for r in pr if int(r["contacts"]) > 0),
                 **(bounds(pr, confidence, None, with_intervals=False) if pr else {}),
+                **aggregate_intent(pr),
             }
     return per_law, by_pilot
