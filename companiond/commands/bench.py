@@ -236,8 +236,7 @@ def _perception(args: argparse.Namespace) -> int:
     unknown = [r for r in row_names if r not in bp.ROWS]
     if unknown:
         print(
-            f"bench perception: --rows: unknown {', '.join(unknown)}; known: "
-            f"{', '.join(bp.ROWS)}",
+            f"bench perception: --rows: unknown {', '.join(unknown)}; known: {', '.join(bp.ROWS)}",
             file=sys.stderr,
         )
         return 2

@@ -427,7 +427,9 @@ def generate_tree_scene(
     raise RuntimeError("no tree scene kept the vehicle clear of the trees in 50 draws")
 
 
-Generator = Callable[[np.random.Generator, PerceptionConfig, bool, Envelope | None, int], GeneratedScene]
+Generator = Callable[
+    [np.random.Generator, PerceptionConfig, bool, Envelope | None, int], GeneratedScene
+]
 
 GENERATORS: dict[str, tuple[Generator, Envelope]] = {
     "default": (generate_scene, Envelope()),

@@ -313,9 +313,7 @@ def summarize_crossarm(results: Sequence[SceneResult], name: str = "ours") -> di
         d = (ca.azimuth_rad - r.crossarm_azimuth_rad) % math.pi
         a_err.append(math.degrees(min(d, math.pi - d)))
     wired = [r for r in hits if r.has_wires]
-    out_of_view = [
-        r for r in results if r.has_pole and r.crossarm_seen_m < MIN_CROSSARM_SEEN_M
-    ]
+    out_of_view = [r for r in results if r.has_pole and r.crossarm_seen_m < MIN_CROSSARM_SEEN_M]
     return {
         "views": sum(r.has_pole for r in results),
         "eligible": len(elig),

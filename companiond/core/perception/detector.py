@@ -114,6 +114,7 @@ _LIKE_CROSSARM = 1.0  # a crossarm at its top
 _LIKE_OPEN_TOP = 0.8  # its top out of view
 _LIKE_BARE_TOP = 0.5  # its top in view, bare (a post, a stump, a mast)
 _LIKE_CROWNED = 0.15  # a crown above its top: a tree
+_LIKE_IN_WALL = 0.15  # a wall or a fence passes through it: a post of it
 _LIKE_EXTENT_M = 3.0  # height seen for the full extent term
 _LIKE_TIE = 0.85  # columns within this share of the most pole-like count as equal: nearest wins
 # Near the cameras a voxel must hold this share of the points a facing surface puts in it
@@ -306,11 +307,19 @@ class _Cloud(NamedTuple):
     n_kept: int  # voxels after the radius filter
 
 
+def _in_plane(c: _Pole, planes: NDArray[np.float64]) -> bool:
+    """One of ``planes`` (structure.vertical_planes rows) passes nearer the column's axis than
+    its radius, within the plane's length."""
+    for nx, ny, off, s_lo, s_hi in planes:
+        s = -ny * c.x_m + nx * c.y_m
+        if abs(nx * c.x_m + ny * c.y_m - off) < c.radius_m and s_lo <= s <= s_hi:
+            return True
+    return False
+
+
 def found_here(columns: Sequence[_Pole], c: _Pole) -> bool:
     """``c`` overlaps one of ``columns`` (centres nearer than the two radii together)."""
-    return any(
-        math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) < c.radius_m + o.radius_m for o in columns
-    )
+    return any(math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) < c.radius_m + o.radius_m for o in columns)
 
 
 class _Pole(NamedTuple):
@@ -335,6 +344,7 @@ class _Column(NamedTuple):
     likeness: float
     crowned: bool
     crossarm: CrossarmObservation | None
+    in_wall: bool = False  # a wall or a fence passes through it (a post of it)
 
 
 @dataclass(frozen=True, slots=True)
@@ -467,9 +477,7 @@ class Detector:
         else:
             above = self._above_ground(pts, keep)
         o = level @ self.params.cam_mean_body_m
-        above = st.dense_near(
-            pts, cloud.wts, above, o[0], o[1], o[2], self.params.speckle_px_m2
-        )
+        above = st.dense_near(pts, cloud.wts, above, o[0], o[1], o[2], self.params.speckle_px_m2)
         sectors = self._sectors(pts, above, [v.camera.edge_rays_body for v in views], level)
         if n_used < det.min_points:
             return detail(PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors))
@@ -483,8 +491,13 @@ class Detector:
         if not found:
             obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors)
             return detail(obs, candidates=cands, planes=plane_rows)
-        judged = [self._judge(pts, cloud.wts, cols, c) for c in found]
+        judged = [self._judge(pts, cloud.wts, cols, c, planes) for c in found]
         best = self._choose(judged)
+        columns = tuple(self._column(c) for c in judged)
+        if best is None:
+            # Only trees, posts and stumps: columns (obstacles), no pole.
+            obs = PoleObservation(t_obs, False, n_points=n_used, columns=columns, sectors_m=sectors)
+            return detail(obs, candidates=cands, planes=plane_rows)
         b = best.pole
         obs = PoleObservation(
             time_s=t_obs,
@@ -494,7 +507,7 @@ class Detector:
             top_above_vehicle_m=b.top_above_vehicle_m,
             n_points=b.n_support,
             confidence=b.confidence,
-            columns=tuple(self._column(c) for c in judged),
+            columns=columns,
             crossarm=best.crossarm,
             sectors_m=sectors,
         )
@@ -650,14 +663,12 @@ class Detector:
             # Each connected piece of column cells is fitted on its own (largest first): a
             # wall, a fence or a trunk in the same neighbourhood does not pull the pole's fit.
             sx, sy = x0, y0
-            n_fitted = 0
             for rank in range(_MAX_PIECES):
                 sub = idx[piece == rank]
-                if sub.size < det.min_points and (n_fitted > 0 or rank > 0):
+                if sub.size < det.min_points and rank > 0:
                     break
                 cand, pole = self._refine(pts, cloud.wts, sub, keep, level, origin)
                 cands.append(cand)
-                n_fitted += 1
                 if pole is not None:
                     if not found_here(found, pole):
                         sx, sy = pole.x_m, pole.y_m
@@ -682,10 +693,13 @@ class Detector:
         wts: NDArray[np.float64],
         cols: NDArray[np.bool_],
         c: _Pole,
+        planes: NDArray[np.float64],
     ) -> _Column:
         """How pole-like a credible column is: a crown above its top (a tree), the crossarm at
         its top, or a top out of view; then its radius against the pole prior and the height
-        seen (docs/perception.md "Columns")."""
+        seen (docs/perception.md "Columns"). A column one of ``planes`` passes through (nearer
+        its axis than its radius: a fence's post; the pole stands in front of a wall, clear of
+        it) is part of that wall or fence: a column, never the pole."""
         det = self.det
         z_top = c.z_top_m
         crowned = False
@@ -708,8 +722,11 @@ class Detector:
             crowned = n_above >= det.min_points and n_slices >= _CROWN_MIN_SLICES
         if not crowned and math.isfinite(z_top):
             crossarm = self._crossarm(pts, wts, cols, c)
+        in_wall = _in_plane(c, planes)
         if crowned:
             shape = _LIKE_CROWNED
+        elif in_wall:
+            shape = _LIKE_IN_WALL
         elif crossarm is not None:
             shape = _LIKE_CROSSARM
         elif c.top_above_vehicle_m is None:
@@ -721,7 +738,7 @@ class Detector:
             * (0.7 + 0.3 * min(1.0, c.radius_m / det.pole_radius_m))
             * (0.8 + 0.2 * min(1.0, c.extent_m / _LIKE_EXTENT_M))
         )
-        return _Column(c, like, crowned, crossarm)
+        return _Column(c, like, crowned, crossarm, in_wall)
 
     def _crossarm(
         self, pts: NDArray[np.float64], wts: NDArray[np.float64], cols: NDArray[np.bool_], c: _Pole
@@ -753,11 +770,15 @@ class Detector:
         )
 
     @staticmethod
-    def _choose(judged: Sequence[_Column]) -> _Column:
+    def _choose(judged: Sequence[_Column]) -> _Column | None:
         """The pole among the columns: the most pole-like; among those within ``_LIKE_TIE`` of
-        it, the nearest (the one the vehicle can hit)."""
-        top = max(c.likeness for c in judged)
-        alike = [c for c in judged if c.likeness >= _LIKE_TIE * top]
+        it, the nearest (the one the vehicle can hit). None when every column is a tree or part of
+        a wall or fence (a trunk, a post: obstacles, not the pole)."""
+        poles = [c for c in judged if not (c.crowned or c.in_wall)]
+        if not poles:
+            return None
+        top = max(c.likeness for c in poles)
+        alike = [c for c in poles if c.likeness >= _LIKE_TIE * top]
         return min(alike, key=lambda c: math.hypot(c.pole.x_m, c.pole.y_m))
 
     @staticmethod
@@ -793,8 +814,12 @@ class Detector:
         cover = st.sector_coverage(rays, level, OBSTACLE_SECTORS, _SECTOR_SUB, _SECTOR_MAX_ELEV)
         near = above & (np.abs(pts[:, 2]) <= SECTOR_BAND_M)
         dist, count = st.obstacle_sectors(pts, near, OBSTACLE_SECTORS, _SECTOR_KTH)
-        dist[(cover == 0) | ((cover == 1) & (count == 0))] = math.nan
-        return tuple(dist.tolist())
+        unseen = (cover == 0) | ((cover == 1) & (count == 0))
+        # math.nan itself (one object) for the unseen sectors: tuples compare items by identity
+        # first, so equal observations compare equal (nan != nan).
+        return tuple(
+            math.nan if u else d for d, u in zip(dist.tolist(), unseen.tolist(), strict=True)
+        )
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
         """Count-weighted centre of the 3x3 block of bins around (bx, by)."""
@@ -923,7 +948,16 @@ class Detector:
         # Supporting points: the column points the inlier share of the (subsampled) fit stands for.
         n_sup = round(nin * n / max(1, fit_idx.size))
         pole = _Pole(
-            float(cx), float(cy), float(r), int(n_sup), float(conf), top, ax, ay, extent, z_top
+            float(cx),
+            float(cy),
+            float(r),
+            int(n_sup),
+            float(conf),
+            top,
+            ax,
+            ay,
+            extent,
+            z_top,
         )
         return cand, pole
 

@@ -895,11 +895,15 @@ def column_points(pts, keep, cx, cy, params):
                 for di in range(-1, 2):
                     for dj in range(-1, 2):
                         a, b = i + di, j + dj
-                        if 0 <= a < nc and 0 <= b < nc and label[a, b] < 0:
-                            if ncount[a, b] >= min_slices:
-                                label[a, b] = n_lab
-                                stack[top] = a * nc + b
-                                top += 1
+                        if (
+                            0 <= a < nc
+                            and 0 <= b < nc
+                            and label[a, b] < 0
+                            and ncount[a, b] >= min_slices
+                        ):
+                            label[a, b] = n_lab
+                            stack[top] = a * nc + b
+                            top += 1
             n_lab += 1
     size = np.zeros(max(1, n_lab), dtype=np.int64)
     for q in range(nk):

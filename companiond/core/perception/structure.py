@@ -30,6 +30,12 @@ _LCG_A = 6364136223846793005  # Knuth's MMIX multiplier: the deterministic RANSA
 _LCG_C = 1442695040888963407
 _KEY_OFF = 1 << 20  # x-y cell index offset (cells of a few cm: +-1e6 cells)
 _SLAB_M = 0.5  # a wall's straight run is sought within one height slab this tall
+# A wall is thin (_thin): beyond its noise band (and this margin) a strip this wide on one side
+# of it holds fewer tall cells than this share of the wall's own (the cells' mean positions lie
+# well inside the band on a wall; a line through a blob's or a crown's cells has them spill out).
+_SIDE_CLEAR_M = 0.0
+_SIDE_STRIP_M = 0.1
+_SIDE_MAX_SHARE = 0.3
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -190,6 +196,34 @@ def _line_run(cells, occ, alive, nx, ny, c, band0, band_k, max_gap, slab, min_le
 
 
 @numba.njit(cache=True, nogil=True)
+def _thin(cells, nx, ny, c, s_lo, s_hi, band0, band_k, inl):
+    """A wall is thin: on at least one side of the line (behind a solid wall, in front of a
+    wall with nothing before it) the strip from ``_SIDE_CLEAR_M`` to ``_SIDE_CLEAR_M +
+    _SIDE_STRIP_M`` beyond the noise band holds fewer tall cells than ``_SIDE_MAX_SHARE`` of
+    the line's own, over the line's run ``[s_lo, s_hi]``. A straight line drawn through the
+    cells a sphere (a blob, a crown) or two merged spheres fill has them on both sides."""
+    n_in = 0
+    near = 0
+    far = 0
+    for q in range(cells.shape[0]):
+        x, y = cells[q, 0], cells[q, 1]
+        s = -ny * x + nx * y
+        if s < s_lo or s > s_hi:
+            continue
+        if inl[q]:
+            n_in += 1
+            continue
+        b = _band(x, y, band0, band_k)
+        d = nx * x + ny * y - c
+        if b + _SIDE_CLEAR_M < abs(d) <= b + _SIDE_CLEAR_M + _SIDE_STRIP_M:
+            if d < 0.0:
+                near += 1
+            else:
+                far += 1
+    return min(near, far) <= _SIDE_MAX_SHARE * n_in
+
+
+@numba.njit(cache=True, nogil=True)
 def vertical_planes(pts, mask, params):
     """Walls and fences in the ``mask`` points: (planar mask over all points, planes (k, 5) as
     ``nx, ny, c, s_lo, s_hi``: the points with ``|nx x + ny y - c|`` within the noise band and
@@ -201,8 +235,10 @@ def vertical_planes(pts, mask, params):
     squares on its inliers. It is a wall when, within one height slab (:data:`_SLAB_M`), a
     contiguous run of its inlier cells (gaps up to ``plane_max_gap_m``: a board fence's gaps,
     holes) is at least ``plane_min_length_m`` long and half filled: longer than the chord any
-    credible pole's surface has within the band, so a pole (leaning, too) is never a wall. Then its whole run of inliers (also the pieces the pole's shadow cuts
-    off) is a plane, its cells leave the search, and the next plane is sought, up to
+    credible pole's surface has within the band, so a pole (leaning, too) is never a wall; and
+    thin (:func:`_thin`: one side of it clear), so a line through the cells a blob or a crown
+    fills is not one either. Then its whole run of inliers (also the pieces the pole's shadow
+    cuts off) is a plane, its cells leave the search, and the next plane is sought, up to
     ``max_planes``.
     """
     p = params[0]
@@ -218,7 +254,7 @@ def vertical_planes(pts, mask, params):
     planar = np.zeros(n, dtype=np.bool_)
     planes = np.zeros((max_planes, 5))
     cells, occ, _cell_of = tall_cells(pts, mask, params)
-    slab = max(1, int(round(_SLAB_M / p.slice_m)))
+    slab = max(1, int(_SLAB_M / p.slice_m + 0.5))
     nt = cells.shape[0]
     min_cells = int(min_fill * min_len / cell_m)
     if nt < min_cells:
@@ -293,6 +329,8 @@ def vertical_planes(pts, mask, params):
                 n_alive -= 1
         if math.isnan(s_lo):
             continue  # a line, but not a wall: its cells leave the search
+        if not _thin(cells, nx, ny, c, s_lo, s_hi, band0, band_k, inl):
+            continue  # a line through a filled area (a blob's, a crown's cells): not a wall
         planes[n_planes, 0] = nx
         planes[n_planes, 1] = ny
         planes[n_planes, 2] = c

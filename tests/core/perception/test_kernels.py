@@ -151,8 +151,19 @@ PARAMS = k.detector_params(
     pole_radius_m=0.25,
     fit_iterations=14,
     trim_m=0.03,
+    trim_cap_m=0.06,
+    trim_cap_per_m2=0.03,
     ground_min_depth_m=0.3,
     ground_min_fill=0.3,
+    plane_band_m=0.04,
+    plane_band_per_m2=0.02,
+    plane_min_length_m=0.8,
+    plane_max_gap_m=0.25,
+    plane_iterations=128,
+    max_planes=4,
+    crossarm_window_m=0.65,
+    crossarm_reach_m=2.2,
+    crossarm_band_m=0.1,
 )
 
 
@@ -247,8 +258,19 @@ def test_parameter_records_are_complete_and_read_only() -> None:
         "pole_radius_m",
         "fit_iterations",
         "trim_m",
+        "trim_cap_m",
+        "trim_cap_per_m2",
         "ground_min_depth_m",
         "ground_min_fill",
+        "plane_band_m",
+        "plane_band_per_m2",
+        "plane_min_length_m",
+        "plane_max_gap_m",
+        "plane_iterations",
+        "max_planes",
+        "crossarm_window_m",
+        "crossarm_reach_m",
+        "crossarm_band_m",
     }
     assert rec["fit_iterations"] == 14 and rec["pole_radius_m"] == 0.25
     with pytest.raises(ValueError):
