@@ -122,6 +122,7 @@ _LIKE_TIE = 0.85  # columns within this share of the most pole-like count as equ
 _SPECKLE_SHARE = 0.03
 # Obstacle sectors (structure.obstacle_sectors, sector_coverage).
 _SECTOR_KTH = 3  # a sector's distance is its third-nearest voxel (not a lone stray one)
+_MIN_VALID_SHARE = 0.01  # a camera measuring fewer of its sampled pixels is blind (sectors unseen)
 # ... among the voxels within this above or below the vehicle: what a horizontal move can
 # reach (and not the ground far below where the ground test cannot call it ground)
 SECTOR_BAND_M = 2.0
@@ -305,6 +306,7 @@ class _Cloud(NamedTuple):
     n_points: int  # valid deprojected points
     n_voxels: int
     n_kept: int  # voxels after the radius filter
+    seeing: tuple[bool, ...] = ()  # per view: it measured at least _MIN_VALID_SHARE of its pixels
 
 
 def _in_plane(c: _Pole, planes: NDArray[np.float64]) -> bool:
@@ -478,7 +480,11 @@ class Detector:
             above = self._above_ground(pts, keep)
         o = level @ self.params.cam_mean_body_m
         above = st.dense_near(pts, cloud.wts, above, o[0], o[1], o[2], self.params.speckle_px_m2)
-        sectors = self._sectors(pts, above, [v.camera.edge_rays_body for v in views], level)
+        # A camera that measured (almost) nothing is blind, not looking at open space (a lens
+        # covered, everything nearer than its minimum range): the sectors it alone covers are
+        # not seen.
+        seeing = [v.camera.edge_rays_body for v, ok in zip(views, cloud.seeing, strict=True) if ok]
+        sectors = self._sectors(pts, above, seeing, level)
         if n_used < det.min_points:
             return detail(PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors))
         # Walls and fences leave the scoring and the fits (they stay in the sectors).
@@ -522,13 +528,17 @@ class Detector:
         sc = self._scratch
         sc.begin()
         n_points = 0
+        seeing = []
         for v in views:
-            n_points += sc.add_pixels(v.depth, v.camera.pixels, v.rot, v.offset, z_skip)
+            n = sc.add_pixels(v.depth, v.camera.pixels, v.rot, v.offset, z_skip)
+            n_points += n
+            px = v.camera.pixels
+            seeing.append(n >= _MIN_VALID_SHARE * px.ray_x.size * px.ray_y.size)
         if sc.full:
             rejected.append("voxel table full: cloud truncated")
         pts, wts = sc.centroids()
         keep = sc.radius_filter(pts, det.outlier_radius_m, det.outlier_min_neighbours)
-        return _Cloud(pts, wts, keep, n_points, sc.n_voxels, int(keep.sum()))
+        return _Cloud(pts, wts, keep, n_points, sc.n_voxels, int(keep.sum()), tuple(seeing))
 
     def _coarse_ground(self, views: Sequence[_View]) -> float:
         """Ground height (levelled z, down) from a coarse sample of the pixels, or nan.

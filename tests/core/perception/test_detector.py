@@ -14,7 +14,7 @@ from companiond.core.perception.camera import scale_rig
 from companiond.core.perception.detector import Detector, DetectorParams, _View
 from companiond.core.types import DepthFrame
 from companiond.sim.render import DepthNoise, DepthRenderer, render_rig
-from companiond.sim.scene import Blob, Pole, Scene, Wall
+from companiond.sim.scene import Blob, Crossarm, Fence, Pole, Scene, Tree, Wall
 
 CFG = PerceptionConfig()
 RANGE_TOL_M = 0.03  # the range target of `companiond bench perception --accuracy` (p95)
@@ -353,3 +353,108 @@ def test_ground_first_off_where_it_cannot_pay() -> None:
         k.N_SLICES * CFG.detector.slice_m
         == -2.0 * DetectorParams.from_config(CFG).kernel[0]["z0_m"]
     )
+
+
+# -- clutter: walls, fences, trees; the obstacle sectors ------------------------------------------
+
+
+@pytest.mark.parametrize("gap_m", [0.1, 0.3, 0.6])
+def test_pole_just_in_front_of_a_wall(det, renderers, gap_m) -> None:  # type: ignore[no-untyped-def]
+    """A pole 0.1-0.6 m in front of a wall (surface to wall) is found within 3 cm / 0.5 deg,
+    and the wall is found as a plane, not a column."""
+    r = 0.15
+    wall = Wall((r + gap_m, 0.0, -2.5), 180.0, 6.0, 5.0)
+    scene = Scene(pole=Pole(radius_m=r, height_m=8.0), walls=(wall,))
+    d = det.detect_detail(_frames(scene, renderers, -2.0, 0.3))
+    rng, brg = _truth(-2.0, 0.3, 0.0)
+    obs = d.observation
+    assert obs.detected and obs.range_m == pytest.approx(rng, abs=RANGE_TOL_M)
+    assert abs(obs.bearing_rad - brg) < BEARING_TOL_RAD
+    assert len(d.planes) >= 1
+    assert len(obs.columns) == 1
+
+
+def test_pole_in_front_of_a_board_fence(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A board fence 0.2 m behind the pole's surface: the pole within 3 cm; no fence post is
+    called the pole."""
+    fence = Fence((0.4, -3.0), (0.4, 3.0), height_m=1.8)
+    scene = Scene(pole=Pole(radius_m=0.2, height_m=8.0), fences=(fence,))
+    obs = det.detect(_frames(scene, renderers, -2.0, 0.0, alt=2.0))
+    assert obs.detected and obs.range_m == pytest.approx(2.0, abs=RANGE_TOL_M)
+
+
+def test_a_wall_alone_is_not_a_column(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A wall 2 m ahead and nothing else: no pole, no column, one plane."""
+    scene = Scene(pole=None, walls=(Wall((0.0, 0.0, -2.5), 180.0, 6.0, 5.0),))
+    d = det.detect_detail(_frames(scene, renderers, -2.0, 0.0))
+    assert not d.observation.detected and d.observation.columns == ()
+    assert len(d.planes) == 1
+
+
+def test_sectors_see_a_wall_at_its_distance(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A wall 2.5 m ahead: each forward sector reads the wall's nearest distance in it, never
+    more than 3 cm farther and at most 10 cm nearer (the third-nearest voxel lies in the near
+    tail of the depth noise); the sectors behind are not seen (nan)."""
+    scene = Scene(pole=None, walls=(Wall((0.0, 0.0, -2.5), 180.0, 8.0, 5.0),))
+    obs = det.detect(_frames(scene, renderers, -2.5, 0.0))
+    s = obs.sectors_m
+    assert s is not None and len(s) == 72
+    for i in (*range(0, 5), *range(67, 72)):  # 0-25 deg either side of the nose
+        near_edge = math.radians(min(abs(5 * i), abs(5 * (i + 1) - 360), abs(5 * i - 360)))
+        want = 2.5 / math.cos(near_edge)
+        assert want - 0.10 <= s[i] <= want + 0.03, i
+    assert all(math.isnan(x) for x in s[12:60])
+
+
+def test_sectors_carry_the_pole_and_a_trunk(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """The pole 2 m ahead: its sector reads its surface (1.85 m, within 5 cm); open sectors
+    in view read 'nothing there' (inf)."""
+    obs = det.detect(_frames(Scene(pole=Pole(radius_m=0.15, height_m=8.0)), renderers, -2.0, 0.0))
+    s = obs.sectors_m
+    assert s is not None
+    assert min(s[0], s[71]) == pytest.approx(1.85, abs=0.05)
+    assert math.isinf(s[4]) and math.isinf(s[67])
+
+
+def test_blind_or_broken_frames_leave_the_sectors_unseen(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """All-zero, all-NaN (float) or no frames: no pole, no exception, every sector unseen (nan),
+    never 'nothing there'."""
+    zeros = [DepthFrame(i, 1.0, np.zeros((480, 640), np.uint16)) for i in range(2)]
+    nans = [DepthFrame(i, 1.0, np.full((480, 640), np.nan, np.float32)) for i in range(2)]  # type: ignore[arg-type]
+    for frames in (zeros, nans, [None, None], []):
+        obs = det.detect(frames)
+        assert not obs.detected
+        assert obs.sectors_m is not None and all(math.isnan(x) for x in obs.sectors_m)
+    # One camera blinded, the other sees the pole: the pole and the sectors it covers.
+    good = _frames(POLE, renderers, -2.0, 0.0)
+    obs = det.detect([good[0], zeros[1]])
+    assert obs.detected and obs.sectors_m is not None
+    assert math.isfinite(min(obs.sectors_m[0], obs.sectors_m[71]))
+
+
+def test_trunk_beside_the_pole_is_a_column_not_the_pole(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A pole with its crossarm (across the view) in view and a tree (a trunk under a crown)
+    1.2 m from it: the pole is reported (3 cm) with its crossarm (height 3 cm, azimuth 3 deg);
+    the trunk is a crowned column, less pole-like."""
+    pole = Pole(radius_m=0.15, height_m=6.0)
+    tree = Tree((0.62, -1.03, 0.0), trunk_radius_m=0.12, trunk_height_m=3.5, crown_radius_m=0.8)
+    scene = Scene(pole=pole, crossarm=Crossarm(yaw_deg=90.0), trees=(tree,))
+    obs = det.detect(_frames(scene, renderers, -2.2, 0.0, alt=4.2))
+    assert obs.detected and obs.range_m == pytest.approx(2.2, abs=RANGE_TOL_M)
+    assert obs.crossarm is not None
+    assert obs.crossarm.height_above_vehicle_m == pytest.approx(6.0 - 0.15 - 4.2, abs=0.03)
+    assert obs.crossarm.azimuth_rad == pytest.approx(math.pi / 2.0, abs=math.radians(3.0))
+    trunk_rng = math.hypot(2.2 + 0.62, 1.03)
+    trunks = [c for c in obs.columns if abs(c.range_m - trunk_rng) < 0.05]
+    assert len(obs.columns) == 2 and len(trunks) == 1
+    assert trunks[0].crowned
+    assert trunks[0].pole_likeness < 0.5 * max(c.pole_likeness for c in obs.columns)
+
+
+def test_a_tree_alone_is_a_column_not_a_pole(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A tree in view, no pole: no pole reported, the trunk among the columns (an obstacle)."""
+    tree = Tree((0.0, 0.0, 0.0), trunk_radius_m=0.15, trunk_height_m=3.0, crown_radius_m=1.2)
+    obs = det.detect(_frames(Scene(pole=None, trees=(tree,)), renderers, -2.0, 0.0, alt=3.5))
+    assert not obs.detected
+    assert len(obs.columns) == 1 and obs.columns[0].crowned
+    assert obs.columns[0].range_m == pytest.approx(2.0, abs=0.05)
