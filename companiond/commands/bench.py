@@ -11,6 +11,8 @@ import os
 import sys
 from typing import Any
 
+from companiond.errors import UsageError
+
 HELP = (
     "benchmarks: 'perception' (detector vs the Open3D reference), 'loop' (daemon timing) and "
     "'soak' (hours of simulated flight: resource growth)"
@@ -235,11 +237,9 @@ def _perception(args: argparse.Namespace) -> int:
     row_names = [r for r in args.rows.split(",") if r and r != "none"]
     unknown = [r for r in row_names if r not in bp.ROWS]
     if unknown:
-        print(
-            f"bench perception: --rows: unknown {', '.join(unknown)}; known: {', '.join(bp.ROWS)}",
-            file=sys.stderr,
+        raise UsageError(
+            f"bench perception: --rows: unknown {', '.join(unknown)}; known: {', '.join(bp.ROWS)}"
         )
-        return 2
     cfg = PerceptionConfig()
     if args.config:
         cfg = load_config(args.config).perception

@@ -13,10 +13,11 @@ from companiond.sim.render import (
     DepthNoise,
     DepthRenderer,
     camera_pose_ned,
+    fence_solids,
     render_rig,
     scene_solids,
 )
-from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
+from companiond.sim.scene import Blob, Crossarm, Fence, Pole, Scene, Tree, Wall, Wires
 
 # One depth unit (1 mm) of quantisation plus float32 rounding.
 QUANT_M = 0.0006
@@ -272,3 +273,45 @@ def test_noise_focal_override_for_binned_cameras() -> None:
     assert noise.sigma_m(2.0, SMALL.fx) == pytest.approx(DepthNoise().sigma_m(2.0, full.fx))
     with pytest.raises(ValueError):
         DepthNoise(focal_px=0.0)
+
+
+def test_tree_is_a_trunk_under_a_crown() -> None:
+    """A tree renders its trunk (a cylinder of its radius, 1 mm) and its crown (a sphere, 1 mm)
+    centred crown_overlap * radius above the trunk's top; a bare trunk has no crown."""
+    tree = Tree((3.0, 0.0, 0.0), trunk_radius_m=0.15, trunk_height_m=2.5, crown_radius_m=1.0)
+    labels = [s.label for s in scene_solids(Scene(pole=None, ground=False, trees=(tree,)))]
+    assert labels.count("trunk") == 1 and labels.count("crown") == 1
+    bare = Tree((3.0, 0.0, 0.0), crown_radius_m=0.0)
+    assert [s.label for s in scene_solids(Scene(pole=None, ground=False, trees=(bare,)))] == [
+        "trunk"
+    ]
+    cam, (r, t) = _level_cam_pose(0.0, 0.0, -1.0)
+    scene = Scene(pole=None, crossarm=None, wires=None, ground=False, trees=(tree,))
+    p = _points_ned(DepthRenderer(cam).render(scene, r, t, None, DepthNoise.off()), cam, r, t)
+    on_trunk = np.abs(np.hypot(p[:, 0] - 3.0, p[:, 1]) - 0.15) < 0.001
+    crown_c = np.array(tree.crown_centre_ned_m())
+    on_crown = np.abs(np.linalg.norm(p - crown_c, axis=1) - 1.0) < 0.001
+    assert on_trunk.sum() > 500 and on_crown.sum() > 500
+    assert np.all(on_trunk | on_crown)
+    assert crown_c[2] == pytest.approx(-2.5 - 0.6, abs=1e-12)
+
+
+def test_fence_has_posts_rails_and_gapped_boards() -> None:
+    """A 4 m board fence: posts at both ends and every spacing, its rails, and boards with
+    gaps the camera sees through (a wall behind it shows in them)."""
+    fence = Fence((2.0, -2.0), (2.0, 2.0), height_m=1.5, post_spacing_m=2.0, rails=2)
+    solids = fence_solids(fence)
+    assert len(solids) == 3 + 2 + 27  # posts, rails, boards (0.1 m wide, 0.05 m gaps)
+    wall = Wall(centre_ned_m=(3.0, 0.0, -1.0), yaw_deg=180.0, width_m=8.0, height_m=2.0)
+    scene = Scene(
+        pole=None, crossarm=None, wires=None, ground=False, walls=(wall,), fences=(fence,)
+    )
+    cam, (r, t) = _level_cam_pose(0.0, 0.0, -0.75)
+    p = _points_ned(DepthRenderer(cam).render(scene, r, t, None, DepthNoise.off()), cam, r, t)
+    behind = np.abs(p[:, 0] - 3.0) < 0.002
+    front = p[:, 0] < 2.1
+    assert front.sum() > 1000 and behind.sum() > 100
+    assert np.all(front | behind)
+    with pytest.raises(ValueError):
+        Fence((0.0, 0.0), (1.0, 0.0), height_m=0.0)
+    assert fence_solids(Fence((1.0, 1.0), (1.0, 1.0))) == []

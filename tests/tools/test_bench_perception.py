@@ -114,3 +114,27 @@ def test_bench_loop_dispatches_to_the_tool(capsys) -> None:  # type: ignore[no-u
         cli_main(["bench", "loop", "--help"])
     assert exc.value.code == 0
     assert "bench loop" in capsys.readouterr().out
+
+
+def test_accuracy_rows_report_each_row() -> None:
+    """Every row runs on its own few scenes: the wall row with its sector figures, trees with
+    the trunk counts, crossarm with its errors; the table names every row."""
+    rows = bp.accuracy_rows(CFG, 5, 2, 2)
+    assert set(rows) == set(bp.ROWS)
+    assert rows["wall"]["summary"]["scenes_with_pole"] == 1
+    assert rows["wall"]["sectors"]["sectors_with_obstacle"] > 0
+    assert rows["trees"]["trees"]["scenes_without_pole"] >= 1
+    assert rows["crossarm"]["summary"]["scenes_without_pole"] == 0
+    assert set(rows["crossarm"]["crossarm"]) >= {"detection_rate", "height_err_p95_m"}
+    _, default = bp.accuracy_suite(CFG, 5, n_pole=1, n_empty=1)
+    text = bp.format_rows(default["ours"], rows)
+    assert all(name in text for name in ("default", *bp.ROWS))
+    assert "Obstacle sectors" in text and "Crossarm" in text and "Trees" in text
+    with pytest.raises(ValueError, match="unknown row"):
+        bp.accuracy_rows(CFG, 5, 1, 1, rows=("forest",))
+
+
+def test_cli_rejects_unknown_rows(capsys) -> None:  # type: ignore[no-untyped-def]
+    """--rows with an unknown name exits 2 and names the known rows."""
+    assert cli_main(["bench", "perception", "--rows", "wall,forest", "--no-progress"]) == 2
+    assert "known: wall, tilted, trees, crossarm" in capsys.readouterr().err
