@@ -153,6 +153,15 @@ def shift_scene(scene: Scene, dn: float, de: float) -> Scene:
         walls=tuple(replace(w, centre_ned_m=mv(w.centre_ned_m)) for w in scene.walls),
         extra_poles=tuple(replace(p, base_ned_m=mv(p.base_ned_m)) for p in scene.extra_poles),
         blobs=tuple(replace(b, centre_ned_m=mv(b.centre_ned_m)) for b in scene.blobs),
+        trees=tuple(replace(t, base_ned_m=mv(t.base_ned_m)) for t in scene.trees),
+        fences=tuple(
+            replace(
+                f,
+                start_ne_m=(f.start_ne_m[0] + dn, f.start_ne_m[1] + de),
+                end_ne_m=(f.end_ne_m[0] + dn, f.end_ne_m[1] + de),
+            )
+            for f in scene.fences
+        ),
     )
 
 

@@ -2,10 +2,10 @@
 
 A *scene file* (``sitl_fixtures/scenes/*.yaml``) describes a :class:`~companiond.sim.scene.Scene`:
 ``pole``, ``crossarm``, ``wires`` (each a mapping of the dataclass fields, or null), ``ground``,
-``walls``, ``extra_poles``, ``blobs``. A *scenario* (``sitl_fixtures/scenarios/*.yaml``) adds the
-vehicle, its start, the wind, the sensors (latency, resolution, noise, dropout bursts), the link
-delay, the control overrides (e.g. ``protection_radius_m``) and the pilot. Every error names the
-file and the key. A bare name (``paper-sim``) resolves to the shipped
+``walls``, ``extra_poles``, ``blobs``, ``trees``, ``fences``. A *scenario*
+(``sitl_fixtures/scenarios/*.yaml``) adds the vehicle, its start, the wind, the sensors
+(latency, resolution, noise, dropout bursts), the link delay, the control overrides (e.g.
+``protection_radius_m``) and the pilot. Every error names the file and the key. A bare name (``paper-sim``) resolves to the shipped
 ``sitl_fixtures/scenarios/<name>.yaml`` (scenes: ``sitl_fixtures/scenes/<name>.yaml``) through
 :mod:`companiond.resources`; a path is taken as it is.
 """
@@ -25,7 +25,7 @@ from companiond import resources
 from companiond.config import Config, with_overrides
 from companiond.errors import UsageError
 from companiond.sim.pilots import AdversarialPilot, PilotFn, ScriptedPilot, Segment, parse_segments
-from companiond.sim.scene import Blob, Crossarm, Pole, Scene, Wall, Wires
+from companiond.sim.scene import Blob, Crossarm, Fence, Pole, Scene, Tree, Wall, Wires
 from companiond.sim.vehicle import VehicleParams, WindParams
 
 SCENARIOS_DIR = resources.scenarios_dir()
@@ -55,7 +55,10 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
     """A Scene from its YAML mapping (missing keys keep the dataclass defaults; null removes)."""
     if not isinstance(d, Mapping):
         raise ScenarioError(f"{where}: expected a mapping")
-    allowed = {"pole", "crossarm", "wires", "ground", "walls", "extra_poles", "blobs", "name"}
+    allowed = {
+        "pole", "crossarm", "wires", "ground", "walls", "extra_poles", "blobs", "trees", "fences",
+        "name",
+    }  # fmt: skip
     extra = set(d) - allowed
     if extra:
         raise ScenarioError(f"{where}: unknown key(s) {sorted(extra)}")
@@ -67,7 +70,9 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
         if not isinstance(d["ground"], bool):
             raise ScenarioError(f"{where}.ground: a boolean is required")
         kw["ground"] = d["ground"]
-    lists: tuple[tuple[str, type], ...] = (("walls", Wall), ("extra_poles", Pole), ("blobs", Blob))
+    lists: tuple[tuple[str, type], ...] = (
+        ("walls", Wall), ("extra_poles", Pole), ("blobs", Blob), ("trees", Tree), ("fences", Fence),
+    )  # fmt: skip
     for key, lcls in lists:
         items = d.get(key) or []
         if not isinstance(items, list):

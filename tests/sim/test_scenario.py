@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
@@ -9,6 +11,7 @@ import yaml
 
 from companiond import resources
 from companiond.config import load_config
+from companiond.sim.external import shift_scene
 from companiond.sim.scenario import (
     ScenarioError,
     SensorSpec,
@@ -16,6 +19,7 @@ from companiond.sim.scenario import (
     dropout_schedule,
     load_scenario,
     load_scene,
+    scene_from_dict,
 )
 
 BASE = load_config(resources.config_path("sitl.yaml"))
@@ -118,3 +122,24 @@ def test_random_dropouts_cover_about_the_fraction() -> None:
     lost = sum(b.duration_s for b in bursts) / 2000.0
     assert lost == pytest.approx(0.2, abs=0.03)
     assert bursts == dropout_schedule(spec, 2000.0, seed=3)
+
+
+def test_scene_with_trees_and_fences_round_trips() -> None:
+    """Trees and fences load from a scene mapping (lists become tuples), survive the external
+    simulator's asdict round trip, and move with the scene (1e-12); a bad tree names its key."""
+    d = {
+        "pole": {"radius_m": 0.2, "height_m": 8.0},
+        "trees": [{"base_ned_m": [2.0, 1.0, 0.0], "crown_radius_m": 1.2}],
+        "fences": [{"start_ne_m": [1.0, -2.0], "end_ne_m": [1.0, 2.0], "height_m": 1.6}],
+    }
+    scene = scene_from_dict(d)
+    assert scene.trees[0].base_ned_m == (2.0, 1.0, 0.0) and scene.trees[0].crown_radius_m == 1.2
+    assert scene.fences[0].end_ne_m == (1.0, 2.0)
+    as_json = json.loads(json.dumps(asdict(scene)))  # as the external simulator writes it
+    again = scene_from_dict({k: v for k, v in as_json.items() if k != "name"})
+    assert again == scene
+    moved = shift_scene(scene, 3.0, -1.0)
+    assert moved.trees[0].base_ned_m == pytest.approx((5.0, 0.0, 0.0), abs=1e-12)
+    assert moved.fences[0].start_ne_m == pytest.approx((4.0, -3.0), abs=1e-12)
+    with pytest.raises(ScenarioError, match=r"scene.trees\[0\]"):
+        scene_from_dict({"trees": [{"base_ned_m": [0.0, 0.0, 0.0], "trunk_radius_m": -1.0}]})
