@@ -205,7 +205,8 @@ def _check(
     out = {}
     for key, value in got.items():
         target = targets[key]
-        higher_is_better = key.endswith(("speedup", "detection_rate"))
+        what = key.rsplit(".", 1)[-1]  # a row's key: "wall.detection_rate"
+        higher_is_better = what.endswith("speedup") or what == "detection_rate"
         ok = (value >= target) if higher_is_better else (value <= target)
         out[key] = {
             "measured": value,

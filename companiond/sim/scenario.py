@@ -5,9 +5,10 @@ A *scene file* (``sitl_fixtures/scenes/*.yaml``) describes a :class:`~companiond
 ``walls``, ``extra_poles``, ``blobs``, ``trees``, ``fences``. A *scenario*
 (``sitl_fixtures/scenarios/*.yaml``) adds the vehicle, its start, the wind, the sensors
 (latency, resolution, noise, dropout bursts), the link delay, the control overrides (e.g.
-``protection_radius_m``) and the pilot. Every error names the file and the key. A bare name (``paper-sim``) resolves to the shipped
-``sitl_fixtures/scenarios/<name>.yaml`` (scenes: ``sitl_fixtures/scenes/<name>.yaml``) through
-:mod:`companiond.resources`; a path is taken as it is.
+``protection_radius_m``) and the pilot. Every error names the file and the key. A bare name
+(``paper-sim``) resolves to the shipped ``sitl_fixtures/scenarios/<name>.yaml`` (scenes:
+``sitl_fixtures/scenes/<name>.yaml``) through :mod:`companiond.resources`; a path is taken as
+it is.
 """
 
 from __future__ import annotations

@@ -10,9 +10,12 @@ Beyond the paper (docs/perception.md):
 - Scoring: a bin's score is the vertical extent of what stands in its 3x3 block (the number of
   distinct ``slice_m`` height slices occupied), not its point count, so flat ground, a crossarm
   or speckle cannot outvote a pole. Candidates are examined best first.
+- Walls and fences (:func:`structure.vertical_planes`: long, thin straight runs of tall x-y
+  cells) are set aside before the scoring and the fits: a wall beside the pole would otherwise
+  pull the cylinder fit off it. They stay in the obstacle sectors.
 - Column test: within ``gather_radius_m`` of a candidate only points in ``column_cell_m`` x-y
   cells occupied over at least ``column_min_height_m`` of height are kept (pole surface, not the
-  ground around it, the crossarm or the wires).
+  ground around it, the crossarm or the wires); their connected pieces are fitted one by one.
 - Refinement (``refine``): ``cylinder`` fits a slightly tilted cylinder (centre, lean, radius) by
   Gauss-Newton with trimming and reads the centreline at the vehicle's height; ``centroid`` takes
   the column points' centroid and pushes it back by (2/pi) r along the bearing (the centroid of a
@@ -20,8 +23,15 @@ Beyond the paper (docs/perception.md):
 - Credibility: the fit must give a radius in [min_radius_m, max_radius_m], an RMS residual under
   ``max_rms_m``, a lean under ``max_tilt_deg``, a surface that faces the vehicle, at least
   ``min_points`` supporting voxels and ``min_extent_m`` of height; a wall (no curvature), a blob
-  (radius changing with height) or ground fail. Of the credible candidates the nearest wins (it is
-  the one the vehicle can hit).
+  (radius changing with height) or ground fail.
+- Columns: every credible column is reported (:class:`ColumnObservation`), judged by how pole-like
+  it is (a crossarm at its top, its top out of view, a bare top, a crown above it: a tree; a
+  wall through it: a fence's post). The pole is the most pole-like, the nearest among near-equals
+  (the one the vehicle can hit); a tree or a post is never the pole. The crossarm at the pole's
+  top (:func:`structure.crossarm_fit`) is reported when seen.
+- Obstacle sectors (``sectors_m``): the nearest horizontal distance per 5 deg sector of
+  everything above the ground within 2 m of the vehicle's height, nan where no seeing camera
+  covers the sector (docs/perception.md).
 - Ground first (speed; ``refine`` cylinder or centroid): the ground test runs first on the voxels
   of a coarse sample of the pixels (about ``_COARSE_POINTS`` per camera), asking for a ground at
   least ``_COARSE_SPAN_BINS`` bins wide both ways. When it finds one, the full pass leaves out
@@ -115,6 +125,10 @@ _LIKE_OPEN_TOP = 0.8  # its top out of view
 _LIKE_BARE_TOP = 0.5  # its top in view, bare (a post, a stump, a mast)
 _LIKE_CROWNED = 0.15  # a crown above its top: a tree
 _LIKE_IN_WALL = 0.15  # a wall or a fence passes through it: a post of it
+_POST_CLEAR_M = 0.1  # a wall through a column is still a wall this far beyond its surface
+_PIECE_GAP_M = 0.1  # ... in pieces split where this much of it is empty
+_PIECE_MIN_CELLS = 6  # ... a piece of this many column cells or more
+_MAX_WALL_CURVATURE = 0.5  # ... straight: bending less than this (1/m: a radius over 2 m)
 _LIKE_EXTENT_M = 3.0  # height seen for the full extent term
 _LIKE_TIE = 0.85  # columns within this share of the most pole-like count as equal: nearest wins
 # Near the cameras a voxel must hold this share of the points a facing surface puts in it
@@ -309,14 +323,62 @@ class _Cloud(NamedTuple):
     seeing: tuple[bool, ...] = ()  # per view: it measured at least _MIN_VALID_SHARE of its pixels
 
 
-def _in_plane(c: _Pole, planes: NDArray[np.float64]) -> bool:
+def _in_plane(
+    c: _Pole,
+    planes: NDArray[np.float64],
+    pts: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    kernel: NDArray,
+) -> bool:
     """One of ``planes`` (structure.vertical_planes rows) passes nearer the column's axis than
-    its radius, within the plane's length."""
+    its radius, within the plane's length, and is a wall without the column: its ``mask``
+    points within the noise band and farther than ``_POST_CLEAR_M`` beyond the column's surface
+    still hold straight pieces (:func:`_straight_length`) half ``plane_min_length_m`` long (a
+    fence's boards either side of its post; not a line the pole's own face made with the faces
+    of things beside it, which are curved)."""
+    p = kernel[0]
     for nx, ny, off, s_lo, s_hi in planes:
-        s = -ny * c.x_m + nx * c.y_m
-        if abs(nx * c.x_m + ny * c.y_m - off) < c.radius_m and s_lo <= s <= s_hi:
+        s_c = -ny * c.x_m + nx * c.y_m
+        if not (abs(nx * c.x_m + ny * c.y_m - off) < c.radius_m and s_lo <= s_c <= s_hi):
+            continue
+        x, y, z = pts[mask, 0], pts[mask, 1], pts[mask, 2]
+        band = p["plane_band_m"] + p["plane_band_per_m2"] * (x * x + y * y)
+        d = nx * x + ny * y - off
+        s = -ny * x + nx * y
+        off_axis = np.hypot(x - c.x_m - c.lean_x * z, y - c.y_m - c.lean_y * z)
+        on = (
+            (np.abs(d) <= band)
+            & (s >= s_lo)
+            & (s <= s_hi)
+            & (off_axis > c.radius_m + _POST_CLEAR_M)
+        )
+        straight = _straight_length(s[on], d[on], float(p["column_cell_m"]))
+        if straight >= 0.5 * p["plane_min_length_m"]:
             return True
     return False
+
+
+def _straight_length(s: NDArray[np.float64], d: NDArray[np.float64], cell_m: float) -> float:
+    """Total length (m) of the straight pieces of a wall's points (``s`` along it, ``d`` off
+    it): the ``cell_m`` cells along it, split where ``_PIECE_GAP_M`` or more is empty; a piece
+    of ``_PIECE_MIN_CELLS`` or more cells is straight when a parabola through its cells' mean
+    offsets bends less than ``_MAX_WALL_CURVATURE`` (a wall is flat; the face of a pole, a trunk
+    or a blob beside it curves as 1 / its radius)."""
+    if s.size == 0:
+        return 0.0
+    cell = np.floor(s / cell_m).astype(np.int64)
+    ids, inv = np.unique(cell, return_inverse=True)
+    mean_d = np.bincount(inv, weights=d) / np.bincount(inv)
+    centre = (ids + 0.5) * cell_m
+    breaks = np.nonzero(np.diff(ids) * cell_m > _PIECE_GAP_M)[0] + 1
+    total = 0.0
+    for piece in np.split(np.arange(ids.size), breaks):
+        if piece.size < _PIECE_MIN_CELLS:
+            continue
+        a2 = np.polyfit(centre[piece] - centre[piece].mean(), mean_d[piece], 2)[0]
+        if 2.0 * abs(a2) < _MAX_WALL_CURVATURE:
+            total += piece.size * cell_m
+    return total
 
 
 def found_here(columns: Sequence[_Pole], c: _Pole) -> bool:
@@ -497,7 +559,7 @@ class Detector:
         if not found:
             obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors)
             return detail(obs, candidates=cands, planes=plane_rows)
-        judged = [self._judge(pts, cloud.wts, cols, c, planes) for c in found]
+        judged = [self._judge(pts, cloud.wts, cols, c, planes, above) for c in found]
         best = self._choose(judged)
         columns = tuple(self._column(c) for c in judged)
         if best is None:
@@ -704,12 +766,14 @@ class Detector:
         cols: NDArray[np.bool_],
         c: _Pole,
         planes: NDArray[np.float64],
+        above: NDArray[np.bool_],
     ) -> _Column:
         """How pole-like a credible column is: a crown above its top (a tree), the crossarm at
         its top, or a top out of view; then its radius against the pole prior and the height
         seen (docs/perception.md "Columns"). A column one of ``planes`` passes through (nearer
         its axis than its radius: a fence's post; the pole stands in front of a wall, clear of
-        it) is part of that wall or fence: a column, never the pole."""
+        it), that is a wall without it too (:func:`_in_plane`, on the ``above`` points: the
+        walls' included), is part of that wall or fence: a column, never the pole."""
         det = self.det
         z_top = c.z_top_m
         crowned = False
@@ -732,7 +796,7 @@ class Detector:
             crowned = n_above >= det.min_points and n_slices >= _CROWN_MIN_SLICES
         if not crowned and math.isfinite(z_top):
             crossarm = self._crossarm(pts, wts, cols, c)
-        in_wall = _in_plane(c, planes)
+        in_wall = _in_plane(c, planes, pts, above, self.params.kernel)
         if crowned:
             shape = _LIKE_CROWNED
         elif in_wall:
