@@ -106,7 +106,7 @@ _MAX_PIECES = 3  # connected pieces of a candidate's column cells fitted at most
 _CROWN_REACH_M = 1.5
 _CROWN_RISE_M = 3.0
 _CROWN_GAP_M = 0.05  # (counted from this above the column's highest point)
-_CROWN_MIN_SLICES = 5  # a crown fills this many height slices; a crossarm and its wires 1-3
+_CROWN_MIN_SLICES = 8  # a crown fills this many height slices; a crossarm, wires, a pole beside 1-6
 # The crossarm (structure.crossarm_fit): sought from this above to this below the top seen
 # (from below, the bar hides the top; from above, the bar's centre is under the top) ...
 _CROSSARM_ABOVE_M = 1.0

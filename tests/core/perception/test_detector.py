@@ -11,7 +11,12 @@ import pytest
 from companiond.config.perception import DetectorConfig, PerceptionConfig
 from companiond.core.perception import kernels as k
 from companiond.core.perception.camera import scale_rig
-from companiond.core.perception.detector import Detector, DetectorParams, _View
+from companiond.core.perception.detector import (
+    Detector,
+    DetectorParams,
+    _straight_length,
+    _View,
+)
 from companiond.core.types import DepthFrame
 from companiond.sim.render import DepthNoise, DepthRenderer, render_rig
 from companiond.sim.scene import Blob, Crossarm, Fence, Pole, Scene, Tree, Wall
@@ -458,3 +463,20 @@ def test_a_tree_alone_is_a_column_not_a_pole(det, renderers) -> None:  # type: i
     assert not obs.detected
     assert len(obs.columns) == 1 and obs.columns[0].crowned
     assert obs.columns[0].range_m == pytest.approx(2.0, abs=0.05)
+
+
+def test_straight_length_counts_flat_pieces_not_curved_faces() -> None:
+    """A flat 1 m run of points counts as 1 m (one 5 cm cell); the faces of a 0.3 m pole and a
+    0.8 m blob beside each other (arcs within 5 cm of their common tangent) count as nothing."""
+    rng = np.random.default_rng(2)
+    s = rng.uniform(0.0, 1.0, 4000)
+    assert _straight_length(s, rng.normal(0.0, 0.005, s.size), 0.05) == pytest.approx(1.0, abs=0.05)
+    arcs = []
+    for centre, r in ((0.0, 0.3), (0.9, 0.8)):
+        half = math.sqrt(2.0 * r * 0.05)
+        u = rng.uniform(-half, half, 2000)
+        arcs.append((centre + u, u * u / (2.0 * r)))
+    s_arc = np.concatenate([a[0] for a in arcs])
+    d_arc = np.concatenate([a[1] for a in arcs])
+    assert _straight_length(s_arc, d_arc, 0.05) == 0.0
+    assert _straight_length(np.array([]), np.array([]), 0.05) == 0.0
