@@ -141,8 +141,9 @@ class Scene:
     walls: tuple[Wall, ...] = field(default_factory=tuple)
     extra_poles: tuple[Pole, ...] = field(default_factory=tuple)
     blobs: tuple[Blob, ...] = field(default_factory=tuple)
-    trees: tuple[Tree, ...] = field(default_factory=tuple)
-    fences: tuple[Fence, ...] = field(default_factory=tuple)
+    # Out of the repr, as the campaign hashes the repr of its seeded scenes (which have neither).
+    trees: tuple[Tree, ...] = field(default_factory=tuple, repr=False)
+    fences: tuple[Fence, ...] = field(default_factory=tuple, repr=False)
 
 
 # the synthetic camera source's fixed pose: 3 m south of the default scene's pole, facing it
