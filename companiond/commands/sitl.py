@@ -55,6 +55,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(default), or a simulated CRSF/SBUS receiver on a pseudo-terminal (rc.source)",
     )
     p.add_argument(
+        "--truth-detector",
+        action="store_true",
+        help="perceive with the simulator's ideal detector (the scene's geometry: pole, columns, "
+        "crossarm, obstacle sectors) instead of the flight detector "
+        "(service.camera_source.truth_detector)",
+    )
+    p.add_argument(
         "--lockstep",
         action="store_true",
         help="fly in lockstep on simulated time (the campaign's simulator, bit-exact replay) "
@@ -78,6 +85,14 @@ def main(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario)
     base = load_config(args.config or resources.config_path("sitl.yaml"))
     cfg = scn.config(base, args.law)
+    if args.truth_detector:
+        from companiond.config import with_overrides
+
+        cfg = with_overrides(
+            cfg,
+            {"service.camera_source.kind": "scene", "service.camera_source.truth_detector": True},
+            source="--truth-detector",
+        )
     if not 0.1 <= args.speedup <= 50.0:
         raise UsageError("--speedup must be in [0.1, 50]")
     log_dir = Path(args.log_dir) if args.log_dir else Path(cfg.service.log.directory)
@@ -104,6 +119,10 @@ def main(args: argparse.Namespace) -> int:
             )
     except (RuntimeError, ValueError, OSError) as exc:
         raise CompaniondError(str(exc)) from None
+    if scn.scene.walls or scn.scene.extra_poles or scn.scene.blobs:
+        from companiond.sim.metrics import closest_objects_m
+
+        summary["closest_m"] = closest_objects_m(summary["sim_log"])
     if args.json:
         console.out(json.dumps(summary))
     else:

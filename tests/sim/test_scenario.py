@@ -143,3 +143,34 @@ def test_scene_with_trees_and_fences_round_trips() -> None:
     assert moved.fences[0].start_ne_m == pytest.approx((4.0, -3.0), abs=1e-12)
     with pytest.raises(ScenarioError, match=r"scene.trees\[0\]"):
         scene_from_dict({"trees": [{"base_ned_m": [0.0, 0.0, 0.0], "trunk_radius_m": -1.0}]})
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        (5, r"ardupilot_parm: a parameter file name or path is required"),
+        ("", r"ardupilot_parm: a parameter file name or path is required"),
+        ("no-such-set", r"ardupilot_parm: no such file .*no-such-set\.parm; shipped: .*proximity"),
+        ("missing.parm", r"ardupilot_parm: no such file .*missing\.parm"),
+    ],
+)
+def test_bad_ardupilot_parm_names_the_key(tmp_path: Path, value: object, match: str) -> None:
+    """A scenario's ardupilot_parm that is not a file is a ScenarioError naming the key (and the
+    shipped parameter sets, for a name)."""
+    d = _minimal()
+    d["ardupilot_parm"] = value
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(_write(tmp_path, d))
+
+
+def test_ardupilot_parm_by_shipped_name_or_relative_path(tmp_path: Path) -> None:
+    """A bare name is a shipped parameter set; a path is relative to the scenario file; absent
+    is None (the shipped files only)."""
+    d = _minimal()
+    assert load_scenario(_write(tmp_path, d)).ardupilot_parm is None
+    d["ardupilot_parm"] = "proximity-avoidance"
+    shipped = load_scenario(_write(tmp_path, d)).ardupilot_parm
+    assert shipped is not None and shipped.name == "proximity-avoidance.parm" and shipped.is_file()
+    (tmp_path / "mine.parm").write_text("AVOID_MARGIN 1.5\n")
+    d["ardupilot_parm"] = "mine.parm"
+    assert load_scenario(_write(tmp_path, d)).ardupilot_parm == (tmp_path / "mine.parm").resolve()
