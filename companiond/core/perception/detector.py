@@ -10,9 +10,12 @@ Beyond the paper (docs/perception.md):
 - Scoring: a bin's score is the vertical extent of what stands in its 3x3 block (the number of
   distinct ``slice_m`` height slices occupied), not its point count, so flat ground, a crossarm
   or speckle cannot outvote a pole. Candidates are examined best first.
+- Walls and fences (:func:`structure.vertical_planes`: long, thin straight runs of tall x-y
+  cells) are set aside before the scoring and the fits: a wall beside the pole would otherwise
+  pull the cylinder fit off it. They stay in the obstacle sectors.
 - Column test: within ``gather_radius_m`` of a candidate only points in ``column_cell_m`` x-y
   cells occupied over at least ``column_min_height_m`` of height are kept (pole surface, not the
-  ground around it, the crossarm or the wires).
+  ground around it, the crossarm or the wires); their connected pieces are fitted one by one.
 - Refinement (``refine``): ``cylinder`` fits a slightly tilted cylinder (centre, lean, radius) by
   Gauss-Newton with trimming and reads the centreline at the vehicle's height; ``centroid`` takes
   the column points' centroid and pushes it back by (2/pi) r along the bearing (the centroid of a
@@ -20,8 +23,15 @@ Beyond the paper (docs/perception.md):
 - Credibility: the fit must give a radius in [min_radius_m, max_radius_m], an RMS residual under
   ``max_rms_m``, a lean under ``max_tilt_deg``, a surface that faces the vehicle, at least
   ``min_points`` supporting voxels and ``min_extent_m`` of height; a wall (no curvature), a blob
-  (radius changing with height) or ground fail. Of the credible candidates the nearest wins (it is
-  the one the vehicle can hit).
+  (radius changing with height) or ground fail.
+- Columns: every credible column is reported (:class:`ColumnObservation`), judged by how pole-like
+  it is (a crossarm at its top, its top out of view, a bare top, a crown above it: a tree; a
+  wall through it: a fence's post). The pole is the most pole-like, the nearest among near-equals
+  (the one the vehicle can hit); a tree or a post is never the pole. The crossarm at the pole's
+  top (:func:`structure.crossarm_fit`) is reported when seen.
+- Obstacle sectors (``sectors_m``): the nearest horizontal distance per 5 deg sector of
+  everything above the ground within 2 m of the vehicle's height, nan where no seeing camera
+  covers the sector (docs/perception.md).
 - Ground first (speed; ``refine`` cylinder or centroid): the ground test runs first on the voxels
   of a coarse sample of the pixels (about ``_COARSE_POINTS`` per camera), asking for a ground at
   least ``_COARSE_SPAN_BINS`` bins wide both ways. When it finds one, the full pass leaves out
@@ -52,8 +62,15 @@ from numpy.typing import NDArray
 
 from companiond.config.perception import PerceptionConfig
 from companiond.core.perception import kernels as k
+from companiond.core.perception import structure as st
 from companiond.core.perception.camera import body_to_level, camera_to_body
-from companiond.core.types import DepthFrame, PoleObservation
+from companiond.core.types import (
+    OBSTACLE_SECTORS,
+    ColumnObservation,
+    CrossarmObservation,
+    DepthFrame,
+    PoleObservation,
+)
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
@@ -75,6 +92,57 @@ _GROUND_MIN_DEPTH_M = 0.3  # the ground lies at least this far below the vehicle
 _GROUND_SHARE = 0.15  # a ground slab holds at least this share of the points (voxels)
 _GROUND_MIN_FILL = 0.3  # ... fills at least this share of its x-y bounding box (a surface)
 _GROUND_SPAN_BINS = 4  # ... and spans this many bin_m cells both ways
+_PLANE_MIN_LENGTH_M = 0.8  # a straight run of tall cells at least this long is a wall ...
+_TRIM_CAP = 3.0  # the fit's trimming keeps at most this many RMS allowances at the range
+_PLANE_BAND = 2.0  # a wall's noise band, in RMS allowances of the cylinder fit at that range
+_PLANE_MAX_GAP_M = 0.25  # ... with gaps up to this (a board fence's gaps, holes)
+_PLANE_ITERATIONS = 128  # RANSAC pairs per wall
+_MAX_PLANES = 4  # walls sought per frame pair
+# The cameras' blind band at the vehicle's height (the paper rig: 14 deg, 1 m at 4 m) and a
+# crossarm or a wire in front leave gaps in a pole's support; two things stacked leave more.
+_MAX_SUPPORT_GAP_M = 1.5
+_MAX_PIECES = 3  # connected pieces of a candidate's column cells fitted at most
+# Is it a tree? (structure.mass_above) Points within this of the axis, up to this above the top:
+_CROWN_REACH_M = 1.5
+_CROWN_RISE_M = 3.0
+_CROWN_GAP_M = 0.05  # (counted from this above the column's highest point)
+_CROWN_MIN_SLICES = 8  # a crown fills this many height slices; a crossarm, wires, a pole beside 1-6
+# The crossarm (structure.crossarm_fit): sought from this above to this below the top seen
+# (from below, the bar hides the top; from above, the bar's centre is under the top) ...
+_CROSSARM_ABOVE_M = 1.0
+_CROSSARM_BELOW_M = 0.3
+_CROSSARM_REACH_M = 2.2  # ... up to this from the axis (the paper's r_c is 1.1-1.5 m)
+_CROSSARM_BAND_M = 0.1  # the bar's points lie within this of its line (10 cm wide, noise)
+_CROSSARM_MIN_VOXELS = 12  # a bar holds at least this many voxels ...
+_CROSSARM_MAX_FLATNESS = 0.15  # ... spread along a line (smaller / larger spread at most)
+_CROSSARM_MIN_REACH_M = 0.2  # ... reaching at least this beyond the pole's surface ...
+_CROSSARM_MIN_HALF_M = 0.5  # ... and this from its axis ...
+_CROSSARM_MIN_SHARE = 0.4  # ... holding this share of its layer's points (not a crown's)
+_CROSSARM_WIRE_TOL_RAD = math.radians(12.0)  # a wire runs this close to across the bar
+# How pole-like a column is: the shape term, then radius and height seen (docs/perception.md).
+_LIKE_CROSSARM = 1.0  # a crossarm at its top
+_LIKE_OPEN_TOP = 0.8  # its top out of view
+_LIKE_BARE_TOP = 0.5  # its top in view, bare (a post, a stump, a mast)
+_LIKE_CROWNED = 0.15  # a crown above its top: a tree
+_LIKE_IN_WALL = 0.15  # a wall or a fence passes through it: a post of it
+_POST_CLEAR_M = 0.1  # a wall through a column is still a wall this far beyond its surface
+_PIECE_GAP_M = 0.1  # ... in pieces split where this much of it is empty
+_PIECE_MIN_CELLS = 6  # ... a piece of this many column cells or more
+_MAX_WALL_CURVATURE = 0.5  # ... straight: bending less than this (1/m: a radius over 2 m)
+_LIKE_EXTENT_M = 3.0  # height seen for the full extent term
+_LIKE_TIE = 0.85  # columns within this share of the most pole-like count as equal: nearest wins
+# Near the cameras a voxel must hold this share of the points a facing surface puts in it
+# (structure.dense_near): speckle, one point per voxel, survives the radius filter there.
+_SPECKLE_SHARE = 0.03
+# Obstacle sectors (structure.obstacle_sectors, sector_coverage).
+_SECTOR_KTH = 3  # a sector's distance is its third-nearest voxel (not a lone stray one)
+_MIN_VALID_SHARE = 0.01  # a camera measuring fewer of its sampled pixels is blind (sectors unseen)
+# ... among the voxels within this above or below the vehicle: what a horizontal move can
+# reach (and not the ground far below where the ground test cannot call it ground)
+SECTOR_BAND_M = 2.0
+_SECTOR_SUB = 5  # coverage is checked at 1 deg (5 parts of a 5 deg sector)
+_SECTOR_MAX_ELEV = math.radians(80.0)  # image rows steeper than this have no useful azimuth
+_EDGE_ROW_STEP_PX = 16  # image rows sampled for the coverage
 # The coarse test asks for more: skipping needs a ground beyond doubt (a pole's top cap or a
 # crossarm seen from close above holds many pixels but few voxels), anything less takes the
 # full cloud and the voxel test.
@@ -92,6 +160,7 @@ class RigCamera:
     pixels: k.PixelSample  # every pixel_stride-th pixel each way: the full voxel pass
     coarse: k.PixelSample  # every coarse_step-th of those: the ground-first pass
     coarse_step: int
+    edge_rays_body: NDArray[np.float64]  # (rows, 2, 3) left and right end of sampled rows
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -104,10 +173,12 @@ class DetectorParams:
     rms_scale: float  # the RMS allowance's factor for a camera coarser than the paper's
     cam_mean_body_m: NDArray[np.float64]  # where the camera rays start, on average (body frame)
     top_rays_body: NDArray[np.float64]  # (n, 3) every camera's top-row directions, body frame
+    edge_rays_body: NDArray[np.float64]  # every camera's RigCamera.edge_rays_body, concatenated
     min_slices: int  # height slices a candidate's block must occupy (min_extent_m)
     push_m: float  # centroid refinement: (2/pi) r, a visible half-circle's arc centroid
     skip_margin_m: float  # ground first: the full pass keeps points up to ground - this
     skip_ground: bool  # ground first is worth a coarse pass on this rig
+    speckle_px_m2: float  # a voxel at distance d holds at least this / d^2 points (speckle)
     kernel: NDArray  # the kernels' :data:`kernels.DETECTOR_PARAMS` record
 
     @classmethod
@@ -137,6 +208,12 @@ class DetectorParams:
                 "voxel_m": det.voxel_m,
             }
             top_rays.append(top @ r.T)
+            rows = np.unique(np.r_[np.arange(0, c.height, _EDGE_ROW_STEP_PX), c.height - 1])
+            ends = np.array([(0.0 - c.cx) / c.fx, (c.width - 1.0 - c.cx) / c.fx])
+            edge = np.empty((rows.size, 2, 3))
+            edge[:, :, 0] = ends[None, :]
+            edge[:, :, 1] = ((rows - c.cy) / c.fy)[:, None]
+            edge[:, :, 2] = 1.0
             cams.append(
                 RigCamera(
                     index=i,
@@ -148,6 +225,7 @@ class DetectorParams:
                         ray_x[::step].copy(), ray_y[::step].copy(), stride=s * step, **ranges
                     ),
                     coarse_step=step,
+                    edge_rays_body=np.ascontiguousarray(edge @ r.T),
                 )
             )
         # Histogram extent: every camera's farthest point plus its offset, rounded up to bins
@@ -163,6 +241,9 @@ class DetectorParams:
         )
         reach = min(reach, _MAX_REACH_M) + max(float(np.linalg.norm(c.t_cb)) for c in cams)
         half_m = math.ceil(reach / det.bin_m) * det.bin_m
+        # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper
+        # camera's 554 px focal length) grows for a lower-resolution camera.
+        rms_scale = max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras))
         # The full pass leaves out everything lower than ``ground - skip_margin``: every voxel
         # above the ground clearance, and its radius neighbourhood, stays as the full cloud has
         # it.
@@ -178,17 +259,31 @@ class DetectorParams:
             pole_radius_m=det.pole_radius_m,
             fit_iterations=_FIT_ITERATIONS,
             trim_m=det.trim_m,
+            # The trimming never keeps more than _TRIM_CAP RMS allowances at the range.
+            trim_cap_m=_TRIM_CAP * det.max_rms_m,
+            trim_cap_per_m2=_TRIM_CAP * rms_scale * det.rms_per_m2,
             ground_min_depth_m=_GROUND_MIN_DEPTH_M,
             ground_min_fill=_GROUND_MIN_FILL,
+            # A wall's noise band: a multiple of the fit's RMS allowance at that range (stereo
+            # noise, along the rays, spreads a wall's voxels that far either side of it).
+            plane_band_m=_PLANE_BAND * det.max_rms_m,
+            plane_band_per_m2=_PLANE_BAND * rms_scale * det.rms_per_m2,
+            # Longer than any credible pole's surface is straight within the band.
+            plane_min_length_m=max(_PLANE_MIN_LENGTH_M, 2.0 * det.max_radius_m),
+            plane_max_gap_m=_PLANE_MAX_GAP_M,
+            plane_iterations=_PLANE_ITERATIONS,
+            max_planes=_MAX_PLANES,
+            crossarm_window_m=0.5 * (_CROSSARM_ABOVE_M + _CROSSARM_BELOW_M),
+            crossarm_reach_m=_CROSSARM_REACH_M,
+            crossarm_band_m=_CROSSARM_BAND_M,
         )
         return cls(
             cameras=tuple(cams),
             half_extent_m=half_m,
-            # Stereo noise ~ z^2 / fx: the RMS allowance (rms_per_m2, stated for the paper
-            # camera's 554 px focal length) grows for a lower-resolution camera.
-            rms_scale=max(1.0, _FX_REFERENCE_PX / min(c.fx for c in cfg.cameras)),
+            rms_scale=rms_scale,
             cam_mean_body_m=np.mean([c.t_cb for c in cams], axis=0),
             top_rays_body=np.concatenate(top_rays),
+            edge_rays_body=np.concatenate([c.edge_rays_body for c in cams]),
             min_slices=max(1, math.ceil(det.min_extent_m / det.slice_m)),
             push_m=(2.0 / math.pi) * det.pole_radius_m,
             skip_margin_m=skip_margin,
@@ -198,6 +293,8 @@ class DetectorParams:
                 and skip_margin > 0.0
                 and min(c.coarse_step for c in cams) >= _MIN_COARSE_STEP
             ),
+            speckle_px_m2=_SPECKLE_SHARE
+            * (det.voxel_m * min(c.fx for c in cfg.cameras) / det.pixel_stride) ** 2,
             kernel=kernel,
         )
 
@@ -223,10 +320,74 @@ class _Cloud(NamedTuple):
     n_points: int  # valid deprojected points
     n_voxels: int
     n_kept: int  # voxels after the radius filter
+    seeing: tuple[bool, ...] = ()  # per view: it measured at least _MIN_VALID_SHARE of its pixels
+
+
+def _in_plane(
+    c: _Pole,
+    planes: NDArray[np.float64],
+    pts: NDArray[np.float64],
+    mask: NDArray[np.bool_],
+    kernel: NDArray,
+) -> bool:
+    """One of ``planes`` (structure.vertical_planes rows) passes nearer the column's axis than
+    its radius, within the plane's length, and is a wall without the column: its ``mask``
+    points within the noise band and farther than ``_POST_CLEAR_M`` beyond the column's surface
+    still hold straight pieces (:func:`_straight_length`) half ``plane_min_length_m`` long (a
+    fence's boards either side of its post; not a line the pole's own face made with the faces
+    of things beside it, which are curved)."""
+    p = kernel[0]
+    for nx, ny, off, s_lo, s_hi in planes:
+        s_c = -ny * c.x_m + nx * c.y_m
+        if not (abs(nx * c.x_m + ny * c.y_m - off) < c.radius_m and s_lo <= s_c <= s_hi):
+            continue
+        x, y, z = pts[mask, 0], pts[mask, 1], pts[mask, 2]
+        band = p["plane_band_m"] + p["plane_band_per_m2"] * (x * x + y * y)
+        d = nx * x + ny * y - off
+        s = -ny * x + nx * y
+        off_axis = np.hypot(x - c.x_m - c.lean_x * z, y - c.y_m - c.lean_y * z)
+        on = (
+            (np.abs(d) <= band)
+            & (s >= s_lo)
+            & (s <= s_hi)
+            & (off_axis > c.radius_m + _POST_CLEAR_M)
+        )
+        straight = _straight_length(s[on], d[on], float(p["column_cell_m"]))
+        if straight >= 0.5 * p["plane_min_length_m"]:
+            return True
+    return False
+
+
+def _straight_length(s: NDArray[np.float64], d: NDArray[np.float64], cell_m: float) -> float:
+    """Total length (m) of the straight pieces of a wall's points (``s`` along it, ``d`` off
+    it): the ``cell_m`` cells along it, split where ``_PIECE_GAP_M`` or more is empty; a piece
+    of ``_PIECE_MIN_CELLS`` or more cells is straight when a parabola through its cells' mean
+    offsets bends less than ``_MAX_WALL_CURVATURE`` (a wall is flat; the face of a pole, a trunk
+    or a blob beside it curves as 1 / its radius)."""
+    if s.size == 0:
+        return 0.0
+    cell = np.floor(s / cell_m).astype(np.int64)
+    ids, inv = np.unique(cell, return_inverse=True)
+    mean_d = np.bincount(inv, weights=d) / np.bincount(inv)
+    centre = (ids + 0.5) * cell_m
+    breaks = np.nonzero(np.diff(ids) * cell_m > _PIECE_GAP_M)[0] + 1
+    total = 0.0
+    for piece in np.split(np.arange(ids.size), breaks):
+        if piece.size < _PIECE_MIN_CELLS:
+            continue
+        a2 = np.polyfit(centre[piece] - centre[piece].mean(), mean_d[piece], 2)[0]
+        if 2.0 * abs(a2) < _MAX_WALL_CURVATURE:
+            total += piece.size * cell_m
+    return total
+
+
+def found_here(columns: Sequence[_Pole], c: _Pole) -> bool:
+    """``c`` overlaps one of ``columns`` (centres nearer than the two radii together)."""
+    return any(math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) < c.radius_m + o.radius_m for o in columns)
 
 
 class _Pole(NamedTuple):
-    """A credible column: where the pole is (heading frame) and how well it is supported."""
+    """A credible column: where it is (heading frame) and how well it is supported."""
 
     x_m: float
     y_m: float
@@ -234,6 +395,20 @@ class _Pole(NamedTuple):
     n_support: int  # supporting voxels
     confidence: float
     top_above_vehicle_m: float | None
+    lean_x: float = 0.0  # centreline shift per metre of z (down)
+    lean_y: float = 0.0
+    extent_m: float = 0.0  # height of its supporting points
+    z_top_m: float = math.nan  # its highest point seen (levelled z, down)
+
+
+class _Column(NamedTuple):
+    """A credible column judged: how pole-like, and the crossarm at its top if one is seen."""
+
+    pole: _Pole
+    likeness: float
+    crowned: bool
+    crossarm: CrossarmObservation | None
+    in_wall: bool = False  # a wall or a fence passes through it (a post of it)
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,6 +439,8 @@ class DetectionDetail:
     radius_m: float  # fitted pole radius (nan when none)
     candidates: tuple[Candidate, ...]
     rejected: tuple[str, ...]  # frames that could not be used, and why
+    # walls and fences found (nx, ny, c, s_lo, s_hi: structure.vertical_planes), heading frame
+    planes: tuple[tuple[float, ...], ...] = ()
 
 
 class Detector:
@@ -329,8 +506,7 @@ class Detector:
         cloud = self._cloud(views, z_skip, rejected)
         n_used = cloud.n_kept
         full = cloud  # the paper's cloud, ground included
-        none = PoleObservation.none(t_obs, n_used)
-        paper = none
+        paper = PoleObservation.none(t_obs, n_used)
         if want_paper or det.refine == "none":
             if skipped:
                 # The paper's pipeline on the full cloud (ground included), as before skipping.
@@ -343,6 +519,7 @@ class Detector:
             obs: PoleObservation,
             radius_m: float = math.nan,
             candidates: tuple[Candidate, ...] = (),
+            planes: tuple[tuple[float, ...], ...] = (),
         ) -> DetectionDetail:
             return DetectionDetail(
                 observation=obs,
@@ -353,10 +530,9 @@ class Detector:
                 radius_m=radius_m,
                 candidates=candidates,
                 rejected=tuple(rejected),
+                planes=planes,
             )
 
-        if n_used < det.min_points:
-            return detail(none)
         if det.refine == "none":
             return detail(paper)
         pts, keep = cloud.pts, cloud.keep
@@ -364,21 +540,46 @@ class Detector:
             above = keep & (pts[:, 2] < ground_z - det.ground_clearance_m)
         else:
             above = self._above_ground(pts, keep)
-        counts, occ = k.column_histogram(pts, above, self.params.kernel)
+        o = level @ self.params.cam_mean_body_m
+        above = st.dense_near(pts, cloud.wts, above, o[0], o[1], o[2], self.params.speckle_px_m2)
+        # A camera that measured (almost) nothing is blind, not looking at open space (a lens
+        # covered, everything nearer than its minimum range): the sectors it alone covers are
+        # not seen.
+        seeing = [v.camera.edge_rays_body for v, ok in zip(views, cloud.seeing, strict=True) if ok]
+        sectors = self._sectors(pts, above, seeing, level)
+        if n_used < det.min_points:
+            return detail(PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors))
+        # Walls and fences leave the scoring and the fits (they stay in the sectors).
+        planar, planes = st.vertical_planes(pts, above, self.params.kernel)
+        cols = above & ~planar
+        counts, occ = k.column_histogram(pts, cols, self.params.kernel)
         extent = k.block_extent(occ, counts)
-        best, cands = self._examine(cloud, above, counts, extent, level)
+        found, cands = self._examine(cloud, cols, counts, extent, level)
+        plane_rows = tuple(tuple(float(x) for x in row) for row in planes)
+        if not found:
+            obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors)
+            return detail(obs, candidates=cands, planes=plane_rows)
+        judged = [self._judge(pts, cloud.wts, cols, c, planes, above) for c in found]
+        best = self._choose(judged)
+        columns = tuple(self._column(c) for c in judged)
         if best is None:
-            return detail(none, candidates=cands)
+            # Only trees, posts and stumps: columns (obstacles), no pole.
+            obs = PoleObservation(t_obs, False, n_points=n_used, columns=columns, sectors_m=sectors)
+            return detail(obs, candidates=cands, planes=plane_rows)
+        b = best.pole
         obs = PoleObservation(
             time_s=t_obs,
             detected=True,
-            range_m=math.hypot(best.x_m, best.y_m),
-            bearing_rad=math.atan2(best.y_m, best.x_m),
-            top_above_vehicle_m=best.top_above_vehicle_m,
-            n_points=best.n_support,
-            confidence=best.confidence,
+            range_m=math.hypot(b.x_m, b.y_m),
+            bearing_rad=math.atan2(b.y_m, b.x_m),
+            top_above_vehicle_m=b.top_above_vehicle_m,
+            n_points=b.n_support,
+            confidence=b.confidence,
+            columns=columns,
+            crossarm=best.crossarm,
+            sectors_m=sectors,
         )
-        return detail(obs, best.radius_m, cands)
+        return detail(obs, b.radius_m, cands, plane_rows)
 
     # -- steps ------------------------------------------------------------------------------
 
@@ -389,13 +590,17 @@ class Detector:
         sc = self._scratch
         sc.begin()
         n_points = 0
+        seeing = []
         for v in views:
-            n_points += sc.add_pixels(v.depth, v.camera.pixels, v.rot, v.offset, z_skip)
+            n = sc.add_pixels(v.depth, v.camera.pixels, v.rot, v.offset, z_skip)
+            n_points += n
+            px = v.camera.pixels
+            seeing.append(n >= _MIN_VALID_SHARE * px.ray_x.size * px.ray_y.size)
         if sc.full:
             rejected.append("voxel table full: cloud truncated")
         pts, wts = sc.centroids()
         keep = sc.radius_filter(pts, det.outlier_radius_m, det.outlier_min_neighbours)
-        return _Cloud(pts, wts, keep, n_points, sc.n_voxels, int(keep.sum()))
+        return _Cloud(pts, wts, keep, n_points, sc.n_voxels, int(keep.sum()), tuple(seeing))
 
     def _coarse_ground(self, views: Sequence[_View]) -> float:
         """Ground height (levelled z, down) from a coarse sample of the pixels, or nan.
@@ -509,8 +714,8 @@ class Detector:
         counts: NDArray[np.int64],
         extent: NDArray[np.int64],
         level: NDArray[np.float64],
-    ) -> tuple[_Pole | None, tuple[Candidate, ...]]:
-        """The candidates best score first, and the nearest credible pole among them."""
+    ) -> tuple[list[_Pole], tuple[Candidate, ...]]:
+        """The candidates best score first, and the distinct credible columns among them."""
         det = self.det
         pts = cloud.pts
         # Where the camera rays start (x-y, levelled): the fit measures residuals along them.
@@ -526,30 +731,169 @@ class Detector:
                 break
             # Centre of mass of the 3x3 block's points as the gathering centre.
             x0, y0 = self._block_centroid(counts, bx, by)
-            idx = k.column_points(pts, keep, x0, y0, self.params.kernel)
-            cand, pole = self._refine(pts, cloud.wts, idx, keep, level, origin)
-            cands.append(cand)
+            idx, piece = k.column_points(pts, keep, x0, y0, self.params.kernel)
+            # Each connected piece of column cells is fitted on its own (largest first): a
+            # wall, a fence or a trunk in the same neighbourhood does not pull the pole's fit.
+            sx, sy = x0, y0
+            for rank in range(_MAX_PIECES):
+                sub = idx[piece == rank]
+                if sub.size < det.min_points and rank > 0:
+                    break
+                cand, pole = self._refine(pts, cloud.wts, sub, keep, level, origin)
+                cands.append(cand)
+                if pole is not None:
+                    if not found_here(found, pole):
+                        sx, sy = pole.x_m, pole.y_m
+                    found.append(pole)
+                if sub.size < det.min_points:
+                    break
             # Suppress every bin within the gathering radius of this candidate.
-            self._suppress(
-                score,
-                cand.x_m if cand.credible else x0,
-                cand.y_m if cand.credible else y0,
-                det.gather_radius_m + det.bin_m,
-            )
+            self._suppress(score, sx, sy, det.gather_radius_m + det.bin_m)
             score[bx, by] = -1.0
-            if pole is not None:
-                found.append(pole)
-        # Of the credible columns the nearest wins; a weaker fit within a gathering radius of a
-        # better-supported one is the same pole seen in pieces.
+        # Fits that overlap (centres nearer than their radii together) are one column seen in
+        # pieces: the better supported stands for it.
         found.sort(key=lambda c: -c.n_support)
         distinct: list[_Pole] = []
         for c in found:
-            if all(
-                math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) > det.gather_radius_m for o in distinct
-            ):
+            if not found_here(distinct, c):
                 distinct.append(c)
-        best = min(distinct, key=lambda c: math.hypot(c.x_m, c.y_m)) if distinct else None
-        return best, tuple(cands)
+        return distinct, tuple(cands)
+
+    def _judge(
+        self,
+        pts: NDArray[np.float64],
+        wts: NDArray[np.float64],
+        cols: NDArray[np.bool_],
+        c: _Pole,
+        planes: NDArray[np.float64],
+        above: NDArray[np.bool_],
+    ) -> _Column:
+        """How pole-like a credible column is: a crown above its top (a tree), the crossarm at
+        its top, or a top out of view; then its radius against the pole prior and the height
+        seen (docs/perception.md "Columns"). A column one of ``planes`` passes through (nearer
+        its axis than its radius: a fence's post; the pole stands in front of a wall, clear of
+        it), that is a wall without it too (:func:`_in_plane`, on the ``above`` points: the
+        walls' included), is part of that wall or fence: a column, never the pole."""
+        det = self.det
+        z_top = c.z_top_m
+        crowned = False
+        crossarm = None
+        # Only with its top in view: otherwise the view upward ends at the column's highest
+        # point seen, but reaches higher farther out (the crossarm, the wires, anything).
+        if c.top_above_vehicle_m is not None and math.isfinite(z_top):
+            n_above, n_slices = st.mass_above(
+                pts,
+                cols,
+                c.x_m,
+                c.y_m,
+                c.lean_x,
+                c.lean_y,
+                c.radius_m + _CROWN_REACH_M,
+                z_top - _CROWN_GAP_M,
+                _CROWN_RISE_M,
+                det.slice_m,
+            )
+            crowned = n_above >= det.min_points and n_slices >= _CROWN_MIN_SLICES
+        if not crowned and math.isfinite(z_top):
+            crossarm = self._crossarm(pts, wts, cols, c)
+        in_wall = _in_plane(c, planes, pts, above, self.params.kernel)
+        if crowned:
+            shape = _LIKE_CROWNED
+        elif in_wall:
+            shape = _LIKE_IN_WALL
+        elif crossarm is not None:
+            shape = _LIKE_CROSSARM
+        elif c.top_above_vehicle_m is None:
+            shape = _LIKE_OPEN_TOP
+        else:
+            shape = _LIKE_BARE_TOP
+        like = (
+            shape
+            * (0.7 + 0.3 * min(1.0, c.radius_m / det.pole_radius_m))
+            * (0.8 + 0.2 * min(1.0, c.extent_m / _LIKE_EXTENT_M))
+        )
+        return _Column(c, like, crowned, crossarm, in_wall)
+
+    def _crossarm(
+        self, pts: NDArray[np.float64], wts: NDArray[np.float64], cols: NDArray[np.bool_], c: _Pole
+    ) -> CrossarmObservation | None:
+        """The horizontal bar at the column's top (structure.crossarm_fit), or None."""
+        z_c = c.z_top_m - 0.5 * (_CROSSARM_ABOVE_M - _CROSSARM_BELOW_M)
+        n_bar, z_m, theta, half, flat, share, n_wires, wire_err = st.crossarm_fit(
+            pts, wts, cols, c.x_m, c.y_m, c.lean_x, c.lean_y, c.radius_m, z_c, self.params.kernel
+        )
+        if (
+            n_bar < _CROSSARM_MIN_VOXELS
+            or flat > _CROSSARM_MAX_FLATNESS
+            or share < _CROSSARM_MIN_SHARE
+            or half < max(_CROSSARM_MIN_HALF_M, c.radius_m + _CROSSARM_MIN_REACH_M)
+        ):
+            return None
+        wires = n_wires > 0 and wire_err <= _CROSSARM_WIRE_TOL_RAD
+        conf = min(1.0, n_bar / (_FULL_CONFIDENCE * _CROSSARM_MIN_VOXELS)) * (
+            1.0 - flat / _CROSSARM_MAX_FLATNESS * 0.5
+        )
+        if wires:
+            conf = min(1.0, conf + 0.2)
+        return CrossarmObservation(
+            height_above_vehicle_m=-float(z_m),
+            azimuth_rad=float(theta) % math.pi,
+            half_length_m=float(half),
+            confidence=float(conf),
+            wires_seen=bool(wires),
+        )
+
+    @staticmethod
+    def _choose(judged: Sequence[_Column]) -> _Column | None:
+        """The pole among the columns: the most pole-like; among those within ``_LIKE_TIE`` of
+        it, the nearest (the one the vehicle can hit). None when every column is a tree or part of
+        a wall or fence (a trunk, a post: obstacles, not the pole)."""
+        poles = [c for c in judged if not (c.crowned or c.in_wall)]
+        if not poles:
+            return None
+        top = max(c.likeness for c in poles)
+        alike = [c for c in poles if c.likeness >= _LIKE_TIE * top]
+        return min(alike, key=lambda c: math.hypot(c.pole.x_m, c.pole.y_m))
+
+    @staticmethod
+    def _column(c: _Column) -> ColumnObservation:
+        p = c.pole
+        return ColumnObservation(
+            range_m=math.hypot(p.x_m, p.y_m),
+            bearing_rad=math.atan2(p.y_m, p.x_m),
+            radius_m=p.radius_m,
+            extent_m=p.extent_m,
+            confidence=p.confidence,
+            top_above_vehicle_m=p.top_above_vehicle_m,
+            pole_likeness=float(c.likeness),
+            crowned=c.crowned,
+        )
+
+    def _sectors(
+        self,
+        pts: NDArray[np.float64],
+        above: NDArray[np.bool_],
+        edges: Sequence[NDArray[np.float64]],
+        level: NDArray[np.float64],
+    ) -> tuple[float, ...]:
+        """Nearest horizontal distance per sector of everything above the ground and within
+        ``SECTOR_BAND_M`` above or below the vehicle (the ``_SECTOR_KTH``-th nearest voxel); nan
+        where no camera sees the sector, or sees only part of it and nothing in that part."""
+        if not edges:
+            return (math.nan,) * OBSTACLE_SECTORS
+        if len(edges) == len(self.params.cameras):
+            rays = self.params.edge_rays_body  # every camera: concatenated once
+        else:
+            rays = edges[0] if len(edges) == 1 else np.concatenate(edges)
+        cover = st.sector_coverage(rays, level, OBSTACLE_SECTORS, _SECTOR_SUB, _SECTOR_MAX_ELEV)
+        near = above & (np.abs(pts[:, 2]) <= SECTOR_BAND_M)
+        dist, count = st.obstacle_sectors(pts, near, OBSTACLE_SECTORS, _SECTOR_KTH)
+        unseen = (cover == 0) | ((cover == 1) & (count == 0))
+        # math.nan itself (one object) for the unseen sectors: tuples compare items by identity
+        # first, so equal observations compare equal (nan != nan).
+        return tuple(
+            math.nan if u else d for d, u in zip(dist.tolist(), unseen.tolist(), strict=True)
+        )
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:
         """Count-weighted centre of the 3x3 block of bins around (bx, by)."""
@@ -644,6 +988,13 @@ class Detector:
             reason = "too little height"
         elif math.hypot(cx, cy) <= fit.mean_dist_m:
             reason = "surface faces away"
+        elif (
+            gap := k.support_gap(
+                pts, fit_idx, cx, cy, ax, ay, r, max(det.trim_m, 3.0 * rms), det.slice_m
+            )
+        ) > _MAX_SUPPORT_GAP_M:
+            # A pole is continuous; two things stacked (a blob over the ground's edge) are not.
+            reason = f"a {gap:.1f} m gap in its height"
         credible = reason == "ok"
         conf = 0.0
         if credible:
@@ -656,8 +1007,9 @@ class Detector:
             if conf < det.min_confidence:
                 credible, reason = False, f"confidence {conf:.2f}"
         top = None
+        z_top = math.nan
         if credible:
-            top = self._top(pts, keep, cx, cy, ax, ay, r, level)
+            z_top, top = self._top(pts, keep, cx, cy, ax, ay, r, level)
             if top is not None and top < 0.0:
                 # The vehicle is above the top: the nearest part of the pole is its top.
                 cx, cy = cx - ax * top, cy - ay * top
@@ -669,7 +1021,19 @@ class Detector:
             return cand, None
         # Supporting points: the column points the inlier share of the (subsampled) fit stands for.
         n_sup = round(nin * n / max(1, fit_idx.size))
-        return cand, _Pole(float(cx), float(cy), float(r), int(n_sup), float(conf), top)
+        pole = _Pole(
+            float(cx),
+            float(cy),
+            float(r),
+            int(n_sup),
+            float(conf),
+            top,
+            ax,
+            ay,
+            extent,
+            z_top,
+        )
+        return cand, pole
 
     def _centroid_pole(
         self,
@@ -684,7 +1048,7 @@ class Detector:
         """``refine: centroid``: the pushed-back column centroid, judged by its height only."""
         det = self.det
         ok = z_extent >= det.min_extent_m
-        top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
+        z_top, top = self._top(pts, keep, cx0, cy0, 0.0, 0.0, det.pole_radius_m, level)
         conf = min(1.0, z_extent / (_FULL_CONFIDENCE * det.min_extent_m)) if ok else 0.0
         cand = Candidate(
             float(cx0),
@@ -696,7 +1060,8 @@ class Detector:
             ok,
             "ok" if ok else "too little height",
         )
-        return cand, (_Pole(cx0, cy0, det.pole_radius_m, n, conf, top) if ok else None)
+        pole = _Pole(cx0, cy0, det.pole_radius_m, n, conf, top, 0.0, 0.0, z_extent, z_top)
+        return cand, (pole if ok else None)
 
     def _top(
         self,
@@ -708,18 +1073,19 @@ class Detector:
         ay: float,
         r: float,
         level: NDArray[np.float64],
-    ) -> float | None:
-        """Height of the pole top above the vehicle when the cameras could see above it."""
-        z_top = k.column_top(pts, keep, cx, cy, ax, ay, r + _TOP_REACH_M)
+    ) -> tuple[float, float | None]:
+        """The column's highest point seen (levelled z, down; nan when none), and the height of
+        its top above the vehicle when the cameras could see above it (else None)."""
+        z_top = float(k.column_top(pts, keep, cx, cy, ax, ay, r + _TOP_REACH_M))
         if not math.isfinite(z_top):
-            return None
-        top_h = -float(z_top)
+            return math.nan, None
+        top_h = -z_top
         rng = math.hypot(cx, cy)
         bearing = math.atan2(cy, cx)
         # Highest elevation any camera's top image row reaches near this bearing.
         best = k.max_elevation_near(self.params.top_rays_body, level, bearing, _BEARING_TOL)
         if not math.isfinite(best):
-            return None
+            return z_top, None
         if math.atan2(top_h, max(rng - r, _MIN_TOP_DIST_M)) < best - _TOP_MARGIN_RAD:
-            return top_h
-        return None
+            return z_top, top_h
+        return z_top, None
