@@ -206,6 +206,15 @@ def _protected(
     return enforce(cfg, velocity, [guard, *extra])
 
 
+def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float, float]:
+    """(vx, vy) scaled down to at most ``limit_m_s``, direction kept; unchanged floats below it."""
+    speed = math.hypot(vx_m_s, vy_m_s)
+    if not speed > limit_m_s:  # also NaN: left to the caller's finite check
+        return vx_m_s, vy_m_s
+    k = limit_m_s / speed
+    return vx_m_s * k, vy_m_s * k
+
+
 def _tzone(
     lcfg: ControlConfig, arm: CrossarmMemory, pole: PoleEstimate, vehicle: VehicleState | None
 ) -> tuple[TZonePlacement | None, tuple[Constraint, ...]]:
@@ -310,11 +319,18 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         vx, vy = orbit_hold_limit(lcfg, vx, vy, pole.range_m, pole.bearing_rad)
         offset = orbit_radial_offset_m_s(lcfg, held, vx, vy, pole.range_m, pole.bearing_rad)
     law = apply_law(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad, approach, offset)
+    # What the law adds outward (the orbit's range correction, the counter to a measured approach,
+    # the push-out) on top of a request already at max_horizontal_speed_m_s could exceed the
+    # documented bound max_horizontal_speed_m_s + pushout_max_m_s: scale the horizontal command
+    # back to it, direction kept (the approach part only shrinks, so the law's bound still holds).
+    lx, ly = _within_speed(
+        law.vx_m_s, law.vy_m_s, cfg.max_horizontal_speed_m_s + cfg.pushout_max_m_s
+    )
     # Protected volumes beyond the pole's cylinder bound the 3D command together: the other
     # columns and the T-zone's wire box and crossarm (docs/control.md, "T-zone").
     place, tz_constraints = _tzone(lcfg, arm, pole, inp.vehicle)
     (ux, uy, uz), active = _protected(
-        cfg, (law.vx_m_s, law.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
+        cfg, (lx, ly, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
     )
     ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from companiond.config import Config
@@ -400,6 +400,9 @@ def _healthy(dt: float, rc: bool, obs: tuple[float, float] | None, sticks: list[
     healthy_s=st.integers(5, 60),
     silent_s=st.integers(26, 120),
 )
+# found by the search: an outward request at full speed plus the orbit's range correction and the
+# counter to the measured approach came to 2.8048 m/s against the 2.8 m/s bound
+@example(range_m=4.0, bearing_rad=0.0, sticks=[1770, 1774, 1000, 1000], healthy_s=60, silent_s=26)
 def test_rc_going_stale_holds_except_barrier_pushout_in_state_4(
     law: str,
     range_m: float,
