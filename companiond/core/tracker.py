@@ -102,6 +102,7 @@ class TrackedColumn:
     bearing_rad: float
     held: bool
     sightings: tuple[tuple[float, float, float], ...] = ()
+    crowned: bool = False  # a crown was seen above it once: a tree, never preferred as the pole
 
 
 @dataclass(frozen=True, slots=True)
@@ -324,6 +325,7 @@ class _Sighting:
     radius_m: float
     extent_m: float
     top_above_m: float | None
+    crowned: bool = False  # a tree's crown seen above it (ColumnObservation.crowned)
 
 
 def _finite_or(x: float | None, default: float) -> float:
@@ -359,6 +361,7 @@ def _sightings(obs: PoleObservation, veh: VehicleState | None) -> list[_Sighting
             _Sighting(
                 x, y, r, b, radius, max(0.0, _finite_or(c.extent_m, 0.0)),
                 None if top is None or not math.isfinite(top) else float(top),
+                bool(c.crowned),
             )
         )  # fmt: skip
     return out
@@ -447,6 +450,7 @@ def _seen(
         radius_m=s.radius_m if math.isfinite(s.radius_m) else c.radius_m,
         extent_m=max(c.extent_m, s.extent_m),
         crossarm=c.crossarm or crossarm,
+        crowned=c.crowned or s.crowned,
         confirmed_s=confirmed,
         last_seen_s=seen_s,
         last_seen_range_m=s.range_m,
@@ -470,6 +474,7 @@ def _new_column(
         radius_m=s.radius_m,
         extent_m=s.extent_m,
         crossarm=crossarm,
+        crowned=s.crowned,
         first_seen_s=seen_s,
         confirmed_s=seen_s if first else None,
         last_seen_s=seen_s,
@@ -518,7 +523,11 @@ def _carried(
 
 def pole_fit(c: TrackedColumn, pole_radius_range_m: tuple[float, float]) -> int:
     """How well a column fits a pole: 2 for a crossarm seen at its top, 1 for a fitted radius
-    within the detector's pole range (a radius not measured does not count)."""
+    within the detector's pole range (a radius not measured does not count); a column with a
+    tree's crown seen above it scores below every column without one (a trunk is an obstacle,
+    the pole only when nothing else is there)."""
+    if c.crowned:
+        return -1
     lo, hi = pole_radius_range_m
     radius_ok = math.isfinite(c.radius_m) and lo <= c.radius_m <= hi
     return 2 * int(c.crossarm) + int(radius_ok)

@@ -8,7 +8,7 @@ import pytest
 
 from companiond.config.control import ControlConfig
 from companiond.core.tracker import initial_tracker_state, update_tracker
-from companiond.core.types import PoleObservation, VehicleState
+from companiond.core.types import ColumnObservation, PoleObservation, VehicleState
 
 # confirm_detections=1: these tests are about tracking and holding; confirmation is tested below
 C = ControlConfig(
@@ -227,3 +227,32 @@ def test_no_memory_under_paper_or_when_disabled() -> None:
         assert est is not None and est.uncertainty_m == 0.0
         st, est = update_tracker(c, st, 2.01, PoleObservation.none(2.01), veh(), True)
         assert est is None
+
+
+# --- columns: which one is the pole ---------------------------------------------------------------
+
+
+def _columns(t: float, *cols: ColumnObservation) -> PoleObservation:
+    """A detection of several columns (the first as the detector's pole)."""
+    return PoleObservation(
+        time_s=t, detected=True, range_m=cols[0].range_m, bearing_rad=cols[0].bearing_rad,
+        columns=cols,
+    )  # fmt: skip
+
+
+def test_a_crowned_trunk_seen_first_never_takes_the_pole_from_a_bare_column() -> None:
+    """A trunk under a crown confirmed before the pole comes into view stays a column once a
+    column without a crown (the pole, same radius) is confirmed; alone it is still tracked as
+    the pole (protected by r_z rather than by nothing)."""
+    trunk = ColumnObservation(3.0, 0.3, 0.12, 2.0, 0.9, crowned=True)
+    pole = ColumnObservation(4.0, -0.2, 0.12, 2.0, 0.9)
+    st = initial_tracker_state()
+    v = veh()
+    for k in range(3):
+        st, est = update_tracker(C, st, 0.03 * k, _columns(0.03 * k, trunk), v)
+    assert est is not None and est.range_m == pytest.approx(3.0, abs=1e-9)  # alone: the pole
+    for k in range(3, 8):
+        st, est = update_tracker(C, st, 0.03 * k, _columns(0.03 * k, trunk, pole), v)
+    assert est is not None and est.range_m == pytest.approx(4.0, abs=1e-9)
+    roles = {round(c.range_m, 3): c.id == st.pole_id for c in st.columns}
+    assert roles == {3.0: False, 4.0: True}
