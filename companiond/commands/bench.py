@@ -11,6 +11,7 @@ import os
 import sys
 from typing import Any
 
+from companiond.adapters import console
 from companiond.errors import UsageError
 
 HELP = (
@@ -136,11 +137,9 @@ def _loop(args: argparse.Namespace) -> int:
     except ModuleNotFoundError as exc:
         if exc.name != "companiond.tools.bench_loop":
             raise
-        print(
-            "companiond bench loop: companiond.tools.bench_loop is not available in this build",
-            file=sys.stderr,
-        )
-        return 2
+        raise UsageError(
+            "loop: companiond.tools.bench_loop is not available in this build"
+        ) from exc
     parser = argparse.ArgumentParser(prog="companiond bench loop", description=mod.__doc__)
     mod.add_arguments(parser)
     return int(mod.main(parser.parse_args(args.loop_args)))
@@ -156,14 +155,14 @@ def _filters(args: argparse.Namespace, cfg: Any) -> int:
         load_config(args.config).service.camera_source.realsense.filters if args.config else None
     )
     rec = Path(args.recording) if args.recording else None
-    say = None if args.no_progress else (lambda name: print(f"  {name} ...", file=sys.stderr))
+    say = None if args.no_progress else (lambda name: console.warn_bare(f"  {name} ..."))
     result = bf.filter_benchmark(
         cfg, configured=configured, recording=rec, n_pairs=args.pairs, seed=args.seed, progress=say
     )
     if args.json:
-        print(json.dumps(_no_nan(result), indent=2, allow_nan=False))
+        console.out(json.dumps(_no_nan(result), indent=2, allow_nan=False))
     else:
-        print(bf.format_filters(result))
+        console.out(bf.format_filters(result))
     return 0
 
 
@@ -219,13 +218,9 @@ def _check(
 def _perception(args: argparse.Namespace) -> int:
     if args.reference_threads is not None:
         if args.reference_threads < 1:
-            print("bench perception: --reference-threads must be >= 1", file=sys.stderr)
-            return 2
+            raise UsageError("perception: --reference-threads must be >= 1")
         if "open3d" in sys.modules:
-            print(
-                "bench perception: open3d already imported, cannot limit threads", file=sys.stderr
-            )
-            return 2
+            raise UsageError("perception: open3d already imported, cannot limit threads")
         # OpenMP reads this when Open3D loads.
         os.environ["OMP_NUM_THREADS"] = str(args.reference_threads)
     from companiond.config import load_config
@@ -233,13 +228,12 @@ def _perception(args: argparse.Namespace) -> int:
     from companiond.tools import bench_perception as bp
 
     if args.scenes < 0 or args.empty < 0 or args.repeats < 1 or args.pairs < 1:
-        print("bench perception: --scenes/--empty >= 0, --repeats/--pairs >= 1", file=sys.stderr)
-        return 2
+        raise UsageError("perception: --scenes/--empty >= 0, --repeats/--pairs >= 1")
     row_names = [r for r in args.rows.split(",") if r and r != "none"]
     unknown = [r for r in row_names if r not in bp.ROWS]
     if unknown:
         raise UsageError(
-            f"bench perception: --rows: unknown {', '.join(unknown)}; known: {', '.join(bp.ROWS)}"
+            f"perception: --rows: unknown {', '.join(unknown)}; known: {', '.join(bp.ROWS)}"
         )
     cfg = PerceptionConfig()
     if args.config:
@@ -281,34 +275,38 @@ def _perception(args: argparse.Namespace) -> int:
                 "above_top_informational": above,
                 "rows": rows,
             }
-        print(json.dumps(_no_nan(out), indent=2, allow_nan=False))
+        console.out(json.dumps(_no_nan(out), indent=2, allow_nan=False))
         return 0
-    print(f"Open3D threads: {threads} (machine: {os.cpu_count()} cores); our detector: 1 thread")
-    print(bp.format_latency(latency))
+    console.out(
+        f"Open3D threads: {threads} (machine: {os.cpu_count()} cores); our detector: 1 thread"
+    )
+    console.out(bp.format_latency(latency))
     if accuracy is not None:
-        print()
-        print(
+        console.out()
+        console.out(
             f"Accuracy suite (seed {args.seed}, {args.scenes} scenes with a pole, {args.empty} "
             "without; ours = flight detector, paper = its raw 25 cm peak bin, reference = Open3D):"
         )
-        print(bp.format_accuracy(accuracy))
+        console.out(bp.format_accuracy(accuracy))
         if above is not None:
-            print()
-            print(
+            console.out()
+            console.out(
                 f"Outside the envelope, informational: {max(1, args.scenes // 5)} views from up to "
                 "1.5 m above the pole top (seed + 1000):"
             )
-            print(bp.format_accuracy(above))
+            console.out(bp.format_accuracy(above))
         if rows:
-            print()
-            print(
+            console.out()
+            console.out(
                 "The suite's rows (each its own seed; wall: pole 0.1-0.8 m from a wall or fence; "
                 "tilted: rolled and pitched 5-15 deg; trees; crossarm):"
             )
-            print(bp.format_rows(accuracy["ours"], rows))
-    print()
-    print("Targets:")
+            console.out(bp.format_rows(accuracy["ours"], rows))
+    console.out()
+    console.out("Targets:")
     for key, t in targets.items():
         mark = "met" if t["met"] else "NOT MET"
-        print(f"  {key:30} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}")
+        console.out(
+            f"  {key:30} measured {t['measured']:10.4g}   target {t['target']:8.4g}   {mark}"
+        )
     return 0

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companiond.config.control import ControlConfig
+from companiond.config.control import ControlConfig, TZoneConfig
 from companiond.core.control.constraints import enforce
 from companiond.core.control.laws import v_max_m_s
 from companiond.core.control.tzone import (
@@ -25,7 +25,8 @@ from companiond.core.control.tzone import (
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy
 from companiond.core.types import CrossarmObservation, PoleObservation, VehicleState
 
-CFG = ControlConfig(protection_radius_m=2.0)
+ON = TZoneConfig(enabled=True)  # opt-in (off by default)
+CFG = ControlConfig(protection_radius_m=2.0, tzone=ON)
 TOL = 1e-6  # m/s: the projections' float slack
 ARM_DOWN = -6.0  # the crossarm's axis, NED down (6 m up)
 D, H = 2.2, 2.0  # d_z and h_z / 2 of the defaults
@@ -439,7 +440,7 @@ def _climb_under_the_arm(law: str) -> list[float]:
     from companiond.core.flight import CoreInputs, initial_core_state, step
     from companiond.core.types import StickRequest
 
-    cfg = ControlConfig(protection_radius_m=1.0, law=law, confirm_detections=1)  # type: ignore[arg-type]
+    cfg = ControlConfig(protection_radius_m=1.0, law=law, confirm_detections=1, tzone=ON)  # type: ignore[arg-type]
     v = veh(n=1.2, e=0.0, d=ARM_DOWN + 2.5, yaw=math.pi)  # north of the pole, facing it
     st_, out_vz = initial_core_state(), []
     for i in range(20):
@@ -458,7 +459,7 @@ def test_step_bounds_the_climb_under_barrier_and_the_paper_passes_it() -> None:
     paper = _climb_under_the_arm("paper")
     assert barrier and paper
     gap = 2.5 - H - CFG.standoff_margin_m  # 0.3 m
-    assert -barrier[-1] <= v_max_m_s(ControlConfig(protection_radius_m=1.0), gap) + TOL
+    assert -barrier[-1] <= v_max_m_s(ControlConfig(protection_radius_m=1.0, tzone=ON), gap) + TOL
     assert -barrier[-1] < 0.9
     assert paper[-1] == pytest.approx(-1.0)
 
@@ -470,7 +471,7 @@ def test_inside_the_cylinder_and_the_box_out_vertically_not_a_hover() -> None:
     from companiond.core.flight import CoreInputs, initial_core_state, step
     from companiond.core.types import StickRequest
 
-    cfg = ControlConfig(protection_radius_m=2.0, confirm_detections=1)
+    cfg = ControlConfig(protection_radius_m=2.0, confirm_detections=1, tzone=ON)
     v = veh(n=1.0, e=0.0, d=ARM_DOWN + 0.5, yaw=math.pi)
     st_ = initial_core_state()
     for i in range(20):
