@@ -328,6 +328,8 @@ def summarize(
         if box is not None:
             man = _manual_at([sim_t[i] for i in ok], tick_t, tick_state)
             out["tzone"] = tzone_figures([sim_t[i] for i in ok], [box.depth_m(p) for p in pos], man)
+            # the box is measured whether or not the law protected it (opt-in): say which
+            out["tzone"]["enabled"] = bool(control is not None and control.tzone.enabled)
     if tick_tzone is not None and len(tick_tzone) == len(tick_t):
         out["tzone_case_s"] = case_times_s(tick_t, tick_tzone)
     if extra:
@@ -541,7 +543,12 @@ def format_summary(s: Mapping[str, Any]) -> str:
             + " (surface to surface, vehicle radius included)"
         )
     tz = s.get("tzone")
-    if tz:
+    if tz and tz.get("enabled") is False:
+        lines.append(
+            f"wire box          entered {tz['breaches']} time(s) under Inspect, deepest "
+            f"{tz['deepest_m']:.3f} m (not protected: control.tzone.enabled is false)"
+        )
+    elif tz:
         cases = ", ".join(f"{k} {v:.1f} s" for k, v in (s.get("tzone_case_s") or {}).items())
         lines.append(
             f"T-zone breaches   {tz['breaches']} (deepest {tz['deepest_m']:.3f} m; started or "

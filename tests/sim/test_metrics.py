@@ -195,3 +195,15 @@ def test_clearance_per_kind_of_object() -> None:
     assert set(near) == {"pole", "crossarm", "wire"}
     assert near["pole"] == pytest.approx(3.0 - 0.2 - 0.5, abs=1e-3)
     assert 0.0 < near["wire"] < 1.0
+
+
+def test_summary_says_the_wire_box_was_not_protected_when_the_tzone_is_off() -> None:
+    """With the T-zone off the box's figures are still printed, labelled as not protected."""
+    base = format_summary(_summary())
+    off = dict(_summary())
+    off["tzone"] = {"breaches": 1, "deepest_m": 1.465, "longest_s": 2.0, "start_inside_m": 2.0,
+                    "start_inside_s": 1.0, "min_distance_m": -1.465, "enabled": False}  # fmt: skip
+    text = format_summary(off)
+    assert "not protected: control.tzone.enabled is false" in text and "T-zone breaches" not in text
+    on = dict(off, tzone=dict(off["tzone"], enabled=True))  # type: ignore[arg-type]
+    assert "T-zone breaches   1" in format_summary(on) and base != text
