@@ -121,20 +121,20 @@ def breaches(t_s: ArrayLike, range_m: ArrayLike, protection_radius_m: float) -> 
     ok = np.isfinite(r)
     t, r = t[ok], r[ok]
     out: list[Breach] = []
-    inside = r < protection_radius_m
-    i, n = 0, r.size
-    while i < n:
-        if not inside[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and inside[j + 1]:
-            j += 1
-        end = t[j + 1] if j + 1 < n else t[j]
+    for i, j in inside_runs(r < protection_radius_m):
+        end = t[j + 1] if j + 1 < r.size else t[j]
         rmin = float(np.min(r[i : j + 1]))
         out.append(Breach(float(t[i]), float(end), rmin, protection_radius_m - rmin))
-        i = j + 1
     return out
+
+
+def inside_runs(inside: ArrayLike) -> list[tuple[int, int]]:
+    """The (first, last) sample indices of every run of True in a boolean series."""
+    flags = np.asarray(inside, dtype=bool)
+    edges = np.diff(np.concatenate(([False], flags, [False])).astype(np.int8))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1
+    return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True)]
 
 
 def breach_stats(found: Sequence[Breach]) -> BreachStats:

@@ -99,15 +99,8 @@ def tzone_figures(
         return out
     inside = d > 0.0
     out["min_distance_m"] = round(float(max(0.0, -np.max(d))), 4)
-    i, n = 0, d.size
-    while i < n:
-        if not inside[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and inside[j + 1]:
-            j += 1
-        end = t[j + 1] if j + 1 < n else t[j]
+    for i, j in fm.inside_runs(inside):
+        end = t[j + 1] if j + 1 < d.size else t[j]
         deep = float(np.max(d[i : j + 1]))
         if i == 0 or (manual is not None and manual[i]):
             out["start_inside_m"] = round(max(out["start_inside_m"], deep), 4)
@@ -116,7 +109,6 @@ def tzone_figures(
             out["breaches"] += 1
             out["deepest_m"] = round(max(out["deepest_m"], deep), 4)
             out["longest_s"] = round(max(out["longest_s"], float(end - t[i])), 3)
-        i = j + 1
     return out
 
 

@@ -195,3 +195,13 @@ def test_intent_rejects_bad_series() -> None:
     with pytest.raises(ValueError):
         z = np.zeros((2, 2))
         fm.intent([0.0, 1.0], [2, 2], z, z, z, [1.0, 1.0], 0.0)
+
+
+def test_inside_runs_finds_every_run_and_handles_the_edges() -> None:
+    """Runs of True as (first, last) indices: none, one at each end, all, and an empty series."""
+    from companiond.core.flight_metrics import inside_runs
+
+    assert inside_runs([True, False, True, True, False, True]) == [(0, 0), (2, 3), (5, 5)]
+    assert inside_runs([False, False]) == []
+    assert inside_runs([True, True, True]) == [(0, 2)]
+    assert inside_runs([]) == []
