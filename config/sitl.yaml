@@ -67,7 +67,7 @@ control:
     max_columns: 8               # columns tracked at most, the pole first, then the nearest [1, 64]
     forget_range_m: 15.0         # a column (not the pole) farther than this is forgotten, m (0, 200]
   tzone:                         # barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md)
-    enabled: false               # true = also the wire box and crossarm (opt-in: docs/control.md, "T-zone"), bool
+    enabled: true                # false = the cylinders alone, no wire box or crossarm (docs/control.md, "T-zone"), bool
     box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]
     box_half_width_m: 2.2        # d_z: its reach either side of the pole across the wires (along the
                                  # crossarm; widened to the longest arm seen), m (0, 50]

@@ -116,9 +116,7 @@ class TZoneConfig(Section):
     crossarm's height until perception measures it.
     """
 
-    # Off by default: with the crossarm placed, a vehicle at the pole's standoff near the box's
-    # face is pushed out of it vertically against the pilot's stick (docs/control.md, "T-zone").
-    enabled: bool = Field(False, description="true: the wire box and crossarm are protected too")
+    enabled: bool = Field(True, description="false: the cylinders alone (no wire box, crossarm)")
     box_height_m: float = Field(
         4.0, gt=0.0, le=50.0, description="h_z: full height of the wire box, centred on the arm"
     )

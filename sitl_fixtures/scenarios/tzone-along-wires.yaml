@@ -7,7 +7,7 @@ duration_s: 18
 scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {ned_m: [3.0, -5.0, -4.35]}
-control: {protection_radius_m: 2.0, tzone: {enabled: true}}  # the T-zone is opt-in
+control: {protection_radius_m: 2.0}
 sensor: {noise: false, latency_s: 0.03}
 pilot:
   kind: script

@@ -7,7 +7,7 @@ duration_s: 14
 scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 1.2, azimuth_deg: 0.0, altitude_m: 2.5}
-control: {protection_radius_m: 1.0, tzone: {enabled: true}}  # the T-zone is opt-in
+control: {protection_radius_m: 1.0}
 sensor: {noise: false, latency_s: 0.03}
 pilot:
   kind: script

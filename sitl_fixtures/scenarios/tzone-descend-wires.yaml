@@ -6,7 +6,7 @@ duration_s: 14
 scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {ned_m: [1.35, -3.0, -8.85]}
-control: {protection_radius_m: 2.0, tzone: {enabled: true}}  # the T-zone is opt-in
+control: {protection_radius_m: 2.0}
 sensor: {noise: false, latency_s: 0.03}
 pilot:
   kind: script

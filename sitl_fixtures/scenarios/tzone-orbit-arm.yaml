@@ -6,7 +6,7 @@ duration_s: 22
 scene: ../scenes/pole-crossarm-wires.yaml
 vehicle: {preset: paper_sim}
 start: {range_m: 3.0, azimuth_deg: 0.0, altitude_m: 4.35}
-control: {protection_radius_m: 2.0, tzone: {enabled: true}}  # the T-zone is opt-in
+control: {protection_radius_m: 2.0}
 sensor: {noise: false, latency_s: 0.03}
 pilot:
   kind: script

@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
@@ -151,6 +152,9 @@ class TinyDisk:
     def __init__(self, size_bytes: int) -> None:
         self.room = size_bytes
         self.paths: list[Path] = []
+        # Each log has its own writer thread and they share this room: the take-and-count must be
+        # one step, as a filesystem's block allocation is, or two writers overdraw it.
+        self.lock = threading.Lock()
 
     def open(self, path: Path) -> RawSink:
         sink = open_exclusive(path)
@@ -162,11 +166,12 @@ class TinyDisk:
             self.disk, self.sink = disk, sink
 
         def write(self, data: bytes | memoryview, /) -> int | None:
-            if self.disk.room <= 0:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            n = self.sink.write(data[: self.disk.room]) or 0
-            self.disk.room -= n
-            return n
+            with self.disk.lock:
+                if self.disk.room <= 0:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                n = self.sink.write(data[: self.disk.room]) or 0
+                self.disk.room -= n
+                return n
 
         def close(self) -> None:
             self.sink.close()

@@ -11,9 +11,15 @@ and inside the volume it must move out at least at the push-out speed.
 :func:`enforce` changes the command as little as it can to meet every bound at once: cyclic
 projection onto the half-spaces ``v . n <= bound``, which converges because they all contain a
 common point (any bound >= 0 admits v = 0; push-outs of volumes one is inside at once point
-apart only in degenerate geometry). Motion that is not toward a volume (along the wires, away
-from the box, round a column) passes unchanged. If the projections have not converged after
-:data:`MAX_ITERATIONS`, the command is the hold (zero velocity), which meets every bound >= 0.
+apart only in degenerate geometry). "As little" is measured with horizontal change weighted
+:data:`HORIZONTAL_WEIGHT` times a vertical one: a bound along a horizontal or a vertical
+direction is met along it as before, but a slanted one (the vehicle beside an edge of the wire
+box, just over or under it) is met mostly by moving away vertically, so an orbit or a pass along
+the box's face keeps its horizontal path instead of being pushed outward (every bound is met
+exactly either way; only which command meeting it is chosen changes). Motion that is not toward
+a volume (along the wires, away from the box, round a column) passes unchanged. If the
+projections have not converged after :data:`MAX_ITERATIONS`, the command is the hold (zero
+velocity), which meets every bound >= 0.
 """
 
 from __future__ import annotations
@@ -27,6 +33,10 @@ from companiond.core.control.laws import pushout_speed_m_s, v_max_m_s
 
 MAX_ITERATIONS = 50
 TOLERANCE_M_S = 1e-9
+# A change of the horizontal command costs this many times a vertical one of the same size
+# (squared speeds): where a bound can be met by moving away vertically (a slanted bound at an
+# edge of the wire box) the pilot's horizontal request is kept and the vertical gives way.
+HORIZONTAL_WEIGHT = 9.0
 
 Vec3 = tuple[float, float, float]
 
@@ -85,16 +95,24 @@ def enforce(
     """
     if not all(math.isfinite(v) for v in velocity):
         return (0.0, 0.0, 0.0), ("invalid command",)
-    usable = [(c, bound_m_s(cfg, c)) for c in constraints if _usable(c)]
+    usable = []
+    for c in constraints:
+        if _usable(c):
+            n = c.direction
+            # the projection's step in the metric that weights horizontal change (module
+            # docstring): W^-1 n / (n . W^-1 n), so the excess along n is removed exactly
+            mx, my, mz = n[0] / HORIZONTAL_WEIGHT, n[1] / HORIZONTAL_WEIGHT, n[2]
+            k = _dot(n, (mx, my, mz))
+            usable.append((c, bound_m_s(cfg, c), (mx / k, my / k, mz / k)))
     vx, vy, vz = velocity
     active: list[str] = []
     for _ in range(MAX_ITERATIONS):
         changed = False
-        for c, bound in usable:
+        for c, bound, step in usable:
             n = c.direction
             excess = vx * n[0] + vy * n[1] + vz * n[2] - bound
             if excess > TOLERANCE_M_S:
-                vx, vy, vz = vx - excess * n[0], vy - excess * n[1], vz - excess * n[2]
+                vx, vy, vz = vx - excess * step[0], vy - excess * step[1], vz - excess * step[2]
                 changed = True
                 if c.name not in active:
                     active.append(c.name)

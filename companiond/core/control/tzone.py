@@ -31,7 +31,10 @@ the measured approach over the delay, plus the counter to an approach it cannot 
 horizontal and vertical requests are both bounded and motion along the wires (or away) passes.
 Inside a volume the way out is vertical, away from the crossarm's height (up or down never
 crosses a wire; across the wires could), at the push-out speed, and motion across the wires (or,
-orientation unknown, any horizontal motion) is held until the vehicle is out.
+orientation unknown, any horizontal motion) is held until the vehicle is out. Within the standoff
+margin of the box's top or bottom face the vehicle counts as at that face (pushed out through it,
+nothing held), as it does within the margin outside: an orbit or a pass along the face then runs on
+instead of stalling each time noise moves it across the face.
 """
 
 from __future__ import annotations
@@ -389,10 +392,20 @@ def tzone_constraints(
     # the motion that could meet a wire.
     if exit_down:
         depth = (bottom - v.down_m) + cfg.standoff_margin_m
-        out: list[Constraint] = [Constraint(name + EXIT_SUFFIX, (0.0, 0.0, -1.0), -depth)]
+        face: Constraint = Constraint(name + EXIT_SUFFIX, (0.0, 0.0, -1.0), -depth)
+        within_m = bottom - v.down_m
     else:
         depth = (v.down_m - top) + cfg.standoff_margin_m
-        out = [Constraint(name + EXIT_SUFFIX, (0.0, 0.0, 1.0), -depth)]
+        face = Constraint(name + EXIT_SUFFIX, (0.0, 0.0, 1.0), -depth)
+        within_m = v.down_m - top
+    if within_m <= cfg.standoff_margin_m:
+        # Within the standoff margin of the horizontal face the vehicle is at that face, as it
+        # is within the margin outside: the same constraint (its push-out continues the one
+        # just outside), no holds. Holding horizontal motion here would make an orbit or a pass
+        # along the face (a standoff at the box's lower face) stall and drift each time noise
+        # moves the vehicle a centimetre across it; wires lie at the crossarm, h_z/2 away.
+        return (Constraint(name, face.direction, face.distance_m),)
+    out: list[Constraint] = [face]
     if place.azimuth_rad is None:
         out += _holds(name, ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))
         return tuple(out)

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.constraints import Constraint, bound_m_s, enforce
+from companiond.core.control.constraints import HORIZONTAL_WEIGHT, Constraint, bound_m_s, enforce
 from companiond.core.control.laws import v_max_m_s
 
 CFG = ControlConfig(protection_radius_m=2.0)
@@ -44,16 +44,33 @@ def test_every_bound_is_met_at_once(v: tuple[float, float, float], cs: list[Cons
 @settings(max_examples=200, deadline=None)
 @given(velocity, outside)
 def test_one_volume_changes_only_the_approach(v: tuple[float, float, float], c: Constraint) -> None:
-    """One volume: the output is the command with only its excess speed toward the volume
-    removed; the part across the direction passes exactly."""
+    """One volume: the output's speed toward it is exactly the bound, and the change is the
+    least in the metric weighting horizontal change HORIZONTAL_WEIGHT times (computed here by
+    hand): along W^-1 n, so a horizontal or vertical direction's crosswise part passes."""
     out, active = enforce(CFG, v, [c])
     n = c.direction
     excess = _dot(v, n) - bound_m_s(CFG, c)
     if excess <= 1e-9:
         assert out == v and active == ()
     else:
-        assert out == pytest.approx(tuple(x - excess * k for x, k in zip(v, n, strict=True)))
+        w = HORIZONTAL_WEIGHT
+        m = (n[0] / w, n[1] / w, n[2])
+        k = excess / _dot(n, m)
+        assert out == pytest.approx(tuple(x - k * mi for x, mi in zip(v, m, strict=True)))
+        assert _dot(out, n) == pytest.approx(bound_m_s(CFG, c), abs=TOL)
         assert active == ("v",)
+
+
+def test_a_slanted_bound_keeps_the_horizontal_request() -> None:
+    """Just under the box's edge (the way to it 45 deg up and ahead), a level request ahead
+    is met by descending: its horizontal part changes by a ninth of what the vertical does."""
+    s = math.sqrt(0.5)
+    c = Constraint("wire box", (s, 0.0, -s), 1e-9)  # on the margin: no speed toward it
+    out, _ = enforce(CFG, (0.8, 0.0, 0.0), [c])
+    assert _dot(out, c.direction) == pytest.approx(0.0, abs=TOL)
+    assert out[1] == 0.0
+    assert 0.8 - out[0] == pytest.approx(out[2] / HORIZONTAL_WEIGHT, rel=1e-9)
+    assert out[0] == pytest.approx(0.8 * HORIZONTAL_WEIGHT / (HORIZONTAL_WEIGHT + 1.0))
 
 
 def test_motion_along_the_wires_passes() -> None:
