@@ -320,7 +320,7 @@ def summarize(
         if box is not None:
             man = _manual_at([sim_t[i] for i in ok], tick_t, tick_state)
             out["tzone"] = tzone_figures([sim_t[i] for i in ok], [box.depth_m(p) for p in pos], man)
-            # the box is measured whether or not the law protected it (opt-in): say which
+            # measured whether or not the law protected it (control.tzone.enabled): say which
             out["tzone"]["enabled"] = bool(control is not None and control.tzone.enabled)
     if tick_tzone is not None and len(tick_tzone) == len(tick_t):
         out["tzone_case_s"] = case_times_s(tick_t, tick_tzone)
