@@ -59,7 +59,8 @@ def cam_cfg(name: str, serial: str | None, **kw: Any) -> CameraConfig:
 
 
 def settings(**kw: Any) -> RealSenseConfig:
-    # no stall within a test unless it is the subject (a loaded machine may pause a test for s)
+    # no stall within a test unless it is the subject (a loaded machine may pause a test for s;
+    # 30 s, the most the config takes, was once exceeded with two suites and a campaign beside)
     base: dict[str, Any] = dict(retry_interval_s=0.05, stall_timeout_s=30.0)
     base.update(kw)
     return RealSenseConfig(**base)
@@ -85,6 +86,7 @@ class Harness:
     ) -> None:
         self.events: asyncio.Queue[CameraEvent] = asyncio.Queue()
         self.seen: list[CameraEvent] = []
+        self._passed: list[CameraEvent] = []  # seen while waiting for another, not yet taken
         self.src = RealSenseCameraSource(
             cams,
             st or settings(),
@@ -99,11 +101,22 @@ class Harness:
         self._frames: AsyncIterator[DepthFrame] | None = None
 
     async def event(self, name: str, camera: int | None = None) -> CameraEvent:
+        """The first event ``name`` (of ``camera``) not yet taken. The cameras' threads report
+        in any order, so events passed over while waiting for another are kept for later calls
+        (waiting for camera 0's ``camera_opened`` must not swallow camera 1's)."""
+
+        def wanted(ev: CameraEvent) -> bool:
+            return ev.event == name and (camera is None or ev.camera == camera)
+
+        for i, ev in enumerate(self._passed):
+            if wanted(ev):
+                return self._passed.pop(i)
         while True:
             ev = await asyncio.wait_for(self.events.get(), TIMEOUT_S)
             self.seen.append(ev)
-            if ev.event == name and (camera is None or ev.camera == camera):
+            if wanted(ev):
                 return ev
+            self._passed.append(ev)
 
     async def streamed(self, index: int, cam: SoftwareCamera, k: int) -> DepthFrame:
         """Push ``depth(k)`` every 0.1 s, as a streaming camera would, until a frame of camera
