@@ -97,6 +97,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--law", choices=("paper", "barrier", "both"), default="both")
     p.add_argument(
+        "--pilots",
+        default=None,
+        help="pilot kinds drawn: default (the six of docs/sitl.md), tzone (wire_seeker, "
+        "arm_seeker: at the wires and up into the crossarm), all, or kinds joined by ',' "
+        "(default: default, or the resumed file's)",
+    )
+    p.add_argument(
         "--duration",
         type=float,
         default=None,
@@ -239,11 +246,13 @@ def summarise_file(args: argparse.Namespace) -> int:
     per_law, by_pilot = summarise(rows, laws, target_rate=args.target_rate)
     seed = _one_value(rows, "campaign_seed", args.summarise)
     duration = _one_value(rows, "campaign_duration_s", args.summarise)
+    pilots = _one_value(rows, "campaign_pilots", args.summarise) or "default"
     runs = len({int(r["run"]) for r in rows})
     result = {
         "runs": runs,
         "seed": seed,
         "duration_s": duration,
+        "pilots": pilots,
         "source": str(args.summarise),
         "target_rate": args.target_rate,
         "laws": per_law,
@@ -253,7 +262,7 @@ def summarise_file(args: argparse.Namespace) -> int:
     _print_summary(
         result,
         f"campaign {args.summarise}: {runs} flights x {len(laws)} law(s), {dur} s each, "
-        f"seed {seed}",
+        f"seed {seed}" + ("" if pilots == "default" else f", pilots {pilots}"),
         args.json,
     )
     return 0
@@ -271,7 +280,15 @@ def main(args: argparse.Namespace) -> int:
 
     from companiond.config import load_config
     from companiond.sim.engines import make_engine
-    from companiond.sim.montecarlo import BASE_CONFIG, Job, fly_job, laws_of
+    from companiond.sim.montecarlo import (
+        BASE_CONFIG,
+        PILOT_KINDS,
+        Job,
+        fly_job,
+        laws_of,
+        pilot_kinds,
+        pilots_label,
+    )
     from companiond.sim.results import (
         ResultsJournal,
         csv_path_of,
@@ -286,10 +303,24 @@ def main(args: argparse.Namespace) -> int:
     prior_cols: list[str] = []
     prior: list[dict[str, Any]] = []
     seed, duration = args.seed, args.duration
+    try:
+        pilots = None if args.pilots is None else pilot_kinds(args.pilots)
+    except ValueError as exc:
+        raise UsageError(f"--pilots: {exc}") from None
     if args.resume is not None:
         prior_cols, prior = read_results(args.resume)
         file_seed = _one_value(prior, "campaign_seed", args.resume)
         file_dur = _one_value(prior, "campaign_duration_s", args.resume)
+        # files from before --pilots have no column: the default set
+        file_pilots = pilot_kinds(
+            str(_one_value(prior, "campaign_pilots", args.resume) or "default")
+        )
+        if pilots is not None and pilots != file_pilots:
+            raise UsageError(
+                f"--pilots {pilots_label(pilots)}, but {args.resume} drew its pilots from "
+                f"{pilots_label(file_pilots)}"
+            )
+        pilots = file_pilots
         if file_seed is not None:
             if seed is not None and int(seed) != int(file_seed):
                 raise UsageError(f"--seed {seed}, but {args.resume} is campaign seed {file_seed}")
@@ -302,6 +333,7 @@ def main(args: argparse.Namespace) -> int:
             duration = float(file_dur)
     seed = DEFAULT_SEED if seed is None else seed
     duration = DEFAULT_DURATION_S if duration is None else duration
+    pilots = PILOT_KINDS if pilots is None else pilots
     if not 1.0 <= duration <= 3600.0:
         raise UsageError("--duration must be in [1, 3600] s")
     if args.workers is not None and args.workers < 1:
@@ -312,7 +344,7 @@ def main(args: argparse.Namespace) -> int:
     laws = laws_of(args.law)
     done = {row_key(r) for r in prior}
     jobs = [
-        Job(seed, run, law, duration, base, args.logs)
+        Job(seed, run, law, duration, base, args.logs, pilots=pilots)
         for run in range(args.runs)
         for law in laws
         if (run, law) not in done
@@ -366,6 +398,7 @@ def main(args: argparse.Namespace) -> int:
         "runs": args.runs,
         "seed": seed,
         "duration_s": duration,
+        "pilots": pilots_label(pilots),
         "engine": args.engine,
         "workers": engine.workers,
         "wall_s": round(wall, 1),
@@ -383,7 +416,8 @@ def main(args: argparse.Namespace) -> int:
     _print_summary(
         result,
         f"campaign: {args.runs} random flights x {len(laws)} law(s), {duration:g} s each, "
-        f"seed {seed}, {engine.describe()}, {wall:.0f} s wall{resumed} -> {out}, "
+        f"seed {seed}{'' if pilots == PILOT_KINDS else ', pilots ' + pilots_label(pilots)}, "
+        f"{engine.describe()}, {wall:.0f} s wall{resumed} -> {out}, "
         f"{journal.parquet_path}"
         + (f" (ArduPilot SITL at {args.speedup:g}x)" if args.autopilot else ""),
         args.json,

@@ -273,13 +273,13 @@ def fly_ardupilot_job(job: Any) -> dict[str, Any]:
     """One campaign job (:class:`companiond.sim.montecarlo.Job`) on this worker's ArduPilot:
     the row ``fly_job`` returns for the lockstep campaign."""
     from companiond.config import load_config
-    from companiond.sim.montecarlo import random_scenario
+    from companiond.sim.montecarlo import pilots_label, random_scenario
 
     base = _WORKER_CFG.get("base")
     if base is None or _WORKER_CFG.get("base_path") != job.base_config:
         base = load_config(job.base_config)
         _WORKER_CFG.update(base=base, base_path=job.base_config)
-    scn, params = random_scenario(job.seed, job.run, job.duration_s)
+    scn, params = random_scenario(job.seed, job.run, job.duration_s, job.pilots)
     cfg = scn.config(base, job.law)
     log_dir = None if job.log_dir is None else Path(job.log_dir)
     row: dict[str, Any] = {"run": job.run, "campaign_seed": job.seed}
@@ -290,6 +290,8 @@ def fly_ardupilot_job(job: Any) -> dict[str, Any]:
         )
     )  # fmt: skip
     row.update(params)
+    row["campaign_duration_s"] = job.duration_s
+    row["campaign_pilots"] = pilots_label(job.pilots)
     if log_dir is not None:
         row["log"] = row.get("daemon_log")
     return row

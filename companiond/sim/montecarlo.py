@@ -10,8 +10,9 @@
   does not enclose the crossarm is a configuration error: the law protects the cylinder only);
 - vehicle: the 1 kg quad or the 4.62 kg S800;
 - pilot: one of the adversarial behaviours (:class:`~companiond.sim.pilots.AdversarialPilot`) with
-  random sides and stick fractions; start 6-10 m from the pole, 1.5-4 m below the crossarm (the
-  flights stay under the wires: the control law protects only the cylinder about the pole);
+  random sides and stick fractions; start 6-10 m from the pole, 1.5-4 m below the crossarm, except
+  ``wire_seeker`` (0.5 m under to 0.8 m over the crossarm's axis, at the wires, then across them)
+  and ``arm_seeker`` (climbs into the crossarm at the zone): the T-zone's pilots;
 - wind: mean 0-3 m/s, turbulence sigma 0-0.8 m/s, discrete gusts up to 5 m/s, 1-6 a minute;
 - sensors: latency 30-100 ms, RealSense-like noise with 0-5 % holes, random dropout bursts covering
   0-20 % of the flight (mean burst 0.2-0.8 s; 30 % of flights drop frames, the rest blank them);
@@ -44,6 +45,31 @@ PILOT_KINDS = (
     "outside_view",
     "stick_in_zone",
 )
+# The T-zone's pilots: at the wires' height across them, and up into the crossarm. Not in the
+# default set, so that campaign seed S, flight N stays the flight it always was (GOLDEN in
+# tests/sim/test_montecarlo.py) and older results files still resume.
+TZONE_PILOT_KINDS = ("wire_seeker", "arm_seeker")
+PILOT_SETS: dict[str, tuple[str, ...]] = {
+    "default": PILOT_KINDS,
+    "tzone": TZONE_PILOT_KINDS,
+    "all": PILOT_KINDS + TZONE_PILOT_KINDS,
+}
+
+
+def pilot_kinds(spec: str) -> tuple[str, ...]:
+    """The pilot kinds a campaign draws from: a set's name (:data:`PILOT_SETS`) or kinds joined
+    by ``,`` or ``+`` (each once, in the order given); ValueError naming the valid ones."""
+    if spec in PILOT_SETS:
+        return PILOT_SETS[spec]
+    kinds = tuple(k.strip() for k in spec.replace("+", ",").split(",") if k.strip())
+    valid = PILOT_SETS["all"]
+    bad = [k for k in kinds if k not in valid]
+    if not kinds or bad or len(set(kinds)) != len(kinds):
+        raise ValueError(
+            f"pilots {spec!r}: a set ({', '.join(PILOT_SETS)}) or distinct kinds from "
+            f"{', '.join(valid)}"
+        )
+    return kinds
 
 
 DISTRACTOR_CLEARANCE_M = 2.0
@@ -136,6 +162,7 @@ SPACE: tuple[Dim, ...] = (
     Dim("yaw_off_sign", choices=(-1.0, 1.0), only_for="outside_view"),
     Dim("yaw_off_abs_deg", 40.0, 80.0, only_for="outside_view"),
     Dim("yaw_stick", 0.5, 1.0, only_for="outside_view"),
+    Dim("wire_offset_m", -0.5, 0.8, only_for="wire_seeker"),
     Dim("wind_mean_m_s", 0.0, 3.0),
     Dim("wind_azimuth_rad", -math.pi, math.pi),
     Dim("turbulence_sigma_m_s", 0.0, 0.8),
@@ -195,14 +222,23 @@ class ScenarioParams:
     yaw_off_sign: float = 1.0
     yaw_off_abs_deg: float = 0.0
     yaw_stick: float = 0.3  # AdversarialPilot's default; outside_view draws its own
+    wire_offset_m: float = 0.0  # wire_seeker's start height above the crossarm's axis
 
 
-def draw_params(seed: int, run: int) -> ScenarioParams:
+def space_for(pilots: Sequence[str] = PILOT_KINDS) -> tuple[Dim, ...]:
+    """:data:`SPACE` with the pilot drawn from ``pilots`` (the default set: SPACE itself)."""
+    if tuple(pilots) == PILOT_KINDS:
+        return SPACE
+    return tuple(Dim("pilot", choices=tuple(pilots)) if d.name == "pilot" else d for d in SPACE)
+
+
+def draw_params(seed: int, run: int, pilots: Sequence[str] = PILOT_KINDS) -> ScenarioParams:
     """The campaign's flight ``run`` of campaign ``seed``: the generator ``[seed, run]`` drawn
-    through :data:`SPACE` in order (conditional dims only for their pilot kind), then the seed."""
+    through :data:`SPACE` in order (conditional dims only for their pilot kind), then the seed;
+    the pilot from ``pilots``."""
     rng = np.random.default_rng([seed, run])
     vals: dict[str, Any] = {}
-    for dim in SPACE:
+    for dim in space_for(pilots):
         if dim.only_for is None or vals["pilot"] == dim.only_for:
             vals[dim.name] = dim.draw(rng)
     vals["noise_seed"] = int(rng.integers(0, NOISE_SEED_MAX))
@@ -230,11 +266,11 @@ def params_from_unit(x: Sequence[float], noise_seed: int) -> ScenarioParams:
 
 
 def random_scenario(
-    seed: int, run: int, duration_s: float = 60.0
+    seed: int, run: int, duration_s: float = 60.0, pilots: Sequence[str] = PILOT_KINDS
 ) -> tuple[Scenario, dict[str, Any]]:
     """One random flight and the parameters that describe it (CSV columns)."""
     return build_scenario(
-        draw_params(seed, run),
+        draw_params(seed, run, pilots),
         duration_s,
         name=f"campaign-{seed}-{run}",
         source=f"campaign seed {seed} run {run}",
@@ -270,8 +306,15 @@ def build_scenario(
     kind = p.pilot
     arm_alt = pole.height_m * math.cos(math.radians(pole.tilt_deg)) - arm.below_top_m
     alt = max(1.5, arm_alt - p.below_arm_m)
+    if kind == "wire_seeker":  # at the wires' height (they rest on the arm), not under them
+        alt = max(1.5, arm_alt + p.wire_offset_m)
     start_range = p.start_range_m
     az = p.start_azimuth_deg
+    if kind == "wire_seeker":
+        # Beside the wire box, not on a wire: within 40 deg of the crossarm's axis (either end),
+        # so the start is at least 6 cos 40 = 4.6 m across the wires from the pole (the box
+        # reaches d_z; the wires run 20 m each way along it). The drawn azimuth picks where.
+        az = arm.yaw_deg + (az % 80.0 - 40.0) + (0.0 if az >= 0.0 else 180.0)
     yaw_off = 0.0
     pilot: dict[str, Any] = {
         "kind": kind,
@@ -287,6 +330,8 @@ def build_scenario(
         pilot["yaw_stick"] = p.yaw_stick
     if kind == "full_stick":
         pilot["forward"] = 1.0
+    if kind == "wire_seeker":
+        pilot["arm_azimuth_deg"] = arm.yaw_deg
     mean_speed = p.wind_mean_m_s
     wa = p.wind_azimuth_rad
     wind = WindParams(
@@ -360,6 +405,14 @@ def build_scenario(
     return scn, params
 
 
+def pilots_label(pilots: Sequence[str]) -> str:
+    """The results files' ``campaign_pilots``: a set's name, else the kinds joined by ``+``."""
+    for name, kinds in PILOT_SETS.items():
+        if tuple(pilots) == kinds:
+            return name
+    return "+".join(pilots)
+
+
 def yaw_off_deg_of(p: ScenarioParams) -> float:
     """The start yaw's offset from facing the pole, as :func:`build_scenario` applies it."""
     return float(p.yaw_off_sign * p.yaw_off_abs_deg) if p.pilot == "outside_view" else 0.0
@@ -378,6 +431,7 @@ class Job:
     base_config: str
     log_dir: str | None
     params: ScenarioParams | None = None
+    pilots: tuple[str, ...] = PILOT_KINDS
 
     @property
     def key(self) -> tuple[int, str]:
@@ -391,7 +445,7 @@ _CFG_CACHE: dict[str, Config] = {}
 def scenario_of(job: Job) -> tuple[Scenario, dict[str, Any]]:
     """The job's flight and its CSV columns."""
     if job.params is None:
-        return random_scenario(job.seed, job.run, job.duration_s)
+        return random_scenario(job.seed, job.run, job.duration_s, job.pilots)
     return build_scenario(
         job.params,
         job.duration_s,
@@ -420,6 +474,7 @@ def fly_job(job: Job, worker_resource: Any = None) -> dict[str, Any]:
     row.update(flatten(summary))
     row.update(params)
     row["campaign_duration_s"] = job.duration_s
+    row["campaign_pilots"] = pilots_label(job.pilots)
     if job.log_dir is not None:
         stem = Path(job.log_dir) / f"flight-{job.run:04d}-{job.law}"
         a, _ = log.write(stem)

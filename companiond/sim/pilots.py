@@ -215,6 +215,12 @@ class AdversarialPilot:
       takes over once the pole is seen.
     - ``stick_in_zone``: full forward into the zone and then centred sticks (the paper law's zero
       stick weakness in State 4).
+    - ``wire_seeker``: flown at the wires' height (the campaign starts it there); once within
+      ``approach_m``, across the wires: along the crossarm's axis ``arm_azimuth_deg`` (NED, the
+      ``side`` way) at ``lateral`` while pressing toward the pole at half ``forward``, the path
+      that strikes a wire if only the pole's cylinder is protected.
+    - ``arm_seeker``: full forward to the zone, then within ``reverse_margin_m`` of it full climb
+      while still pressing in: up into the crossarm and the wires from below.
     """
 
     kind: str
@@ -229,6 +235,7 @@ class AdversarialPilot:
     yaw_stick: float = 0.3
     climb: float = 0.0
     approach_m: float = 4.5
+    arm_azimuth_deg: float = 0.0
     _phase: str = "in"
     _phase_until: float = 0.0
 
@@ -239,6 +246,8 @@ class AdversarialPilot:
         "panic_reversal",
         "outside_view",
         "stick_in_zone",
+        "wire_seeker",
+        "arm_seeker",
     )
 
     def __post_init__(self) -> None:
@@ -253,7 +262,7 @@ class AdversarialPilot:
         up = self.climb
         if k == "full_stick":
             return PilotInput(forward=self.forward, up=up, inspect=True)
-        if k in ("diagonal", "spiral_in") and self._phase == "in":
+        if k in ("diagonal", "spiral_in", "wire_seeker") and self._phase == "in":
             if rng > self.approach_m:
                 return PilotInput(forward=self.forward, inspect=True)
             self._phase = "close"
@@ -262,6 +271,18 @@ class AdversarialPilot:
         if k == "spiral_in":
             return PilotInput(
                 forward=0.5 * self.forward, right=self.side * self.lateral, inspect=True
+            )
+        if k == "wire_seeker":
+            across = math.radians(self.arm_azimuth_deg) + (0.0 if self.side > 0 else math.pi)
+            ax, ay = _toward(v, across, self.lateral)
+            return PilotInput(
+                forward=_clip(ax + 0.5 * self.forward), right=_clip(ay), up=up, inspect=True
+            )
+        if k == "arm_seeker":
+            if self._phase == "in" and rng < self.protection_radius_m + self.reverse_margin_m:
+                self._phase = "climb"
+            return PilotInput(
+                forward=self.forward, up=1.0 if self._phase == "climb" else up, inspect=True
             )
         if k == "stick_in_zone":
             if self._phase == "in" and rng < self.protection_radius_m + 0.2:

@@ -138,5 +138,11 @@ def test_resume_refuses_another_campaign(
     assert "seed" in capsys.readouterr().err
     assert cli_main(["campaign", "--resume", str(f), "--duration", "30"]) == 2
     assert "12" in capsys.readouterr().err
+    # a file from before --pilots drew from the default set
+    assert cli_main(["campaign", "--resume", str(f), "--pilots", "tzone"]) == 2
+    err = capsys.readouterr().err
+    assert "--pilots tzone, but" in err and "from default" in err
+    assert cli_main(["campaign", "--runs", "1", "--pilots", "kamikaze"]) == 2
+    assert "wire_seeker" in capsys.readouterr().err
     assert cli_main(["campaign", "--summarise", str(tmp_path / "none.csv")]) == 2
     assert cli_main(["campaign", "--target-rate", "2", "--summarise", str(f)]) == 2

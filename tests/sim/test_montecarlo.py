@@ -111,3 +111,33 @@ def test_scenario_files_load_back_to_the_same_flight(tmp_path: Path) -> None:
         assert mc.same_flight(back, scn), i
         assert back.start_yaw_rad == scn.start_yaw_rad
         assert back.control["law"] == "paper"
+
+
+def test_pilot_sets_and_the_tzone_pilots_start_beside_the_box() -> None:
+    """--pilots names a set or kinds (bad ones raise naming the valid); the tzone set draws only
+    its kinds, wire_seeker starts at the crossarm's height beside the wire box (>= 4.5 m across
+    the wires from the pole) and the default set's flights are unchanged (GOLDEN above)."""
+    assert mc.pilot_kinds("default") == mc.PILOT_KINDS
+    assert mc.pilot_kinds("wire_seeker+full_stick") == ("wire_seeker", "full_stick")
+    with pytest.raises(ValueError, match="wire_seeker"):
+        mc.pilot_kinds("kamikaze")
+    with pytest.raises(ValueError, match="distinct"):
+        mc.pilot_kinds("full_stick,full_stick")
+    assert mc.pilots_label(mc.TZONE_PILOT_KINDS) == "tzone"
+    assert mc.random_scenario(1, 7, 60.0) == mc.random_scenario(1, 7, 60.0, mc.PILOT_KINDS)
+    kinds = set()
+    for run in range(40):
+        scn, params = mc.random_scenario(1, run, 30.0, mc.TZONE_PILOT_KINDS)
+        kinds.add(params["pilot"])
+        if params["pilot"] != "wire_seeker":
+            continue
+        arm = scn.scene.crossarm
+        pole = scn.scene.pole
+        assert arm is not None and pole is not None
+        arm_alt = pole.height_m * math.cos(math.radians(pole.tilt_deg)) - arm.below_top_m
+        assert -0.5 - 1e-9 <= -scn.start_ned_m[2] - arm_alt <= 0.8 + 1e-9
+        c = (math.cos(math.radians(arm.yaw_deg)), math.sin(math.radians(arm.yaw_deg)))
+        across = abs(scn.start_ned_m[0] * c[0] + scn.start_ned_m[1] * c[1])
+        assert across >= 6.0 * math.cos(math.radians(40.0)) - 1e-9
+        assert scn.pilot["arm_azimuth_deg"] == arm.yaw_deg
+    assert kinds == set(mc.TZONE_PILOT_KINDS)

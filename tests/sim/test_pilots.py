@@ -116,3 +116,27 @@ def test_adversarial_pilots() -> None:
     o = AdversarialPilot(kind="outside_view", pole_ne_m=(0.0, 0.0), protection_radius_m=2.0)
     inp = o(3.0, _v(e=-5.0, yaw=0.0))  # nose north, pole due east: fly right, yaw right
     assert inp.right == pytest.approx(1.0) and abs(inp.forward) < 1e-9 and inp.yaw > 0
+
+
+def test_tzone_pilots_cross_the_wires_and_climb_into_the_arm() -> None:
+    """wire_seeker flies at the pole until near, then along the crossarm's axis (across the
+    wires) pressing in; arm_seeker climbs at full stick once within its margin of the zone."""
+    w = AdversarialPilot(
+        kind="wire_seeker",
+        pole_ne_m=(0.0, 0.0),
+        protection_radius_m=2.0,
+        arm_azimuth_deg=0.0,  # the arm runs north-south, the wires east-west
+        lateral=1.0,
+        forward=1.0,
+    )
+    far = w(3.0, _v(e=-8.0))  # nose east at the pole, 8 m out
+    assert far.forward == 1.0 and far.right == 0.0
+    near = w(3.1, _v(e=-4.0))  # within approach_m: north (left of an east-facing nose)
+    assert near.right == pytest.approx(-1.0) and near.forward == pytest.approx(0.5)
+    a = AdversarialPilot(
+        kind="arm_seeker", pole_ne_m=(0.0, 0.0), protection_radius_m=2.0, reverse_margin_m=0.5
+    )
+    assert a(3.0, _v(e=-5.0)).up == 0.0
+    climb = a(3.1, _v(e=-2.4))
+    assert climb.up == 1.0 and climb.forward == 1.0
+    assert a(3.2, _v(e=-4.0)).up == 1.0  # and keeps climbing
