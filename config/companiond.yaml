@@ -73,8 +73,10 @@ control:
                                  # crossarm; widened to the longest arm seen), m (0, 50]; 4.5 >= the
                                  # 4.45 `companiond coverage` derives for this rig (r_c 1.5 + r_z 2.75
                                  # + r_p 0.2); check-config warns below it
+    swept_radius_m: null         # orientation unknown: the swept box reaches this far from the pole, m (0, 1000]
+                                 # (at least d_z) or null (without end, as the wires: a slab at the arm's height)
     wire_azimuth_deg: null       # the wires' direction this flight, earth frame from north toward east,
-                                 # deg [0, 360) or null (unknown: the swept disc until perception orients it)
+                                 # deg [0, 360) or null (unknown: the swept box until perception orients it)
     crossarm_height_m: null      # the crossarm's axis height above home this flight, m [-100, 200] or null
     confirm_sightings: 3         # agreeing crossarm sightings before it is placed [1, 20]
     confirm_window_s: 1.0        # ... all within this long, s (0, 10]

@@ -71,8 +71,10 @@ control:
     box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]
     box_half_width_m: 2.2        # d_z: its reach either side of the pole across the wires (along the
                                  # crossarm; widened to the longest arm seen), m (0, 50]
+    swept_radius_m: null         # orientation unknown: the swept box reaches this far from the pole, m (0, 1000]
+                                 # (at least d_z) or null (without end, as the wires: a slab at the arm's height)
     wire_azimuth_deg: null       # the wires' direction this flight, earth frame from north toward east,
-                                 # deg [0, 360) or null (unknown: the swept disc until perception orients it)
+                                 # deg [0, 360) or null (unknown: the swept box until perception orients it)
     crossarm_height_m: null      # the crossarm's axis height above home this flight, m [-100, 200] or null
     confirm_sightings: 3         # agreeing crossarm sightings before it is placed [1, 20]
     confirm_window_s: 1.0        # ... all within this long, s (0, 10]

@@ -112,8 +112,9 @@ class TZoneConfig(Section):
     wires (along the crossarm); the crossarm between the pole and the box is protected as the
     part of the box within r_z of the crossarm. Until perception has confirmed the crossarm's
     orientation the operator's ``wire_azimuth_deg`` places the box, else the box swept over every
-    orientation (a disc of radius d_z) is protected; ``crossarm_height_m`` stands in for the
-    crossarm's height until perception measures it.
+    orientation is protected: the box has no end along the wires, so swept it is a slab without
+    end at the crossarm's height (``swept_radius_m`` null), or a disc of that radius (at least
+    d_z); ``crossarm_height_m`` stands in for the crossarm's height until perception measures it.
     """
 
     enabled: bool = Field(True, description="false: the cylinders alone (no wire box, crossarm)")
@@ -125,6 +126,13 @@ class TZoneConfig(Section):
         gt=0.0,
         le=50.0,
         description="d_z: half-width across the wires, from the pole centreline along the arm",
+    )
+    swept_radius_m: float | None = Field(
+        None,
+        gt=0.0,
+        le=1000.0,
+        description="orientation unknown: the swept box reaches this far from the pole (at "
+        "least d_z); null: without end, as the wires",
     )
     wire_azimuth_deg: float | None = Field(
         None,

@@ -782,7 +782,8 @@ def _tzone_record(core: CoreOutput) -> dict[str, Any] | None:
         "height_from": p.height_from,
         "down_m": round(p.down_m, 3),
         "azimuth_rad": None if p.azimuth_rad is None else round(p.azimuth_rad, 4),
-        "half_width_m": round(p.half_width_m, 3),
+        # the swept slab has no end: null (JSON has no infinity)
+        "half_width_m": round(p.half_width_m, 3) if math.isfinite(p.half_width_m) else None,
         "half_height_m": round(p.half_height_m, 3),
     }
 

@@ -19,7 +19,11 @@ crossarm sightings (height of the bar's axis, its azimuth) are confirmed by
 known once wires were seen along it (or twice as many sightings agree). A pole top seen gives the
 height alone, as does the operator's ``crossarm_height_m``. Until the orientation is known the
 operator's ``wire_azimuth_deg`` places the box; without it the box swept over every orientation
-is protected, a disc of radius d_z and height h_z at the crossarm's height. While no height is
+is protected, h_z tall at the crossarm's height: the box has no end along the wires, so swept it
+is a slab without end (``swept_radius_m`` null, the default), or a disc of that radius (at least
+d_z). A disc of radius d_z alone, the first reading, let a pilot flying across the wires 2.4-3 m
+from the pole at their height strike them before the crossarm's orientation was seen (campaign
+``--pilots tzone``, seed 1: 3 wire contacts in 2 of 13 flights). While no height is
 known (no crossarm, no pole top seen, none configured) nothing is placed: the detector does not
 report how high up it saw a pole whose top is out of view, and the vehicle's own height as the
 floor of an endless volume would hold it d_z from every bare pole. :func:`placement` says which
@@ -65,7 +69,8 @@ CASES = ("crossarm", "operator", "swept")
 - ``crossarm``: perception confirmed the crossarm's height and orientation: the box there;
 - ``operator``: height known (crossarm or pole top seen, else ``crossarm_height_m``),
   orientation from ``wire_azimuth_deg``;
-- ``swept``: height known, orientation unknown: the disc of radius d_z, height h_z, there;
+- ``swept``: height known, orientation unknown: the slab (or disc of ``swept_radius_m``), height
+  h_z, there;
 """
 
 
@@ -109,8 +114,9 @@ class TZonePlacement:
     """The T-zone's box this step, in the local NED frame (for the constraints, logs, review).
 
     ``case`` one of :data:`CASES`; ``down_m`` the box's centre height (the crossarm's axis);
-    ``azimuth_rad`` the crossarm's axis (the wires run across it), None for the swept disc;
-    ``half_width_m`` d_z (widened to the arm seen, plus the pole's uncertainty),
+    ``azimuth_rad`` the crossarm's axis (the wires run across it), None for the swept slab;
+    ``half_width_m`` d_z (widened to the arm seen, plus the pole's uncertainty; inf for the
+    slab without end),
     ``half_height_m`` h_z / 2 (plus the uncertainty); ``arm_half_thickness_m`` the crossarm
     volume's reach along the wires (r_z plus the uncertainty).
     """
@@ -278,6 +284,9 @@ def placement(
     tz = cfg.tzone
     unc = uncertainty_m if math.isfinite(uncertainty_m) and uncertainty_m > 0.0 else 0.0
     half_w = max(tz.box_half_width_m, mem.half_length_m) + unc
+    # swept over every orientation the box, which has no end along the wires, is a slab without
+    # end (inf) unless the operator bounds it
+    swept_w = math.inf if tz.swept_radius_m is None else max(half_w, tz.swept_radius_m + unc)
     half_h = 0.5 * tz.box_height_m + unc
     arm = cfg.protection_radius_m
     az: float | None = None
@@ -287,7 +296,7 @@ def placement(
         # the crossarm runs across the wires
         az, source = math.radians(tz.wire_azimuth_deg + 90.0) % math.pi, "operator"
     else:
-        source = "swept"
+        source, half_w = "swept", swept_w
     if mem.down_m is not None:
         return TZonePlacement(source, mem.down_m, az, half_w, half_h, arm, "crossarm")
     if mem.top_down_m is not None:

@@ -25,7 +25,7 @@ from companiond.core.control.tzone import (
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy
 from companiond.core.types import CrossarmObservation, PoleObservation, VehicleState
 
-ON = TZoneConfig(enabled=True)  # opt-in (off by default)
+ON = TZoneConfig(enabled=True)  # the default, said for the reader
 CFG = ControlConfig(protection_radius_m=2.0, tzone=ON)
 TOL = 1e-6  # m/s: the projections' float slack
 ARM_DOWN = -6.0  # the crossarm's axis, NED down (6 m up)
@@ -287,6 +287,32 @@ def test_operator_orientation_and_height_until_perception_knows() -> None:
         and p.case == "crossarm"
         and p.azimuth_rad == pytest.approx(math.radians(40.0))
     )
+
+
+def test_orientation_unknown_the_swept_box_is_a_slab_without_end_or_the_disc_asked() -> None:
+    """Height known, orientation not: the swept box has no end (the wires have none), so 8 m
+    from the pole at the crossarm's height the vehicle is inside it (out vertically, horizontal
+    held) and 1 m over it a descent is bounded; ``swept_radius_m`` 3 bounds it to a disc."""
+    tz = CFG.tzone.model_copy(update={"crossarm_height_m": -ARM_DOWN})
+    cfg = CFG.model_copy(update={"tzone": tz})
+    p = placement(cfg, CrossarmMemory())
+    assert p is not None and p.case == "swept" and p.azimuth_rad is None
+    assert p.half_width_m == math.inf
+    far = veh(n=-8.0, e=0.0, d=ARM_DOWN + 0.5, yaw=0.0)
+    out, active = enforce(cfg, (1.0, 1.0, 0.0), cons(p, far, cfg))
+    assert "crossarm disc exit" in active
+    assert out[0] == pytest.approx(0.0, abs=1e-8) and out[1] == pytest.approx(0.0, abs=1e-8)
+    assert out[2] > CFG.pushout_min_m_s - 1e-9  # down, away from the crossarm's height
+    over = veh(n=-8.0, e=0.0, d=ARM_DOWN - H - 1.0, yaw=0.0)
+    cs = cons(p, over, cfg)
+    assert len(cs) == 1 and cs[0].direction == pytest.approx((0.0, 0.0, 1.0))
+    disc_cfg = cfg.model_copy(update={"tzone": tz.model_copy(update={"swept_radius_m": 3.0})})
+    disc = placement(disc_cfg, CrossarmMemory())
+    assert disc is not None and disc.half_width_m == pytest.approx(3.0)
+    assert enforce(disc_cfg, (1.0, 1.0, 0.0), cons(disc, far, disc_cfg)) == ((1.0, 1.0, 0.0), ())
+    small = tz.model_copy(update={"swept_radius_m": 1.0})  # never below d_z
+    small_p = placement(cfg.model_copy(update={"tzone": small}), CrossarmMemory())
+    assert small_p is not None and small_p.half_width_m == pytest.approx(D)
 
 
 def test_uncertainty_and_a_long_arm_enlarge_the_box() -> None:
