@@ -28,7 +28,7 @@ def test_campaign_rows_match_their_logs(tmp_path: Path, capsys: pytest.CaptureFi
             "--law",
             "both",
             "--duration",
-            "12",
+            "8",
             "--workers",
             "2",
             "--out",

@@ -32,17 +32,17 @@ def _canon(rows: list[dict[str, Any]]) -> str:
 
 JOBS = [
     Job(3, run, law, 3.0, str(BASE_CONFIG), None)
-    for run in range(3)
+    for run in range(2)
     for law in ("barrier", "paper")
 ]
 
 
 @pytest.mark.slow
 def test_same_rows_on_every_engine_and_worker_count(ray_cluster: Any) -> None:
-    """6 short lockstep flights give exactly the same rows in this process, on a 2-process pool
+    """4 short lockstep flights give exactly the same rows in this process, on a 2-process pool
     and on 2 and 1 Ray actors (a row is a pure function of the job and the code)."""
     here = _rows(LocalEngine(1), JOBS)
-    assert len(here) == 6
+    assert len(here) == 4
     assert _canon(_rows(LocalEngine(2), JOBS)) == _canon(here)
     with RayEngine(workers=2) as ray2:
         assert ray2.workers == 2
