@@ -73,6 +73,7 @@ from companiond.core.types import (
 )
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
+_TOP_ABOVE_M = 0.25  # ... and the pole this far above it within the depth range
 _BEARING_TOL = math.radians(3.0)  # top-row rays this close in azimuth bound the view upward
 _TOP_ROW_RAYS = 97  # directions sampled along each image's top row (the view upward)
 _TOP_REACH_M = 0.1  # the top is the highest kept point within r + this of the axis
@@ -173,6 +174,7 @@ class DetectorParams:
     rms_scale: float  # the RMS allowance's factor for a camera coarser than the paper's
     cam_mean_body_m: NDArray[np.float64]  # where the camera rays start, on average (body frame)
     top_rays_body: NDArray[np.float64]  # (n, 3) every camera's top-row directions, body frame
+    top_range_m: float  # a top counts as seen only this near (the cameras' least max_range_m)
     edge_rays_body: NDArray[np.float64]  # every camera's RigCamera.edge_rays_body, concatenated
     min_slices: int  # height slices a candidate's block must occupy (min_extent_m)
     push_m: float  # centroid refinement: (2/pi) r, a visible half-circle's arc centroid
@@ -283,6 +285,7 @@ class DetectorParams:
             rms_scale=rms_scale,
             cam_mean_body_m=np.mean([c.t_cb for c in cams], axis=0),
             top_rays_body=np.concatenate(top_rays),
+            top_range_m=min(c.max_range_m for c in cfg.cameras),
             edge_rays_body=np.concatenate([c.edge_rays_body for c in cams]),
             min_slices=max(1, math.ceil(det.min_extent_m / det.slice_m)),
             push_m=(2.0 / math.pi) * det.pole_radius_m,
@@ -1082,6 +1085,12 @@ class Detector:
         top_h = -z_top
         rng = math.hypot(cx, cy)
         bearing = math.atan2(cy, cx)
+        # The pole's visible part also ends where it leaves the depth range: a top is one only
+        # if the pole just above it was near enough to be seen (depth <= the slant distance, so
+        # this errs toward "not seen"). Without it the highest point in range passed for the
+        # top, sank with a descending vehicle, and the T-zone's box placed there sank with it.
+        if math.hypot(max(rng - r, 0.0), top_h + _TOP_ABOVE_M) > self.params.top_range_m:
+            return z_top, None
         # Highest elevation any camera's top image row reaches near this bearing.
         best = k.max_elevation_near(self.params.top_rays_body, level, bearing, _BEARING_TOL)
         if not math.isfinite(best):
