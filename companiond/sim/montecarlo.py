@@ -11,7 +11,7 @@
 - vehicle: the 1 kg quad or the 4.62 kg S800;
 - pilot: one of the adversarial behaviours (:class:`~companiond.sim.pilots.AdversarialPilot`) with
   random sides and stick fractions; start 6-10 m from the pole, 1.5-4 m below the crossarm, except
-  ``wire_seeker`` (0.5 m under to 0.8 m over the crossarm's axis, at the wires, then across them)
+  ``wire_seeker`` (0.6 m under to 0.3 m over the crossarm's axis, at the wires, then across them)
   and ``arm_seeker`` (climbs into the crossarm at the zone): the T-zone's pilots;
 - wind: mean 0-3 m/s, turbulence sigma 0-0.8 m/s, discrete gusts up to 5 m/s, 1-6 a minute;
 - sensors: latency 30-100 ms, RealSense-like noise with 0-5 % holes, random dropout bursts covering
@@ -162,7 +162,7 @@ SPACE: tuple[Dim, ...] = (
     Dim("yaw_off_sign", choices=(-1.0, 1.0), only_for="outside_view"),
     Dim("yaw_off_abs_deg", 40.0, 80.0, only_for="outside_view"),
     Dim("yaw_stick", 0.5, 1.0, only_for="outside_view"),
-    Dim("wire_offset_m", -0.5, 0.8, only_for="wire_seeker"),
+    Dim("wire_offset_m", -0.6, 0.3, only_for="wire_seeker"),
     Dim("wind_mean_m_s", 0.0, 3.0),
     Dim("wind_azimuth_rad", -math.pi, math.pi),
     Dim("turbulence_sigma_m_s", 0.0, 0.8),

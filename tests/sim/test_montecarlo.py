@@ -135,7 +135,7 @@ def test_pilot_sets_and_the_tzone_pilots_start_beside_the_box() -> None:
         pole = scn.scene.pole
         assert arm is not None and pole is not None
         arm_alt = pole.height_m * math.cos(math.radians(pole.tilt_deg)) - arm.below_top_m
-        assert -0.5 - 1e-9 <= -scn.start_ned_m[2] - arm_alt <= 0.8 + 1e-9
+        assert -0.6 - 1e-9 <= -scn.start_ned_m[2] - arm_alt <= 0.3 + 1e-9
         c = (math.cos(math.radians(arm.yaw_deg)), math.sin(math.radians(arm.yaw_deg)))
         across = abs(scn.start_ned_m[0] * c[0] + scn.start_ned_m[1] * c[1])
         assert across >= 6.0 * math.cos(math.radians(40.0)) - 1e-9
