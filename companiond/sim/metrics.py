@@ -649,6 +649,7 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "detection_rate_mean": round(float(np.nanmean(det)), 4) if np.isfinite(det).any() else None,
     }
     out.update(aggregate_intent(rows))
+    out.update(aggregate_tzone(rows))
     if rows and "breach_deepest_pole_known_m" in rows[0]:
         known = np.array([float(r["breach_deepest_pole_known_m"]) for r in rows])
         lost = np.array([float(r["breach_deepest_after_loss_m"]) for r in rows])
@@ -656,6 +657,42 @@ def aggregate(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         out["breaches_over_0.1m_pole_known"] = int(np.sum(known > 0.1))
         out["deepest_breach_after_loss_m"] = round(float(np.max(lost)), 4)
         out["breaches_over_0.1m_after_loss"] = int(np.sum(lost > 0.1))
+    return out
+
+
+def _cell(r: Mapping[str, Any], key: str) -> float:
+    v = r.get(key)
+    return math.nan if v in (None, "") else float(v)
+
+
+def aggregate_tzone(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """The T-zone over flights (empty when no flight had a crossarm in its scene): contacts per
+    object, flights with a true wire-box breach deeper than 0.1 m under Inspect and the deepest,
+    and in how many flights each placement case (docs/control.md, "T-zone") held at some time
+    (``tzone_never``: the T never placed)."""
+    rows = [r for r in rows if r.get("tzone_breaches") not in (None, "")]
+    if not rows:
+        return {}
+    deep = np.array([_cell(r, "tzone_deepest_m") for r in rows])
+    deep = np.where(np.isfinite(deep), deep, 0.0)
+    out: dict[str, Any] = {
+        f"contacts_{k}": int(sum(int(_cell(r, f"contacts_by_object_{k}") or 0) for r in rows))
+        for k in CONTACT_KINDS
+    }
+    out["tzone_breaches_over_0.1m"] = int(np.sum(deep > 0.1))
+    out["tzone_deepest_m"] = round(float(np.max(deep)), 4)
+    placed = np.zeros(len(rows), dtype=bool)
+    for case in ("crossarm", "operator", "swept"):
+        s = np.array([_cell(r, f"tzone_case_s_{case}") for r in rows])
+        has = np.isfinite(s) & (s > 0.0)
+        placed |= has
+        out[f"tzone_flights_{case}"] = int(np.sum(has))
+    out["tzone_flights_never"] = int(np.sum(~placed))
+    # the table's combined lines
+    out["contacts_by_object"] = " / ".join(str(out[f"contacts_{k}"]) for k in CONTACT_KINDS)
+    out["tzone_flights_other"] = " / ".join(
+        str(out[f"tzone_flights_{k}"]) for k in ("operator", "swept", "never")
+    )
     return out
 
 

@@ -207,3 +207,29 @@ def test_summary_says_the_wire_box_was_not_protected_when_the_tzone_is_off() -> 
     assert "not protected: control.tzone.enabled is false" in text and "T-zone breaches" not in text
     on = dict(off, tzone=dict(off["tzone"], enabled=True))  # type: ignore[arg-type]
     assert "T-zone breaches   1" in format_summary(on) and base != text
+
+
+def test_campaign_tzone_figures_per_object_breaches_and_placements() -> None:
+    """aggregate_tzone: contacts per object summed, flights with a wire-box breach > 0.1 m, the
+    deepest, and in how many flights each T placement held (never: none); rows without T-zone
+    columns give nothing."""
+    from companiond.sim.metrics import aggregate_tzone
+
+    def row(wire: int, deep: float, crossarm: str, swept: str) -> dict[str, object]:
+        return {
+            "tzone_breaches": 1 if deep > 0 else 0,
+            "tzone_deepest_m": deep,
+            "contacts_by_object_pole": 0,
+            "contacts_by_object_crossarm": 1,
+            "contacts_by_object_wire": wire,
+            "tzone_case_s_crossarm": crossarm,
+            "tzone_case_s_swept": swept,
+            "tzone_case_s_operator": "",
+        }
+
+    out = aggregate_tzone([row(2, 0.55, "3.5", ""), row(0, 0.05, "", "1.0"), row(1, 0.0, "", "")])
+    assert out["contacts_by_object"] == "0 / 3 / 3"
+    assert out["tzone_breaches_over_0.1m"] == 1 and out["tzone_deepest_m"] == pytest.approx(0.55)
+    assert (out["tzone_flights_crossarm"], out["tzone_flights_swept"]) == (1, 1)
+    assert out["tzone_flights_never"] == 1 and out["tzone_flights_other"] == "0 / 1 / 1"
+    assert aggregate_tzone([{"contacts": 0}]) == {}
