@@ -66,6 +66,11 @@ def resolve(name_or_path: str | Path, folder: Path, suffix: str) -> Path:
     return folder / f"{p.name}{suffix}"
 
 
+def scene_path(name_or_path: str | Path) -> Path:
+    """A scene file: a shipped scene's name (``paper-sim``) in :func:`scenes_dir`, or the path."""
+    return resolve(name_or_path, scenes_dir(), ".yaml")
+
+
 def shipped_names(folder: Path, suffix: str) -> list[str]:
     """The bare names of the shipped files in ``folder`` that end with ``suffix``, sorted."""
     return sorted(p.name[: -len(suffix)] for p in folder.glob(f"*{suffix}") if p.is_file())

@@ -22,10 +22,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Load the file; print ok or the errors; warn about a zone smaller than coverage derives."""
+    from companiond import resources
     from companiond.config import load_flight_config
 
     # the same validation `run` does; a ConfigError is reported by cli.main: every problem, exit 2
-    cfg = load_flight_config(args.file)
+    cfg = load_flight_config(args.file, resources.scene_path)
     for line in zone_warnings(cfg):
         console.warn("check-config", line)
     console.out("ok")

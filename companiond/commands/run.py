@@ -26,6 +26,7 @@ def main(args: argparse.Namespace) -> int:
     import asyncio
     from pathlib import Path
 
+    from companiond import resources
     from companiond.adapters.rc import make_rc_source
     from companiond.commands.compose import camera_source_and_detector
     from companiond.config import load_flight_config
@@ -34,7 +35,7 @@ def main(args: argparse.Namespace) -> int:
     from companiond.service.runtime import fast_gil_handover
 
     # exactly what check-config validates; a ConfigError is reported by cli.main (exit 2)
-    cfg = load_flight_config(args.config)
+    cfg = load_flight_config(args.config, resources.scene_path)
     log_dir = Path(args.log_dir) if args.log_dir else None
     sources, detector = camera_source_and_detector(cfg)
     try:

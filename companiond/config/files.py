@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from companiond.config.connection import parse_connection
@@ -94,11 +95,15 @@ def _serial_bauds() -> set[int]:
     return {int(n[1:]) for n in dir(termios) if n.startswith("B") and n[1:].isdigit()}
 
 
-def check_referenced_files(cfg: Config) -> list[str]:
+def check_referenced_files(
+    cfg: Config, resolve_scene: Callable[[Path], Path] | None = None
+) -> list[str]:
     """Problems with the files ``cfg`` refers to, one line per problem naming its key.
 
     The serial device itself is not required to exist (the link waits for it), but its baud must
-    be one this system's serial driver can set, or the link could never open.
+    be one this system's serial driver can set, or the link could never open. ``resolve_scene``
+    turns the scene source's ``path`` into a file (a shipped scene's name, ``paper-sim``, is one
+    the package data holds; the config layer does not read the package data itself).
     """
     errors: list[str] = []
     spec = parse_connection(cfg.mavlink.connection)
@@ -120,6 +125,12 @@ def check_referenced_files(cfg: Config) -> list[str]:
         what = "recording" if src.kind == "replay" else "scene file"
         if src.path is None:
             errors.append(f"service.camera_source.path: the {src.kind} source needs a {what}")
-        elif (problem := _readable_file(Path(src.path))) is not None:
+        elif (
+            problem := _readable_file(
+                resolve_scene(src.path)
+                if src.kind == "scene" and resolve_scene is not None
+                else Path(src.path)
+            )
+        ) is not None:
             errors.append(f"service.camera_source.path: {what} {problem}")
     return errors

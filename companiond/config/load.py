@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import re
 import stat
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -318,13 +318,16 @@ def load_config(path: str | Path) -> Config:
     return config_from_dict(data, source=source)
 
 
-def load_flight_config(path: str | Path) -> Config:
+def load_flight_config(
+    path: str | Path, resolve_scene: Callable[[Path], Path] | None = None
+) -> Config:
     """:func:`load_config` plus the files the config refers to: what ``check-config`` and
-    ``run`` both validate, so that a config ``check-config`` passes is one ``run`` starts with."""
+    ``run`` both validate, so that a config ``check-config`` passes is one ``run`` starts with
+    (``resolve_scene``: :func:`~companiond.config.files.check_referenced_files`)."""
     from companiond.config.files import check_referenced_files
 
     cfg = load_config(path)
-    errors = check_referenced_files(cfg)
+    errors = check_referenced_files(cfg, resolve_scene)
     if errors:
         raise ConfigError(str(Path(path)), errors)
     return cfg

@@ -101,7 +101,7 @@ def _read_yaml(path: Path) -> Any:
 
 def resolve_scene(name_or_path: str | Path) -> Path:
     """``paper-sim`` -> the shipped sitl_fixtures/scenes/paper-sim.yaml; a path is taken as is."""
-    p = resources.resolve(name_or_path, SCENES_DIR, ".yaml")
+    p = resources.scene_path(name_or_path)
     if p != Path(name_or_path) and not p.exists():  # a name, not shipped (a path: _read_yaml says)
         shipped = ", ".join(resources.shipped_names(SCENES_DIR, ".yaml"))
         raise ScenarioError(f"scene {str(name_or_path)!r}: no such file {p}; shipped: {shipped}")

@@ -111,3 +111,17 @@ def test_unsupported_serial_baud_refused(tmp_path: Path) -> None:
     path = tmp_path / "ok.yaml"
     path.write_text(yaml.safe_dump(data))
     assert load_flight_config(path).mavlink.connection == "/dev/ttyNOPE9,921600"
+
+
+def test_a_shipped_scene_name_resolves_through_the_given_resolver(tmp_path: Path) -> None:
+    """The scene source's path may be a shipped scene's name (config/sitl.yaml's ``paper-sim``):
+    with the package's resolver it is found; without one it is a path, missing, named."""
+    from companiond import resources
+
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(resources.config_path("sitl.yaml").read_text(encoding="utf-8"), encoding="utf-8")
+    assert (
+        str(load_flight_config(cfg, resources.scene_path).service.camera_source.path) == "paper-sim"
+    )
+    with pytest.raises(ConfigError, match=r"service\.camera_source\.path: scene file"):
+        load_flight_config(cfg)
