@@ -10,7 +10,7 @@ from typing import Any
 from companiond.adapters import console
 from companiond.errors import CompaniondError, UsageError
 
-HELP = "review a flight log: the paper's four panels as PNG + one HTML page, and a summary"
+HELP = "review a flight log: the paper's panels and a side view (PNG, one HTML page), a summary"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -285,7 +285,8 @@ def test_tlog_is_aligned_to_a_sped_up_log_clock(tmp_path: Path) -> None:
 def test_degenerate_logs_still_draw_every_panel(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
 ) -> None:
-    """A log with no ticks, or ticks with every optional value null, still gets four panels."""
+    """A log with no ticks, or ticks with every optional value null, still gets four panels; the
+    side view (no positions, no pole) is left out."""
     p = tmp_path / "odd.jsonl"
     if kind == "start-only":
         p.write_bytes(_lines(LOGS / "sample-breach.jsonl")[0])
@@ -311,6 +312,8 @@ def test_degenerate_logs_still_draw_every_panel(
     assert "no run_end" in err
     for name in ("state", "control", "path", "range"):
         assert (tmp_path / "rev" / f"{name}.png").stat().st_size > 5_000
+    assert not (tmp_path / "rev" / "side.png").exists()
+    assert "Side view" not in (tmp_path / "rev" / "report.html").read_text()
 
 
 def test_broken_sim_truth_is_ignored_with_a_warning(

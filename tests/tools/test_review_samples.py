@@ -92,19 +92,20 @@ def test_pole_reconstructed_from_detections_without_truth(tmp_path: Path) -> Non
     assert s["kind"] == "flight" and s["contacts"] is None
 
 
-def test_review_writes_four_pngs_and_a_self_contained_page(
+def test_review_writes_five_pngs_and_a_self_contained_page(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The CLI writes the four panels, summary.json and an HTML page that embeds them."""
+    """The CLI writes the four panels and the side view, summary.json and an HTML page that
+    embeds them."""
     out = tmp_path / "rev"
     rc = main(["review", str(LOGS / "sample-breach.jsonl"), "--out", str(out)])
     text, err = capsys.readouterr()
     assert rc == 0 and err == ""
-    for name in ("state", "control", "path", "range"):
+    for name in ("state", "control", "path", "range", "side"):
         data = (out / f"{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     page = (out / "report.html").read_text()
-    assert page.count("src='data:image/png;base64,") == 4
+    assert page.count("src='data:image/png;base64,") == 5
     assert not re.search(r"(src|href)=['\"]?https?:", page)  # nothing fetched from elsewhere
     assert "Breaches" in page and "rc_stale" in page
     assert json.loads((out / "summary.json").read_text())["breaches"]["count"] == 1

@@ -1,8 +1,11 @@
-"""The paper's four review panels (its Figs. 8-9) as matplotlib figures (Agg backend, PNG).
+"""The paper's four review panels (its Figs. 8-9) and a side view, as matplotlib figures (Agg
+backend, PNG).
 
 1. state over time, with failsafes and breaches; 2. horizontal control, requested (the pilot's
 stick, u~) vs applied (the command sent, u), heading-frame x and y; 3. the flight path seen from
-above with the pole and the protection circle; 4. range to the pole over time, no-detection marked.
+above with the pole and the protection circle; 4. range to the pole over time, no-detection marked;
+5. (not in the paper) the side view: height against range to the pole, with r_z, the T-zone as
+the ticks enforced it and, from a SITL scene, the true crossarm, wires and wire box.
 """
 
 from __future__ import annotations
@@ -21,6 +24,9 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from companiond.config.control import ControlConfig
+    from companiond.sim.scene import Scene
+
 STATE_NAMES = {
     0: "Manual",
     1: "S1 no pole",
@@ -31,6 +37,14 @@ STATE_NAMES = {
 STATE_COLORS = {0: "#9e9e9e", 1: "#4c78a8", 2: "#54a24b", 3: "#f58518", 4: "#e45756"}
 BREACH_COLOR = "#d62728"
 DPI = 120
+ENFORCED_COLOR = "#e0a526"  # the T-zone as the ticks enforced it
+WIRE_BOX_COLOR = "#b8860b"  # the scene's wire box, as in the path from above
+POLE_COLOR = "#5b3a1e"
+TZONE_CASES = {
+    "crossarm": "wire box, crossarm seen",
+    "operator": "wire box, operator's azimuth",
+    "swept": "disc, orientation unknown",
+}
 
 
 def _figure(w: float, h: float, rows: int = 1, sharex: bool = True) -> tuple[Figure, Any]:
@@ -223,6 +237,14 @@ def plot_control(flight: FlightLog) -> Figure:
     return fig
 
 
+def _state_along(flight: FlightLog, t: np.ndarray) -> np.ndarray:
+    """The inspect state at each time (the nearest tick's, rounded), 1 without ticks."""
+    tk = flight.ticks
+    if not len(tk):
+        return np.ones_like(t)
+    return np.interp(t, tk.t_s, tk.state, left=tk.state[0], right=tk.state[-1]).round()
+
+
 def _path(flight: FlightLog) -> tuple[np.ndarray, np.ndarray, np.ndarray, str] | None:
     """(t, north, east, source) of the flight path: ticks, else tlog, else SITL truth."""
     tk = flight.ticks
@@ -326,6 +348,15 @@ def _draw_scene(ax: Axes, scene: Any, pole: dict[str, Any] | None) -> list[Any]:
     return handles
 
 
+def _scene_record(flight: FlightLog) -> dict[str, Any] | None:
+    """The logged SITL scene: the truth's ``sim_start.scene``, else ``run_start.scene``."""
+    for rec in (flight.sim.start if flight.sim else None, flight.run_start):
+        if rec and isinstance(rec.get("scene"), dict):
+            scene: dict[str, Any] = rec["scene"]
+            return scene
+    return None
+
+
 def _draw_wire_box(
     ax: Axes, scene: Any, pole: dict[str, Any] | None, run_start: dict[str, Any] | None
 ) -> list[Any]:
@@ -353,8 +384,10 @@ def _draw_wire_box(
     for side in (-1.0, 1.0):
         cn, ce = pn + side * d_z * an, pe + side * d_z * ae
         # endless along the wires: axline does not widen the axes' limits
-        ax.axline((ce, cn), (ce + we, cn + wn), color="#b8860b", lw=1.2, ls="-.", zorder=2)
-    return [Line2D([], [], color="#b8860b", ls="-.", label=f"T-zone wire box ($d_z$ = {d_z:g} m)")]
+        ax.axline((ce, cn), (ce + we, cn + wn), color=WIRE_BOX_COLOR, lw=1.2, ls="-.", zorder=2)
+    return [
+        Line2D([], [], color=WIRE_BOX_COLOR, ls="-.", label=f"T-zone wire box ($d_z$ = {d_z:g} m)")
+    ]
 
 
 def plot_path(
@@ -373,12 +406,7 @@ def plot_path(
     handles: list[Any] = []
     if path is not None:
         t, n, e, src = path
-        tk = flight.ticks
-        st = (
-            np.interp(t, tk.t_s, tk.state, left=tk.state[0], right=tk.state[-1]).round()
-            if len(tk)
-            else np.ones_like(t)
-        )
+        st = _state_along(flight, t)
         pts = np.column_stack([e, n])
         if pts.shape[0] >= 2:
             segs = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -416,11 +444,7 @@ def plot_path(
             cn, ce = np.interp(tc, t, n), np.interp(tc, t, e)
             (h,) = ax.plot(ce, cn, "X", color="black", ms=10, zorder=7, label="contact (SITL)")
             handles.append(h)
-    scene = None
-    for rec in (flight.sim.start if flight.sim else None, flight.run_start):
-        if rec and isinstance(rec.get("scene"), dict):
-            scene = rec["scene"]
-            break
+    scene = _scene_record(flight)
     handles += _draw_scene(ax, scene, pole)
     handles += _draw_wire_box(ax, scene, pole, flight.run_start)
     if pole is not None:
@@ -494,6 +518,460 @@ def plot_path(
         ax.legend(
             handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False
         )
+    return fig
+
+
+def _path_3d(
+    flight: FlightLog,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str] | None:
+    """(t, north, east, down, source) of the path with heights: the ticks' ``pos_ned``, else the
+    tlog, else the SITL truth; samples with a NaN coordinate are left out."""
+    tk, tl, sim = flight.ticks, flight.tlog, flight.sim
+    sources: list[tuple[np.ndarray, np.ndarray, str]] = [(tk.t_s, tk.pos_ned_m, "log pos_ned")]
+    if tl is not None:
+        sources.append((tl.pos_t_s, tl.pos_ned_m, "tlog LOCAL_POSITION_NED"))
+    if sim is not None:
+        sources.append((sim.t_s, sim.pos_ned_m, "SITL truth"))
+    for t, p, src in sources:
+        ok = np.isfinite(t) & np.all(np.isfinite(p), axis=1) if t.size else np.zeros(0, bool)
+        if bool(np.any(ok)):
+            return t[ok], p[ok, 0], p[ok, 1], p[ok, 2], src
+    return None
+
+
+def _plausible(x: Any, depth: int = 0) -> bool:
+    """Every number in a logged record within +-10 km (anything else is corruption), nested at
+    most a few levels."""
+    if isinstance(x, bool) or x is None or isinstance(x, str):
+        return True
+    if isinstance(x, int | float):
+        return math.isfinite(x) and abs(x) <= 1e4
+    if depth > 4:
+        return False
+    items = x.values() if isinstance(x, dict) else x if isinstance(x, list) else None
+    return items is not None and all(_plausible(v, depth + 1) for v in items)
+
+
+def _scene_obj(scene: dict[str, Any] | None) -> Scene | None:
+    """The logged scene as a :class:`~companiond.sim.scene.Scene` (None: absent or unreadable)."""
+    from companiond.sim.scenario import ScenarioError, scene_from_dict
+
+    if not scene or not _plausible(scene):
+        return None
+    try:
+        return scene_from_dict({k: v for k, v in scene.items() if k != "name"}, "scene")
+    except (ScenarioError, TypeError, ValueError):
+        return None
+
+
+def _logged_control(flight: FlightLog) -> ControlConfig | None:
+    """The control section the flight ran with (``run_start.control``), None when absent or not
+    valid now."""
+    from companiond.config.control import ControlConfig
+
+    section = (flight.run_start or {}).get("control")
+    if not isinstance(section, dict):
+        return None
+    try:
+        return ControlConfig.model_validate(section, strict=False)
+    except ValueError:
+        return None
+
+
+def _centreline_ne(
+    down: np.ndarray, pole: dict[str, Any], scn: Scene | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the pole's centreline is (north, east) at each height: the scene's pole, tilted as
+    it is, when it is the pole reviewed; else the vertical through the pole's position."""
+    pn = np.full_like(down, pole["north_m"])
+    pe = np.full_like(down, pole["east_m"])
+    if scn is not None and scn.pole is not None and pole["source"] != "detections":
+        ax = scn.pole.axis_ned()
+        if ax[2] < -0.1:  # a pole within ~84 deg of upright; else the vertical through its base
+            b = scn.pole.base_ned_m
+            s = (down - b[2]) / ax[2]
+            pn, pe = b[0] + s * ax[0], b[1] + s * ax[1]
+    return pn, pe
+
+
+def _ranges(
+    n: np.ndarray, e: np.ndarray, d: np.ndarray, pole: dict[str, Any], scn: Scene | None
+) -> np.ndarray:
+    """Horizontal range of each point to the pole's centreline at the point's height."""
+    pn, pe = _centreline_ne(d, pole, scn)
+    return np.asarray(np.hypot(n - pn, e - pe))
+
+
+def tzone_placements(flight: FlightLog) -> list[dict[str, Any]]:
+    """The T-zone as the ticks enforced it: per case, in the order the cases were first placed,
+    the newest placement with a usable height (``down_m``, ``half_height_m``, ``half_width_m``)
+    and when that case was first (``t_first_s``) and last (``t_last_s``) in force."""
+    tk = flight.ticks
+    ok = (tk.tzone_case != "") & np.isfinite(tk.tzone_down_m) & np.isfinite(tk.tzone_half_height_m)
+    out: dict[str, dict[str, Any]] = {}
+    for i in np.flatnonzero(ok):
+        case = str(tk.tzone_case[i])
+        p = out.setdefault(case, {"case": case, "t_first_s": float(tk.t_s[i])})
+        p.update(
+            t_last_s=float(tk.t_s[i]),
+            down_m=float(tk.tzone_down_m[i]),
+            half_height_m=float(tk.tzone_half_height_m[i]),
+            half_width_m=finite_or_none(float(tk.tzone_half_width_m[i])),
+        )
+    return list(out.values())
+
+
+def _no_tzone_reason(flight: FlightLog) -> str:
+    """Why a log has no enforced T-zone to draw."""
+    ctl = (flight.run_start or {}).get("control")
+    if not isinstance(ctl, dict):
+        return "no T-zone in the log"
+    if ctl.get("law") == "paper":
+        return "paper law: no T-zone enforced"
+    tz = ctl.get("tzone")
+    if isinstance(tz, dict) and tz.get("enabled") is False:
+        return "T-zone off (control.tzone.enabled false)"
+    return "T-zone never placed in this log"
+
+
+def _draw_band(
+    ax: Axes,
+    gid: str,
+    y0: float,
+    y1: float,
+    half_width_m: float | None,
+    endless: bool,
+    x_max: float,
+    filled: bool,
+    color: str,
+    label: str,
+) -> list[Any]:
+    """A horizontal band from height ``y0`` to ``y1``: solid out to the half-width (inside at
+    every azimuth), fainter beyond it when ``endless`` (a box along the wires: inside only
+    toward them). Returns legend handles."""
+    from matplotlib.patches import Patch, Rectangle
+
+    near = x_max if half_width_m is None else min(half_width_m, x_max)
+    style: dict[str, Any] = (
+        {"fc": color, "ec": color, "alpha": 0.35, "lw": 0.8}
+        if filled
+        else {"fill": False, "ec": color, "lw": 1.4, "ls": "-."}
+    )
+    ax.add_patch(Rectangle((0.0, y0), near, y1 - y0, zorder=1, gid=gid, **style))
+    handles: list[Any] = [Patch(label=label, **style)]
+    if endless and near < x_max:
+        far: dict[str, Any] = (
+            {**style, "alpha": 0.12, "hatch": "//"} if filled else {**style, "ls": ":", "lw": 1.0}
+        )
+        ax.add_patch(
+            Rectangle((near, y0), x_max - near, y1 - y0, zorder=1, gid=f"{gid}-far", **far)
+        )
+        handles.append(Patch(label="  beyond $d_z$: inside only along the wires", **far))
+    return handles
+
+
+def _draw_true_t(
+    ax: Axes, scn: Scene, pole: dict[str, Any], x_max: float
+) -> tuple[list[Any], list[float]]:
+    """The scene's pole, crossarm (its height and reach r_c) and wires (their height, from the
+    range where they pass the pole) in range-height coordinates. Returns legend handles and the
+    heights drawn (for the limits)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    from companiond.sim.render import BOX, CYLINDER, scene_solids
+
+    handles: list[Any] = []
+    heights: list[float] = []
+    if scn.pole is not None and pole["source"] != "detections":
+        base_up = -scn.pole.base_ned_m[2]
+        top_up = -scn.pole.top_ned_m()[2]
+        ax.add_patch(
+            Rectangle(
+                (0.0, base_up),
+                scn.pole.radius_m,
+                top_up - base_up,
+                color=POLE_COLOR,
+                alpha=0.85,
+                lw=0,
+                zorder=4,
+                gid="pole",
+            )
+        )
+        heights += [base_up, top_up]
+        handles.append(
+            Patch(color=POLE_COLOR, alpha=0.85, label=f"pole (scene, top {top_up:.2f} m)")
+        )
+    wires: list[tuple[float, float]] = []  # (height, range where it passes the pole)
+    for solid in scene_solids(scn):
+        p = solid.params
+        if solid.kind == BOX and solid.label == "crossarm":
+            up, r_c, half_t = -p[2], p[12], p[14]
+            ax.add_patch(
+                Rectangle(
+                    (0.0, up - half_t),
+                    r_c,
+                    2.0 * half_t,
+                    fc=POLE_COLOR,
+                    ec=POLE_COLOR,
+                    lw=2.5,
+                    zorder=5,
+                    gid="crossarm",
+                )
+            )
+            heights.append(up)
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=POLE_COLOR,
+                    lw=4.0,
+                    label=f"crossarm (scene): {up:.2f} m, $r_c$ = {r_c:.2f} m",
+                )
+            )
+        elif solid.kind == CYLINDER and solid.label == "wire":
+            down = np.array([p[2]])
+            cn, ce = _centreline_ne(down, pole, scn)
+            # the wire's horizontal line passes the centreline at its perpendicular distance
+            dn, de = float(cn[0]) - p[0], float(ce[0]) - p[1]
+            wires.append((-p[2], abs(dn * p[4] - de * p[3])))
+    for k, (up, r0) in enumerate(wires):
+        ax.plot([r0, x_max], [up, up], color="black", lw=1.3, zorder=5, gid="wire")
+        heights.append(up)
+        if k == 0:
+            ups = sorted({round(w[0], 2) for w in wires})
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="black",
+                    lw=1.3,
+                    label=f"wires (scene): {', '.join(f'{u:.2f}' for u in ups)} m, "
+                    f"from range {min(w[1] for w in wires):.2f} m",
+                )
+            )
+    if scn.ground:
+        ax.axhline(0.0, color="#8c6d46", lw=2.0, zorder=2)
+        heights.append(0.0)
+        handles.append(Line2D([], [], color="#8c6d46", lw=2.0, label="ground (scene)"))
+    return handles, heights
+
+
+def _tzone_note(sim_end: dict[str, Any] | None) -> str:
+    """The SITL summary's T-zone breach figures (``sim_end.tzone``) as a legend line, or ""."""
+    tz = (sim_end or {}).get("tzone")
+    if not isinstance(tz, dict) or not isinstance(tz.get("breaches"), int):
+        return ""
+    note = f"\n  {tz['breaches']} breach(es) under Inspect"
+    if tz["breaches"] and isinstance(tz.get("deepest_m"), int | float):
+        note += f", deepest {tz['deepest_m']:.2f} m"
+    start = tz.get("start_inside_m")
+    if isinstance(start, int | float) and start > 0.0:
+        note += f";\n  started or flown in by hand {start:.2f} m deep"
+    return note
+
+
+def plot_side(
+    flight: FlightLog,
+    r_z: float | None,
+    pole: dict[str, Any] | None,
+    contact_range_m: float | None,
+) -> Figure | None:
+    """The side view: height above home against horizontal range to the pole, coloured by state,
+    with r_z, the T-zone as enforced (the ticks' ``tzone``) and, from a SITL scene, the true
+    crossarm, wires and wire box. None (no figure) without positions with heights or a pole."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    from companiond.sim.metrics import WireBox
+
+    path = _path_3d(flight)
+    if path is None or pole is None:
+        return None
+    t, n, e, d, src = path
+    # the scene is where the pole is only when the pole came from it (not from the detections)
+    scn = _scene_obj(_scene_record(flight)) if pole["source"] != "detections" else None
+    ctl = _logged_control(flight)
+    rng, up = _ranges(n, e, d, pole, scn), -d
+    placed = tzone_placements(flight)
+    box = WireBox.of(scn, ctl) if scn is not None and ctl is not None else None
+    widths = [p["half_width_m"] or 0.0 for p in placed] + [box.half_width_m if box else 0.0]
+    x_max = 1.08 * max(float(np.max(rng)), 1.25 * max([r_z or 0.0, *widths]), 1.0)
+    if scn is not None and scn.crossarm is not None:
+        x_max = max(x_max, 1.25 * scn.crossarm.half_length_m)
+
+    fig, (ax,) = _figure(11.0, 6.0, sharex=False)
+    handles: list[Any] = []
+    heights = [float(np.min(up)), float(np.max(up))]
+    for p in placed:
+        y0, y1 = -p["down_m"] - p["half_height_m"], -p["down_m"] + p["half_height_m"]
+        newest = p["t_last_s"] == max(q["t_last_s"] for q in placed)
+        dz = "" if p["half_width_m"] is None else f", $d_z$ {p['half_width_m']:.2f} m"
+        what = TZONE_CASES.get(p["case"], p["case"])
+        label = (
+            f"T-zone enforced{'' if newest else ' (earlier)'}: {what}\n"
+            f"  {-p['down_m']:.2f} $\\pm$ {p['half_height_m']:.2f} m{dz}, "
+            f"from t {p['t_first_s']:.1f} s"
+        )
+        handles += _draw_band(
+            ax,
+            "tzone-enforced",
+            y0,
+            y1,
+            p["half_width_m"],
+            p["case"] != "swept",
+            x_max,
+            newest,
+            ENFORCED_COLOR,
+            label,
+        )
+        heights += [y0, y1]
+    if box is not None:
+        c_up = -box.centre_ned_m[2]
+        y0, y1 = c_up - box.half_height_m, c_up + box.half_height_m
+        handles += _draw_band(
+            ax,
+            "wire-box-true",
+            y0,
+            y1,
+            box.half_width_m,
+            True,
+            x_max,
+            False,
+            WIRE_BOX_COLOR,
+            f"true wire box (scene crossarm):\n  $h_z$ {2 * box.half_height_m:g} m, "
+            f"$d_z$ {box.half_width_m:g} m",
+        )
+        heights += [y0, y1]
+    if scn is not None:
+        h, hs = _draw_true_t(ax, scn, pole, x_max)
+        handles += h
+        heights += hs
+    elif pole.get("radius_m"):
+        ax.axvspan(0.0, pole["radius_m"], color=POLE_COLOR, alpha=0.6, lw=0, zorder=4)
+        handles.append(Line2D([], [], color=POLE_COLOR, lw=4.0, alpha=0.6, label="pole"))
+    else:
+        ax.axvline(0.0, color=POLE_COLOR, lw=2.0, zorder=4)
+        handles.append(Line2D([], [], color=POLE_COLOR, lw=2.0, label="pole centreline"))
+
+    st = _state_along(flight, t)
+    pts = np.column_stack([rng, up])
+    if pts.shape[0] >= 2:
+        segs = np.stack([pts[:-1], pts[1:]], axis=1)
+        colors = [STATE_COLORS.get(int(s), "black") for s in st[:-1]]
+        ax.add_collection(
+            LineCollection(list(segs), colors=colors, linewidths=2.2, zorder=6, gid="path")
+        )
+    ax.plot(rng[0], up[0], "o", color="black", ms=7, mfc="white", zorder=8)
+    ax.plot(rng[-1], up[-1], "s", color="black", ms=7, zorder=8)
+    handles += [
+        Line2D([], [], marker="o", color="black", mfc="white", ls="", label="start"),
+        Line2D([], [], marker="s", color="black", ls="", label="end"),
+    ]
+    handles += [
+        Line2D([], [], color=STATE_COLORS[s], lw=2.5, label=STATE_NAMES[s])
+        for s in sorted({int(s) for s in st})
+        if s in STATE_COLORS
+    ]
+    sim = flight.sim
+    if sim is not None and sim.t_s.size:
+        ok = np.all(np.isfinite(sim.pos_ned_m), axis=1)
+        sp = sim.pos_ned_m[ok]
+        s_rng, s_up = _ranges(sp[:, 0], sp[:, 1], sp[:, 2], pole, scn), -sp[:, 2]
+        if src != "SITL truth" and s_rng.size:
+            (hl,) = ax.plot(
+                s_rng,
+                s_up,
+                color="black",
+                lw=0.6,
+                ls=":",
+                alpha=0.6,
+                zorder=5,
+                label="true path (SITL)",
+            )
+            handles.append(hl)
+        if box is not None and s_rng.size:
+            inside = np.array([box.depth_m(q) > 0.0 for q in sp], dtype=bool)
+            if bool(np.any(inside)):
+                (hl,) = ax.plot(
+                    s_rng[inside],
+                    s_up[inside],
+                    "o",
+                    color=BREACH_COLOR,
+                    ms=6.0,
+                    alpha=0.25,
+                    mew=0,
+                    zorder=5,
+                    gid="tzone-inside",
+                    label="inside the true wire box (SITL truth)" + _tzone_note(sim.end),
+                )
+                handles.append(hl)
+    if placed:
+        t0 = placed[0]["t_first_s"]
+        if t[0] <= t0 <= t[-1]:
+            ax.plot(
+                np.interp(t0, t, rng),
+                np.interp(t0, t, up),
+                "D",
+                color=ENFORCED_COLOR,
+                mec="black",
+                ms=8,
+                zorder=9,
+            )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    marker="D",
+                    color=ENFORCED_COLOR,
+                    mec="black",
+                    ls="",
+                    label=f"T-zone placed (t {t0:.1f} s)",
+                )
+            )
+    tc = _contact_times(flight)
+    if tc.size:
+        cr, cu = np.interp(tc, t, rng), np.interp(tc, t, up)
+        (hl,) = ax.plot(
+            cr, cu, "X", color="black", ms=10, zorder=10, label="contact (SITL)", gid="contact"
+        )
+        handles.append(hl)
+        for c, x, y in zip(flight.sim.contacts if flight.sim else [], cr, cu, strict=False):
+            ax.annotate(
+                str(c.get("object", ""))[:16],
+                (x, y),
+                xytext=(5, 5),
+                textcoords="offset points",
+                fontsize=7,
+                zorder=10,
+            )
+    if r_z is not None:
+        ax.axvline(r_z, color=BREACH_COLOR, ls="--", lw=1.6, zorder=3)
+        ax.axvspan(0.0, r_z, color=BREACH_COLOR, alpha=0.07, lw=0, zorder=0)
+        handles.append(
+            Line2D(
+                [], [], color=BREACH_COLOR, ls="--", label=f"protection radius $r_z$ = {r_z:g} m"
+            )
+        )
+    if contact_range_m is not None:
+        ax.axvline(contact_range_m, color=POLE_COLOR, ls=":", lw=1.2, zorder=3)
+        handles.append(
+            Line2D([], [], color=POLE_COLOR, ls=":", label=f"contact range {contact_range_m:.2f} m")
+        )
+    lo, hi = min(heights), max(heights)
+    pad = max(0.3, 0.06 * (hi - lo))
+    ax.set_xlim(0.0, x_max)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xlabel("horizontal range to the pole centreline [m]")
+    ax.set_ylabel("height above home (up) [m]")
+    title = f"Side view (positions: {src})"
+    if not placed:
+        title += f"\n{_no_tzone_reason(flight)}"
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False
+    )
     return fig
 
 

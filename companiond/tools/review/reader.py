@@ -57,6 +57,7 @@ _MAX_LISTED = 5  # damaged line numbers listed in a warning before summarising
 # Larger magnitudes are corruption, not flight data (metres, seconds, m/s, ms): read as null.
 _MAX_VALUE = 1e6
 MAX_CLOCK_RATE = 100.0  # log seconds per wall second beyond which t jumped rather than ran
+_MAX_CASE_CHARS = 32  # a T-zone case name (crossarm, operator, swept) is a short word
 _MAX_T_S = 1e11  # ``t`` may be a UNIX-like clock; NaN and inf are not JSON, but 1e308 is
 
 
@@ -88,6 +89,11 @@ class Ticks:
     loop_ms: F64
     perception_ms: F64
     frame_to_setpoint_ms: F64  # only on the first setpoint after a detection, else NaN
+    # the T-zone as enforced (``tzone``; docs/log-format.md): "" / NaN where it was not placed
+    tzone_case: NDArray[np.str_]  # crossarm, operator, swept
+    tzone_down_m: F64  # the box's centre height, NED down
+    tzone_half_height_m: F64  # h_z / 2
+    tzone_half_width_m: F64  # d_z
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -298,6 +304,26 @@ class _Bad:
         self.counts[key] += 1
         return False
 
+    def tzone(self, rec: dict[str, Any]) -> tuple[str, float, float, float]:
+        """(case, down_m, half_height_m, half_width_m) of a tick's ``tzone``; ("", NaN...) when
+        it is null; a value of the wrong type is read as NaN (a bad case or object as not placed).
+        """
+        v = rec.get("tzone")
+        if v is None:
+            return "", math.nan, math.nan, math.nan
+        case = v.get("case") if isinstance(v, dict) else None
+        if not (isinstance(case, str) and 0 < len(case) <= _MAX_CASE_CHARS):
+            self.counts["tzone"] += 1
+            return "", math.nan, math.nan, math.nan
+        out: list[float] = []
+        for key in ("down_m", "half_height_m", "half_width_m"):
+            x = v.get(key)
+            ok = _is_number(x) and abs(x) <= _MAX_VALUE and (key == "down_m" or x >= 0.0)
+            if x is not None and not ok:
+                self.counts[f"tzone.{key}"] += 1
+            out.append(float(x) if ok else math.nan)
+        return case, out[0], out[1], out[2]
+
     def warning(self, name: str, kind: str) -> str | None:
         if not self.counts:
             return None
@@ -313,6 +339,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         state[i] = s if isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= 4 else -1
         if state[i] < 0:
             bad.counts["state"] += 1
+    tzones = [bad.tzone(r) for r in recs]
     return Ticks(
         t_s=np.array([float(r["t"]) for r in recs]),
         state=state,
@@ -330,6 +357,10 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         loop_ms=np.array([bad.num(r, "loop_ms") for r in recs]),
         perception_ms=np.array([bad.num(r, "perception_ms") for r in recs]),
         frame_to_setpoint_ms=np.array([bad.num(r, "frame_to_setpoint_ms") for r in recs]),
+        tzone_case=np.array([tz[0] for tz in tzones], dtype=np.str_).reshape(n),
+        tzone_down_m=np.array([tz[1] for tz in tzones], dtype=np.float64).reshape(n),
+        tzone_half_height_m=np.array([tz[2] for tz in tzones], dtype=np.float64).reshape(n),
+        tzone_half_width_m=np.array([tz[3] for tz in tzones], dtype=np.float64).reshape(n),
     )
 
 

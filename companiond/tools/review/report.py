@@ -1,4 +1,4 @@
-"""Write a review: the four PNG panels, ``summary.json`` and one self-contained ``report.html``.
+"""Write a review: the PNG panels, ``summary.json`` and one self-contained ``report.html``.
 
 The HTML page embeds the PNGs as base64 data URIs and has no external resources, so it can be
 mailed or archived with the flight.
@@ -22,6 +22,7 @@ PANELS = (
     ("state", "System state over time"),
     ("control", "Horizontal control: requested vs applied"),
     ("path", "Flight path from above"),
+    ("side", "Side view: height against range to the pole"),
     ("range", "Range to the pole"),
     ("recording", "Detector re-run on the depth recording"),
 )
@@ -42,6 +43,7 @@ def write_review(
 ) -> ReviewFiles:
     """Draw the panels and write the PNGs, ``summary.json`` and ``report.html`` into ``out_dir``.
 
+    The side view is left out when the flight has no positions with heights or no pole.
     ``recording`` (a :class:`~companiond.tools.review.recording.RecordingView`) adds the panel of
     the detector re-run on the flight's depth recording."""
     import matplotlib
@@ -60,6 +62,9 @@ def write_review(
         "path": plots.plot_path(flight, r_z, pole, r_v),
         "range": plots.plot_range(flight, r_z, contact),
     }
+    side = plots.plot_side(flight, r_z, pole, contact)
+    if side is not None:
+        figs["side"] = side
     if recording is not None:
         from companiond.tools.review.recording import plot_recording
 
