@@ -199,18 +199,19 @@ def test_side_view_skipped_without_positions_or_heights(tmp_path: Path) -> None:
 
 def test_bad_tzone_values_are_read_as_not_placed_with_a_warning(tmp_path: Path) -> None:
     """A ``tzone`` of the wrong shape or with NaN-like values: counted in one warning, no band,
-    the figure still drawn; a good one with a null width: a band over every range."""
+    the figure still drawn; the swept slab (a null width): a band over every range."""
     bad = {"case": "crossarm", "down_m": "high", "half_height_m": -1.0, "half_width_m": 2.2}
     for tz in (bad, "box", {"case": 7}):
         flight = _ticks_log(tmp_path, lambda i: [-3.0, 0.0, -2.0], tz)
         assert any("tzone" in w for w in flight.warnings)
         assert plots.tzone_placements(flight) == []
         assert "tzone-enforced" not in _gids(_side(flight))
-    good = {"case": "operator", "down_m": -5.0, "half_height_m": 1.0, "half_width_m": None}
-    flight = _ticks_log(tmp_path, lambda i: [-3.0, 0.0, -2.0], good)
-    (band,) = _gids(_side(flight))["tzone-enforced"]
+    slab = {"case": "swept", "down_m": -5.0, "half_height_m": 1.0, "half_width_m": None}
+    fig = _side(_ticks_log(tmp_path, lambda i: [-3.0, 0.0, -2.0], slab))
+    (band,) = _gids(fig)["tzone-enforced"]
     assert band.get_y() == pytest.approx(4.0) and band.get_height() == pytest.approx(2.0)
     assert band.get_width() == pytest.approx(band.axes.get_xlim()[1])
+    assert "slab without end" in _legend(fig)
 
 
 def test_range_is_to_a_tilted_pole_centreline_at_each_height() -> None:

@@ -44,6 +44,7 @@ TZONE_CASES = {
     "crossarm": "wire box, crossarm seen",
     "operator": "wire box, operator's azimuth",
     "swept": "disc, orientation unknown",
+    "swept slab": "slab without end, orientation unknown",  # swept with no d_z (null width)
 }
 
 
@@ -807,7 +808,8 @@ def plot_side(
         y0, y1 = -p["down_m"] - p["half_height_m"], -p["down_m"] + p["half_height_m"]
         newest = p["t_last_s"] == max(q["t_last_s"] for q in placed)
         dz = "" if p["half_width_m"] is None else f", $d_z$ {p['half_width_m']:.2f} m"
-        what = TZONE_CASES.get(p["case"], p["case"])
+        case = "swept slab" if p["case"] == "swept" and p["half_width_m"] is None else p["case"]
+        what = TZONE_CASES.get(case, case)
         label = (
             f"T-zone enforced{'' if newest else ' (earlier)'}: {what}\n"
             f"  {-p['down_m']:.2f} $\\pm$ {p['half_height_m']:.2f} m{dz}, "
