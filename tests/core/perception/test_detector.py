@@ -480,3 +480,15 @@ def test_straight_length_counts_flat_pieces_not_curved_faces() -> None:
     d_arc = np.concatenate([a[1] for a in arcs])
     assert _straight_length(s_arc, d_arc, 0.05) == 0.0
     assert _straight_length(np.array([]), np.array([]), 0.05) == 0.0
+
+
+def test_the_end_of_the_depth_range_is_not_the_pole_top(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A 20 m pole 3.5 m away: its view ends where the depth range does (about 2 m up), well
+    inside the cameras' field of view; that is not its top (the T-zone's box was placed there
+    and sank with a descending vehicle)."""
+    cams = {c.max_range_m for c in CFG.cameras}
+    assert cams == {4.0}  # the geometry below assumes it
+    tall = Scene(pole=Pole(radius_m=0.2, height_m=20.0), crossarm=None, wires=None)
+    obs = det.detect(_frames(tall, renderers, -3.5, 0.0, alt=5.0))
+    assert obs.detected and obs.top_above_vehicle_m is None
+    assert all(c.top_above_vehicle_m is None for c in obs.columns)
