@@ -507,3 +507,20 @@ def test_inside_the_cylinder_and_the_box_out_vertically_not_a_hover() -> None:
     assert "hold: bounds not met together" not in out.constraints
     assert out.command.vz_m_s == pytest.approx(cfg.pushout_max_m_s)  # down, out of the box
     assert out.command.vx_m_s <= TOL  # the pole is ahead (+x): no approach
+
+
+def test_within_the_margin_inside_the_face_is_at_the_face_deeper_is_inside() -> None:
+    """0.1 m inside the box's bottom face (margin 0.2): one constraint, out through the face at
+    the push-out of 0.3 m, and motion across the wires passes; 0.5 m inside: the exit and the
+    across-the-wires hold (module docstring)."""
+    m = CFG.standoff_margin_m
+    shallow = veh(n=0.0, e=-5.0, d=ARM_DOWN + H - 0.1, yaw=math.pi / 2)
+    cs = cons(box(0.0), shallow)
+    assert len(cs) == 1 and cs[0].name == "wire box"
+    assert cs[0].direction == pytest.approx((0.0, 0.0, -1.0))
+    assert cs[0].distance_m == pytest.approx(-(0.1 + m))
+    out, _ = enforce(CFG, (0.0, 0.8, 0.0), cs)  # right = south: across the wires
+    assert out[1] == pytest.approx(0.8) and out[2] > 0.0  # passes; pushed down, out
+    deep = veh(n=0.0, e=-5.0, d=ARM_DOWN + H - 0.5, yaw=math.pi / 2)
+    out, active = enforce(CFG, (0.0, 0.8, 0.0), cons(box(0.0), deep))
+    assert "wire box exit" in active and out[1] == pytest.approx(0.0, abs=1e-8)
