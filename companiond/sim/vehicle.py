@@ -482,14 +482,21 @@ def object_distances(scene: Scene, pos_ned_m: tuple[float, float, float]) -> dic
 
 
 def horizontal_range_m(scene: Scene, pos_ned_m: tuple[float, float, float]) -> float:
-    """True horizontal distance from the vehicle to the main pole's centreline at its height."""
+    """True horizontal distance from the vehicle to the main pole's centreline at its height.
+
+    The centreline ends at the pole's top (and its base): above the top the distance is to the
+    top's point, as it is to a vertical pole's axis. Extrapolated, a pole tilted 3 deg "moved"
+    2 m under a vehicle that had climbed 37 m over its top, and the campaign counted a 0.84 m
+    breach of a pole that was not there (seed 1 run 54 of ``--pilots tzone``).
+    """
     if scene.pole is None:
         return math.nan
     pole = scene.pole
     ax = pole.axis_ned()
     base = pole.base_ned_m
-    # the centreline point at the vehicle's height (down coordinate)
+    # the centreline point at the vehicle's height (down coordinate), on the pole
     u = 0.0 if abs(ax[2]) < 1e-9 else (pos_ned_m[2] - base[2]) / ax[2]
+    u = min(max(u, 0.0), pole.height_m)
     cn, ce = base[0] + u * ax[0], base[1] + u * ax[1]
     return math.hypot(pos_ned_m[0] - cn, pos_ned_m[1] - ce)
 

@@ -143,3 +143,18 @@ def test_horizontal_range_follows_a_tilted_pole() -> None:
     r = horizontal_range_m(scene, (math.tan(math.radians(10.0)) * 5.0 + 2.0, 0.0, -5.0))
     assert r == pytest.approx(2.0, abs=1e-9)
     assert GRAVITY_M_S2 > 9.8
+
+
+def test_horizontal_range_above_the_top_is_to_the_top() -> None:
+    """Above a tilted pole's top the centreline does not go on: the range is to the top's
+    point (a 10 deg pole 10 m tall, the vehicle 30 m up over the top: not a breach of a pole
+    extrapolated 3.5 m sideways)."""
+    from companiond.sim.scene import Pole
+
+    pole = Pole(tilt_deg=10.0, tilt_azimuth_deg=0.0, height_m=10.0)
+    scene = Scene(pole=pole)
+    top = pole.top_ned_m()
+    r = horizontal_range_m(scene, (top[0] + 2.0, top[1], -40.0))
+    assert r == pytest.approx(2.0, abs=1e-9)
+    below = horizontal_range_m(scene, (2.0, 0.0, 5.0))  # under the ground: to the base
+    assert below == pytest.approx(2.0, abs=1e-9)
