@@ -444,7 +444,7 @@ def summarize_logs(
         pole_ne_m=pole_ne,
         t0_s=float(start.get("t") or 0.0),
         pos_ned=[r.get("pos_ned") or (math.nan,) * 3 for r in states],
-        scene=_scene_of(scene),
+        scene=scene_of_record(scene),
         tick_tzone=[_case_of(r.get("tzone")) for r in ticks],
     )
 
@@ -459,8 +459,8 @@ def _logged_control(data: Any) -> ControlConfig | None:
         return None
 
 
-def _scene_of(data: Any) -> Scene | None:
-    """The scene of a ``sim_start`` record (None: absent or not readable)."""
+def scene_of_record(data: Any) -> Scene | None:
+    """The scene of a ``sim_start`` (or ``run_start``) record (None: absent or not readable)."""
     from companiond.sim.scenario import ScenarioError, scene_from_dict
 
     if not isinstance(data, Mapping) or not data:

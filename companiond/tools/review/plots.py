@@ -428,17 +428,7 @@ def plot_path(
         sim = flight.sim
         if sim is not None and sim.t_s.size and src != "SITL truth":
             ok = np.all(np.isfinite(sim.pos_ned_m[:, :2]), axis=1)
-            (h,) = ax.plot(
-                sim.pos_ned_m[ok, 1],
-                sim.pos_ned_m[ok, 0],
-                color="black",
-                lw=0.6,
-                ls=":",
-                alpha=0.6,
-                zorder=1,
-                label="true path (SITL)",
-            )
-            handles.append(h)
+            handles.append(_true_path(ax, sim.pos_ned_m[ok, 1], sim.pos_ned_m[ok, 0], zorder=1))
         ax.update_datalim(pts)
         tc = _contact_times(flight)
         if tc.size:
@@ -553,16 +543,20 @@ def _plausible(x: Any, depth: int = 0) -> bool:
     return items is not None and all(_plausible(v, depth + 1) for v in items)
 
 
-def _scene_obj(scene: dict[str, Any] | None) -> Scene | None:
-    """The logged scene as a :class:`~companiond.sim.scene.Scene` (None: absent or unreadable)."""
-    from companiond.sim.scenario import ScenarioError, scene_from_dict
+def _true_path(ax: Axes, x: Any, y: Any, zorder: int) -> Any:
+    """The simulator's true path, dotted, under the logged one (both path views)."""
+    (h,) = ax.plot(
+        x, y, color="black", lw=0.6, ls=":", alpha=0.6, zorder=zorder, label="true path (SITL)"
+    )
+    return h
 
-    if not scene or not _plausible(scene):
-        return None
-    try:
-        return scene_from_dict({k: v for k, v in scene.items() if k != "name"}, "scene")
-    except (ScenarioError, TypeError, ValueError):
-        return None
+
+def _scene_obj(scene: dict[str, Any] | None) -> Scene | None:
+    """The logged scene as a :class:`~companiond.sim.scene.Scene` (None: absent, implausible or
+    unreadable)."""
+    from companiond.sim.metrics import scene_of_record
+
+    return scene_of_record(scene) if scene and _plausible(scene) else None
 
 
 def _logged_control(flight: FlightLog) -> ControlConfig | None:
@@ -881,17 +875,7 @@ def plot_side(
         sp = sim.pos_ned_m[ok]
         s_rng, s_up = _ranges(sp[:, 0], sp[:, 1], sp[:, 2], pole, scn), -sp[:, 2]
         if src != "SITL truth" and s_rng.size:
-            (hl,) = ax.plot(
-                s_rng,
-                s_up,
-                color="black",
-                lw=0.6,
-                ls=":",
-                alpha=0.6,
-                zorder=5,
-                label="true path (SITL)",
-            )
-            handles.append(hl)
+            handles.append(_true_path(ax, s_rng, s_up, zorder=5))
         if box is not None and s_rng.size:
             inside = np.array([box.depth_m(q) > 0.0 for q in sp], dtype=bool)
             if bool(np.any(inside)):
