@@ -66,6 +66,14 @@ control:
                                  # position uncertainty added; stops standoff_margin_m farther), m [0, 20]
     max_columns: 8               # columns tracked at most, the pole first, then the nearest [1, 64]
     forget_range_m: 15.0         # a column (not the pole) farther than this is forgotten, m (0, 200]
+  free_space:                    # barrier only: no blind retreat into space never seen free (docs/control.md)
+    enabled: true                # false = blind motion passes (as the paper), bool
+    cell_m: 0.25                 # the seen-free grid's cell, m [0.05, 2]
+    extent_m: 40.0               # the grid's side, recentred on the vehicle near an edge, m [10, 400]
+    clearance_m: 0.6             # kept from unseen or occupied space, across and along the path, m [0, 5]
+    max_age_s: 120.0             # a cell seen free longer ago is unknown again, s (0, 3600]
+    drift_m_s: 0.02              # odometry drift: free distance lost per second of age, m/s [0, 1]
+    clear_range_fraction: 0.9    # an empty obstacle sector is free to this fraction of max_range_m (0, 1]
   tzone:                         # barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md)
     enabled: true                # false = the cylinders alone, no wire box or crossarm (docs/control.md, "T-zone"), bool
     box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]

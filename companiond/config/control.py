@@ -187,6 +187,45 @@ class ObstaclesConfig(Section):
     )
 
 
+class FreeSpaceConfig(Section):
+    """Barrier only, beyond the paper: no blind motion into space the cameras have not seen free.
+
+    Every detection's obstacle sectors mark the cells of a local-frame grid they show empty (up
+    to the nearest return, or to ``clear_range_fraction`` of the cameras' range when a sector is
+    empty). A horizontal command in a direction no camera sees now is bounded by the stopping
+    bound ``v_max(d)``, ``d`` the remembered free distance along it less ``clearance_m``, the
+    standoff margin and the measured velocity along it over ``delay_s``: backing off along the
+    way the vehicle came, or orbiting on the side it has seen, flies; backing into a pole it has
+    never seen stops short of it. Cells seen longer ago than ``max_age_s`` are unknown again,
+    and the free distance shrinks by ``drift_m_s`` per second of the oldest cell's age.
+    """
+
+    enabled: bool = Field(True, description="false: blind motion passes (as before, as the paper)")
+    cell_m: float = Field(0.25, ge=0.05, le=2.0, description="grid cell size, m")
+    extent_m: float = Field(
+        40.0, ge=10.0, le=400.0, description="grid side, m (recentred on the vehicle near an edge)"
+    )
+    clearance_m: float = Field(
+        0.6,
+        ge=0.0,
+        le=5.0,
+        description="kept from unseen or occupied space, across and along the path, m "
+        "(the vehicle's radius)",
+    )
+    max_age_s: float = Field(
+        120.0, gt=0.0, le=3600.0, description="a cell seen free longer ago is unknown again, s"
+    )
+    drift_m_s: float = Field(
+        0.02, ge=0.0, le=1.0, description="odometry drift: free distance lost per second of age"
+    )
+    clear_range_fraction: float = Field(
+        0.9,
+        gt=0.0,
+        le=1.0,
+        description="an empty sector is free to this fraction of perception max_range_m",
+    )
+
+
 class ControlConfig(Section):
     """The inspect-mode control law (paper Section V; docs/control.md)."""
 
@@ -239,6 +278,7 @@ class ControlConfig(Section):
     pole_memory: PoleMemoryConfig = PoleMemoryConfig()
     tzone: TZoneConfig = TZoneConfig()
     obstacles: ObstaclesConfig = ObstaclesConfig()
+    free_space: FreeSpaceConfig = FreeSpaceConfig()
 
     @model_validator(mode="after")
     def _guard_leaves_room(self) -> ControlConfig:

@@ -165,6 +165,8 @@ class Controller:
         self.cfg = cfg
         self.dry_run = dry_run
         self._cam_names = tuple(c.name for c in cfg.perception.cameras)
+        # how far an empty obstacle sector is free (the unseen-space memory, free_space.py)
+        self._seen_range_m = max((c.max_range_m for c in cfg.perception.cameras), default=0.0)
         self._sp_period_s = 1.0 / cfg.mavlink.setpoint_rate_hz
         nv_hz = cfg.mavlink.named_value_rate_hz
         self._nv_period_s = 1.0 / nv_hz if nv_hz > 0 else None
@@ -491,6 +493,7 @@ class Controller:
                     self.cfg.perception.detector.min_radius_m,
                     self.cfg.perception.detector.max_radius_m,
                 ),
+                seen_range_m=self._seen_range_m,
             ),
         )
         return out

@@ -19,8 +19,14 @@ from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.constraints import Constraint, enforce
+from companiond.core.control.free_space import (
+    UNSEEN_CONSTRAINT,
+    FreeSpaceMap,
+    unseen_bound,
+    update_free_space,
+)
 from companiond.core.control.laws import apply_law, is_threat
-from companiond.core.control.look import Latch, look_where_you_go
+from companiond.core.control.look import ZERO_YAW_RAD_S, Latch, look_where_you_go, same_request
 from companiond.core.control.obstacles import column_constraints, pole_guard
 from companiond.core.control.orbit import (
     held_range_m,
@@ -41,7 +47,7 @@ from companiond.core.control.tzone import (
     update_crossarm_memory,
 )
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
-from companiond.core.geometry import ned_to_heading_xy
+from companiond.core.geometry import ned_to_heading_xy, wrap_pi
 from companiond.core.tracker import (
     DEFAULT_POLE_RADIUS_RANGE_M,
     ColumnEstimate,
@@ -58,6 +64,9 @@ from companiond.core.types import (
     StickRequest,
     VehicleState,
 )
+
+# perception.max_range_m's default: the cameras' range when the caller does not say
+DEFAULT_SEEN_RANGE_M = 4.0
 
 __all__ = [
     "CoreInputs",
@@ -83,6 +92,8 @@ class CoreInputs:
     # the detector's credible pole radii (perception.detector.min/max_radius_m): which column
     # fits a pole best
     pole_radius_range_m: tuple[float, float] = DEFAULT_POLE_RADIUS_RANGE_M
+    # the cameras' range (perception.max_range_m): how far an empty obstacle sector is free
+    seen_range_m: float = DEFAULT_SEEN_RANGE_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +123,7 @@ class CoreState:
     orbit_range_m: float | None = None  # the range the orbit hold keeps (None: not orbiting)
     latch: Latch | None = None  # State 1: the earth direction the nose turns to
     crossarm: CrossarmMemory = NO_CROSSARM  # where the T is, remembered with the pole
+    free_space: FreeSpaceMap | None = None  # where the cameras have seen free (barrier)
 
 
 def initial_core_state() -> CoreState:
@@ -206,6 +218,107 @@ def _protected(
     return enforce(cfg, velocity, [guard, *extra])
 
 
+def _pushing(
+    cfg: ControlConfig,
+    columns: tuple[ColumnEstimate, ...],
+    vehicle: VehicleState | None,
+    tzone: Sequence[Constraint],
+) -> bool:
+    """Whether a protected volume beyond the pole commands motion out of it (inside a column or
+    the T-zone, or countering an approach it can no longer stop from): the unseen-space bound
+    does not slow a way out."""
+    extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle)), *tzone]
+    return any(c.distance_m <= 0.0 or c.counter_m_s > 0.0 for c in extra)
+
+
+def _unseen(
+    cfg: ControlConfig,
+    fmap: FreeSpaceMap | None,
+    time_s: float,
+    vehicle: VehicleState | None,
+    command: tuple[float, float, float],
+    active: tuple[str, ...],
+    pushing: bool,
+    pole_bearing_rad: float | None = None,
+) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+    """The command with its horizontal part slowed to the unseen-space bound
+    (core/control/free_space.py), unless a protected volume is pushing it out; the vertical
+    part passes."""
+    if pushing:
+        return command, active
+    ux, uy, slowed = unseen_bound(
+        cfg, fmap, time_s, vehicle, command[0], command[1], pole_bearing_rad
+    )
+    if not slowed:
+        return command, active
+    return (ux, uy, command[2]), (*active, UNSEEN_CONSTRAINT)
+
+
+# A request at least this much away from the pole (the cosine of its angle to straight away) is a
+# retreat: held by unseen space, it turns the nose toward where it goes.
+RETREAT_COSINE = 0.5
+
+
+def _retreat_latch(
+    cfg: ControlConfig,
+    st: CoreState,
+    req: StickRequest,
+    vehicle: VehicleState | None,
+    pole: PoleEstimate | None,
+) -> Latch | None:
+    """The retreat latch that still holds in States 2-3 (the stick asks for the same, a pose
+    and a pole are known), else None."""
+    latch = st.latch
+    if (
+        latch is None
+        or pole is None
+        or st.state not in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
+        or vehicle is None
+        or not math.isfinite(vehicle.yaw_rad)
+        or not same_request(latch, req.vx_m_s, req.vy_m_s)
+    ):
+        return None
+    return latch
+
+
+def _new_retreat_latch(
+    cfg: ControlConfig,
+    vx_m_s: float,
+    vy_m_s: float,
+    req: StickRequest,
+    vehicle: VehicleState | None,
+    bearing_rad: float,
+) -> Latch | None:
+    """A latch on a retreat the unseen-space bound held (``no_detection.turn_to_request``, the
+    request mostly away from the pole, no yaw stick of the pilot's), else None."""
+    speed = math.hypot(vx_m_s, vy_m_s)
+    if (
+        not cfg.no_detection.turn_to_request
+        or vehicle is None
+        or not math.isfinite(vehicle.yaw_rad)
+        or not speed > ZERO_YAW_RAD_S
+        or abs(req.yaw_rate_rad_s) > ZERO_YAW_RAD_S
+    ):
+        return None
+    away = -(vx_m_s * math.cos(bearing_rad) + vy_m_s * math.sin(bearing_rad)) / speed
+    if away < RETREAT_COSINE:
+        return None
+    azimuth = wrap_pi(vehicle.yaw_rad + math.atan2(vy_m_s, vx_m_s))
+    return Latch(azimuth, req.vx_m_s, req.vy_m_s)
+
+
+def _turn_rate_rad_s(cfg: ControlConfig, error_rad: float, pilot_yaw_rate_rad_s: float) -> float:
+    """Yaw toward a latched direction ``error_rad`` off the nose at the yaw assistance's gain and
+    limit, stopping within its deadband; a yaw stick of the pilot's own wins."""
+    if abs(pilot_yaw_rate_rad_s) > ZERO_YAW_RAD_S:
+        return pilot_yaw_rate_rad_s
+    err = wrap_pi(error_rad)
+    if abs(err) <= math.radians(cfg.yaw.deadband_deg):
+        return 0.0
+    rate_max = math.radians(cfg.yaw.rate_max_deg_s)
+    return max(-rate_max, min(rate_max, cfg.yaw.kp * err))
+
+
 def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float, float]:
     """(vx, vy) scaled down to at most ``limit_m_s``, direction kept; unchanged floats below it."""
     speed = math.hypot(vx_m_s, vy_m_s)
@@ -272,6 +385,13 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     approach = 0.0
     lcfg = cfg
     vx, vy = req.vx_m_s, req.vy_m_s
+    # A retreat held by unseen space turns the nose toward it (below): while the stick asks for
+    # the same, the request keeps the earth direction it had when it was latched.
+    retreat = _retreat_latch(cfg, st, req, inp.vehicle, pole)
+    if retreat is not None and inp.vehicle is not None:
+        err = wrap_pi(retreat.azimuth_rad - inp.vehicle.yaw_rad)
+        speed = math.hypot(vx, vy)
+        vx, vy = speed * math.cos(err), speed * math.sin(err)
     if pole is not None:
         lcfg = law_config(cfg, pole.uncertainty_m)
         vx, vy = yaw_follow_limit(cfg, vx, vy, pole.range_m, pole.bearing_rad)
@@ -293,7 +413,14 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         pole is not None and not pole.held and observation_is_fresh_detection(inp.observation),
         0.0 if pole is None else pole.uncertainty_m,
     )
-    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, crossarm=arm)
+    # Where the cameras have seen free space: from every detection's sectors (in Manual too).
+    fmap = st.free_space
+    obs = inp.observation
+    if obs is not None and obs.sectors_m is not None:
+        fmap = update_free_space(cfg, fmap, time_s, inp.vehicle, obs.sectors_m, inp.seen_range_m)
+    new_st = CoreState(
+        state, tracker, fresh_b, fresh_t, rate, time_s, crossarm=arm, free_space=fmap
+    )
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(state, None, pole, threat, 1.0, columns)
     if state is InspectState.S1_NO_DETECTION or pole is None:
@@ -307,8 +434,12 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         (gx, gy, gz), active = _protected(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
         )
+        pushing = _pushing(cfg, columns, inp.vehicle, tz[1])
+        (gx, gy, gz), active = _unseen(
+            cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
+        )
         cmd = Command(gx, gy, gz, uw)
-        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm)
+        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap)
         out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0])
         return new_st, out
 
@@ -332,12 +463,23 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     (ux, uy, uz), active = _protected(
         cfg, (lx, ly, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
     )
+    # No blind motion into space never seen free; State 4's push-out is a way out and passes.
+    pushing = state is InspectState.S4_INSIDE or _pushing(cfg, columns, inp.vehicle, tz_constraints)
+    (ux, uy, uz), active = _unseen(
+        cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
+    )
     ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
     uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)
+    if state is InspectState.S4_INSIDE:
+        retreat = None
+    elif retreat is None and UNSEEN_CONSTRAINT in active:
+        retreat = _new_retreat_latch(cfg, vx, vy, req, inp.vehicle, pole.bearing_rad)
+    if retreat is not None and inp.vehicle is not None:
+        uw = _turn_rate_rad_s(cfg, retreat.azimuth_rad - inp.vehicle.yaw_rad, req.yaw_rate_rad_s)
     cmd = Command(ux, uy, uz, uw)
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
-    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, None, arm)
+    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap)
     out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place)
     return new_st, out

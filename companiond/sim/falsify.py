@@ -14,9 +14,12 @@ CMA-ES (``cma``, by the method's author): derivative-free, invariant to monotone
 objective (only the ranking of clearances matters), with box bounds built in, and an ask/tell
 loop whose whole population is one batch for the engine (each generation flies in parallel).
 The first :data:`WARMUP_FRACTION` of the budget are uniform points (campaign flights with the
-search's noise seed) and CMA-ES starts from the worst of them with a smaller step; it restarts
-from the worst flight so far with a doubled population (IPOP) when a run converges, until the
-budget is spent.
+search's noise seed) and CMA-ES starts from the worst of them with a step of :data:`SIGMA0`;
+when a run converges it restarts with a doubled population (IPOP), alternately from the worst
+flight so far (refine it) and from the next of the warm-up's :data:`STARTS` worst (another basin:
+a step that crosses a categorical draw's slice, such as the pilot kind, lands in another kind of
+flight, so one basin's refinement alone can stall on a shallow plateau), until the budget is
+spent.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ from companiond.sim.montecarlo import (
     params_from_unit,
 )
 
-SIGMA0 = 0.2  # initial step size, in units of the cube's side
+SIGMA0 = 0.1  # initial step size, in units of the cube's side
+STARTS = 4  # restarts alternate with fresh starts from the warm-up's this many worst flights
 WARMUP_FRACTION = 0.25
 WORST_OBJECTIVE = 1e3  # a flight with no clearance figure (no pole) ranks last
 
@@ -128,8 +132,14 @@ def search(
 
     warmup = min(budget, max(1, int(WARMUP_FRACTION * budget)))
     fly([rng.uniform(0.0, 1.0, dims) for _ in range(warmup)])
+    starts = sorted(evals, key=lambda e: e.clearance_m)[:STARTS]
+    restart = 0
     while len(evals) < budget:
-        x0 = np.asarray(min(evals, key=lambda e: e.clearance_m).x)
+        if restart % 2 == 0 or len(starts) < 2:
+            x0 = np.asarray(min(evals, key=lambda e: e.clearance_m).x)
+        else:
+            x0 = np.asarray(starts[(restart // 2) % (len(starts) - 1) + 1].x)
+        restart += 1
         es = cma.CMAEvolutionStrategy(
             x0,
             sigma0,

@@ -2,11 +2,10 @@
 # The vehicle starts 2.2 m from a second pole, which the detector tracks as the pole. The pilot
 # (outside_view) flies at the real pole, 77 deg off the nose, while yaw assist keeps the nose on
 # the second one: it flies backward, unseen, into the real pole (barrier breach 2.873 m, a
-# contact, min clearance -0.552 m). A known hole (docs/sitl.md, "The worst flight"), kept as a
-# fixture: tests/sim/test_lockstep.py flies it as xfail until the law protects motion the
-# cameras do not see.
+# contact, min clearance -0.552 m). Closed by the unseen-space bound (control.free_space,
+# docs/control.md "Unseen space"): tests/sim/test_lockstep.py flies it with and without it.
 name: blind-retreat-into-pole
-description: "falsify's worst barrier flight: backward into a pole the cameras never saw (known hole)"
+description: "falsify's worst barrier flight: backward into a pole the cameras never saw"
 duration_s: 10.0
 seed: 1119451801
 scene:

@@ -211,16 +211,16 @@ def test_tzone_keeps_the_wire_height_orbit_off_the_wires() -> None:
     assert off["contacts_by_object"]["wire"] >= 1  # type: ignore[index]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known hole (docs/sitl.md, 'The worst flight'): backward motion the cameras do not "
-    "see is not bounded in States 2-4; found by falsify --budget 400",
-)
 def test_falsify_worst_barrier_flight_keeps_off_the_unseen_pole() -> None:
-    """falsify's worst barrier flight (sitl_fixtures/scenarios/blind-retreat-into-pole.yaml):
-    no contact and no breach deeper than 0.1 m. Fails today (breach 2.873 m, a contact); strict,
-    so the day the law protects what the cameras do not see this test says so."""
+    """falsify's worst barrier flight (sitl_fixtures/scenarios/blind-retreat-into-pole.yaml, a
+    blind retreat into a pole never seen): no contact and no breach deeper than 0.1 m with the
+    unseen-space bound (control.free_space); without it, the contact it was found with."""
     scn = load_scenario("blind-retreat-into-pole")
     summary, _ = lockstep.fly(scn, scn.config(BASE, "barrier"), seed=scn.seed, record=False)
     assert summary["contacts"] == 0
     assert summary["breaches"]["deepest_m"] <= 0.1
+    off_cfg = with_overrides(
+        scn.config(BASE, "barrier"), {"control.free_space.enabled": False}, source="test"
+    )
+    off, _ = lockstep.fly(scn, off_cfg, seed=scn.seed, record=False)
+    assert off["contacts"] >= 1

@@ -44,7 +44,8 @@ class Latch:
     vy_m_s: float
 
 
-def _same_request(latch: Latch, vx_m_s: float, vy_m_s: float) -> bool:
+def same_request(latch: Latch, vx_m_s: float, vy_m_s: float) -> bool:
+    """Whether the stick still asks for the latched request (direction and speed close)."""
     a = math.hypot(latch.vx_m_s, latch.vy_m_s)
     b = math.hypot(vx_m_s, vy_m_s)
     if abs(a - b) > LATCH_SPEED_FRACTION * max(a, b):
@@ -87,7 +88,7 @@ def look_where_you_go(
     theta = math.atan2(vy_m_s, vx_m_s)
     if abs(theta) <= sector:
         return plain, pilot_yaw_rate_rad_s, None
-    if latch is None or not _same_request(latch, vx_m_s, vy_m_s):
+    if latch is None or not same_request(latch, vx_m_s, vy_m_s):
         latch = Latch(wrap_pi(yaw_rad + theta), vx_m_s, vy_m_s)
     err = wrap_pi(latch.azimuth_rad - yaw_rad)  # where the latched direction is, off the nose
     if abs(pilot_yaw_rate_rad_s) > ZERO_YAW_RAD_S:
