@@ -305,3 +305,53 @@ def test_paper_s1_passes_even_when_blind() -> None:
     cmd = _s1_command(cfg, StickRequest(0.0, 1.3, 0.0, 0.0), sensing=False).command
     assert cmd is not None
     assert (cmd.vx_m_s, cmd.vy_m_s) == (0.0, 1.3)
+
+
+def _with_sectors(obs: PoleObservation, dist_m: float) -> PoleObservation:
+    """``obs`` with obstacle sectors: +-40 deg of the nose at ``dist_m``, the rest unseen."""
+    sectors = [math.nan] * 72
+    for k in range(-8, 8):
+        sectors[k % 72] = dist_m
+    return PoleObservation(
+        time_s=obs.time_s,
+        detected=obs.detected,
+        range_m=obs.range_m,
+        bearing_rad=obs.bearing_rad,
+        sectors_m=tuple(sectors),
+    )
+
+
+def test_barrier_blind_retreat_is_held_and_turns_the_nose_round() -> None:
+    """Barrier, S2, the pole 3 m ahead and nothing seen behind: full back stick is held (no
+    motion away from the pole) and the nose turns toward the retreat at the yaw limit; once the
+    nose has come round (the retreat ahead now), the vehicle moves. With free_space off, the
+    retreat passes as before."""
+    back = StickRequest(-2.0, 0.0, 0.0, 0.0)
+    seen = _with_sectors(pole(0.02, 3.0), 3.0)
+    st, outs = run(
+        C,
+        [
+            CoreInputs(0.0, True, StickRequest.zero(), veh(), None),
+            CoreInputs(0.02, True, back, veh(), seen),
+            CoreInputs(0.04, True, back, veh(), None),
+        ],
+    )
+    c = outs[2].command
+    assert outs[2].state is S.S2_DETECTED and c is not None
+    assert c.vx_m_s == pytest.approx(0.0, abs=1e-9) and "unseen space" in outs[2].constraints
+    assert abs(c.yaw_rate_rad_s) == pytest.approx(math.radians(C.yaw.rate_max_deg_s))
+    # the nose round (yaw pi, the pole now behind), a view ahead free: the latched retreat flies
+    turned = _with_sectors(PoleObservation.none(0.06), math.inf)
+    _, outs = run(C, [CoreInputs(0.06, True, back, veh(yaw=math.pi), turned)], st)
+    c = outs[0].command
+    assert c is not None and c.vx_m_s > 1.0  # forward, in the heading frame: away from the pole
+    off = C.model_copy(update={"free_space": C.free_space.model_copy(update={"enabled": False})})
+    _, outs = run(
+        off,
+        [
+            CoreInputs(0.0, True, StickRequest.zero(), veh(), None),
+            CoreInputs(0.02, True, back, veh(), seen),
+        ],
+    )
+    c = outs[1].command
+    assert c is not None and c.vx_m_s == pytest.approx(-2.0) and outs[1].constraints == ()

@@ -139,7 +139,7 @@ def update_free_space(
     fs = cfg.free_space
     pn, pe, yaw = vehicle.north_m, vehicle.east_m, vehicle.yaw_rad
     clear_m = fs.clear_range_fraction * max(0.0, seen_range_m)
-    reach = max(clear_m, fs.clearance_m) + 2.0 * fs.cell_m
+    reach = max(clear_m, cfg.no_detection.sensor_horizon_m, fs.clearance_m) + 2.0 * fs.cell_m
     if m is None or m.cell_m != fs.cell_m:
         m = _empty(cfg, pn, pe)
     span = m.size * m.cell_m
@@ -166,64 +166,76 @@ def update_free_space(
     window = seen[i0:i1, j0:j1]
     live: tuple[float, ...] | None = None
     live_t = m.live_time_s
+    footprint = r <= fs.clearance_m + hd  # under the vehicle: where it is is free
     if sectors_m is not None and len(sectors_m) == OBSTACLE_SECTORS:
         raw = np.asarray(sectors_m, dtype=np.float64)
         live = tuple(float(x) for x in raw)
         live_t = time_s
-        known = ~np.isnan(raw)
-        dist = np.where(np.isinf(raw), clear_m, np.minimum(raw, clear_m))
-        dist = np.where(known & (raw >= 0.0), dist, np.nan)
-        az = np.arctan2(de_g, dn_g) - yaw  # heading frame, clockwise from the nose
-        half = np.where(r > hd, np.arcsin(np.minimum(1.0, hd / np.maximum(r, 1e-9))), math.pi)
-        lo = np.floor((az - half) / _SECTOR_RAD).astype(np.int64)
-        hi = np.floor((az + half) / _SECTOR_RAD).astype(np.int64)
-        count = np.minimum(hi - lo + 1, OBSTACLE_SECTORS)
-        half_in = np.where(
-            r > 0.5 * hd, np.arcsin(np.minimum(1.0, 0.5 * hd / np.maximum(r, 1e-9))), math.pi
+        horizon = cfg.no_detection.sensor_horizon_m
+        # only the cells that a sector can mark: beyond the footprint, within reach of a view
+        sel = ~footprint & (r - hd < max(clear_m, horizon))
+        free, occupied = _marks(
+            cfg, raw, r[sel], np.arctan2(de_g[sel], dn_g[sel]) - yaw, hd, clear_m
         )
-        lo_in = np.floor((az - half_in) / _SECTOR_RAD).astype(np.int64)
-        hi_in = np.floor((az + half_in) / _SECTOR_RAD).astype(np.int64)
-        f_min = np.full(r.shape, math.inf)
-        unseen = np.zeros(r.shape, dtype=bool)
-        occupied = np.zeros(r.shape, dtype=bool)
-        for k in range(int(count.max())):
-            use = k < count
-            s = (lo + k) % OBSTACLE_SECTORS
-            f = dist[s]
-            # seen: the sectors over the cell's inner half (a cell near the vehicle spans more
-            # of the view than the cameras cover beside it; the corridor's width covers the rest)
-            inner = (lo + k >= lo_in) & (lo + k <= hi_in)
-            unseen |= use & inner & np.isnan(f)
-            f_ok = np.where(use & ~np.isnan(f), f, math.inf)
-            f_min = np.minimum(f_min, f_ok)
-            ret = raw[s]
-            occupied |= use & np.isfinite(ret) & (np.abs(ret - r) <= hd) & (ret < clear_m)
-        free = ~unseen & (r + hd < f_min)
-        # State 1's premise (no_detection): a camera delivering frames sees a column within
-        # sensor_horizon_m inside the sector of the nose, even where an empty view at altitude
-        # leaves the sectors nan; nearer than any return there, the cells are free.
-        off = np.abs((az + math.pi) % (2.0 * math.pi) - math.pi)
-        sector_half = math.radians(cfg.no_detection.sector_half_angle_deg)
-        cone = (off + half <= sector_half) & (r + hd < cfg.no_detection.sensor_horizon_m)
-        nearest = np.where(np.isnan(f_min), math.inf, f_min)
-        free |= cone & (r + hd < np.minimum(nearest, _finite_min(raw, lo, count)))
-        window[free] = time_s
-        window[occupied & ~free] = NEVER_S
-    window[r <= fs.clearance_m + hd] = time_s  # under the vehicle: where it is is free
+        idx = np.nonzero(sel)
+        fw, ow = np.zeros(r.shape, dtype=bool), np.zeros(r.shape, dtype=bool)
+        fw[idx] = free
+        ow[idx] = occupied
+        window[fw] = time_s
+        window[ow & ~fw] = NEVER_S
+    window[footprint] = time_s
     return FreeSpaceMap(
         m.origin_ne_m, c, seen, live if live is not None else m.live_sectors_m, live_t
     )
 
 
-def _finite_min(
-    raw: NDArray[np.float64], lo: NDArray[np.int64], count: NDArray[np.int64]
-) -> NDArray[np.float64]:
-    """Per cell, the nearest finite return among the sectors it spans (inf: none)."""
-    out = np.full(lo.shape, math.inf)
-    for k in range(int(count.max())):
-        f = raw[(lo + k) % OBSTACLE_SECTORS]
-        out = np.where((k < count) & np.isfinite(f), np.minimum(out, f), out)
-    return out
+def _marks(
+    cfg: ControlConfig,
+    raw: NDArray[np.float64],
+    r: NDArray[np.float64],
+    az: NDArray[np.float64],
+    hd: float,
+    clear_m: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Which cells (range ``r``, heading-frame azimuth ``az``, half diagonal ``hd``) one view's
+    sectors ``raw`` show free, and which a return may lie in (module docstring)."""
+    known = ~np.isnan(raw)
+    dist = np.where(np.isinf(raw), clear_m, np.minimum(raw, clear_m))
+    dist = np.where(known & (raw >= 0.0), dist, np.nan)
+    half = np.arcsin(np.minimum(1.0, hd / np.maximum(r, 1e-9)))
+    half_in = np.arcsin(np.minimum(1.0, 0.5 * hd / np.maximum(r, 1e-9)))
+    lo = np.floor((az - half) / _SECTOR_RAD).astype(np.int64)
+    count = np.minimum(
+        np.floor((az + half) / _SECTOR_RAD).astype(np.int64) - lo + 1, OBSTACLE_SECTORS
+    )
+    lo_in = np.floor((az - half_in) / _SECTOR_RAD).astype(np.int64)
+    hi_in = np.floor((az + half_in) / _SECTOR_RAD).astype(np.int64)
+    f_min = np.full(r.shape, math.inf)  # nearest return (an empty sector: clear_m) of the span
+    ret_min = np.full(r.shape, math.inf)  # nearest finite return of the span
+    unseen = np.zeros(r.shape, dtype=bool)
+    occupied = np.zeros(r.shape, dtype=bool)
+    for k in range(int(count.max()) if count.size else 0):
+        use = k < count
+        s = (lo + k) % OBSTACLE_SECTORS
+        f = dist[s]
+        # seen: the sectors over the cell's inner half (a cell near the vehicle spans more of
+        # the view than the cameras cover beside it; the corridor's width covers the rest)
+        inner = (lo + k >= lo_in) & (lo + k <= hi_in)
+        unseen |= use & inner & np.isnan(f)
+        f_min = np.where(use & ~np.isnan(f), np.minimum(f_min, f), f_min)
+        ret = raw[s]
+        hit = use & np.isfinite(ret)
+        ret_min = np.where(hit, np.minimum(ret_min, ret), ret_min)
+        occupied |= hit & (np.abs(ret - r) <= hd) & (ret < clear_m)
+    free = ~unseen & (r + hd < f_min)
+    # State 1's premise (no_detection): a camera delivering frames sees a column within
+    # sensor_horizon_m inside the sector of the nose, even where an empty view at altitude leaves
+    # the sectors nan; nearer than any return there, the cells are free.
+    off = np.abs((az + math.pi) % (2.0 * math.pi) - math.pi)
+    sector_half = math.radians(cfg.no_detection.sector_half_angle_deg)
+    cone = (off + half <= sector_half) & (r + hd < cfg.no_detection.sensor_horizon_m)
+    free |= cone & (r + hd < ret_min)
+    return free, occupied
 
 
 def _query_length_m(cfg: ControlConfig) -> float:
