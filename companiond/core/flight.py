@@ -36,6 +36,7 @@ from companiond.core.control.orbit import (
     yaw_follow_limit,
 )
 from companiond.core.control.state_machine import next_state
+from companiond.core.control.threat import ZERO_REQUEST_M_S
 from companiond.core.control.tzone import (
     NO_CROSSARM,
     CrossarmMemory,
@@ -121,7 +122,7 @@ class CoreState:
     bearing_rate_rad_s: float
     time_s: float  # last finite step time (stands in for a non-finite input time)
     orbit_range_m: float | None = None  # the range the orbit hold keeps (None: not orbiting)
-    latch: Latch | None = None  # State 1: the earth direction the nose turns to
+    latch: Latch | None = None  # State 1, or a held retreat: the earth direction the nose turns to
     crossarm: CrossarmMemory = NO_CROSSARM  # where the T is, remembered with the pole
     free_space: FreeSpaceMap | None = None  # where the cameras have seen free (barrier)
 
@@ -260,7 +261,6 @@ RETREAT_COSINE = 0.5
 
 
 def _retreat_latch(
-    cfg: ControlConfig,
     st: CoreState,
     req: StickRequest,
     vehicle: VehicleState | None,
@@ -296,7 +296,7 @@ def _new_retreat_latch(
         not cfg.no_detection.turn_to_request
         or vehicle is None
         or not math.isfinite(vehicle.yaw_rad)
-        or not speed > ZERO_YAW_RAD_S
+        or not speed > ZERO_REQUEST_M_S
         or abs(req.yaw_rate_rad_s) > ZERO_YAW_RAD_S
     ):
         return None
@@ -350,7 +350,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
     barrier's guard and its turn toward a request outside the cameras' sector. Then, under the
     barrier, the other columns and the T-zone bound the 3D command together (the vertical
-    request passes unless the T-zone bounds it; under the paper law it always passes). In
+    request passes unless the T-zone bounds it; under the paper law it always passes), then the
+    unseen-space bound holds a retreat no camera has seen the way of, and the nose turns toward
+    it (core/control/free_space.py; every detection's sectors update that memory). In
     Manual the command is None (the autopilot flies from the master transmitter) but the
     tracker keeps running so Inspect starts warm.
     """
@@ -387,7 +389,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     vx, vy = req.vx_m_s, req.vy_m_s
     # A retreat held by unseen space turns the nose toward it (below): while the stick asks for
     # the same, the request keeps the earth direction it had when it was latched.
-    retreat = _retreat_latch(cfg, st, req, inp.vehicle, pole)
+    retreat = _retreat_latch(st, req, inp.vehicle, pole)
     if retreat is not None and inp.vehicle is not None:
         err = wrap_pi(retreat.azimuth_rad - inp.vehicle.yaw_rad)
         speed = math.hypot(vx, vy)
