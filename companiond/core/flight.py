@@ -225,11 +225,18 @@ def _pushing(
     vehicle: VehicleState | None,
     tzone: Sequence[Constraint],
 ) -> bool:
-    """Whether a protected volume beyond the pole commands motion out of it (inside a column or
-    the T-zone, or countering an approach it can no longer stop from): the unseen-space bound
-    does not slow a way out."""
+    """Whether a protected volume beyond the pole commands a horizontal way out of it (inside a
+    column, or countering an approach toward it it can no longer stop from): the unseen-space
+    bound does not slow that. The T-zone's way out is vertical, and the vertical passes the bound
+    anyway, so a T-zone push does not free the horizontal command: campaign seed 1, run 190,
+    backed unseen into the real pole while a swept disc about a wrongly tracked "pole" pushed
+    the vehicle up."""
     extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle)), *tzone]
-    return any(c.distance_m <= 0.0 or c.counter_m_s > 0.0 for c in extra)
+    return any(
+        (c.distance_m <= 0.0 or c.counter_m_s > 0.0)
+        and math.hypot(c.direction[0], c.direction[1]) >= HORIZONTAL_PUSH_FRACTION
+        for c in extra
+    )
 
 
 def _unseen(
@@ -255,6 +262,8 @@ def _unseen(
     return (ux, uy, command[2]), (*active, UNSEEN_CONSTRAINT)
 
 
+# A push whose direction is at least this horizontal (|n_xy|) is a horizontal way out.
+HORIZONTAL_PUSH_FRACTION = 0.5
 # A request at least this much away from the pole (the cosine of its angle to straight away) is a
 # retreat: held by unseen space, it turns the nose toward where it goes.
 RETREAT_COSINE = 0.5

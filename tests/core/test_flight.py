@@ -355,3 +355,17 @@ def test_barrier_blind_retreat_is_held_and_turns_the_nose_round() -> None:
     )
     c = outs[1].command
     assert c is not None and c.vx_m_s == pytest.approx(-2.0) and outs[1].constraints == ()
+
+
+def test_a_vertical_tzone_push_does_not_free_a_blind_retreat() -> None:
+    """The unseen-space bound skips a horizontal way out only: a T-zone constraint pushing
+    straight up (the box's way out) leaves the blind retreat held; a column's horizontal push
+    frees it (campaign seed 1, run 190: a swept disc's push let a retreat into the real pole)."""
+    from companiond.core.control.constraints import Constraint
+    from companiond.core.flight import _pushing
+
+    up = Constraint("crossarm disc", (0.0, 0.0, -1.0), -0.05)
+    side = Constraint("wire box", (0.0, 1.0, 0.0), -0.05)
+    assert not _pushing(C, (), None, (up,))
+    assert _pushing(C, (), None, (side,))
+    assert not _pushing(C, (), None, (Constraint("wire box", (0.0, 1.0, 0.0), 0.5),))
