@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.constraints import Constraint, enforce
+from companiond.core.control.constraints import Constraint, enforce, pushes_out_horizontally
 from companiond.core.control.free_space import (
     UNSEEN_CONSTRAINT,
     FreeSpaceMap,
@@ -192,19 +192,21 @@ def _protected(
     columns: tuple[ColumnEstimate, ...],
     vehicle: VehicleState | None,
     tzone: Sequence[Constraint] = (),
-) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+) -> tuple[tuple[float, float, float], tuple[str, ...], bool]:
     """The command with every protected volume beyond the pole's cylinder enforced together
     (:func:`companiond.core.control.constraints.enforce`): the other columns and the T-zone's
-    ``tzone`` constraints; the same floats when there is none.
+    ``tzone`` constraints; the same floats when there is none. Also whether one of them commands
+    a horizontal way out (:func:`~companiond.core.control.constraints.pushes_out_horizontally`).
 
     The pole's own law has already run on ``velocity``; with a pole known its guard keeps the
     other bounds from pushing the command toward the pole (core/control/obstacles.py).
     """
     extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle)), *tzone]
     if not extra:
-        return velocity, ()
+        return velocity, (), False
+    pushing = pushes_out_horizontally(extra)
     if pole is None:
-        return enforce(cfg, velocity, extra)
+        return (*enforce(cfg, velocity, extra), pushing)
     gx, gy = velocity[0], velocity[1]
     if inside_tzone(tuple(tzone)):
         # Inside the T-zone the way out is vertical and motion across the wires is held: the
@@ -216,27 +218,7 @@ def _protected(
         if toward < 0.0:
             gx, gy = gx - toward * c, gy - toward * s
     guard = pole_guard(cfg, gx, gy, pole.bearing_rad)
-    return enforce(cfg, velocity, [guard, *extra])
-
-
-def _pushing(
-    cfg: ControlConfig,
-    columns: tuple[ColumnEstimate, ...],
-    vehicle: VehicleState | None,
-    tzone: Sequence[Constraint],
-) -> bool:
-    """Whether a protected volume beyond the pole commands a horizontal way out of it (inside a
-    column, or countering an approach toward it it can no longer stop from): the unseen-space
-    bound does not slow that. The T-zone's way out is vertical, and the vertical passes the bound
-    anyway, so a T-zone push does not free the horizontal command: campaign seed 1, run 190,
-    backed unseen into the real pole while a swept disc about a wrongly tracked "pole" pushed
-    the vehicle up."""
-    extra = [*column_constraints(cfg, columns, velocity_heading_m_s(vehicle)), *tzone]
-    return any(
-        (c.distance_m <= 0.0 or c.counter_m_s > 0.0)
-        and math.hypot(c.direction[0], c.direction[1]) >= HORIZONTAL_PUSH_FRACTION
-        for c in extra
-    )
+    return (*enforce(cfg, velocity, [guard, *extra]), pushing)
 
 
 def _unseen(
@@ -262,8 +244,6 @@ def _unseen(
     return (ux, uy, command[2]), (*active, UNSEEN_CONSTRAINT)
 
 
-# A push whose direction is at least this horizontal (|n_xy|) is a horizontal way out.
-HORIZONTAL_PUSH_FRACTION = 0.5
 # A request at least this much away from the pole (the cosine of its angle to straight away) is a
 # retreat: held by unseen space, it turns the nose toward where it goes.
 RETREAT_COSINE = 0.5
@@ -442,10 +422,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
         tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, ())
-        (gx, gy, gz), active = _protected(
+        (gx, gy, gz), active, pushing = _protected(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
         )
-        pushing = _pushing(cfg, columns, inp.vehicle, tz[1])
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
@@ -471,11 +450,11 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # Protected volumes beyond the pole's cylinder bound the 3D command together: the other
     # columns and the T-zone's wire box and crossarm (docs/control.md, "T-zone").
     place, tz_constraints = _tzone(lcfg, arm, pole, inp.vehicle)
-    (ux, uy, uz), active = _protected(
+    (ux, uy, uz), active, pushing = _protected(
         cfg, (lx, ly, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
     )
     # No blind motion into space never seen free; State 4's push-out is a way out and passes.
-    pushing = state is InspectState.S4_INSIDE or _pushing(cfg, columns, inp.vehicle, tz_constraints)
+    pushing = pushing or state is InspectState.S4_INSIDE
     (ux, uy, uz), active = _unseen(
         cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
     )

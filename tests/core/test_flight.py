@@ -361,11 +361,10 @@ def test_a_vertical_tzone_push_does_not_free_a_blind_retreat() -> None:
     """The unseen-space bound skips a horizontal way out only: a T-zone constraint pushing
     straight up (the box's way out) leaves the blind retreat held; a column's horizontal push
     frees it (campaign seed 1, run 190: a swept disc's push let a retreat into the real pole)."""
-    from companiond.core.control.constraints import Constraint
-    from companiond.core.flight import _pushing
+    from companiond.core.control.constraints import Constraint, pushes_out_horizontally
 
     up = Constraint("crossarm disc", (0.0, 0.0, -1.0), -0.05)
-    side = Constraint("wire box", (0.0, 1.0, 0.0), -0.05)
-    assert not _pushing(C, (), None, (up,))
-    assert _pushing(C, (), None, (side,))
-    assert not _pushing(C, (), None, (Constraint("wire box", (0.0, 1.0, 0.0), 0.5),))
+    side = Constraint("column 2", (0.0, 1.0, 0.0), -0.05)
+    assert not pushes_out_horizontally([up])
+    assert pushes_out_horizontally([side])
+    assert not pushes_out_horizontally([Constraint("column 2", (0.0, 1.0, 0.0), 0.5)])

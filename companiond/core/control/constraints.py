@@ -59,6 +59,24 @@ class Constraint:
     counter_m_s: float = 0.0
 
 
+# A push whose direction is at least this horizontal (|n_xy|) is a horizontal way out.
+HORIZONTAL_PUSH_FRACTION = 0.5
+
+
+def pushes_out_horizontally(constraints: Sequence[Constraint]) -> bool:
+    """Whether one of ``constraints`` commands a horizontal way out: inside its volume (or within
+    the margin), or countering an approach it can no longer stop from, along a direction at
+    least :data:`HORIZONTAL_PUSH_FRACTION` horizontal (a column's). The T-zone's way out is
+    vertical, so its push leaves the horizontal command to the other bounds (the unseen-space
+    bound among them: a swept disc pushing the vehicle up once let a blind retreat into a
+    pole the cameras never saw)."""
+    return any(
+        (c.distance_m <= 0.0 or c.counter_m_s > 0.0)
+        and math.hypot(c.direction[0], c.direction[1]) >= HORIZONTAL_PUSH_FRACTION
+        for c in constraints
+    )
+
+
 def bound_m_s(cfg: ControlConfig, c: Constraint) -> float:
     """The largest allowed speed toward the volume: v_max(d) outside, minus the push-out inside.
 

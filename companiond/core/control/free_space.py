@@ -46,6 +46,7 @@ from numpy.typing import NDArray
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.laws import v_max_m_s
+from companiond.core.control.obstacles import stopping_distance_m
 from companiond.core.geometry import heading_to_ned_xy
 from companiond.core.types import OBSTACLE_SECTOR_DEG, OBSTACLE_SECTORS, VehicleState
 
@@ -65,14 +66,13 @@ class FreeSpaceMap:
     """When each cell of a north/east grid was last seen free (``-inf``: never, or occupied).
 
     ``origin_ne_m`` is the south-west corner of cell (0, 0); row index north, column east.
-    ``live_sectors_m`` and ``live_time_s`` are the newest detection's sectors (heading frame)
-    and their capture time: which directions a camera sees now. Compared by identity.
+    ``live_time_s`` is when the newest detection's sectors came (whether a camera sees now).
+    Compared by identity.
     """
 
     origin_ne_m: tuple[float, float]
     cell_m: float
     seen_s: NDArray[np.float64]
-    live_sectors_m: tuple[float, ...] | None = None
     live_time_s: float = NEVER_S
 
     @property
@@ -110,7 +110,7 @@ def _recentred(cfg: ControlConfig, m: FreeSpaceMap, north_m: float, east_m: floa
     dst_j = slice(max(0, -dj), min(n, n - dj))
     if src_i.start < src_i.stop and src_j.start < src_j.stop:
         seen[dst_i, dst_j] = m.seen_s[src_i, src_j]
-    return FreeSpaceMap(origin, m.cell_m, seen, m.live_sectors_m, m.live_time_s)
+    return FreeSpaceMap(origin, m.cell_m, seen, m.live_time_s)
 
 
 def _finite_vehicle(vehicle: VehicleState | None) -> bool:
@@ -157,19 +157,17 @@ def update_free_space(
     j1 = min(m.size, math.ceil((pe + reach - lo_e) / c) + 1)
     seen = m.seen_s.copy()
     if i0 >= i1 or j0 >= j1:
-        return FreeSpaceMap(m.origin_ne_m, c, seen, m.live_sectors_m, m.live_time_s)
+        return FreeSpaceMap(m.origin_ne_m, c, seen, m.live_time_s)
     dn = lo_n + (np.arange(i0, i1) + 0.5) * c - pn
     de = lo_e + (np.arange(j0, j1) + 0.5) * c - pe
     dn_g, de_g = np.meshgrid(dn, de, indexing="ij")
     r = np.hypot(dn_g, de_g)
     hd = c * math.sqrt(0.5)  # a cell's half diagonal: all of it lies within r +- hd
     window = seen[i0:i1, j0:j1]
-    live: tuple[float, ...] | None = None
     live_t = m.live_time_s
     footprint = r <= fs.clearance_m + hd  # under the vehicle: where it is is free
     if sectors_m is not None and len(sectors_m) == OBSTACLE_SECTORS:
         raw = np.asarray(sectors_m, dtype=np.float64)
-        live = tuple(float(x) for x in raw)
         live_t = time_s
         horizon = cfg.no_detection.sensor_horizon_m
         # only the cells that a sector can mark: beyond the footprint, within reach of a view
@@ -177,16 +175,12 @@ def update_free_space(
         free, occupied = _marks(
             cfg, raw, r[sel], np.arctan2(de_g[sel], dn_g[sel]) - yaw, hd, clear_m
         )
-        idx = np.nonzero(sel)
-        fw, ow = np.zeros(r.shape, dtype=bool), np.zeros(r.shape, dtype=bool)
-        fw[idx] = free
-        ow[idx] = occupied
-        window[fw] = time_s
-        window[ow & ~fw] = NEVER_S
+        cells = window[sel]
+        cells[occupied & ~free] = NEVER_S
+        cells[free] = time_s
+        window[sel] = cells
     window[footprint] = time_s
-    return FreeSpaceMap(
-        m.origin_ne_m, c, seen, live if live is not None else m.live_sectors_m, live_t
-    )
+    return FreeSpaceMap(m.origin_ne_m, c, seen, live_t)
 
 
 def _marks(
@@ -241,9 +235,10 @@ def _marks(
 def _query_length_m(cfg: ControlConfig) -> float:
     """How far a query looks: far enough that the bound cannot bind beyond it."""
     v = cfg.max_horizontal_speed_m_s
-    t, a, g = cfg.delay_s, cfg.brake_decel_m_s2, cfg.approach_gain_1_s
-    stop = v * t + max(v * v / (2.0 * a), v / g)
-    return stop + v * t + cfg.free_space.clearance_m + cfg.standoff_margin_m + cfg.free_space.cell_m
+    fs = cfg.free_space
+    # stopping from full speed, plus the measured-approach term over the delay and the margins
+    margins = fs.clearance_m + cfg.standoff_margin_m + fs.cell_m
+    return stopping_distance_m(cfg, v) + v * cfg.delay_s + margins
 
 
 def free_distance_m(
