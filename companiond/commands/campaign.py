@@ -71,6 +71,12 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),
     ("intent_delivered_min", "  worst flight", "{:.1%}"),
     ("stalled_share", "stalled / stick deflected", "{:.2%}"),
+    ("stalled_share_unseen_space", "  held by unseen space", "{:.2%}"),
+    ("stalled_share_tzone", "  held by T-zone", "{:.2%}"),
+    ("stalled_share_column", "  held by a column", "{:.2%}"),
+    ("stalled_share_pole", "  held by the pole's law", "{:.2%}"),
+    ("stalled_share_state1", "  held by State 1", "{:.2%}"),
+    ("stalled_share_none", "  held by nothing (response)", "{:.2%}"),
     ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
 )
 

@@ -46,6 +46,9 @@ The usability figures (beside the safety figures above; docs/sitl.md repeats the
   :data:`STALL_SPEED_M_S` and the vehicle slower than :data:`STALL_SPEED_M_S` (horizontal);
   *deflected_s* the time in States 1-3 with the stick deflected that much (the denominator of the
   "2 % of the time the stick is deflected" figure).
+- *stalled_by_s* splits ``stalled_s`` by what held the vehicle at each stalled sample
+  (:func:`stall_cause`, one of :data:`STALL_CAUSES`), so a stall can be traced to the bound that
+  caused it, or to none (the vehicle's own response: lag, wind).
 - Each sample weighs :func:`sample_durations_s`.
 """
 
@@ -251,6 +254,18 @@ def median_or_nan(values: ArrayLike) -> float:
 
 STICK_DEFLECTED_FRACTION = 0.3  # of full stick (max_horizontal_speed_m_s)
 STALL_SPEED_M_S = 0.1
+
+STALL_CAUSES = ("unseen_space", "tzone", "column", "pole", "state1", "none")
+"""What held the vehicle at a stalled sample (:func:`stall_cause`), first match in this order:
+
+- ``unseen_space``: the unseen-space bound (the tick's ``constraints`` say ``unseen space``);
+- ``tzone``: the T-zone's wire box, crossarm or swept disc (``wire box``, ``crossarm``,
+  ``crossarm disc``, and their ``exit``);
+- ``column``: another column (``column N``);
+- ``pole``: the pole's law in States 2-3 (the request was a threat or scaled down);
+- ``state1``: the State-1 guard (no pole known: the speed bound, the turn to look);
+- ``none``: nothing limited the command (the vehicle's own response: lag, wind, the autopilot).
+"""
 # States whose samples count for the usability figures: Inspect outside State 4.
 INTENT_STATES = (1, 2, 3)
 
@@ -264,6 +279,25 @@ class Intent:
     delivered_m: float  # integral of min(v . u_d_hat, |u_d|)
     stalled_s: float
     deflected_s: float
+    stalled_by_s: dict[str, float] | None = None  # per STALL_CAUSES; None: causes not given
+
+
+def stall_cause(state: int, constraints: Iterable[str], threat: bool, scale: float) -> str:
+    """What held the vehicle at one sample (:data:`STALL_CAUSES`), from the daemon's tick: its
+    state, ``constraints`` (the protected volumes that changed the command), ``threat`` and
+    ``scale`` (the law's magnitude factor; NaN: unknown)."""
+    names = [str(c) for c in constraints]
+    if "unseen space" in names:
+        return "unseen_space"
+    if any(n.startswith(("wire box", "crossarm")) for n in names):
+        return "tzone"
+    if any(n.startswith("column") for n in names):
+        return "column"
+    if state in (2, 3) and (threat or (math.isfinite(scale) and scale < 1.0 - 1e-3)):
+        return "pole"
+    if state == 1:
+        return "state1"
+    return "none"
 
 
 def default_control_config(protection_radius_m: float) -> ControlConfig:
@@ -362,11 +396,13 @@ def intent(
     pole_dir_ne: ArrayLike,
     bound_m_s: ArrayLike,
     full_stick_m_s: float,
+    cause: Sequence[str] | None = None,
 ) -> Intent:
     """``intent_delivered``, ``stalled_s`` and ``deflected_s`` of one flight (module docstring).
 
     All series on one time base: the request and the pole the daemon had at each sample, the
-    vehicle's velocity then. Samples with a non-finite velocity are left out.
+    vehicle's velocity then, and optionally each sample's :func:`stall_cause` (then
+    ``stalled_by_s`` is filled). Samples with a non-finite velocity are left out.
     """
     if not full_stick_m_s > 0.0:
         raise ValueError(f"full stick speed must be > 0, got {full_stick_m_s}")
@@ -392,12 +428,22 @@ def intent(
     deflected = ok & (req_speed > STICK_DEFLECTED_FRACTION * full_stick_m_s)
     vspeed = np.hypot(v[:, 0], v[:, 1])
     stalled = deflected & (speed_d >= STALL_SPEED_M_S) & (vspeed < STALL_SPEED_M_S)
+    by: dict[str, float] | None = None
+    if cause is not None:
+        if len(cause) != t.size:
+            raise ValueError(f"stall causes differ in length: {len(cause)} != {t.size}")
+        unknown = set(cause) - set(STALL_CAUSES)
+        if unknown:
+            raise ValueError(f"unknown stall causes {sorted(unknown)}; known: {STALL_CAUSES}")
+        c = np.asarray(cause, dtype=object)
+        by = {k: float(np.sum(w[stalled & (c == k)])) for k in STALL_CAUSES}
     return Intent(
         intent_delivered=delivered_m / asked_m if asked_m > 1e-9 else None,
         asked_m=asked_m,
         delivered_m=delivered_m,
         stalled_s=float(np.sum(w[stalled])),
         deflected_s=float(np.sum(w[deflected])),
+        stalled_by_s=by,
     )
 
 
@@ -497,13 +543,15 @@ def usability(
     segment_range_m: ArrayLike | None = None,
     pole_ne: tuple[float, float] | None = None,
     blind: ArrayLike | None = None,
+    cause: Sequence[str] | None = None,
 ) -> tuple[Intent, list[StickSegment]]:
     """:func:`intent` and :func:`stick_segments` from the daemon's view and the motion.
 
     Per sample: the daemon's state, stick (heading frame), yaw, pole range and bearing (NaN: no
-    pole), whether it was blind (no camera delivering frames; None: never), and the vehicle's
-    north/east velocity and position. The zone's bound uses ``cfg``;
-    the segments' ranges are ``segment_range_m`` when given (the truth), else ``range_m``.
+    pole), whether it was blind (no camera delivering frames; None: never), its
+    :func:`stall_cause` (None: not split), and the vehicle's north/east velocity and position.
+    The zone's bound uses ``cfg``; the segments' ranges are ``segment_range_m`` when given (the
+    truth), else ``range_m``.
     """
     yaw = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
     stick = np.asarray(stick_xy, dtype=np.float64).reshape(-1, 2)
@@ -512,7 +560,7 @@ def usability(
     pdir = pole_direction_ne(bearing_rad, yaw)
     approach = np.sum(np.nan_to_num(vel, nan=0.0) * np.nan_to_num(pdir, nan=0.0), axis=1)
     bound = approach_bounds_m_s(cfg, state, range_m, approach, blind)
-    it = intent(t_s, state, req, vel, pdir, bound, cfg.max_horizontal_speed_m_s)
+    it = intent(t_s, state, req, vel, pdir, bound, cfg.max_horizontal_speed_m_s, cause)
     seg_r = range_m if segment_range_m is None else segment_range_m
     segs = stick_segments(t_s, stick, yaw, pos_ne, vel, seg_r, pole_ne)
     return it, segs

@@ -165,6 +165,7 @@ class IntentSeries:
     pos: list[tuple[float, float]] = field(default_factory=list)
     vel: list[tuple[float, float]] = field(default_factory=list)
     blind: list[bool] = field(default_factory=list)
+    cause: list[str] = field(default_factory=list)  # fm.stall_cause of the tick in force
     n_cameras: int = 0  # blind = every one of them in the tick's ``camera_stale`` failsafes
 
     def add(
@@ -186,6 +187,15 @@ class IntentSeries:
         self.bearing.append(_f(tick.get("bearing_rad")))
         stale = sum(1 for f in tick.get("failsafes") or () if str(f).startswith("camera_stale"))
         self.blind.append(self.n_cameras > 0 and stale >= self.n_cameras)
+        scale = tick.get("scale")
+        self.cause.append(
+            fm.stall_cause(
+                int(tick.get("state") or 0),
+                tick.get("constraints") or (),
+                bool(tick.get("threat")),
+                _f(scale) if scale is not None else math.nan,
+            )
+        )
         self.pos.append((float(pos_ned[0]), float(pos_ned[1])))
         self.vel.append((float(vel_ned[0]), float(vel_ned[1])))
 
@@ -216,6 +226,7 @@ class IntentSeries:
             range_true_m,
             pole_ne_m,
             self.blind,
+            self.cause,
         )
         return usability_record(it, segs, t0_s)
 
@@ -230,6 +241,11 @@ def usability_record(
         "intent_delivered_m": round(it.delivered_m, 3),
         "stalled_s": round(it.stalled_s, 3),
         "deflected_s": round(it.deflected_s, 3),
+        **(
+            {}
+            if it.stalled_by_s is None
+            else {"stalled_by_s": {k: round(v, 3) for k, v in it.stalled_by_s.items()}}
+        ),
         "segments": [
             {
                 "start_s": round(g.start_s - t0_s, 2),
@@ -573,6 +589,10 @@ def format_summary(s: Mapping[str, Any]) -> str:
             f"stalled           {stalled:.2f} s ({share} of {defl:.1f} s with the stick "
             "deflected > 30 %)"
         )
+        by = s.get("stalled_by_s") or {}
+        held = ", ".join(f"{k} {v:.2f} s" for k, v in by.items() if v > 0.0)
+        if held:
+            lines.append(f"  held by         {held}")
     segs = s.get("segments") or []
     if segs:
         lines.append(
@@ -714,7 +734,15 @@ def aggregate_intent(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     stalled = np.array([float(r.get("stalled_s") or 0.0) for r in rows])
     defl = np.array([float(r.get("deflected_s") or 0.0) for r in rows])
     fin = per[np.isfinite(per)]
+    # the stalled share split by cause (fm.STALL_CAUSES), each over the same deflected time;
+    # rows of an older campaign without the split leave it out
+    by: dict[str, Any] = {}
+    if defl.sum() > 0 and any(r.get("stalled_by_s_none") not in (None, "") for r in rows):
+        for k in fm.STALL_CAUSES:
+            cell = np.array([_cell(r, f"stalled_by_s_{k}") for r in rows])
+            by[f"stalled_share_{k}"] = round(float(np.nansum(cell) / defl.sum()), 4)
     return {
+        **by,
         "intent_delivered": round(float(got.sum() / asked.sum()), 4) if asked.sum() > 0 else None,
         "intent_delivered_p10": round(float(np.percentile(fin, 10)), 4) if fin.size else None,
         "intent_delivered_min": round(float(np.min(fin)), 4) if fin.size else None,

@@ -150,6 +150,44 @@ def test_stall_needs_deflection_a_deliverable_request_and_no_motion() -> None:
     assert it.deflected_s == pytest.approx(2.0)  # samples 0 and 1
 
 
+def test_stalls_are_split_by_what_held_the_vehicle() -> None:
+    """stalled_by_s gives each stalled sample's cause and sums to stalled_s; no causes: None."""
+    t = np.arange(5.0)
+    req = np.tile([1.0, 0.0], (5, 1))
+    vel = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
+    pdir = np.full((5, 2), np.nan)
+    bound = np.full(5, np.inf)
+    causes = ["unseen_space", "pole", "unseen_space", "pole", "none"]
+    it = fm.intent(t, [2, 2, 3, 2, 1], req, vel, pdir, bound, 2.0, causes)
+    assert it.stalled_by_s is not None
+    # sample 3 moves (no stall), so its cause counts nothing
+    assert it.stalled_by_s["unseen_space"] == pytest.approx(2.0, abs=1e-12)
+    assert it.stalled_by_s["pole"] == pytest.approx(1.0, abs=1e-12)
+    assert it.stalled_by_s["none"] == pytest.approx(1.0, abs=1e-12)
+    assert sum(it.stalled_by_s.values()) == pytest.approx(it.stalled_s, abs=1e-12)
+    assert fm.intent(t, [2] * 5, req, vel, pdir, bound, 2.0).stalled_by_s is None
+
+
+def test_stall_cause_order_and_degenerate_input() -> None:
+    """The first matching cause wins (unseen space, T-zone, column, pole, State 1, none); a NaN
+    scale is no evidence; unknown or mismatched causes are rejected."""
+    assert fm.stall_cause(2, ["column 3", "unseen space"], True, 0.1) == "unseen_space"
+    assert fm.stall_cause(3, ["column 3", "wire box exit"], True, 0.1) == "tzone"
+    assert fm.stall_cause(1, ["crossarm disc"], False, 1.0) == "tzone"
+    assert fm.stall_cause(2, ["column 1"], False, 1.0) == "column"
+    assert fm.stall_cause(3, [], False, 0.5) == "pole"
+    assert fm.stall_cause(2, [], True, 1.0) == "pole"
+    assert fm.stall_cause(2, [], False, math.nan) == "none"
+    assert fm.stall_cause(1, [], False, 0.2) == "state1"
+    assert fm.stall_cause(0, [], False, 1.0) == "none"
+    t, req, vel = np.arange(2.0), np.ones((2, 2)), np.zeros((2, 2))
+    pdir, bound = np.full((2, 2), np.nan), np.full(2, np.inf)
+    with pytest.raises(ValueError, match="unknown stall causes"):
+        fm.intent(t, [2, 2], req, vel, pdir, bound, 2.0, ["pole", "gremlins"])
+    with pytest.raises(ValueError, match="differ in length"):
+        fm.intent(t, [2, 2], req, vel, pdir, bound, 2.0, ["pole"])
+
+
 def test_approach_bounds_follow_the_barrier_and_the_state_1_guard() -> None:
     """Pole known: v_max(d) with the measured approach; State 1 without a pole: the State-1
     speed; Manual without a pole: no bound."""

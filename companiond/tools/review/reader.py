@@ -25,6 +25,7 @@ from typing import Any, TypeGuard
 import numpy as np
 from numpy.typing import NDArray
 
+from companiond.core.flight_metrics import stall_cause
 from companiond.errors import UsageError
 
 SCHEMA = 1
@@ -94,6 +95,9 @@ class Ticks:
     tzone_down_m: F64  # the box's centre height, NED down
     tzone_half_height_m: F64  # h_z / 2
     tzone_half_width_m: F64  # d_z
+    # what held the vehicle at this tick (core.flight_metrics.stall_cause, from ``state``,
+    # ``constraints``, ``threat`` and ``scale``)
+    stall_cause: NDArray[np.str_]
 
     def __len__(self) -> int:
         return int(self.t_s.size)
@@ -304,6 +308,16 @@ class _Bad:
         self.counts[key] += 1
         return False
 
+    def names(self, rec: dict[str, Any], key: str) -> list[str]:
+        """A list of strings (``constraints``); anything else is read as empty and counted."""
+        v = rec.get(key)
+        if v is None:
+            return []
+        if isinstance(v, list) and all(isinstance(x, str) for x in v):
+            return v
+        self.counts[key] += 1
+        return []
+
     def tzone(self, rec: dict[str, Any]) -> tuple[str, float, float, float]:
         """(case, down_m, half_height_m, half_width_m) of a tick's ``tzone``; ("", NaN...) when
         it is null; a value of the wrong type is read as NaN (a bad case or object as not placed).
@@ -361,6 +375,18 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         tzone_down_m=np.array([tz[1] for tz in tzones], dtype=np.float64).reshape(n),
         tzone_half_height_m=np.array([tz[2] for tz in tzones], dtype=np.float64).reshape(n),
         tzone_half_width_m=np.array([tz[3] for tz in tzones], dtype=np.float64).reshape(n),
+        stall_cause=np.array(
+            [
+                stall_cause(
+                    int(state[i]),
+                    bad.names(r, "constraints"),
+                    bad.flag(r, "threat"),
+                    bad.num(r, "scale"),
+                )
+                for i, r in enumerate(recs)
+            ],
+            dtype=np.str_,
+        ).reshape(n),
     )
 
 

@@ -288,6 +288,7 @@ def _usability(
         seg_r,
         pole_ne,
         blind,
+        [str(c) for c in np.where(k >= 0, tk.stall_cause[np.maximum(k, 0)], "none")],
     )
     t0 = float(sim.start.get("t") or 0.0) if sim is not None else 0.0
     return {
@@ -298,6 +299,7 @@ def _usability(
         "delivered_m": it.delivered_m,
         "stalled_s": it.stalled_s,
         "deflected_s": it.deflected_s,
+        "stalled_by_s": it.stalled_by_s,
         "segments": [
             {
                 "start_s": g.start_s - t0,
@@ -533,6 +535,9 @@ def format_summary(s: dict[str, Any]) -> str:
                 f"({share} of {u['deflected_s']:.1f} s deflected > 30 %; {u['velocity_source']})",
             )
         )
+        held = ", ".join(f"{k} {v:.2f} s" for k, v in (u.get("stalled_by_s") or {}).items() if v)
+        if held:
+            rows.append(("  stalls held by", held))
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
