@@ -48,7 +48,8 @@ The usability figures (beside the safety figures above; docs/sitl.md repeats the
   "2 % of the time the stick is deflected" figure).
 - *stalled_by_s* splits ``stalled_s`` by what held the vehicle at each stalled sample
   (:func:`stall_cause`, one of :data:`STALL_CAUSES`), so a stall can be traced to the bound that
-  caused it, or to none (the vehicle's own response: lag, wind).
+  caused it, or to none (the vehicle's own response: lag, wind); *lost_by_m* splits the intent
+  not delivered (``asked_m - delivered_m``) the same way, sample by sample.
 - Each sample weighs :func:`sample_durations_s`.
 """
 
@@ -280,6 +281,7 @@ class Intent:
     stalled_s: float
     deflected_s: float
     stalled_by_s: dict[str, float] | None = None  # per STALL_CAUSES; None: causes not given
+    lost_by_m: dict[str, float] | None = None  # asked - delivered, per STALL_CAUSES
 
 
 def stall_cause(state: int, constraints: Iterable[str], threat: bool, scale: float) -> str:
@@ -429,6 +431,7 @@ def intent(
     vspeed = np.hypot(v[:, 0], v[:, 1])
     stalled = deflected & (speed_d >= STALL_SPEED_M_S) & (vspeed < STALL_SPEED_M_S)
     by: dict[str, float] | None = None
+    lost: dict[str, float] | None = None
     if cause is not None:
         if len(cause) != t.size:
             raise ValueError(f"stall causes differ in length: {len(cause)} != {t.size}")
@@ -437,6 +440,8 @@ def intent(
             raise ValueError(f"unknown stall causes {sorted(unknown)}; known: {STALL_CAUSES}")
         c = np.asarray(cause, dtype=object)
         by = {k: float(np.sum(w[stalled & (c == k)])) for k in STALL_CAUSES}
+        short = w * (speed_d - np.where(nz, delivered, 0.0))
+        lost = {k: float(np.sum(short[ok & (c == k)])) for k in STALL_CAUSES}
     return Intent(
         intent_delivered=delivered_m / asked_m if asked_m > 1e-9 else None,
         asked_m=asked_m,
@@ -444,6 +449,7 @@ def intent(
         stalled_s=float(np.sum(w[stalled])),
         deflected_s=float(np.sum(w[deflected])),
         stalled_by_s=by,
+        lost_by_m=lost,
     )
 
 

@@ -246,6 +246,11 @@ def usability_record(
             if it.stalled_by_s is None
             else {"stalled_by_s": {k: round(v, 3) for k, v in it.stalled_by_s.items()}}
         ),
+        **(
+            {}
+            if it.lost_by_m is None
+            else {"intent_lost_m": {k: round(v, 3) for k, v in it.lost_by_m.items()}}
+        ),
         "segments": [
             {
                 "start_s": round(g.start_s - t0_s, 2),
@@ -593,6 +598,13 @@ def format_summary(s: Mapping[str, Any]) -> str:
         held = ", ".join(f"{k} {v:.2f} s" for k, v in by.items() if v > 0.0)
         if held:
             lines.append(f"  held by         {held}")
+        asked = float(s.get("intent_asked_m") or 0.0)
+        lost = s.get("intent_lost_m") or {}
+        if asked > 0.0 and lost:
+            said = ", ".join(
+                f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
+            )
+            lines.append(f"  not delivered   {said or 'none'} (of the deliverable request)")
     segs = s.get("segments") or []
     if segs:
         lines.append(
@@ -741,6 +753,10 @@ def aggregate_intent(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         for k in fm.STALL_CAUSES:
             cell = np.array([_cell(r, f"stalled_by_s_{k}") for r in rows])
             by[f"stalled_share_{k}"] = round(float(np.nansum(cell) / defl.sum()), 4)
+    if asked.sum() > 0 and any(r.get("intent_lost_m_none") not in (None, "") for r in rows):
+        for k in fm.STALL_CAUSES:
+            cell = np.array([_cell(r, f"intent_lost_m_{k}") for r in rows])
+            by[f"intent_lost_{k}"] = round(float(np.nansum(cell) / asked.sum()), 4)
     return {
         **by,
         "intent_delivered": round(float(got.sum() / asked.sum()), 4) if asked.sum() > 0 else None,

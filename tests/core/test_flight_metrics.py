@@ -165,6 +165,10 @@ def test_stalls_are_split_by_what_held_the_vehicle() -> None:
     assert it.stalled_by_s["pole"] == pytest.approx(1.0, abs=1e-12)
     assert it.stalled_by_s["none"] == pytest.approx(1.0, abs=1e-12)
     assert sum(it.stalled_by_s.values()) == pytest.approx(it.stalled_s, abs=1e-12)
+    # what was not delivered, by the same causes, adds up to asked - delivered
+    assert it.lost_by_m is not None
+    assert sum(it.lost_by_m.values()) == pytest.approx(it.asked_m - it.delivered_m, abs=1e-12)
+    assert it.lost_by_m["pole"] == pytest.approx(1.0, abs=1e-12)  # sample 3 was delivered
     assert fm.intent(t, [2] * 5, req, vel, pdir, bound, 2.0).stalled_by_s is None
 
 

@@ -112,6 +112,45 @@ def test_usability_figures_in_the_summary_and_the_aggregate() -> None:
     assert "segments" not in row and row["intent_delivered"] == s["intent_delivered"]
     agg = aggregate_intent([row, {**row, "intent_asked_m": 0.0, "intent_delivered_m": 0.0}])
     assert agg["intent_delivered"] == pytest.approx(0.5, abs=1e-3)
+    # the tick says no threat and no constraints: what was not delivered is the response's
+    assert row["intent_lost_m_none"] == pytest.approx(5.05, abs=1e-2)
+    assert row["stalled_by_s_pole"] == 0.0
+    one = aggregate_intent([row])
+    assert one["intent_lost_none"] == pytest.approx(0.5, abs=1e-3)
+    assert one["stalled_share_none"] == 0.0
+
+
+def test_stall_split_in_the_campaign_table() -> None:
+    """The campaign table's stalled share splits into the causes' shares, which add up to it;
+    rows of an older campaign (no split columns) leave the split out."""
+    from companiond.commands.campaign import format_table
+    from companiond.core.flight_metrics import STALL_CAUSES
+    from companiond.sim.metrics import aggregate_intent
+
+    def row(unseen: float, pole: float) -> dict[str, object]:
+        r: dict[str, object] = {
+            "intent_asked_m": 10.0,
+            "intent_delivered_m": 8.0,
+            "intent_delivered": 0.8,
+            "stalled_s": unseen + pole,
+            "deflected_s": 20.0,
+        }
+        for k in STALL_CAUSES:
+            r[f"stalled_by_s_{k}"] = {"unseen_space": unseen, "pole": pole}.get(k, 0.0)
+            r[f"intent_lost_m_{k}"] = {"unseen_space": 2.0}.get(k, 0.0)
+        return r
+
+    agg = aggregate_intent([row(1.0, 0.0), row(0.5, 0.5)])
+    shares = [agg[f"stalled_share_{k}"] for k in STALL_CAUSES]
+    assert sum(shares) == pytest.approx(agg["stalled_share"], abs=1e-4)
+    assert agg["stalled_share_unseen_space"] == pytest.approx(1.5 / 40.0, abs=1e-4)
+    assert agg["intent_lost_unseen_space"] == pytest.approx(0.2, abs=1e-4)
+    table = format_table({"barrier": agg})
+    assert "held by unseen space" in table and "lost to unseen space" in table
+    old = {
+        k: v for k, v in row(1.0, 0.0).items() if not k.startswith(("stalled_by", "intent_lost"))
+    }
+    assert "stalled_share_none" not in aggregate_intent([old])
 
 
 def _sim_log(tmp: Path, records: list[dict[str, object]]) -> Path:

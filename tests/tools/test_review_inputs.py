@@ -178,6 +178,28 @@ def test_wrong_value_types_are_read_as_null_with_a_warning(
     assert json.loads(out)["ticks"] == len(idx) - 1
 
 
+def test_bad_constraints_are_read_as_none_and_stalls_still_split(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tick whose ``constraints`` is not a list of names is warned about and read as empty;
+    the stall split still covers the whole stalled time."""
+    lines = _lines(breach_copy)
+    idx = [i for i, ln in enumerate(lines) if b'"event": "tick"' in ln]
+    for k, bad in ((5, "wire box"), (6, [1, 2]), (7, {"a": 1})):
+        r = json.loads(lines[idx[k]])
+        r["constraints"] = bad
+        lines[idx[k]] = json.dumps(r).encode() + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "constraints x3" in err
+    u = json.loads(out)["usability"]
+    # --json rounds every figure to 4 decimals: 6 causes and 2 totals, 1e-3 covers the rounding
+    assert sum(u["stalled_by_s"].values()) == pytest.approx(u["stalled_s"], abs=1e-3)
+    lost = sum(u["lost_by_m"].values())
+    assert lost == pytest.approx(u["asked_m"] - u["delivered_m"], abs=1e-3)
+
+
 def test_newer_schema_is_read_with_a_warning(
     breach_copy: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -300,6 +300,7 @@ def _usability(
         "stalled_s": it.stalled_s,
         "deflected_s": it.deflected_s,
         "stalled_by_s": it.stalled_by_s,
+        "lost_by_m": it.lost_by_m,
         "segments": [
             {
                 "start_s": g.start_s - t0,
@@ -538,6 +539,13 @@ def format_summary(s: dict[str, Any]) -> str:
         held = ", ".join(f"{k} {v:.2f} s" for k, v in (u.get("stalled_by_s") or {}).items() if v)
         if held:
             rows.append(("  stalls held by", held))
+        asked = u["asked_m"]
+        lost = u.get("lost_by_m") or {}
+        said = ", ".join(
+            f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
+        )
+        if asked > 0 and said:
+            rows.append(("  not delivered", said))
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
