@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.constraints import Constraint, enforce, pushes_out_horizontally
@@ -308,6 +308,12 @@ def _turn_rate_rad_s(cfg: ControlConfig, error_rad: float, pilot_yaw_rate_rad_s:
     return max(-rate_max, min(rate_max, cfg.yaw.kp * err))
 
 
+def blind_hold(cfg: ControlConfig, sensing: bool) -> bool:
+    """Whether the horizontal request is held at zero for blindness: no camera delivers frames,
+    under the barrier with ``no_detection.enabled`` (State 1's guard; docs/control.md)."""
+    return not sensing and cfg.law == "barrier" and cfg.no_detection.enabled
+
+
 def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float, float]:
     """(vx, vy) scaled down to at most ``limit_m_s``, direction kept; unchanged floats below it."""
     speed = math.hypot(vx_m_s, vy_m_s)
@@ -348,17 +354,25 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s
     dt_s = time_s - st.time_s
-    # The remembered pole only while the cameras deliver frames: blind, the ordinary hold
-    # ends and State 1 holds the vehicle (no camera sees what else is there).
+    # The remembered pole is kept through a blind spell (no camera delivering frames): the pole
+    # does not move, and what the cameras learnt (the pole, where the T is) is what protects the
+    # vehicle once they are back. Dropping it there (campaign --pilots tzone, seed 1, run 3:
+    # both cameras out for 0.5 s at 4.1 m) left a State-1 crawl into the wire box with no T-zone.
     tracker, pole = update_tracker(
         cfg,
         st.tracker,
         time_s,
         inp.observation,
         inp.vehicle,
-        inp.inspect_enabled and inp.sensing,
+        inp.inspect_enabled,
         inp.pole_radius_range_m,
     )
+    if blind_hold(cfg, inp.sensing) and pole is not None:
+        # Blind with the pole known: no camera sees what else is there, so the horizontal
+        # request is held at zero as in State 1; the law's push-out, the T-zone's and the
+        # columns' ways out still act on the remembered geometry, and yaw assist keeps the nose
+        # on the pole so the cameras find it again.
+        req = replace(req, vx_m_s=0.0, vy_m_s=0.0)
     columns = tracker.estimates
 
     fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s

@@ -33,9 +33,9 @@ The usability figures (beside the safety figures above; docs/sitl.md repeats the
   estimate above the stopping bound ``v_max(d)`` (``d`` = range - r_z - standoff margin, less what
   the measured approach covers in the delay; :func:`approach_bounds_m_s`); with no pole known
   (State 1), the part of the request's speed above the State-1 bound (a pole may appear at the
-  sensor horizon), or all of it while no camera delivers frames (blind: nothing is seen, so no
-  motion is known to be safe). The tangential and outward parts are deliverable with a pole
-  known.
+  sensor horizon); all of it while no camera delivers frames, pole known or not (blind:
+  nothing is seen, so no motion is known to be safe). Otherwise the tangential and outward parts
+  are deliverable with a pole known.
 - *intent_delivered* = the integral of ``min(v . u_d / |u_d|, |u_d|)`` (the measured velocity
   along the deliverable request, capped at its speed so that flying faster somewhere does not
   make up for a stall elsewhere; negative when the vehicle moves against it) over the integral of
@@ -342,8 +342,8 @@ def approach_bounds_m_s(
     Pole known (finite range): ``v_max(d)`` of the barrier with the measured approach
     (``laws.barrier_distance_m``), whichever law flew, so that both laws are scored against the
     same "safe". No pole and State 1: the State-1 speed bound when ``no_detection.enabled`` (a
-    bound on the whole request's speed; 0 where ``blind``: no camera delivers frames), else
-    infinity. Anything else: infinity.
+    bound on the whole request's speed), else infinity. Anything else: infinity. Where
+    ``blind`` (no camera delivers frames) with ``no_detection.enabled``: 0, in any state.
     """
     st = np.asarray(state, dtype=np.int64).reshape(-1)
     r = np.asarray(range_m, dtype=np.float64).reshape(-1)
@@ -354,11 +354,13 @@ def approach_bounds_m_s(
     s1 = no_detection_speed_m_s(cfg) if cfg.no_detection.enabled else math.inf
     out = np.full(r.shape, math.inf)
     for i in range(r.size):
-        if math.isfinite(r[i]):
+        if bl[i] and cfg.no_detection.enabled:
+            out[i] = 0.0  # blind: nothing is seen, so no motion is known to be safe
+        elif math.isfinite(r[i]):
             v = float(va[i]) if math.isfinite(va[i]) else 0.0
             out[i] = v_max_m_s(cfg, barrier_distance_m(cfg, float(r[i]), v))
         elif st[i] == 1:
-            out[i] = 0.0 if bl[i] and cfg.no_detection.enabled else s1
+            out[i] = s1
     return out
 
 
@@ -566,6 +568,9 @@ def usability(
     pdir = pole_direction_ne(bearing_rad, yaw)
     approach = np.sum(np.nan_to_num(vel, nan=0.0) * np.nan_to_num(pdir, nan=0.0), axis=1)
     bound = approach_bounds_m_s(cfg, state, range_m, approach, blind)
+    if blind is not None and cfg.no_detection.enabled:
+        # blind, the bound (0) is on the whole request, pole known or not
+        pdir = np.where(np.asarray(blind, dtype=bool).reshape(-1, 1), np.nan, pdir)
     it = intent(t_s, state, req, vel, pdir, bound, cfg.max_horizontal_speed_m_s, cause)
     seg_r = range_m if segment_range_m is None else segment_range_m
     segs = stick_segments(t_s, stick, yaw, pos_ne, vel, seg_r, pole_ne)

@@ -10,8 +10,8 @@ and only while its propagated range stays below it
 at the first miss. When no detector result arrives at all, the estimate is kept until its last
 sighting is older than ``max(detection_hold_s, NO_RESULT_TIMEOUT_S)``.
 
-Remembered pole (``pole_memory``, barrier only, while Inspect is enabled, a pose is known and,
-as ``core.flight.step`` passes it, a camera delivers frames):
+Remembered pole (``pole_memory``, barrier only, while Inspect is enabled and a pose is known; kept
+through a blind spell too, when ``core.flight.step`` holds the horizontal request instead):
 a confirmed pole is kept in NED for the whole Inspect session instead, whatever the range, with
 a position uncertainty ``drift_m_s * (time since the last detection)`` that the law adds to r_z.
 It is forgotten once the uncertainty exceeds ``max_uncertainty_m``, when a new pole is confirmed

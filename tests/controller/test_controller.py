@@ -298,9 +298,25 @@ def test_camera_stale_counts_as_no_data() -> None:
     assert r.c.cameras_ok(t + 0.45) == (False, False)
 
 
-def test_all_cameras_stale_is_a_missed_detection_with_hold() -> None:
-    """Both cameras stale near a pole: the pole is held briefly (not dropped), then State 1."""
+def test_all_cameras_stale_keeps_the_remembered_pole_under_the_barrier() -> None:
+    """Both cameras stale near a pole (barrier, pole memory on): the pole is kept, held, through
+    the blind spell, so the law still protects it, instead of dropping to State 1."""
     r = Rig()
+    r.obs = PoleObservation(0.0, True, 4.0, 0.0)
+    batches = r.run(1.0)
+    assert batches[-1].decision.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
+    r.cams = False
+    batches = r.run(r.cfg.control.detection_hold_s + 1.0)
+    assert any(e["kind"] == "camera_stale" for e in records(batches, "failsafe"))
+    last = batches[-1].decision
+    assert last.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
+    assert last.pole is not None and last.pole.held and last.pole.uncertainty_m > 0.0
+
+
+def test_all_cameras_stale_is_a_missed_detection_with_hold() -> None:
+    """Both cameras stale near a pole (paper law: no pole memory): the pole is held briefly
+    (not dropped), then State 1."""
+    r = Rig(make_config(control__law="paper"))
     r.obs = PoleObservation(0.0, True, 4.0, 0.0)
     batches = r.run(1.0)
     assert batches[-1].decision.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
@@ -330,6 +346,23 @@ def test_blind_state1_holds_under_the_barrier_guard() -> None:
     batches = r.run(1.0)
     assert "camera_stale:" in " ".join(batches[-1].decision.failsafes)
     assert setpoints(batches)[-1][:2] == (0.0, 0.0)
+
+
+def test_blind_with_a_remembered_pole_holds_the_horizontal_request() -> None:
+    """Guard on, a pole known, every camera stale: the pole is remembered (State 2 or 3, not
+    1) and the horizontal setpoint is held at zero while the lateral stick is held."""
+    r = Rig(make_config(control__no_detection__enabled=True))
+    r.obs = PoleObservation(0.0, True, 5.0, 0.0)
+    r.channels[0] = 1000  # full lateral
+    batches = r.run(1.0)
+    assert batches[-1].decision.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
+    assert max(abs(v) for v in setpoints(batches)[-1][:2]) > 0.1
+    r.cams = False
+    batches = r.run(1.0)
+    last = batches[-1].decision
+    assert last.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
+    assert last.pole is not None
+    assert setpoints(batches)[-1][:2] == pytest.approx((0.0, 0.0), abs=1e-9)
 
 
 def test_threat_attenuates_full_stick_toward_pole() -> None:

@@ -368,3 +368,51 @@ def test_a_vertical_tzone_push_does_not_free_a_blind_retreat() -> None:
     assert not pushes_out_horizontally([up])
     assert pushes_out_horizontally([side])
     assert not pushes_out_horizontally([Constraint("column 2", (0.0, 1.0, 0.0), 0.5)])
+
+
+def test_a_blind_spell_keeps_the_remembered_pole_and_the_t_and_holds_the_request() -> None:
+    """Every camera out for 1 s with a far pole known (barrier): the pole and the T stay known,
+    the horizontal request is held at zero (vertical passes), the nose is kept on the pole, and
+    the lateral stick flies again once a camera is back (campaign --pilots tzone seed 1 run 3:
+    the pole was dropped at the first blind step and State 1 crawled into the wire box)."""
+    cfg = C.model_copy(update={"tzone": C.tzone.model_copy(update={"crossarm_height_m": 8.0})})
+    stick = StickRequest(0.0, 1.0, -0.2, 0.0)
+    far = cfg.detection_hold_range_m + 1.5
+    st, outs = run(
+        cfg,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, veh(), pole(0.02, far, 0.3)),
+        ],
+    )
+    assert outs[1].state is S.S2_DETECTED and outs[1].tzone is not None
+    blind = [CoreInputs(0.04 + 0.02 * k, True, stick, veh(), None, False) for k in range(50)]
+    st, outs = run(cfg, blind, st)
+    for out in outs:
+        assert out.state is S.S2_DETECTED and out.pole is not None and out.tzone is not None
+        assert out.command is not None
+        assert (out.command.vx_m_s, out.command.vy_m_s) == (0.0, 0.0)
+        assert out.command.vz_m_s == pytest.approx(-0.2, abs=1e-9)
+        assert out.command.yaw_rate_rad_s > 0.0  # toward the pole 0.3 rad to the right
+    _, outs = run(cfg, [CoreInputs(1.1, True, stick, veh(), None, True)], st)
+    assert outs[0].pole is not None and outs[0].command is not None
+    assert outs[0].command.vy_m_s > 0.5
+
+
+def test_without_pole_memory_a_blind_spell_drops_a_far_pole_to_the_state_1_hold() -> None:
+    """pole_memory.enabled false keeps the ordinary hold rules: blind, a far pole is dropped and
+    State 1 holds the horizontal request at zero."""
+    cfg = C.model_copy(update={"pole_memory": C.pole_memory.model_copy(update={"enabled": False})})
+    stick = StickRequest(0.0, 1.0, 0.0, 0.0)
+    far = cfg.detection_hold_range_m + 1.5
+    _, outs = run(
+        cfg,
+        [
+            CoreInputs(0.0, True, stick, veh(), None),
+            CoreInputs(0.02, True, stick, veh(), pole(0.02, far, 0.0)),
+            CoreInputs(0.04, True, stick, veh(), PoleObservation.none(0.04), False),
+        ],
+    )
+    assert outs[2].state is S.S1_NO_DETECTION and outs[2].pole is None
+    assert outs[2].command is not None
+    assert (outs[2].command.vx_m_s, outs[2].command.vy_m_s) == (0.0, 0.0)

@@ -247,3 +247,25 @@ def test_inside_runs_finds_every_run_and_handles_the_edges() -> None:
     assert inside_runs([False, False]) == []
     assert inside_runs([True, True, True]) == [(0, 2)]
     assert inside_runs([]) == []
+
+
+def test_blind_nothing_is_deliverable_even_with_a_pole_known() -> None:
+    """No camera delivering frames: the bound is 0 on the whole request in any state, so a
+    lateral request beside a known pole is not deliverable (and not a stall)."""
+    n = 4
+    it, _ = fm.usability(
+        CFG,
+        np.arange(float(n)),
+        [2] * n,
+        np.tile([0.0, 1.0], (n, 1)),
+        np.zeros(n),
+        np.full(n, 3.0),
+        np.zeros(n),
+        np.zeros((n, 2)),
+        np.zeros((n, 2)),
+        blind=[True, True, False, False],
+    )
+    assert it.asked_m == pytest.approx(2.0, abs=1e-12)  # the two seeing samples only
+    assert it.stalled_s == pytest.approx(2.0, abs=1e-12)
+    bound = fm.approach_bounds_m_s(CFG, [2, 1, 0], [3.0, np.nan, np.nan], [0.0] * 3, [True] * 3)
+    assert list(bound) == [0.0, 0.0, 0.0]

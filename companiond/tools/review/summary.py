@@ -541,11 +541,11 @@ def format_summary(s: dict[str, Any]) -> str:
             rows.append(("  stalls held by", held))
         asked = u["asked_m"]
         lost = u.get("lost_by_m") or {}
-        said = ", ".join(
-            f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
-        )
-        if asked > 0 and said:
-            rows.append(("  not delivered", said))
+        if asked > 0 and lost:
+            said = ", ".join(
+                f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
+            )
+            rows.append(("  not delivered", said or "none"))
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()
