@@ -264,7 +264,8 @@ STALL_CAUSES = ("unseen_space", "tzone", "column", "pole", "state1", "none")
   ``crossarm disc``, and their ``exit``);
 - ``column``: another column (``column N``);
 - ``pole``: the pole's law in States 2-3 (the request was a threat or scaled down);
-- ``state1``: the State-1 guard (no pole known: the speed bound, the turn to look);
+- ``state1``: State 1, where the guard bounds the request (no pole known: the speed bound, the
+  turn to look), whether or not it changed it;
 - ``none``: nothing limited the command (the vehicle's own response: lag, wind, the autopilot).
 """
 # States whose samples count for the usability figures: Inspect outside State 4.

@@ -199,9 +199,27 @@ def _measured_heading_vel(
     return t, vx, vy, label
 
 
+# What held the command (core.flight_metrics.STALL_CAUSES; "none" is not drawn), a lane each.
+CAUSE_LANES = {
+    "pole": ("the pole's law", "#4c78a8"),
+    "state1": ("State 1 (guard)", "#9d755d"),
+    "column": ("a column", "#72b7b2"),
+    "tzone": ("T-zone", ENFORCED_COLOR),
+    "unseen_space": ("unseen space", "#b279a2"),
+}
+
+
 def plot_control(flight: FlightLog) -> Figure:
-    """Panel 2: requested vs applied horizontal velocity, heading-frame x and y."""
-    fig, axes = _figure(11.0, 4.6, rows=2)
+    """Panel 2: requested vs applied horizontal velocity, heading-frame x and y, and a lane per
+    bound that changed the command (the ticks' ``constraints``, ``threat`` and ``scale``)."""
+    from matplotlib.gridspec import GridSpec
+
+    fig, _ = _figure(11.0, 5.8, rows=1)
+    fig.clear()
+    grid = GridSpec(3, 1, figure=fig, height_ratios=(3, 3, 1.6))
+    axes = [fig.add_subplot(grid[0])]
+    axes.append(fig.add_subplot(grid[1], sharex=axes[0]))
+    lanes = fig.add_subplot(grid[2], sharex=axes[0])
     tk = flight.ticks
     meas = _measured_heading_vel(flight)
     s3 = _state_spans(flight, [3])
@@ -233,8 +251,18 @@ def plot_control(flight: FlightLog) -> Figure:
         ax.set_ylabel(f"$v_{'xy'[k]}$ {name}\n[m/s]")
         _finish_time_axis(ax, flight)
     axes[0].set_xlabel("")
+    axes[1].set_xlabel("")
     axes[0].set_title("Horizontal control, heading frame: requested vs applied")
     _legend_right(axes[0])
+    # In Inspect (states 1-3), which bound changed the command: a lane per cause.
+    active = np.isin(tk.state, [1, 2, 3])
+    for row, (cause, (_label, color)) in enumerate(CAUSE_LANES.items()):
+        spans = _runs(tk.t_s, active & (tk.stall_cause == cause))
+        lanes.broken_barh([(a, b - a) for a, b in spans], (row - 0.4, 0.8), color=color, lw=0)
+    lanes.set_yticks(range(len(CAUSE_LANES)), [v[0] for v in CAUSE_LANES.values()], fontsize=7)
+    lanes.set_ylim(-0.6, len(CAUSE_LANES) - 0.4)
+    lanes.set_ylabel("held by", fontsize=8)
+    _finish_time_axis(lanes, flight)
     return fig
 
 
