@@ -224,13 +224,6 @@ class FreeSpaceConfig(Section):
         le=1.0,
         description="an empty sector is free to this fraction of perception max_range_m",
     )
-    retreat_deviation_deg: float = Field(
-        0.0,
-        ge=0.0,
-        le=60.0,
-        description="a retreat held by unseen space may back out up to this far off straight "
-        "away from the pole, where more was seen free (the way the vehicle came), deg; 0 = off",
-    )
 
 
 class ControlConfig(Section):

@@ -472,13 +472,6 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     (ux, uy, uz), active = _unseen(
         cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
     )
-    if cfg.free_space.retreat_deviation_deg > 0.0 and UNSEEN_CONSTRAINT in active:
-        # A retreat backing out off straight away goes where the bounds above did not look:
-        # the columns and the T-zone are enforced on it again.
-        (ux, uy, uz), again, _ = _protected(
-            cfg, (ux, uy, uz), pole, columns, inp.vehicle, tz_constraints
-        )
-        active = tuple(dict.fromkeys((*active, *again)))
     ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
     uw = yaw_command(cfg.yaw, pole.bearing_rad, rate, req.yaw_rate_rad_s, ff, w_max)

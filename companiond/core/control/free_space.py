@@ -31,12 +31,6 @@ The memory (``control.free_space``, docs/control.md "Unseen space"):
   leaves to the pole) and the approach (the pole's law) pass. Without one, the whole command.
   Where a camera looks the live guards (the pole's law, the columns, the T-zone, State 1) apply
   as before; this bound never adds speed and never pushes.
-- ``retreat_deviation_deg`` (off at 0): a retreat slowed that way may instead back out along a
-  direction up to that far off straight away (in :data:`DEVIATION_STEP_DEG` steps), bounded by the
-  free distance along *that* direction, when it retreats faster there: the way the vehicle came
-  in is seen free even where straight back is not. The retreat's speed along its direction
-  never exceeds that direction's ``v_max(d)``, its away component never the request's, and the
-  command's speed never the request's.
 
 Pure: numpy arrays and frozen dataclasses, no clock (time is passed in).
 """
@@ -65,11 +59,6 @@ NEVER_S = -math.inf
 # The name the tick record's ``constraints`` carries when this bound slowed the command.
 UNSEEN_CONSTRAINT = "unseen space"
 _SECTOR_RAD = math.radians(OBSTACLE_SECTOR_DEG)
-# The deviated retreat's candidate directions are this far apart (retreat_deviation_deg).
-DEVIATION_STEP_DEG = 10.0
-# A deviated retreat is taken only when it backs away at least this much faster than straight
-# away: otherwise the straight retreat stays (no dithering between near-equal directions).
-DEVIATION_GAIN_M_S = 0.05
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -337,68 +326,13 @@ def unseen_bound(
         part = speed
     if _seen_now(cfg, m, time_s, math.atan2(oy, ox)):
         return vx_m_s, vy_m_s, False
-    bound = _direction_bound_m_s(cfg, m, time_s, vehicle, ox, oy)
-    if part <= bound:
-        return vx_m_s, vy_m_s, False
-    cut = part - bound
-    out = (vx_m_s - cut * ox, vy_m_s - cut * oy)
-    if pole_bearing_rad is not None and cfg.free_space.retreat_deviation_deg > 0.0:
-        out = _deviated_retreat(cfg, m, time_s, vehicle, (vx_m_s, vy_m_s), (ox, oy), part, bound)
-    return out[0], out[1], True
-
-
-def _direction_bound_m_s(
-    cfg: ControlConfig,
-    m: FreeSpaceMap,
-    time_s: float,
-    vehicle: VehicleState,
-    ux: float,
-    uy: float,
-) -> float:
-    """``v_max(d)`` along the heading-frame unit direction: ``d`` the free distance remembered
-    along it less ``clearance_m``, the standoff margin and the measured velocity along it over
-    the delay (module docstring)."""
-    dn, de = heading_to_ned_xy(ux, uy, vehicle.yaw_rad)
+    dn, de = heading_to_ned_xy(ox, oy, vehicle.yaw_rad)
     free = free_distance_m(cfg, m, time_s, vehicle.north_m, vehicle.east_m, dn, de)
     along = vehicle.vn_m_s * dn + vehicle.ve_m_s * de
     along = max(0.0, along) if math.isfinite(along) else 0.0
     d = free - cfg.free_space.clearance_m - cfg.standoff_margin_m - along * cfg.delay_s
-    return v_max_m_s(cfg, d)
-
-
-def _deviated_retreat(
-    cfg: ControlConfig,
-    m: FreeSpaceMap,
-    time_s: float,
-    vehicle: VehicleState,
-    request: tuple[float, float],
-    away: tuple[float, float],
-    part: float,
-    bound: float,
-) -> tuple[float, float]:
-    """The slowed retreat, or one up to ``retreat_deviation_deg`` off straight ``away`` that
-    backs away faster (module docstring): the request's tangential part plus, along the chosen
-    direction, at most that direction's bound, at most the request's away speed, and the whole
-    no faster than the request."""
-    ox, oy = away
-    tx, ty = request[0] - part * ox, request[1] - part * oy  # the tangential part
-    best_away, best = bound, (tx + bound * ox, ty + bound * oy)
-    n = math.floor(cfg.free_space.retreat_deviation_deg / DEVIATION_STEP_DEG + 1e-9)
-    limit = math.hypot(*request)
-    for k in range(1, n + 1):
-        psi = math.radians(k * DEVIATION_STEP_DEG)
-        c = math.cos(psi)
-        for sign in (1.0, -1.0):
-            s = sign * math.sin(psi)
-            ux, uy = c * ox - s * oy, s * ox + c * oy
-            if _seen_now(cfg, m, time_s, math.atan2(uy, ux)):
-                continue  # where a camera looks now the live guards bound it: not this way
-            speed = min(_direction_bound_m_s(cfg, m, time_s, vehicle, ux, uy), part / c)
-            cx, cy = tx + speed * ux, ty + speed * uy
-            norm = math.hypot(cx, cy)
-            if norm > limit > 0.0:
-                cx, cy = cx * limit / norm, cy * limit / norm  # never faster than asked
-            gained = cx * ox + cy * oy
-            if gained > best_away + DEVIATION_GAIN_M_S:
-                best_away, best = gained, (cx, cy)
-    return best
+    bound = v_max_m_s(cfg, d)
+    if part <= bound:
+        return vx_m_s, vy_m_s, False
+    cut = part - bound
+    return vx_m_s - cut * ox, vy_m_s - cut * oy, True

@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.free_space import (
-    DEVIATION_GAIN_M_S,
     free_distance_m,
     unseen_bound,
     update_free_space,
@@ -175,81 +174,3 @@ def test_the_bound_never_lets_a_retreat_outrun_the_free_space_and_keeps_the_rest
     d = free - C.free_space.clearance_m - C.standoff_margin_m - along * C.delay_s
     assert away_out == pytest.approx(v_max_m_s(C, d), abs=1e-9)
     assert -1e-9 <= away_out < away_in
-
-
-CD = C.model_copy(
-    update={"free_space": C.free_space.model_copy(update={"retreat_deviation_deg": 40.0})}
-)
-
-
-def _bound_along(cfg: ControlConfig, m: object, v: VehicleState, ux: float, uy: float) -> float:
-    """v_max(d) along the heading-frame unit direction, as the module defines it."""
-    dn = math.cos(v.yaw_rad) * ux - math.sin(v.yaw_rad) * uy
-    de = math.sin(v.yaw_rad) * ux + math.cos(v.yaw_rad) * uy
-    free = free_distance_m(cfg, m, 1.0, v.north_m, v.east_m, dn, de)  # type: ignore[arg-type]
-    along = max(0.0, v.vn_m_s * dn + v.ve_m_s * de)
-    d = free - cfg.free_space.clearance_m - cfg.standoff_margin_m - along * cfg.delay_s
-    return v_max_m_s(cfg, d)
-
-
-def test_a_deviated_retreat_backs_out_the_way_it_came() -> None:
-    """Flown in from the south-west, the pole then due north: straight back (south) was never
-    seen, the way in (south-west) was; with retreat_deviation_deg 40 the retreat backs out
-    along it, faster away from the pole than the straight retreat; off (0), it is held."""
-    m = None
-    for k in range(41):
-        s = -4.0 + 0.1 * k  # along the line from (-4, -4)/sqrt(2) to the origin, nose north-east
-        v = _at(s / math.sqrt(2.0), s / math.sqrt(2.0), math.pi / 4.0)
-        m = update_free_space(C, m, 0.1 * k, v, _front(math.inf), RANGE_M)
-    here = _at(0.0, 0.0, 0.0)  # nose turned north, the pole 2.5 m ahead
-    sx, _, slowed = unseen_bound(C, m, 4.0, here, -1.5, 0.0, 0.0)
-    assert slowed
-    dx, dy, slowed_d = unseen_bound(CD, m, 4.0, here, -1.5, 0.0, 0.0)
-    assert slowed_d
-    # backs away from the pole faster, by more than the dithering threshold
-    assert -dx > -sx + DEVIATION_GAIN_M_S
-    assert dy < 0.0  # toward the west: the way it came
-    assert math.hypot(dx, dy) <= 1.5 + 1e-9
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    sectors=st.lists(_sector, min_size=OBSTACLE_SECTORS, max_size=OBSTACLE_SECTORS),
-    vx=_speed,
-    vy=_speed,
-    bearing=st.floats(-math.pi, math.pi),
-    vel_n=_speed,
-    vel_e=_speed,
-    yaw=st.floats(-math.pi, math.pi),
-)
-def test_a_deviated_retreat_never_outruns_the_free_space_along_its_own_way(
-    sectors: list[float],
-    vx: float,
-    vy: float,
-    bearing: float,
-    vel_n: float,
-    vel_e: float,
-    yaw: float,
-) -> None:
-    """With retreat_deviation_deg on, for any view and command: the output is never faster than
-    the request, never backs away faster than it, and what it adds to the request's tangential
-    part moves at most v_max(d) of the free distance along its own direction (1e-9 m/s)."""
-    v = VehicleState(0.0, 1.0, -2.0, -5.0, vel_n, vel_e, 0.0, 0.0, 0.0, yaw)
-    m = update_free_space(CD, None, 1.0, v, tuple(sectors), RANGE_M)
-    ox, oy = -math.cos(bearing), -math.sin(bearing)
-    ux, uy, slowed = unseen_bound(CD, m, 1.0, v, vx, vy, bearing)
-    assert math.hypot(ux, uy) <= math.hypot(vx, vy) + 1e-9
-    away_in = vx * ox + vy * oy
-    if away_in <= 0.0 or not slowed:
-        assert (ux, uy) == (vx, vy)
-        return
-    assert ux * ox + uy * oy <= away_in + 1e-9
-    tx, ty = vx - away_in * ox, vy - away_in * oy  # the request's tangential part
-    wx, wy = ux - tx, uy - ty
-    w = math.hypot(wx, wy)
-    if w > 1e-9:
-        # scaled back to the request's speed, the output's part beyond the tangential one may
-        # also have shrunk the tangential part: then its own direction is still within bound
-        assert w <= _bound_along(CD, m, v, wx / w, wy / w) + 1e-9 or math.hypot(
-            ux, uy
-        ) == pytest.approx(math.hypot(vx, vy), abs=1e-9)
