@@ -75,15 +75,15 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("intent_lost_column", "  lost to a column", "{:.1%}"),
     ("intent_lost_pole", "  lost to the pole's law", "{:.1%}"),
     ("intent_lost_state1", "  lost to State 1", "{:.1%}"),
-    ("intent_lost_none", "  lost, nothing held (response)", "{:.1%}"),
+    ("intent_lost_none", "  lost to nothing (response)", "{:.1%}"),
     ("stalled_share", "stalled / stick deflected", "{:.2%}"),
+    ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
     ("stalled_share_unseen_space", "  held by unseen space", "{:.2%}"),
     ("stalled_share_tzone", "  held by T-zone", "{:.2%}"),
     ("stalled_share_column", "  held by a column", "{:.2%}"),
     ("stalled_share_pole", "  held by the pole's law", "{:.2%}"),
     ("stalled_share_state1", "  held by State 1", "{:.2%}"),
     ("stalled_share_none", "  held by nothing (response)", "{:.2%}"),
-    ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
 )
 
 # The per-pilot lines: (key in the per-pilot summary, format string or callable), per law.
