@@ -41,6 +41,7 @@ from companiond.core.control.tzone import (
     NO_CROSSARM,
     CrossarmMemory,
     TZonePlacement,
+    alternate_placement,
     inside_tzone,
     placement,
     tzone_active,
@@ -332,7 +333,12 @@ def _tzone(
     if not tzone_active(lcfg):
         return None, ()
     place = placement(lcfg, arm, pole.uncertainty_m)
-    return place, tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
+    out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
+    other = alternate_placement(lcfg, arm, pole.uncertainty_m)
+    if other is not None:
+        # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
+        out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
+    return place, out
 
 
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:

@@ -16,7 +16,10 @@ d_z: a "T" in vertical section. Here (docs/control.md, "T-zone"):
 **Where the T is** (:class:`CrossarmMemory`, kept with the remembered pole in the local frame):
 crossarm sightings (height of the bar's axis, its azimuth) are confirmed by
 ``confirm_sightings`` agreeing sightings within ``confirm_window_s``; the orientation counts as
-known once wires were seen along it (or twice as many sightings agree). A pole top seen gives the
+known once wires were seen along it (or twice as many sightings agree); an oriented crossarm
+that a confirmed one at another azimuth replaces is protected beside it
+(:func:`alternate_placement`: two fits that disagree, such as a wire seen end-on fitted as a
+bar, protect both boxes until they agree again). A pole top seen gives the
 height alone, as does the operator's ``crossarm_height_m``. Until the orientation is known the
 operator's ``wire_azimuth_deg`` places the box; without it the box swept over every orientation
 is protected, h_z tall at the crossarm's height: the box has no end along the wires, so swept it
@@ -104,6 +107,9 @@ class CrossarmMemory:
     half_length_m: float = 0.0
     top_down_m: float | None = None
     pending: tuple[CrossarmSighting, ...] = ()
+    # An oriented crossarm that a confirmed one at another azimuth replaced: both stay protected
+    # (:func:`alternate_placement`), as the detector can fit a wire seen end-on as a bar.
+    other_azimuth_rad: float | None = None
 
 
 NO_CROSSARM = CrossarmMemory()  # nothing known
@@ -212,15 +218,27 @@ def _with_sighting(cfg: ControlConfig, mem: CrossarmMemory, s: CrossarmSighting)
         return replace(mem, half_length_m=half, pending=tuple(pending))
     # confirmed (or a different crossarm confirmed over the remembered one): the set's mean
     wires = any(p.wires for p in pending)
+    azimuth = _axis_mean([p.azimuth_rad for p in pending])
+    other = mem.other_azimuth_rad
+    if mem.oriented and mem.azimuth_rad is not None:
+        # An oriented crossarm replaced by one at another azimuth: two fits disagree (campaign
+        # --pilots tzone seed 1, run 97: the memory flipped between 70 and 160 deg, and at 160
+        # the box let the vehicle fly 1.2 m into the true one). Keep protecting the old one.
+        other = mem.azimuth_rad
+    if other is not None and abs(azimuth_diff_rad(other, azimuth)) <= math.radians(
+        cfg.tzone.agree_azimuth_deg
+    ):
+        other = None  # the same orientation again: nothing else to protect
     return replace(
         mem,
         down_m=sum(p.down_m for p in pending) / len(pending),
-        azimuth_rad=_axis_mean([p.azimuth_rad for p in pending]),
+        azimuth_rad=azimuth,
         oriented=wires or len(pending) >= 2 * n,
         agreeing=len(pending),
         wires=wires,
         half_length_m=half,
         pending=(),
+        other_azimuth_rad=other,
     )
 
 
@@ -304,6 +322,18 @@ def placement(
     if tz.crossarm_height_m is not None:
         return TZonePlacement(source, -tz.crossarm_height_m, az, half_w, half_h, arm, "operator")
     return None  # no height known: nothing placed (module docstring)
+
+
+def alternate_placement(
+    cfg: ControlConfig, mem: CrossarmMemory, uncertainty_m: float = 0.0
+) -> TZonePlacement | None:
+    """The box of an oriented crossarm that another confirmed orientation replaced, at the same
+    height as :func:`placement`'s (None: no such disagreement, or the main box is not placed
+    with an orientation). Both boxes are protected until the two fits agree again."""
+    main = placement(cfg, mem, uncertainty_m)
+    if main is None or main.azimuth_rad is None or mem.other_azimuth_rad is None:
+        return None
+    return replace(main, azimuth_rad=mem.other_azimuth_rad)
 
 
 def _unit(x: float, y: float, z: float) -> tuple[float, float, float] | None:

@@ -16,6 +16,7 @@ from companiond.core.control.tzone import (
     NO_CROSSARM,
     CrossarmMemory,
     TZonePlacement,
+    alternate_placement,
     azimuth_diff_rad,
     placement,
     tzone_active,
@@ -224,6 +225,53 @@ def test_without_wires_twice_as_many_sightings_orient_it() -> None:
     m6 = remember([arm_obs(0.03 * i, v, 30.0, wires=False) for i in range(6)], v)
     p = placement(CFG, m6)
     assert p is not None and p.case == "crossarm"
+
+
+def test_a_crossarm_confirmed_at_another_azimuth_keeps_both_boxes_protected() -> None:
+    """An oriented crossarm at 70 deg, then sightings confirming one at 160 deg (a wire seen
+    end-on fitted as a bar, campaign --pilots tzone seed 1 run 97): the new one is placed and
+    the old one stays protected beside it; agreeing again with the other drops nothing that is
+    still in doubt, and a memory that never disagreed has no second box."""
+    v = veh(n=-3.0, d=ARM_DOWN + 1.5)
+    first = [arm_obs(0.03 * i, v, 70.0) for i in range(3)]
+    assert alternate_placement(CFG, remember(first, v)) is None
+    flipped = first + [arm_obs(0.1 + 0.03 * i, v, 160.0) for i in range(3)]
+    mem = remember(flipped, v)
+    main, other = placement(CFG, mem), alternate_placement(CFG, mem)
+    assert main is not None and other is not None
+    assert main.azimuth_rad == pytest.approx(math.radians(160.0))
+    assert other.azimuth_rad == pytest.approx(math.radians(70.0))
+    assert other.down_m == main.down_m and other.half_width_m == main.half_width_m
+    back = remember(flipped + [arm_obs(0.2 + 0.03 * i, v, 70.0) for i in range(3)], v)
+    again = alternate_placement(CFG, back)
+    assert again is not None and again.azimuth_rad == pytest.approx(math.radians(160.0))
+
+
+def test_with_two_orientations_the_step_bounds_motion_across_both() -> None:
+    """Both boxes in the step: 4 m out along the 70 deg crossarm axis at its height, full stick
+    at the pole is slowed more when a 160 deg fit replaced the 70 deg one (its box beside the
+    vehicle still protected) than when only the 160 deg crossarm was ever seen."""
+    from companiond.core.flight import CoreInputs, initial_core_state, step
+    from companiond.core.types import StickRequest
+
+    cfg = CFG.model_copy(update={"confirm_detections": 1})
+    a = math.radians(70.0)
+    v = veh(n=-4.0 * math.cos(a), e=-4.0 * math.sin(a), d=ARM_DOWN, yaw=a)
+    stick = StickRequest(cfg.max_horizontal_speed_m_s, 0.0, 0.0, 0.0)
+
+    def forward_after(azimuths: list[float]) -> float:
+        st = initial_core_state()
+        out = None
+        for i, az in enumerate(azimuths):
+            o = arm_obs(0.03 * i, v, az)
+            st, out = step(cfg, st, CoreInputs(o.time_s, True, stick, v, o))
+        assert out is not None and out.tzone is not None and out.command is not None
+        assert out.tzone.azimuth_rad == pytest.approx(math.radians(160.0))
+        return out.command.vx_m_s
+
+    only_160 = forward_after([160.0] * 3)
+    flipped = forward_after([70.0] * 3 + [160.0] * 3)
+    assert flipped < only_160 - 0.05
 
 
 def test_azimuth_is_an_axis_across_zero_and_pi() -> None:
