@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from companiond.adapters import console
+from companiond.core.flight_metrics import CAUSE_LABELS
 from companiond.errors import UsageError
 
 HELP = "Monte Carlo safety campaign: random scenes, pilots, wind, latency, dropouts (lockstep SITL)"
@@ -70,20 +71,10 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("intent_delivered", "intent delivered", "{:.1%}"),
     ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),
     ("intent_delivered_min", "  worst flight", "{:.1%}"),
-    ("intent_lost_unseen_space", "  lost to unseen space", "{:.1%}"),
-    ("intent_lost_tzone", "  lost to the T-zone", "{:.1%}"),
-    ("intent_lost_column", "  lost to a column", "{:.1%}"),
-    ("intent_lost_pole", "  lost to the pole's law", "{:.1%}"),
-    ("intent_lost_state1", "  lost to State 1", "{:.1%}"),
-    ("intent_lost_none", "  lost to nothing (response)", "{:.1%}"),
+    *((f"intent_lost_{k}", f"  lost to {v}", "{:.1%}") for k, v in CAUSE_LABELS.items()),
     ("stalled_share", "stalled / stick deflected", "{:.2%}"),
     ("stalled_s_max", "  longest stall in a flight (s)", "{:.2f}"),
-    ("stalled_share_unseen_space", "  held by unseen space", "{:.2%}"),
-    ("stalled_share_tzone", "  held by T-zone", "{:.2%}"),
-    ("stalled_share_column", "  held by a column", "{:.2%}"),
-    ("stalled_share_pole", "  held by the pole's law", "{:.2%}"),
-    ("stalled_share_state1", "  held by State 1", "{:.2%}"),
-    ("stalled_share_none", "  held by nothing (response)", "{:.2%}"),
+    *((f"stalled_share_{k}", f"  held by {v}", "{:.2%}") for k, v in CAUSE_LABELS.items()),
 )
 
 # The per-pilot lines: (key in the per-pilot summary, format string or callable), per law.

@@ -334,7 +334,7 @@ def _tzone(
         return None, ()
     place = placement(lcfg, arm, pole.uncertainty_m)
     out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
-    other = alternate_placement(lcfg, arm, pole.uncertainty_m)
+    other = alternate_placement(place, arm)
     if other is not None:
         # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
         out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)

@@ -268,6 +268,38 @@ STALL_CAUSES = ("unseen_space", "tzone", "column", "pole", "state1", "none")
   turn to look), whether or not it changed it;
 - ``none``: nothing limited the command (the vehicle's own response: lag, wind, the autopilot).
 """
+CAUSE_LABELS = {
+    "unseen_space": "unseen space",
+    "tzone": "the T-zone",
+    "column": "a column",
+    "pole": "the pole's law",
+    "state1": "State 1",
+    "none": "nothing (response)",
+}
+"""What each of :data:`STALL_CAUSES` is called in tables and plots, one place for all of them."""
+
+
+def format_held_by(stalled_by_s: dict[str, float] | None) -> str | None:
+    """``stalled_by_s`` as one line (``unseen_space 3.93 s, pole 0.66 s``), causes that held
+    the vehicle at all; None when none did (or no split is known)."""
+    said = ", ".join(f"{k} {v:.2f} s" for k, v in (stalled_by_s or {}).items() if v > 0.0)
+    return said or None
+
+
+def format_not_delivered(lost_by_m: dict[str, float] | None, asked_m: float) -> str | None:
+    """``lost_by_m`` as shares of the deliverable path (``tzone 2.4 %, none 5.9 %``).
+
+    Causes under 0.05 % are left out (``none`` if every one is); None when nothing deliverable
+    was asked or no split is known, so the caller prints no line.
+    """
+    if asked_m <= 0.0 or not lost_by_m:
+        return None
+    said = ", ".join(
+        f"{k} {100.0 * v / asked_m:.1f} %" for k, v in lost_by_m.items() if abs(v) >= 5e-4 * asked_m
+    )
+    return said or "none"
+
+
 # States whose samples count for the usability figures: Inspect outside State 4.
 INTENT_STATES = (1, 2, 3)
 

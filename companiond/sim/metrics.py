@@ -594,17 +594,14 @@ def format_summary(s: Mapping[str, Any]) -> str:
             f"stalled           {stalled:.2f} s ({share} of {defl:.1f} s with the stick "
             "deflected > 30 %)"
         )
-        by = s.get("stalled_by_s") or {}
-        held = ", ".join(f"{k} {v:.2f} s" for k, v in by.items() if v > 0.0)
+        held = fm.format_held_by(s.get("stalled_by_s"))
         if held:
             lines.append(f"  held by         {held}")
-        asked = float(s.get("intent_asked_m") or 0.0)
-        lost = s.get("intent_lost_m") or {}
-        if asked > 0.0 and lost:
-            said = ", ".join(
-                f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
-            )
-            lines.append(f"  not delivered   {said or 'none'} (of the deliverable request)")
+        lost = fm.format_not_delivered(
+            s.get("intent_lost_m"), float(s.get("intent_asked_m") or 0.0)
+        )
+        if lost:
+            lines.append(f"  not delivered   {lost} (of the deliverable request)")
     segs = s.get("segments") or []
     if segs:
         lines.append(

@@ -269,3 +269,17 @@ def test_blind_nothing_is_deliverable_even_with_a_pole_known() -> None:
     assert it.stalled_s == pytest.approx(2.0, abs=1e-12)
     bound = fm.approach_bounds_m_s(CFG, [2, 1, 0], [3.0, np.nan, np.nan], [0.0] * 3, [True] * 3)
     assert list(bound) == [0.0, 0.0, 0.0]
+
+
+def test_cause_lines_name_only_the_causes_that_held_and_none_without_a_split() -> None:
+    """The shared "held by" / "not delivered" formatters: zero causes are left out, shares are of
+    the deliverable path, and no line at all without a split or a deliverable request."""
+    assert (
+        fm.format_held_by({"tzone": 1.5, "pole": 0.0, "none": 0.25}) == "tzone 1.50 s, none 0.25 s"
+    )
+    assert fm.format_held_by({"pole": 0.0}) is None and fm.format_held_by(None) is None
+    lost = {"unseen_space": 2.0, "tzone": 0.001, "none": 0.5}
+    assert fm.format_not_delivered(lost, 10.0) == "unseen_space 20.0 %, none 5.0 %"
+    assert fm.format_not_delivered({"tzone": 0.0}, 10.0) == "none"
+    assert fm.format_not_delivered(lost, 0.0) is None and fm.format_not_delivered(None, 5.0) is None
+    assert set(fm.CAUSE_LABELS) == set(fm.STALL_CAUSES)

@@ -509,3 +509,19 @@ def test_tlog_resynchronises_after_damage(
     assert t["packets"] + t["bad_packets"] >= total - 3
     assert t["packets"] >= total - 3
     assert "resynchronised" in err
+
+
+def test_a_bad_threat_or_scale_is_counted_once(
+    breach_copy: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A tick's bad ``threat`` and ``scale`` are each warned about once, though the stall cause
+    reads them too."""
+    lines = _lines(breach_copy)
+    idx = [i for i, ln in enumerate(lines) if b'"event": "tick"' in ln]
+    r = json.loads(lines[idx[5]])
+    r["threat"], r["scale"] = "yes", "half"
+    lines[idx[5]] = json.dumps(r).encode() + b"\n"
+    breach_copy.write_bytes(b"".join(lines))
+    rc, _out, err = _review(capsys, breach_copy, "--no-plots", "--json")
+    assert rc == 0
+    assert "threat x1" in err and "scale x1" in err

@@ -324,13 +324,11 @@ def placement(
     return None  # no height known: nothing placed (module docstring)
 
 
-def alternate_placement(
-    cfg: ControlConfig, mem: CrossarmMemory, uncertainty_m: float = 0.0
-) -> TZonePlacement | None:
-    """The box of an oriented crossarm that another confirmed orientation replaced, at the same
-    height as :func:`placement`'s (None: no such disagreement, or the main box is not placed
-    with an orientation). Both boxes are protected until the two fits agree again."""
-    main = placement(cfg, mem, uncertainty_m)
+def alternate_placement(main: TZonePlacement | None, mem: CrossarmMemory) -> TZonePlacement | None:
+    """The box of an oriented crossarm that another confirmed orientation replaced: ``main``
+    (:func:`placement`'s box for ``mem``) turned to the other azimuth, at the same height and
+    size (None: no such disagreement, or the main box is not placed with an orientation). Both
+    boxes are protected until the two fits agree again."""
     if main is None or main.azimuth_rad is None or mem.other_azimuth_rad is None:
         return None
     return replace(main, azimuth_rad=mem.other_azimuth_rad)

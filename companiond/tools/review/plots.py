@@ -201,11 +201,14 @@ def _measured_heading_vel(
 
 # What held the command (core.flight_metrics.STALL_CAUSES; "none" is not drawn), a lane each.
 CAUSE_LANES = {
-    "pole": ("the pole's law", "#4c78a8"),
-    "state1": ("State 1 (guard)", "#9d755d"),
-    "column": ("a column", "#72b7b2"),
-    "tzone": ("T-zone", ENFORCED_COLOR),
-    "unseen_space": ("unseen space", "#b279a2"),
+    cause: (fm.CAUSE_LABELS[cause], color)
+    for cause, color in (
+        ("pole", "#4c78a8"),
+        ("state1", "#9d755d"),
+        ("column", "#72b7b2"),
+        ("tzone", ENFORCED_COLOR),
+        ("unseen_space", "#b279a2"),
+    )
 }
 
 

@@ -354,6 +354,9 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         if state[i] < 0:
             bad.counts["state"] += 1
     tzones = [bad.tzone(r) for r in recs]
+    # Each field is read (and a bad one counted) once; the stall cause is built from them.
+    threat = np.array([bad.flag(r, "threat") for r in recs], dtype=bool)
+    scale = [bad.num(r, "scale") for r in recs]
     return Ticks(
         t_s=np.array([float(r["t"]) for r in recs]),
         state=state,
@@ -367,7 +370,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         pos_ned_m=np.array([bad.vec(r, "pos_ned", 3) for r in recs]).reshape(n, 3),
         vel_ned_m_s=np.array([bad.vec(r, "vel_ned", 3) for r in recs]).reshape(n, 3),
         yaw_rad=np.array([bad.num(r, "yaw_rad") for r in recs]),
-        threat=np.array([bad.flag(r, "threat") for r in recs], dtype=bool),
+        threat=threat,
         loop_ms=np.array([bad.num(r, "loop_ms") for r in recs]),
         perception_ms=np.array([bad.num(r, "perception_ms") for r in recs]),
         frame_to_setpoint_ms=np.array([bad.num(r, "frame_to_setpoint_ms") for r in recs]),
@@ -377,12 +380,7 @@ def _ticks(recs: list[dict[str, Any]], bad: _Bad) -> Ticks:
         tzone_half_width_m=np.array([tz[3] for tz in tzones], dtype=np.float64).reshape(n),
         stall_cause=np.array(
             [
-                stall_cause(
-                    int(state[i]),
-                    bad.names(r, "constraints"),
-                    bad.flag(r, "threat"),
-                    bad.num(r, "scale"),
-                )
+                stall_cause(int(state[i]), bad.names(r, "constraints"), bool(threat[i]), scale[i])
                 for i, r in enumerate(recs)
             ],
             dtype=np.str_,

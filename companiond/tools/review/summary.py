@@ -536,16 +536,12 @@ def format_summary(s: dict[str, Any]) -> str:
                 f"({share} of {u['deflected_s']:.1f} s deflected > 30 %; {u['velocity_source']})",
             )
         )
-        held = ", ".join(f"{k} {v:.2f} s" for k, v in (u.get("stalled_by_s") or {}).items() if v)
+        held = fm.format_held_by(u.get("stalled_by_s"))
         if held:
             rows.append(("  stalls held by", held))
-        asked = u["asked_m"]
-        lost = u.get("lost_by_m") or {}
-        if asked > 0 and lost:
-            said = ", ".join(
-                f"{k} {100.0 * v / asked:.1f} %" for k, v in lost.items() if abs(v) >= 5e-4 * asked
-            )
-            rows.append(("  not delivered", said or "none"))
+        said = fm.format_not_delivered(u.get("lost_by_m"), float(u["asked_m"]))
+        if said:
+            rows.append(("  not delivered", said))
     fs = s["failsafes"]
     kinds = ", ".join(
         f"{k} x{v['count']} ({v['active_s']:.1f} s)" for k, v in fs["by_kind"].items()

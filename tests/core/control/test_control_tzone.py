@@ -234,16 +234,18 @@ def test_a_crossarm_confirmed_at_another_azimuth_keeps_both_boxes_protected() ->
     still in doubt, and a memory that never disagreed has no second box."""
     v = veh(n=-3.0, d=ARM_DOWN + 1.5)
     first = [arm_obs(0.03 * i, v, 70.0) for i in range(3)]
-    assert alternate_placement(CFG, remember(first, v)) is None
+    m3 = remember(first, v)
+    assert alternate_placement(placement(CFG, m3), m3) is None
     flipped = first + [arm_obs(0.1 + 0.03 * i, v, 160.0) for i in range(3)]
     mem = remember(flipped, v)
-    main, other = placement(CFG, mem), alternate_placement(CFG, mem)
+    main = placement(CFG, mem)
+    other = alternate_placement(main, mem)
     assert main is not None and other is not None
     assert main.azimuth_rad == pytest.approx(math.radians(160.0))
     assert other.azimuth_rad == pytest.approx(math.radians(70.0))
     assert other.down_m == main.down_m and other.half_width_m == main.half_width_m
     back = remember(flipped + [arm_obs(0.2 + 0.03 * i, v, 70.0) for i in range(3)], v)
-    again = alternate_placement(CFG, back)
+    again = alternate_placement(placement(CFG, back), back)
     assert again is not None and again.azimuth_rad == pytest.approx(math.radians(160.0))
 
 
