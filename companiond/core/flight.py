@@ -39,6 +39,7 @@ from companiond.core.control.state_machine import next_state
 from companiond.core.control.threat import ZERO_REQUEST_M_S
 from companiond.core.control.tzone import (
     NO_CROSSARM,
+    UNSEEN_ARM,
     CrossarmMemory,
     TZonePlacement,
     alternate_placement,
@@ -46,6 +47,7 @@ from companiond.core.control.tzone import (
     placement,
     tzone_active,
     tzone_constraints,
+    unseen_arm_bounds,
     update_crossarm_memory,
 )
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
@@ -326,19 +328,39 @@ def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float
 
 def _tzone(
     lcfg: ControlConfig, arm: CrossarmMemory, pole: PoleEstimate, vehicle: VehicleState | None
-) -> tuple[TZonePlacement | None, tuple[Constraint, ...]]:
-    """Where the T-zone is this step and its constraints (none under ``paper`` or with
-    ``tzone.enabled`` false). ``lcfg`` is the law's config (r_z enlarged by the pole's
-    uncertainty, which enlarges the box too)."""
+) -> tuple[TZonePlacement | None, tuple[Constraint, ...], float | None]:
+    """Where the T-zone is this step, its constraints and the cap on the horizontal speed (None:
+    no cap; none of them under ``paper`` or with ``tzone.enabled`` false). ``lcfg`` is the law's
+    config (r_z enlarged by the pole's uncertainty, which enlarges the box too)."""
     if not tzone_active(lcfg):
-        return None, ()
+        return None, (), None
     place = placement(lcfg, arm, pole.uncertainty_m)
     out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
     other = alternate_placement(place, arm)
     if other is not None:
         # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
         out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
-    return place, out
+    # no box placed yet: the bounds of one not yet seen (the pole's top out of view)
+    cap, unseen = unseen_arm_bounds(lcfg, place, arm, vehicle, pole.uncertainty_m)
+    return place, out + unseen, cap
+
+
+def _capped(
+    command: tuple[float, float, float],
+    active: tuple[str, ...],
+    cap_m_s: float | None,
+    pushing: bool,
+) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+    """The command's horizontal part within ``cap_m_s`` (a box not yet seen,
+    :func:`~companiond.core.control.tzone.unseen_arm_bounds`), unless a protected volume is
+    pushing it out; the cap's name joins ``active`` when it changed the command."""
+    if cap_m_s is None or pushing:
+        return command, active
+    ux, uy = _within_speed(command[0], command[1], cap_m_s)
+    if (ux, uy) == (command[0], command[1]):
+        return command, active
+    named = active if UNSEEN_ARM in active else (*active, UNSEEN_ARM)
+    return (ux, uy, command[2]), named
 
 
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
@@ -441,10 +463,11 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         guard, uw, latch = look_where_you_go(
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
-        tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, ())
+        tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), None)
         (gx, gy, gz), active, pushing = _protected(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
         )
+        (gx, gy, gz), active = _capped((gx, gy, gz), active, tz[2], pushing)
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
@@ -469,12 +492,14 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     )
     # Protected volumes beyond the pole's cylinder bound the 3D command together: the other
     # columns and the T-zone's wire box and crossarm (docs/control.md, "T-zone").
-    place, tz_constraints = _tzone(lcfg, arm, pole, inp.vehicle)
+    place, tz_constraints, tz_cap = _tzone(lcfg, arm, pole, inp.vehicle)
     (ux, uy, uz), active, pushing = _protected(
         cfg, (lx, ly, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
     )
-    # No blind motion into space never seen free; State 4's push-out is a way out and passes.
+    # No blind motion into space never seen free, and no fast motion where a box not yet seen
+    # may be; State 4's push-out is a way out and passes.
     pushing = pushing or state is InspectState.S4_INSIDE
+    (ux, uy, uz), active = _capped((ux, uy, uz), active, tz_cap, pushing)
     (ux, uy, uz), active = _unseen(
         cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
     )

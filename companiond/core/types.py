@@ -80,8 +80,9 @@ class ColumnObservation:
 
     ``range_m``/``bearing_rad`` as :class:`PoleObservation`'s (horizontal, to the column's axis);
     ``radius_m`` its fitted radius; ``top_above_vehicle_m`` its highest point seen above the
-    vehicle (positive up) when its top is in view, else None; ``extent_m`` the vertical length
-    seen; ``confidence`` in [0, 1] (of the fit).
+    vehicle (positive up) when its top is in view, else None; ``seen_above_vehicle_m`` its
+    highest point seen above the vehicle, top in view or not (None: not measured); ``extent_m``
+    the vertical length seen; ``confidence`` in [0, 1] (of the fit).
 
     ``pole_likeness`` in [0, 1]: how well it fits a pole (a crossarm at its top, its top out of
     view, a bare top, a crown above it; radius against the pole prior; height seen), the
@@ -97,6 +98,7 @@ class ColumnObservation:
     top_above_vehicle_m: float | None = None
     pole_likeness: float = 1.0
     crowned: bool = False
+    seen_above_vehicle_m: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,7 +124,9 @@ class PoleObservation:
 
     ``range_m`` is the horizontal distance from the vehicle centre to the pole centreline and
     ``bearing_rad`` the angle from heading-frame x to the pole centre (positive to the right).
-    ``top_above_vehicle_m`` is the pole top's height above the vehicle (positive up) when seen.
+    ``top_above_vehicle_m`` is the pole top's height above the vehicle (positive up) when seen;
+    ``seen_above_vehicle_m`` the highest point of the pole seen above the vehicle, its top in
+    view or not (a top out of view is above it; None: not measured).
     ``time_s`` is the capture time of the newer frame of the pair.
 
     Beyond the pole: ``columns`` every vertical column confirmed in this frame pair (the pole
@@ -143,6 +147,7 @@ class PoleObservation:
     columns: tuple[ColumnObservation, ...] = ()
     crossarm: CrossarmObservation | None = None
     sectors_m: tuple[float, ...] | None = None
+    seen_above_vehicle_m: float | None = None
 
     @staticmethod
     def none(time_s: float, n_points: int = 0) -> PoleObservation:

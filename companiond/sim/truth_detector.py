@@ -179,6 +179,7 @@ class TruthDetector:
             extent_m=extent,
             confidence=1.0,
             top_above_vehicle_m=float(-h[-1, 2]) if top_seen else None,
+            seen_above_vehicle_m=float(-vis[:, 2].min()),
         )
 
     def _crossarm(self, v: VehicleState) -> CrossarmObservation | None:
@@ -262,4 +263,5 @@ class TruthDetector:
             columns=(pole, *columns),
             crossarm=crossarm,
             sectors_m=sectors,
+            seen_above_vehicle_m=pole.seen_above_vehicle_m,
         )

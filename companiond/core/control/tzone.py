@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.constraints import Constraint
-from companiond.core.control.laws import v_max_m_s
+from companiond.core.control.laws import no_detection_speed_m_s, v_max_m_s
 from companiond.core.geometry import ned_to_heading_xy
 from companiond.core.types import PoleObservation, VehicleState
 
@@ -65,6 +65,8 @@ SMOOTHING = 0.3
 INSIDE_EPS_M = 1e-9
 # The name of the vertical way out of the box (or disc) while inside it: ``wire box exit``.
 EXIT_SUFFIX = " exit"
+# The name of the bounds of a box not yet seen (:func:`unseen_arm_bounds`).
+UNSEEN_ARM = "crossarm unseen"
 
 CASES = ("crossarm", "operator", "swept")
 """Where the T-zone's box came from this step:
@@ -107,6 +109,9 @@ class CrossarmMemory:
     half_length_m: float = 0.0
     top_down_m: float | None = None
     pending: tuple[CrossarmSighting, ...] = ()
+    # The highest point of the pole seen (local NED down), its top in view or not: the top, and
+    # the box centred there, are at or above it (:func:`unseen_arm_bounds`).
+    seen_down_m: float | None = None
     # An oriented crossarm that a confirmed one at another azimuth replaced: both stay protected
     # (:func:`alternate_placement`), as the detector can fit a wire seen end-on as a bar.
     other_azimuth_rad: float | None = None
@@ -281,6 +286,17 @@ def update_crossarm_memory(
         or not _finite(v.down_m, v.yaw_rad, v.north_m, v.east_m)
     ):
         return mem
+    seen = mem.seen_down_m
+    s_above = observation.seen_above_vehicle_m
+    if s_above is not None and math.isfinite(s_above):
+        new_seen = v.down_m - s_above
+        # only ever higher (a top out of view is above every point seen), and smoothed, so one
+        # stray high point does not lift it at once
+        if seen is None:
+            seen = new_seen
+        elif new_seen < seen:
+            seen += SMOOTHING * (new_seen - seen)
+    mem = replace(mem, seen_down_m=seen)
     top = mem.top_down_m
     t_above = observation.top_above_vehicle_m
     if t_above is None and observation.columns:
@@ -332,6 +348,59 @@ def alternate_placement(main: TZonePlacement | None, mem: CrossarmMemory) -> TZo
     if main is None or main.azimuth_rad is None or mem.other_azimuth_rad is None:
         return None
     return replace(main, azimuth_rad=mem.other_azimuth_rad)
+
+
+def unseen_arm_bounds(
+    cfg: ControlConfig,
+    place: TZonePlacement | None,
+    mem: CrossarmMemory,
+    vehicle: VehicleState | None,
+    uncertainty_m: float = 0.0,
+) -> tuple[float | None, tuple[Constraint, ...]]:
+    """While no T is placed but the pole has been seen: the bounds of a box not yet seen.
+
+    Returns the cap on the horizontal command's speed (None: no cap) and the constraints on the
+    vertical one (named :data:`UNSEEN_ARM`). The pole's top, out of view, is at or above the
+    highest point of it seen (``mem.seen_down_m``), so a box centred on it (as
+    :func:`placement`'s ``top`` case) reaches down to h_z / 2 below that point at the lowest:
+
+    - a vehicle below that floor by more than the standoff margin climbs at most at the
+      barrier's bound on the distance to it (less the margin and the measured climb over the
+      delay), horizontal motion free: it cannot be inside the box;
+    - otherwise it may be in the box's band, at the wires' height, and the wires are not seen:
+      climbs are held and the horizontal speed is capped at State 1's
+      (:func:`~companiond.core.control.laws.no_detection_speed_m_s`, as before a pole is seen,
+      so the box, once seen, is met at the speed State 1 would meet it), the cap rising
+      linearly to none across the standoff margin below the floor.
+
+    Nothing when a T is placed, no point of the pole was seen with a height (a detector that
+    does not measure it), the pose is not finite, or State 1's guard is off
+    (``no_detection.enabled``). Campaign ``--pilots tzone`` seed 2, runs 35 and 194: the pole
+    found at the depth range's edge, 4.2 m out at the wires' height, released the State-1 crawl
+    to 1.5 m/s, and the box, placed 0.6 s later with the top seen, was entered 0.34 m deep.
+    """
+    v = vehicle
+    if (
+        place is not None
+        or mem.seen_down_m is None
+        or v is None
+        or not cfg.no_detection.enabled
+        or not _finite(v.down_m, v.vd_m_s, mem.seen_down_m)
+    ):
+        return None, ()
+    unc = uncertainty_m if math.isfinite(uncertainty_m) and uncertainty_m > 0.0 else 0.0
+    floor_down = mem.seen_down_m + 0.5 * cfg.tzone.box_height_m + unc
+    below_m = v.down_m - floor_down  # > 0: the vehicle is below the lowest floor the box can have
+    margin = cfg.standoff_margin_m
+    climb = max(0.0, -v.vd_m_s)
+    d = max(HOLD_DISTANCE_M, below_m - margin - climb * cfg.delay_s)
+    up = Constraint(UNSEEN_ARM, (0.0, 0.0, -1.0), d)
+    if below_m >= margin:
+        return None, (up,)
+    slow = no_detection_speed_m_s(cfg)
+    if below_m <= 0.0 or not margin > 0.0:
+        return slow, (up,)
+    return slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin, (up,)
 
 
 def _unit(x: float, y: float, z: float) -> tuple[float, float, float] | None:

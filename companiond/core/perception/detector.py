@@ -389,6 +389,11 @@ def found_here(columns: Sequence[_Pole], c: _Pole) -> bool:
     return any(math.hypot(c.x_m - o.x_m, c.y_m - o.y_m) < c.radius_m + o.radius_m for o in columns)
 
 
+def _seen_above(z_top_m: float) -> float | None:
+    """A column's highest point seen as a height above the vehicle (None when none was seen)."""
+    return -z_top_m if math.isfinite(z_top_m) else None
+
+
 class _Pole(NamedTuple):
     """A credible column: where it is (heading frame) and how well it is supported."""
 
@@ -581,6 +586,7 @@ class Detector:
             columns=columns,
             crossarm=best.crossarm,
             sectors_m=sectors,
+            seen_above_vehicle_m=_seen_above(b.z_top_m),
         )
         return detail(obs, b.radius_m, cands, plane_rows)
 
@@ -870,6 +876,7 @@ class Detector:
             top_above_vehicle_m=p.top_above_vehicle_m,
             pole_likeness=float(c.likeness),
             crowned=c.crowned,
+            seen_above_vehicle_m=_seen_above(p.z_top_m),
         )
 
     def _sectors(
