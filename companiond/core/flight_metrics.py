@@ -261,7 +261,7 @@ STALL_CAUSES = ("unseen_space", "tzone", "column", "pole", "state1", "none")
 
 - ``unseen_space``: the unseen-space bound (the tick's ``constraints`` say ``unseen space``);
 - ``tzone``: the T-zone's wire box, crossarm or swept disc (``wire box``, ``crossarm``,
-  ``crossarm disc``, and their ``exit``);
+  ``crossarm disc``, and their ``exit``, ``crossarm unseen``);
 - ``column``: another column (``column N``);
 - ``pole``: the pole's law in States 2-3 (the request was a threat or scaled down);
 - ``state1``: State 1, where the guard bounds the request (no pole known: the speed bound, the

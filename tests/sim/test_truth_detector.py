@@ -65,3 +65,16 @@ def test_the_crossarm_is_reported_in_the_heading_frame() -> None:
     assert arm is not None
     assert arm.height_above_vehicle_m == pytest.approx(6.0 - 0.15 - 5.0, abs=1e-6)
     assert arm.azimuth_rad == pytest.approx(math.pi / 2, abs=1e-6) and arm.wires_seen
+
+
+def test_the_highest_point_seen_is_reported_with_the_top_in_view_or_not() -> None:
+    """A 20 m pole 3.5 m away, 5 m up: its top is out of view and what the 4 m depth range
+    reaches is the highest point seen (about 1.9 m up); a 6 m pole's top in view is both."""
+    tall = Scene(pole=Pole(radius_m=0.2, height_m=20.0), crossarm=None, wires=None)
+    obs = TruthDetector(tall, RIG).at(pose(-3.5, 0.0, -5.0)).detect(FRAMES)
+    assert obs.detected and obs.top_above_vehicle_m is None
+    assert obs.seen_above_vehicle_m == pytest.approx(math.sqrt(4.0**2 - 3.5**2), abs=0.3)
+    short = TruthDetector(Scene(crossarm=None, wires=None), RIG)
+    obs = short.at(pose(-3.0, 0.0, -5.0)).detect(FRAMES)
+    assert obs.top_above_vehicle_m is not None
+    assert obs.seen_above_vehicle_m == pytest.approx(obs.top_above_vehicle_m, abs=0.06)

@@ -27,10 +27,12 @@ is a slab without end (``swept_radius_m`` null, the default), or a disc of that 
 d_z). A disc of radius d_z alone, the first reading, let a pilot flying across the wires 2.4-3 m
 from the pole at their height strike them before the crossarm's orientation was seen (campaign
 ``--pilots tzone``, seed 1: 3 wire contacts in 2 of 13 flights). While no height is
-known (no crossarm, no pole top seen, none configured) nothing is placed: the detector does not
-report how high up it saw a pole whose top is out of view, and the vehicle's own height as the
-floor of an endless volume would hold it d_z from every bare pole. :func:`placement` says which
-case applies (:data:`CASES`).
+known (no crossarm, no pole top seen, none configured) nothing is placed (:func:`placement` says
+which case applies, :data:`CASES`), but the pole's highest point seen bounds where a box can be:
+the top is at or above it, so the box reaches no lower than h_z / 2 below it
+(:func:`unseen_arm_bounds`: a climb toward that floor is bounded, and while the vehicle may be in
+the band the horizontal speed is State 1's). A box placed there would hold the vehicle d_z from
+every pole whose top is out of view, and push it down at the depth range's edge.
 
 **Bounds** (:func:`tzone_constraints`): outside a volume, one constraint toward its nearest point
 in 3D (the barrier's delay- and braking-aware bound on the distance less the standoff margin and

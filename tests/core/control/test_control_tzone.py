@@ -11,9 +11,10 @@ from hypothesis import strategies as st
 
 from companiond.config.control import ControlConfig, TZoneConfig
 from companiond.core.control.constraints import enforce
-from companiond.core.control.laws import v_max_m_s
+from companiond.core.control.laws import no_detection_speed_m_s, v_max_m_s
 from companiond.core.control.tzone import (
     NO_CROSSARM,
+    UNSEEN_ARM,
     CrossarmMemory,
     TZonePlacement,
     alternate_placement,
@@ -21,6 +22,7 @@ from companiond.core.control.tzone import (
     placement,
     tzone_active,
     tzone_constraints,
+    unseen_arm_bounds,
     update_crossarm_memory,
 )
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy
@@ -574,3 +576,116 @@ def test_within_the_margin_inside_the_face_is_at_the_face_deeper_is_inside() -> 
     deep = veh(n=0.0, e=-5.0, d=ARM_DOWN + H - 0.5, yaw=math.pi / 2)
     out, active = enforce(CFG, (0.0, 0.8, 0.0), cons(box(0.0), deep))
     assert "wire box exit" in active and out[1] == pytest.approx(0.0, abs=1e-8)
+
+
+def seen_obs(t: float, seen_above: float | None, top: float | None = None) -> PoleObservation:
+    """The pole 3 m ahead, its highest point seen ``seen_above`` m above the vehicle."""
+    return PoleObservation(t, True, 3.0, 0.0, top, seen_above_vehicle_m=seen_above)
+
+
+def test_the_highest_point_seen_only_rises_and_is_smoothed() -> None:
+    """The memory keeps the highest point of the pole seen: a lower one later leaves it, a
+    higher one lifts it by the smoothing weight (one stray point does not lift it at once); a
+    detector that does not measure it leaves it unknown."""
+    v = veh(n=-3.0, d=-4.0)
+    mem = remember([seen_obs(0.0, 1.0)], v)
+    assert mem.seen_down_m == pytest.approx(-5.0)
+    assert remember([seen_obs(0.0, 1.0), seen_obs(0.1, 0.2)], v).seen_down_m == pytest.approx(-5.0)
+    lifted = remember([seen_obs(0.0, 1.0), seen_obs(0.1, 2.0)], v).seen_down_m
+    assert lifted == pytest.approx(-5.0 - 0.3 * 1.0)  # SMOOTHING 0.3 of the 1 m rise
+    assert remember([seen_obs(0.0, None)], v).seen_down_m is None
+    assert remember([seen_obs(0.0, math.nan)], v).seen_down_m is None
+
+
+def test_below_every_box_the_pole_can_carry_climbs_are_bounded_and_horizontal_is_free() -> None:
+    """The pole seen up to 3 m above, its top out of view: no box reaches below 1 m above the
+    vehicle (h_z / 2 under the highest point seen), so nothing caps the horizontal speed and a
+    climb is bounded by the 1 m gap less the standoff margin."""
+    v = veh(n=-3.0, d=-4.0)
+    mem = remember([seen_obs(0.0, 3.0)], v)
+    cap, out = unseen_arm_bounds(CFG, None, mem, v)
+    assert cap is None
+    assert len(out) == 1 and out[0].name == UNSEEN_ARM
+    assert out[0].direction == (0.0, 0.0, -1.0)
+    assert out[0].distance_m == pytest.approx(3.0 - H - CFG.standoff_margin_m)
+    ux, uy, uz = enforce(CFG, (2.0, 0.0, -2.0), list(out))[0]
+    assert (ux, uy) == (2.0, 0.0)
+    assert -uz <= v_max_m_s(CFG, 3.0 - H - CFG.standoff_margin_m) + TOL
+
+
+def test_maybe_in_the_band_of_a_box_not_seen_the_state_1_speed_and_no_climb() -> None:
+    """The pole seen only up to 0.5 m above (at the depth range's edge, the wires' height): the
+    vehicle may be in the box's band, so the horizontal speed is capped at State 1's and climbs
+    are held; a descent passes."""
+    v = veh(n=-4.0, d=-6.0)
+    mem = remember([seen_obs(0.0, 0.5)], v)
+    cap, out = unseen_arm_bounds(CFG, None, mem, v)
+    assert cap == pytest.approx(no_detection_speed_m_s(CFG))
+    up = enforce(CFG, (0.0, 0.0, -1.0), list(out))[0][2]
+    down = enforce(CFG, (0.0, 0.0, 1.0), list(out))[0][2]
+    assert up >= -TOL and down == pytest.approx(1.0)
+
+
+def test_the_cap_rises_to_none_across_the_margin_below_the_lowest_floor() -> None:
+    """Between the lowest floor and the standoff margin below it the cap rises linearly from
+    State 1's speed to the full speed; it never falls as the vehicle is lower."""
+    slow, full, margin = (
+        no_detection_speed_m_s(CFG),
+        CFG.max_horizontal_speed_m_s,
+        CFG.standoff_margin_m,
+    )
+    caps = []
+    for below in (0.0, 0.25 * margin, 0.5 * margin, 0.999 * margin, margin):
+        v = veh(n=-3.0, d=-4.0)
+        mem = remember([seen_obs(0.0, H + below)], v)
+        caps.append(unseen_arm_bounds(CFG, None, mem, v)[0])
+    assert caps[0] == pytest.approx(slow)
+    assert caps[2] == pytest.approx(slow + 0.5 * (full - slow), abs=1e-6)
+    assert caps[-1] is None
+    assert all(a <= b + TOL for a, b in zip(caps[:-2], caps[1:-1], strict=True))  # noqa: RUF007
+
+
+def test_a_box_not_seen_bounds_nothing_once_placed_unmeasured_or_without_the_guard() -> None:
+    """With a T placed, no height seen, a pose not finite or State 1's guard off: no bounds."""
+    v = veh(n=-4.0, d=-6.0)
+    mem = remember([seen_obs(0.0, 0.5)], v)
+    assert unseen_arm_bounds(CFG, box(), mem, v) == (None, ())
+    assert unseen_arm_bounds(CFG, None, NO_CROSSARM, v) == (None, ())
+    assert unseen_arm_bounds(CFG, None, mem, veh(n=-4.0, d=math.nan)) == (None, ())
+    off = CFG.model_copy(
+        update={"no_detection": CFG.no_detection.model_copy(update={"enabled": False})}
+    )
+    assert unseen_arm_bounds(off, None, mem, v) == (None, ())
+
+
+def _release_at_confirmation(seen_above: float | None) -> tuple[float, tuple[str, ...]]:
+    """Through ``step``: the pole confirmed 4.2 m ahead with full forward stick, its top out of
+    view and its highest point seen ``seen_above`` m above the vehicle; the last commanded
+    horizontal speed and the tick's constraints."""
+    from companiond.core.flight import CoreInputs, initial_core_state, step
+    from companiond.core.types import StickRequest
+
+    cfg = ControlConfig(protection_radius_m=2.0, confirm_detections=1, tzone=ON)
+    v = veh(n=-4.2, d=-6.0)
+    st_, speed, names = initial_core_state(), math.nan, ()
+    for i in range(10):
+        t = 0.05 * i
+        obs = PoleObservation(t, True, 4.2, 0.0, None, seen_above_vehicle_m=seen_above)
+        st_, out = step(cfg, st_, CoreInputs(t, True, StickRequest(2.0, 0.0, 0.0, 0.0), v, obs))
+        if out.command is not None:
+            speed = math.hypot(out.command.vx_m_s, out.command.vy_m_s)
+            names = out.constraints
+    return speed, names
+
+
+def test_a_pole_found_at_the_wires_height_does_not_release_the_crawl() -> None:
+    """Campaign --pilots tzone seed 2, runs 35 and 194: a pole confirmed at the depth range's
+    edge with only its lower part seen keeps the State-1 speed until its top is seen; one seen
+    well above the vehicle (it cannot be in a box) releases it, as a detector that measures no
+    height does (no bound is built from nothing)."""
+    slow = no_detection_speed_m_s(ControlConfig(protection_radius_m=2.0, tzone=ON))
+    speed, names = _release_at_confirmation(0.3)
+    assert speed <= slow + TOL and UNSEEN_ARM in names
+    high, high_names = _release_at_confirmation(3.5)
+    assert high > 2.0 * slow and UNSEEN_ARM not in high_names
+    assert _release_at_confirmation(None)[0] > 2.0 * slow

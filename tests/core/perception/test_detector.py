@@ -255,6 +255,8 @@ def test_pole_top_height_when_seen(det, renderers) -> None:  # type: ignore[no-u
     obs = det.detect(_frames(scene, renderers, -3.0, 0.0, alt=5.0))
     assert obs.detected and obs.top_above_vehicle_m is not None
     assert obs.top_above_vehicle_m == pytest.approx(1.0, abs=0.25)
+    # with the top in view the highest point seen is the top
+    assert obs.seen_above_vehicle_m == pytest.approx(obs.top_above_vehicle_m, abs=1e-9)
     tall = Scene(pole=Pole(radius_m=0.25, height_m=20.0), crossarm=None, wires=None)
     obs = det.detect(_frames(tall, renderers, -2.0, 0.0, alt=5.0))
     assert obs.detected and obs.top_above_vehicle_m is None
@@ -492,3 +494,6 @@ def test_the_end_of_the_depth_range_is_not_the_pole_top(det, renderers) -> None:
     obs = det.detect(_frames(tall, renderers, -3.5, 0.0, alt=5.0))
     assert obs.detected and obs.top_above_vehicle_m is None
     assert all(c.top_above_vehicle_m is None for c in obs.columns)
+    # what it did see is reported as the highest point seen: sqrt(4^2 - 3.3^2) = 2.3 m to the
+    # pole's near face at the depth range, within 0.5 m (the voxel and the face's spread)
+    assert obs.seen_above_vehicle_m == pytest.approx(2.3, abs=0.5)
