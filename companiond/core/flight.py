@@ -350,15 +350,28 @@ def _capped(
     active: tuple[str, ...],
     cap_m_s: float | None,
     pushing: bool,
+    pole_bearing_rad: float,
 ) -> tuple[tuple[float, float, float], tuple[str, ...]]:
     """The command's horizontal part within ``cap_m_s`` (a box not yet seen,
     :func:`~companiond.core.control.tzone.unseen_arm_bounds`), unless a protected volume is
-    pushing it out; the cap's name joins ``active`` when it changed the command."""
+    pushing it out; the cap's name joins ``active`` when it changed the command.
+
+    The part straight away from the pole passes uncapped: the wire box is a slab through the
+    pole's axis, so moving radially outward never enters it (both distances along and across
+    the wires grow), and a retreat from where the box may be is what the pilot should be free
+    to fly.
+    """
     if cap_m_s is None or pushing:
         return command, active
-    ux, uy = _within_speed(command[0], command[1], cap_m_s)
-    if (ux, uy) == (command[0], command[1]):
+    c, s = math.cos(pole_bearing_rad), math.sin(pole_bearing_rad)
+    if not (math.isfinite(c) and math.isfinite(s)):
+        c, s = 0.0, 0.0  # no bearing: nothing is known to be outward, all of it is capped
+    away = max(0.0, -(command[0] * c + command[1] * s))
+    rx, ry = command[0] + away * c, command[1] + away * s  # the rest: toward the pole, sideways
+    cx, cy = _within_speed(rx, ry, cap_m_s)
+    if (cx, cy) == (rx, ry):
         return command, active
+    ux, uy = cx - away * c, cy - away * s
     named = active if UNSEEN_ARM in active else (*active, UNSEEN_ARM)
     return (ux, uy, command[2]), named
 
@@ -467,7 +480,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         (gx, gy, gz), active, pushing = _protected(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
         )
-        (gx, gy, gz), active = _capped((gx, gy, gz), active, tz[2], pushing)
+        (gx, gy, gz), active = _capped(
+            (gx, gy, gz), active, tz[2], pushing, math.nan if pole is None else pole.bearing_rad
+        )
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
@@ -499,7 +514,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # No blind motion into space never seen free, and no fast motion where a box not yet seen
     # may be; State 4's push-out is a way out and passes.
     pushing = pushing or state is InspectState.S4_INSIDE
-    (ux, uy, uz), active = _capped((ux, uy, uz), active, tz_cap, pushing)
+    (ux, uy, uz), active = _capped((ux, uy, uz), active, tz_cap, pushing, pole.bearing_rad)
     (ux, uy, uz), active = _unseen(
         cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
     )

@@ -658,7 +658,9 @@ def test_a_box_not_seen_bounds_nothing_once_placed_unmeasured_or_without_the_gua
     assert unseen_arm_bounds(off, None, mem, v) == (None, ())
 
 
-def _release_at_confirmation(seen_above: float | None) -> tuple[float, tuple[str, ...]]:
+def _release_at_confirmation(
+    seen_above: float | None, stick: tuple[float, float] = (2.0, 0.0)
+) -> tuple[float, tuple[str, ...]]:
     """Through ``step``: the pole confirmed 4.2 m ahead with full forward stick, its top out of
     view and its highest point seen ``seen_above`` m above the vehicle; the last commanded
     horizontal speed and the tick's constraints."""
@@ -671,7 +673,7 @@ def _release_at_confirmation(seen_above: float | None) -> tuple[float, tuple[str
     for i in range(10):
         t = 0.05 * i
         obs = PoleObservation(t, True, 4.2, 0.0, None, seen_above_vehicle_m=seen_above)
-        st_, out = step(cfg, st_, CoreInputs(t, True, StickRequest(2.0, 0.0, 0.0, 0.0), v, obs))
+        st_, out = step(cfg, st_, CoreInputs(t, True, StickRequest(*stick, 0.0, 0.0), v, obs))
         if out.command is not None:
             speed = math.hypot(out.command.vx_m_s, out.command.vy_m_s)
             names = out.constraints
@@ -689,3 +691,13 @@ def test_a_pole_found_at_the_wires_height_does_not_release_the_crawl() -> None:
     high, high_names = _release_at_confirmation(3.5)
     assert high > 2.0 * slow and UNSEEN_ARM not in high_names
     assert _release_at_confirmation(None)[0] > 2.0 * slow
+
+
+def test_straight_away_from_the_pole_passes_the_cap_of_a_box_not_seen() -> None:
+    """Moving radially outward never enters the wire box (a slab through the pole's axis), so a
+    retreat passes at the stick's speed; sideways is capped at State 1's."""
+    slow = no_detection_speed_m_s(ControlConfig(protection_radius_m=2.0, tzone=ON))
+    back, names = _release_at_confirmation(0.3, (-2.0, 0.0))
+    assert back > 2.0 * slow and UNSEEN_ARM not in names
+    side, side_names = _release_at_confirmation(0.3, (0.0, 2.0))
+    assert side <= slow + TOL and UNSEEN_ARM in side_names
