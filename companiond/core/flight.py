@@ -328,52 +328,57 @@ def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float
 
 def _tzone(
     lcfg: ControlConfig, arm: CrossarmMemory, pole: PoleEstimate, vehicle: VehicleState | None
-) -> tuple[TZonePlacement | None, tuple[Constraint, ...], float | None]:
-    """Where the T-zone is this step, its constraints and the cap on the horizontal speed (None:
-    no cap; none of them under ``paper`` or with ``tzone.enabled`` false). ``lcfg`` is the law's
-    config (r_z enlarged by the pole's uncertainty, which enlarges the box too)."""
+) -> tuple[TZonePlacement | None, tuple[Constraint, ...], tuple[float | None, float | None]]:
+    """Where the T-zone is this step, its constraints and the caps of a box not yet seen
+    (horizontal speed, climb rate; None: no cap; none of them under ``paper`` or with
+    ``tzone.enabled`` false). ``lcfg`` is the law's config (r_z enlarged by the pole's
+    uncertainty, which enlarges the box too)."""
     if not tzone_active(lcfg):
-        return None, (), None
+        return None, (), (None, None)
     place = placement(lcfg, arm, pole.uncertainty_m)
     out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
     other = alternate_placement(place, arm)
     if other is not None:
         # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
         out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
-    # no box placed yet: the bounds of one not yet seen (the pole's top out of view)
-    cap, unseen = unseen_arm_bounds(lcfg, place, arm, vehicle, pole.uncertainty_m)
-    return place, out + unseen, cap
+    # no box placed yet: the caps of one not yet seen (the pole's top out of view)
+    return place, out, unseen_arm_bounds(lcfg, place, arm, vehicle, pole.uncertainty_m)
 
 
 def _capped(
     command: tuple[float, float, float],
     active: tuple[str, ...],
-    cap_m_s: float | None,
+    caps: tuple[float | None, float | None],
     pushing: bool,
     pole_bearing_rad: float,
 ) -> tuple[tuple[float, float, float], tuple[str, ...]]:
-    """The command's horizontal part within ``cap_m_s`` (a box not yet seen,
+    """The command within the caps of a box not yet seen (horizontal speed, climb rate:
     :func:`~companiond.core.control.tzone.unseen_arm_bounds`), unless a protected volume is
-    pushing it out; the cap's name joins ``active`` when it changed the command.
+    pushing it out; :data:`UNSEEN_ARM` joins ``active`` when they changed the command.
 
     The part straight away from the pole passes uncapped: the wire box is a slab through the
     pole's axis, so moving radially outward never enters it (both distances along and across
     the wires grow), and a retreat from where the box may be is what the pilot should be free
     to fly.
     """
-    if cap_m_s is None or pushing:
+    cap_m_s, climb_m_s = caps
+    if pushing:
         return command, active
-    c, s = math.cos(pole_bearing_rad), math.sin(pole_bearing_rad)
-    if not (math.isfinite(c) and math.isfinite(s)):
-        c, s = 0.0, 0.0  # no bearing: nothing is known to be outward, all of it is capped
-    away = max(0.0, -(command[0] * c + command[1] * s))
-    rx, ry = command[0] + away * c, command[1] + away * s  # the rest: toward the pole, sideways
-    cx, cy = _within_speed(rx, ry, cap_m_s)
-    if (cx, cy) == (rx, ry):
+    ux, uy, uz = command
+    if cap_m_s is not None:
+        c, s = math.cos(pole_bearing_rad), math.sin(pole_bearing_rad)
+        if not (math.isfinite(c) and math.isfinite(s)):
+            c, s = 0.0, 0.0  # no bearing: nothing is known to be outward, all of it is capped
+        away = max(0.0, -(ux * c + uy * s))
+        rx, ry = ux + away * c, uy + away * s  # the rest: toward the pole, sideways
+        cx, cy = _within_speed(rx, ry, cap_m_s)
+        if (cx, cy) != (rx, ry):
+            ux, uy = cx - away * c, cy - away * s
+    if climb_m_s is not None and uz < -climb_m_s:  # NED: a climb is negative
+        uz = -climb_m_s
+    if (ux, uy, uz) == command:
         return command, active
-    ux, uy = cx - away * c, cy - away * s
-    named = active if UNSEEN_ARM in active else (*active, UNSEEN_ARM)
-    return (ux, uy, command[2]), named
+    return (ux, uy, uz), (active if UNSEEN_ARM in active else (*active, UNSEEN_ARM))
 
 
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
@@ -476,7 +481,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         guard, uw, latch = look_where_you_go(
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
-        tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), None)
+        tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), (None, None))
         (gx, gy, gz), active, pushing = _protected(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
         )

@@ -358,28 +358,31 @@ def unseen_arm_bounds(
     mem: CrossarmMemory,
     vehicle: VehicleState | None,
     uncertainty_m: float = 0.0,
-) -> tuple[float | None, tuple[Constraint, ...]]:
-    """While no T is placed but the pole has been seen: the bounds of a box not yet seen.
+) -> tuple[float | None, float | None]:
+    """While no T is placed but the pole has been seen: the caps of a box not yet seen.
 
-    Returns the cap on the horizontal command's speed (None: no cap) and the constraints on the
-    vertical one (named :data:`UNSEEN_ARM`). The pole's top, out of view, is at or above the
-    highest point of it seen (``mem.seen_down_m``), so a box centred on it (as
-    :func:`placement`'s ``top`` case) reaches down to h_z / 2 below that point at the lowest:
+    Returns the cap on the horizontal command's speed and the cap on its climb rate (None: no
+    cap). The pole's top, out of view, is at or above the highest point of it seen
+    (``mem.seen_down_m``), so a box centred on it (as :func:`placement`'s ``top`` case) reaches
+    down to h_z / 2 below that point at the lowest:
 
     - a vehicle below that floor by more than the standoff margin climbs at most at the
-      barrier's bound on the distance to it (less the margin and the measured climb over the
-      delay), horizontal motion free: it cannot be inside the box;
-    - otherwise it may be in the box's band, at the wires' height, and the wires are not seen:
-      climbs are held and the horizontal speed is capped at State 1's
-      (:func:`~companiond.core.control.laws.no_detection_speed_m_s`, as before a pole is seen,
-      so the box, once seen, is met at the speed State 1 would meet it), the cap rising
+      barrier's bound on the gap (less the margin and the measured climb over the delay), never
+      below State 1's speed; its horizontal motion is free: it cannot be inside the box;
+    - otherwise it may be in the box's band, at the wires' height, where the wires are not seen:
+      it moves, horizontally and up, at State 1's speed
+      (:func:`~companiond.core.control.laws.no_detection_speed_m_s`, as before a pole is seen),
+      so a box seen late is met at the speed State 1 would meet it. The horizontal cap rises
       linearly to none across the standoff margin below the floor.
 
-    Nothing when a T is placed, no point of the pole was seen with a height (a detector that
-    does not measure it), the pose is not finite, or State 1's guard is off
-    (``no_detection.enabled``). Campaign ``--pilots tzone`` seed 2, runs 35 and 194: the pole
-    found at the depth range's edge, 4.2 m out at the wires' height, released the State-1 crawl
-    to 1.5 m/s, and the box, placed 0.6 s later with the top seen, was entered 0.34 m deep.
+    A climb is never held: close to the pole the cameras' field of view, not their depth range,
+    ends the view about 2 m up, and that view rises only as the vehicle does (a hold there would
+    never let it see the crossarm). Nothing when a T is placed, no point of the pole was seen
+    with a height (a detector that does not measure it), the pose is not finite, or State 1's
+    guard is off (``no_detection.enabled``). Campaign ``--pilots tzone`` seed 2, runs 35 and
+    194: the pole found at the depth range's edge, 4.2 m out at the wires' height, released the
+    State-1 crawl to 1.5 m/s, and the box, placed 0.6 s later with the top seen, was entered
+    0.34 m deep.
     """
     v = vehicle
     if (
@@ -389,20 +392,19 @@ def unseen_arm_bounds(
         or not cfg.no_detection.enabled
         or not _finite(v.down_m, v.vd_m_s, mem.seen_down_m)
     ):
-        return None, ()
+        return None, None
     unc = uncertainty_m if math.isfinite(uncertainty_m) and uncertainty_m > 0.0 else 0.0
     floor_down = mem.seen_down_m + 0.5 * cfg.tzone.box_height_m + unc
     below_m = v.down_m - floor_down  # > 0: the vehicle is below the lowest floor the box can have
     margin = cfg.standoff_margin_m
-    climb = max(0.0, -v.vd_m_s)
-    d = max(HOLD_DISTANCE_M, below_m - margin - climb * cfg.delay_s)
-    up = Constraint(UNSEEN_ARM, (0.0, 0.0, -1.0), d)
-    if below_m >= margin:
-        return None, (up,)
     slow = no_detection_speed_m_s(cfg)
+    gap = below_m - margin - max(0.0, -v.vd_m_s) * cfg.delay_s
+    climb = max(slow, v_max_m_s(cfg, gap)) if gap > 0.0 else slow
+    if below_m >= margin:
+        return None, climb
     if below_m <= 0.0 or not margin > 0.0:
-        return slow, (up,)
-    return slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin, (up,)
+        return slow, climb
+    return slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin, climb
 
 
 def _unit(x: float, y: float, z: float) -> tuple[float, float, float] | None:

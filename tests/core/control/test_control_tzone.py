@@ -598,42 +598,35 @@ def test_the_highest_point_seen_only_rises_and_is_smoothed() -> None:
 
 
 def test_below_every_box_the_pole_can_carry_climbs_are_bounded_and_horizontal_is_free() -> None:
-    """The pole seen up to 3 m above, its top out of view: no box reaches below 1 m above the
+    """The pole seen up to 4 m above, its top out of view: no box reaches below 2 m above the
     vehicle (h_z / 2 under the highest point seen), so nothing caps the horizontal speed and a
-    climb is bounded by the 1 m gap less the standoff margin."""
+    climb is capped at v_max of the 2 m gap less the standoff margin."""
     v = veh(n=-3.0, d=-4.0)
-    mem = remember([seen_obs(0.0, 3.0)], v)
-    cap, out = unseen_arm_bounds(CFG, None, mem, v)
+    mem = remember([seen_obs(0.0, 4.0)], v)
+    cap, climb = unseen_arm_bounds(CFG, None, mem, v)
     assert cap is None
-    assert len(out) == 1 and out[0].name == UNSEEN_ARM
-    assert out[0].direction == (0.0, 0.0, -1.0)
-    assert out[0].distance_m == pytest.approx(3.0 - H - CFG.standoff_margin_m)
-    ux, uy, uz = enforce(CFG, (2.0, 0.0, -2.0), list(out))[0]
-    assert (ux, uy) == (2.0, 0.0)
-    assert -uz <= v_max_m_s(CFG, 3.0 - H - CFG.standoff_margin_m) + TOL
+    assert climb == pytest.approx(v_max_m_s(CFG, 4.0 - H - CFG.standoff_margin_m))
+    assert climb is not None and climb > no_detection_speed_m_s(CFG)
 
 
-def test_maybe_in_the_band_of_a_box_not_seen_the_state_1_speed_and_no_climb() -> None:
+def test_maybe_in_the_band_of_a_box_not_seen_the_state_1_speed_up_and_across() -> None:
     """The pole seen only up to 0.5 m above (at the depth range's edge, the wires' height): the
-    vehicle may be in the box's band, so the horizontal speed is capped at State 1's and climbs
-    are held; a descent passes."""
+    vehicle may be in the box's band, so it moves at State 1's speed across and up, never held
+    (the view rises only as the vehicle climbs)."""
     v = veh(n=-4.0, d=-6.0)
     mem = remember([seen_obs(0.0, 0.5)], v)
-    cap, out = unseen_arm_bounds(CFG, None, mem, v)
-    assert cap == pytest.approx(no_detection_speed_m_s(CFG))
-    up = enforce(CFG, (0.0, 0.0, -1.0), list(out))[0][2]
-    down = enforce(CFG, (0.0, 0.0, 1.0), list(out))[0][2]
-    assert up >= -TOL and down == pytest.approx(1.0)
+    slow = no_detection_speed_m_s(CFG)
+    assert unseen_arm_bounds(CFG, None, mem, v) == (pytest.approx(slow), pytest.approx(slow))
+    # just below the floor, within the margin: the climb is still State 1's, not less
+    near = remember([seen_obs(0.0, H + 0.5 * CFG.standoff_margin_m)], v)
+    assert unseen_arm_bounds(CFG, None, near, v)[1] == pytest.approx(slow)
 
 
 def test_the_cap_rises_to_none_across_the_margin_below_the_lowest_floor() -> None:
     """Between the lowest floor and the standoff margin below it the cap rises linearly from
     State 1's speed to the full speed; it never falls as the vehicle is lower."""
-    slow, full, margin = (
-        no_detection_speed_m_s(CFG),
-        CFG.max_horizontal_speed_m_s,
-        CFG.standoff_margin_m,
-    )
+    slow, full = no_detection_speed_m_s(CFG), CFG.max_horizontal_speed_m_s
+    margin = CFG.standoff_margin_m
     caps = []
     for below in (0.0, 0.25 * margin, 0.5 * margin, 0.999 * margin, margin):
         v = veh(n=-3.0, d=-4.0)
@@ -646,16 +639,16 @@ def test_the_cap_rises_to_none_across_the_margin_below_the_lowest_floor() -> Non
 
 
 def test_a_box_not_seen_bounds_nothing_once_placed_unmeasured_or_without_the_guard() -> None:
-    """With a T placed, no height seen, a pose not finite or State 1's guard off: no bounds."""
+    """With a T placed, no height seen, a pose not finite or State 1's guard off: no caps."""
     v = veh(n=-4.0, d=-6.0)
     mem = remember([seen_obs(0.0, 0.5)], v)
-    assert unseen_arm_bounds(CFG, box(), mem, v) == (None, ())
-    assert unseen_arm_bounds(CFG, None, NO_CROSSARM, v) == (None, ())
-    assert unseen_arm_bounds(CFG, None, mem, veh(n=-4.0, d=math.nan)) == (None, ())
+    assert unseen_arm_bounds(CFG, box(), mem, v) == (None, None)
+    assert unseen_arm_bounds(CFG, None, NO_CROSSARM, v) == (None, None)
+    assert unseen_arm_bounds(CFG, None, mem, veh(n=-4.0, d=math.nan)) == (None, None)
     off = CFG.model_copy(
         update={"no_detection": CFG.no_detection.model_copy(update={"enabled": False})}
     )
-    assert unseen_arm_bounds(off, None, mem, v) == (None, ())
+    assert unseen_arm_bounds(off, None, mem, v) == (None, None)
 
 
 def _release_at_confirmation(
@@ -701,3 +694,23 @@ def test_straight_away_from_the_pole_passes_the_cap_of_a_box_not_seen() -> None:
     assert back > 2.0 * slow and UNSEEN_ARM not in names
     side, side_names = _release_at_confirmation(0.3, (0.0, 2.0))
     assert side <= slow + TOL and UNSEEN_ARM in side_names
+
+
+def test_a_climb_at_the_standoff_with_the_view_ending_above_is_slowed_not_held() -> None:
+    """Through ``step``: full climb stick 1.2 m from the pole, the view ending 2 m up (the field
+    of view, not the depth range): the climb goes on at State 1's speed, so the crossarm above
+    comes into view (tzone-climb-arm)."""
+    from companiond.core.flight import CoreInputs, initial_core_state, step
+    from companiond.core.types import StickRequest
+
+    cfg = ControlConfig(protection_radius_m=1.0, confirm_detections=1, tzone=ON)
+    v = veh(n=-1.2, d=-4.0)
+    st_, vz, names = initial_core_state(), math.nan, ()
+    for i in range(10):
+        obs = PoleObservation(0.05 * i, True, 1.2, 0.0, None, seen_above_vehicle_m=2.0)
+        st_, out = step(
+            cfg, st_, CoreInputs(0.05 * i, True, StickRequest(0.0, 0.0, -1.0, 0.0), v, obs)
+        )
+        if out.command is not None:
+            vz, names = out.command.vz_m_s, out.constraints
+    assert vz == pytest.approx(-no_detection_speed_m_s(cfg), abs=TOL) and UNSEEN_ARM in names
