@@ -376,13 +376,14 @@ def unseen_arm_bounds(
       linearly to none across the standoff margin below the floor.
 
     A climb is never held: close to the pole the cameras' field of view, not their depth range,
-    ends the view about 2 m up, and that view rises only as the vehicle does (a hold there would
-    never let it see the crossarm). Nothing when a T is placed, no point of the pole was seen
-    with a height (a detector that does not measure it), the pose is not finite, or State 1's
-    guard is off (``no_detection.enabled``). Campaign ``--pilots tzone`` seed 2, runs 35 and
-    194: the pole found at the depth range's edge, 4.2 m out at the wires' height, released the
-    State-1 crawl to 1.5 m/s, and the box, placed 0.6 s later with the top seen, was entered
-    0.34 m deep.
+    ends the view (1.4 m up at 1.2 m out), and that view rises only as the vehicle does (a hold
+    there would never let it see the crossarm). Nothing when a T is placed, no point of the pole
+    was seen with a height (a detector that does not measure it), the pose is not finite, or
+    State 1's guard is off (``no_detection.enabled``).
+
+    Campaign ``--pilots tzone`` seed 2, runs 35 and 194: the pole found at the depth range's
+    edge, 4.2 m out at the wires' height, released the State-1 crawl to 1.5 m/s, and the box,
+    placed 0.6 s later with the top seen, was entered 0.34 m deep.
     """
     v = vehicle
     if (
