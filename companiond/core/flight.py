@@ -391,7 +391,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
     barrier's guard and its turn toward a request outside the cameras' sector. Then, under the
     barrier, the other columns and the T-zone bound the 3D command together (the vertical
-    request passes unless the T-zone bounds it; under the paper law it always passes), then the
+    request passes unless the T-zone bounds it; under the paper law it always passes), and
+    while no T is placed the caps of a box not yet seen (core/control/tzone.py), then the
     unseen-space bound holds a retreat no camera has seen the way of, and the nose turns toward
     it (core/control/free_space.py; every detection's sectors update that memory). In
     Manual the command is None (the autopilot flies from the master transmitter) but the
