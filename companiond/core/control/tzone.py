@@ -31,8 +31,8 @@ known (no crossarm, no pole top seen, none configured) nothing is placed (:func:
 which case applies, :data:`CASES`), but the pole's highest point seen bounds where a box can be:
 the top is at or above it, so the box reaches no lower than h_z / 2 below it
 (:func:`unseen_arm_bounds`: a climb toward that floor is bounded, and while the vehicle may be in
-the band the horizontal speed is State 1's). A box placed there would hold the vehicle d_z from
-every pole whose top is out of view, and push it down at the depth range's edge.
+the band it moves across and up at State 1's speed). A box placed there would hold the vehicle
+d_z from every pole whose top is out of view, and push it down at the depth range's edge.
 
 **Bounds** (:func:`tzone_constraints`): outside a volume, one constraint toward its nearest point
 in 3D (the barrier's delay- and braking-aware bound on the distance less the standoff margin and
@@ -403,7 +403,7 @@ def unseen_arm_bounds(
     climb = max(slow, v_max_m_s(cfg, gap)) if gap > 0.0 else slow
     if below_m >= margin:
         return None, climb
-    if below_m <= 0.0 or not margin > 0.0:
+    if below_m <= 0.0:  # (a zero margin returned above for every vehicle not inside the band)
         return slow, climb
     return slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin, climb
 
