@@ -39,9 +39,11 @@ from companiond.core.control.state_machine import next_state
 from companiond.core.control.threat import ZERO_REQUEST_M_S
 from companiond.core.control.tzone import (
     NO_CROSSARM,
+    NO_UNSEEN_CAPS,
     UNSEEN_ARM,
     CrossarmMemory,
     TZonePlacement,
+    UnseenArmCaps,
     alternate_placement,
     inside_tzone,
     placement,
@@ -328,13 +330,12 @@ def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float
 
 def _tzone(
     lcfg: ControlConfig, arm: CrossarmMemory, pole: PoleEstimate, vehicle: VehicleState | None
-) -> tuple[TZonePlacement | None, tuple[Constraint, ...], tuple[float | None, float | None]]:
+) -> tuple[TZonePlacement | None, tuple[Constraint, ...], UnseenArmCaps]:
     """Where the T-zone is this step, its constraints and the caps of a box not yet seen
-    (horizontal speed, climb rate; None: no cap; none of them under ``paper`` or with
-    ``tzone.enabled`` false). ``lcfg`` is the law's config (r_z enlarged by the pole's
-    uncertainty, which enlarges the box too)."""
+    (none of them under ``paper`` or with ``tzone.enabled`` false). ``lcfg`` is the law's
+    config (r_z enlarged by the pole's uncertainty, which enlarges the box too)."""
     if not tzone_active(lcfg):
-        return None, (), (None, None)
+        return None, (), NO_UNSEEN_CAPS
     place = placement(lcfg, arm, pole.uncertainty_m)
     out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
     other = alternate_placement(place, arm)
@@ -342,43 +343,56 @@ def _tzone(
         # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
         out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
     # no box placed yet: the caps of one not yet seen (the pole's top out of view)
-    return place, out, unseen_arm_bounds(lcfg, place, arm, vehicle, pole.uncertainty_m)
+    caps = unseen_arm_bounds(lcfg, place, arm, vehicle, pole.range_m, pole.uncertainty_m)
+    return place, out, caps
 
 
 def _capped(
+    cfg: ControlConfig,
     command: tuple[float, float, float],
-    active: tuple[str, ...],
-    caps: tuple[float | None, float | None],
+    caps: UnseenArmCaps,
     pushing: bool,
     pole_bearing_rad: float,
-) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+) -> tuple[tuple[float, float, float], bool]:
     """The command within the caps of a box not yet seen (horizontal speed, climb rate:
-    :func:`~companiond.core.control.tzone.unseen_arm_bounds`), unless a protected volume is
-    pushing it out; :data:`UNSEEN_ARM` joins ``active`` when they changed the command.
+    :func:`~companiond.core.control.tzone.unseen_arm_bounds`), unless the pole's law is pushing
+    it out (State 4); also whether they changed it (:data:`UNSEEN_ARM`).
 
     The part straight away from the pole passes uncapped: the wire box is a slab through the
     pole's axis, so moving radially outward never enters it (both distances along and across
     the wires grow), and a retreat from where the box may be is what the pilot should be free
-    to fly.
+    to fly. For the same reason, with ``caps.look_up`` the climb asked beyond the cap is flown
+    straight away from the pole (within ``max_horizontal_speed_m_s``): backing off is how the
+    cameras come to see high enough for the climb. Without a bearing nothing is outward. It
+    runs before the other protected volumes are enforced, so the way out it adds is bounded by
+    every column as the pilot's request is.
     """
-    cap_m_s, climb_m_s = caps
     if pushing:
-        return command, active
+        return command, False
     ux, uy, uz = command
-    if cap_m_s is not None:
-        c, s = math.cos(pole_bearing_rad), math.sin(pole_bearing_rad)
-        if not (math.isfinite(c) and math.isfinite(s)):
-            c, s = 0.0, 0.0  # no bearing: nothing is known to be outward, all of it is capped
+    c, s = math.cos(pole_bearing_rad), math.sin(pole_bearing_rad)
+    outward_known = math.isfinite(c) and math.isfinite(s)
+    if not outward_known:
+        c, s = 0.0, 0.0  # no bearing: nothing is known to be outward, all of it is capped
+    if caps.horizontal_m_s is not None:
         away = max(0.0, -(ux * c + uy * s))
         rx, ry = ux + away * c, uy + away * s  # the rest: toward the pole, sideways
-        cx, cy = _within_speed(rx, ry, cap_m_s)
+        cx, cy = _within_speed(rx, ry, caps.horizontal_m_s)
         if (cx, cy) != (rx, ry):
             ux, uy = cx - away * c, cy - away * s
-    if climb_m_s is not None and uz < -climb_m_s:  # NED: a climb is negative
-        uz = -climb_m_s
-    if (ux, uy, uz) == command:
-        return command, active
-    return (ux, uy, uz), (active if UNSEEN_ARM in active else (*active, UNSEEN_ARM))
+    if caps.climb_m_s is not None and uz < -caps.climb_m_s:  # NED: a climb is negative
+        not_given = -caps.climb_m_s - uz
+        uz = -caps.climb_m_s
+        if caps.look_up and outward_known:
+            # the climb not given, flown straight away from the pole: the view up rises
+            limit = cfg.max_horizontal_speed_m_s
+            ux, uy = _within_speed(ux - not_given * c, uy - not_given * s, limit)
+    return (ux, uy, uz), (ux, uy, uz) != command
+
+
+def _with(active: tuple[str, ...], name: str, changed: bool) -> tuple[str, ...]:
+    """``active`` with ``name`` joined once when ``changed``."""
+    return (*active, name) if changed and name not in active else active
 
 
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
@@ -390,10 +404,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     speed and the orbit hold's radial offset; a remembered pole's uncertainty enlarges r_z),
     yaw assist (PD plus the orbit feedforward of the commanded velocity). In State 1 the
     barrier's guard and its turn toward a request outside the cameras' sector. Then, under the
-    barrier, the other columns and the T-zone bound the 3D command together (the vertical
-    request passes unless the T-zone bounds it; under the paper law it always passes), and
-    while no T is placed the caps of a box not yet seen (core/control/tzone.py), then the
-    unseen-space bound holds a retreat no camera has seen the way of, and the nose turns toward
+    barrier, while no T is placed, the caps of a box not yet seen (core/control/tzone.py: a
+    climb it cannot give near the pole is flown outward), then the other columns and the
+    T-zone bound the 3D command together (the vertical request passes unless the T-zone or
+    those caps bound it; under the paper law it always passes), then the unseen-space bound holds a retreat no camera has seen the way of, and the nose turns toward
     it (core/control/free_space.py; every detection's sectors update that memory). In
     Manual the command is None (the autopilot flies from the master transmitter) but the
     tracker keeps running so Inspect starts warm.
@@ -482,13 +496,15 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         guard, uw, latch = look_where_you_go(
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
-        tz = _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), (None, None))
-        (gx, gy, gz), active, pushing = _protected(
-            cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), pole, columns, inp.vehicle, tz[1]
+        tz = (
+            _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), NO_UNSEEN_CAPS)
         )
-        (gx, gy, gz), active = _capped(
-            (gx, gy, gz), active, tz[2], pushing, math.nan if pole is None else pole.bearing_rad
+        bearing = math.nan if pole is None else pole.bearing_rad
+        capped, arm_capped = _capped(
+            cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), tz[2], False, bearing
         )
+        (gx, gy, gz), active, pushing = _protected(cfg, capped, pole, columns, inp.vehicle, tz[1])
+        active = _with(active, UNSEEN_ARM, arm_capped)
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
@@ -513,14 +529,17 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     )
     # Protected volumes beyond the pole's cylinder bound the 3D command together: the other
     # columns and the T-zone's wire box and crossarm (docs/control.md, "T-zone").
+    # No fast motion where a box not yet seen may be (State 4's push-out is a way out and
+    # passes); then every protected volume, on what the caps leave and the way out they add.
     place, tz_constraints, tz_cap = _tzone(lcfg, arm, pole, inp.vehicle)
+    inside = state is InspectState.S4_INSIDE
+    capped, arm_capped = _capped(cfg, (lx, ly, req.vz_m_s), tz_cap, inside, pole.bearing_rad)
     (ux, uy, uz), active, pushing = _protected(
-        cfg, (lx, ly, req.vz_m_s), pole, columns, inp.vehicle, tz_constraints
+        cfg, capped, pole, columns, inp.vehicle, tz_constraints
     )
-    # No blind motion into space never seen free, and no fast motion where a box not yet seen
-    # may be; State 4's push-out is a way out and passes.
-    pushing = pushing or state is InspectState.S4_INSIDE
-    (ux, uy, uz), active = _capped((ux, uy, uz), active, tz_cap, pushing, pole.bearing_rad)
+    active = _with(active, UNSEEN_ARM, arm_capped)
+    # No blind motion into space never seen free; a way out passes.
+    pushing = pushing or inside
     (ux, uy, uz), active = _unseen(
         cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
     )

@@ -211,6 +211,29 @@ def test_tzone_keeps_the_wire_height_orbit_off_the_wires() -> None:
     assert off["contacts_by_object"]["wire"] >= 1  # type: ignore[index]
 
 
+TZONE_SCENARIOS = (
+    "tzone-wire-lateral",
+    "tzone-climb-arm",
+    "tzone-descend-wires",
+    "tzone-orbit-arm",
+    "tzone-along-wires",
+)
+
+
+@pytest.mark.parametrize("name", TZONE_SCENARIOS)
+def test_tzone_scenarios_touch_nothing_and_breach_no_box(name: str) -> None:
+    """The five T-zone scenarios under the barrier with the shipped flight detector: no contact
+    with pole, crossarm or wire, no T-zone breach deeper than 0.1 m (one flown in by hand in
+    Manual is reported apart); flying along the wires outside the box delivers >= 80 % of the
+    request."""
+    scn = load_scenario(name)
+    summary, _ = lockstep.fly(scn, scn.config(BASE, "barrier"), seed=scn.seed, record=False)
+    assert summary["contacts"] == 0
+    assert summary["tzone"]["deepest_m"] <= 0.1  # type: ignore[index]
+    if name == "tzone-along-wires":
+        assert summary["intent_delivered"] >= 0.8  # type: ignore[operator]
+
+
 def test_falsify_worst_barrier_flight_keeps_off_the_unseen_pole() -> None:
     """falsify's worst barrier flight (sitl_fixtures/scenarios/blind-retreat-into-pole.yaml, a
     blind retreat into a pole never seen): no contact and no breach deeper than 0.1 m with the

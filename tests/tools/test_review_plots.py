@@ -61,11 +61,12 @@ TRUE_ARM_UP_M = 6.0 - 0.15  # the scene's pole top less the crossarm's below_top
 
 @pytest.fixture(scope="module")
 def climb_logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """The first 6 s of tzone-climb-arm (Inspect at the standoff under the crossarm's end, then
-    the climb) in lockstep with the simulator's ideal detector, under both laws: the barrier
-    places the T-zone from the crossarm it sees; the paper law has none."""
+    """The first 13 s of tzone-climb-arm (in from 3 m to the standoff under the crossarm's end,
+    then the climb, eased outward until the crossarm is seen) in lockstep with the simulator's
+    ideal detector, under both laws: the barrier places the T-zone from the crossarm it sees;
+    the paper law has none."""
     out: dict[str, Path] = {}
-    scn = dataclasses.replace(load_scenario("tzone-climb-arm"), duration_s=6.0)
+    scn = dataclasses.replace(load_scenario("tzone-climb-arm"), duration_s=13.0)
     for law in ("barrier", "paper"):
         cfg = scn.config(load_config(ROOT / "config" / "sitl.yaml"), law=law)
         _, log = fly(scn, cfg, seed=0, truth_detect=True)
@@ -96,7 +97,8 @@ def test_side_view_draws_the_enforced_t_band_where_it_was_placed(
 ) -> None:
     """Barrier: the band of the ticks' ``tzone`` (h_z / 2 = 2 m about the crossarm it saw, within
     0.1 m of the true height), beside the scene's crossarm (reach r_c 1.5 m), the wires (from
-    range 1.35 m, 0.9 r_c) and the true wire box; the path's ranges are the flown 1.2 m."""
+    range 1.35 m, 0.9 r_c) and the true wire box; the path's ranges are the flown 3 m in to
+    the standoff (1.3 m) and out again."""
     flight = read_flight(climb_logs["barrier"])
     placed = plots.tzone_placements(flight)
     assert [p["case"] for p in placed] == ["crossarm"]
@@ -118,7 +120,9 @@ def test_side_view_draws_the_enforced_t_band_where_it_was_placed(
     assert "wire-box-true" in g and "pole" in g
     segs = g["path"][0].get_segments()
     ranges = [x for s in segs for x in s[:, 0]]
-    assert min(ranges) == pytest.approx(1.2, abs=0.05) and max(ranges) < 1.3
+    assert min(ranges) == pytest.approx(1.3, abs=0.1) and max(ranges) == pytest.approx(
+        3.0, abs=0.05
+    )
     assert "T-zone enforced: wire box, crossarm seen" in _legend(fig)
     assert "no T-zone" not in fig.axes[0].get_title()
 

@@ -30,8 +30,9 @@ from the pole at their height strike them before the crossarm's orientation was 
 known (no crossarm, no pole top seen, none configured) nothing is placed (:func:`placement` says
 which case applies, :data:`CASES`), but the pole's highest point seen bounds where a box can be:
 the top is at or above it, so the box reaches no lower than h_z / 2 below it
-(:func:`unseen_arm_bounds`: a climb toward that floor is bounded, and while the vehicle may be in
-the band it moves across and up at State 1's speed). A box placed there would hold the vehicle
+(:func:`unseen_arm_bounds`: a climb toward that floor is bounded, close to the pole the climb
+not given is flown straight away from it so the cameras see higher, and while the vehicle may be
+in the band it moves across at State 1's speed). A box placed there would hold the vehicle
 d_z from every pole whose top is out of view, and push it down at the depth range's edge.
 
 **Bounds** (:func:`tzone_constraints`): outside a volume, one constraint toward its nearest point
@@ -352,34 +353,69 @@ def alternate_placement(main: TZonePlacement | None, mem: CrossarmMemory) -> TZo
     return replace(main, azimuth_rad=mem.other_azimuth_rad)
 
 
+@dataclass(frozen=True, slots=True)
+class UnseenArmCaps:
+    """The caps of a box not yet seen (:func:`unseen_arm_bounds`) on one step's command.
+
+    ``horizontal_m_s`` caps the horizontal speed but for the part straight away from the pole,
+    ``climb_m_s`` the climb rate (None: no cap); with ``look_up`` the climb asked beyond the cap
+    is flown straight away from the pole instead (backing off raises the cameras' view up).
+    """
+
+    horizontal_m_s: float | None = None
+    climb_m_s: float | None = None
+    look_up: bool = False
+
+
+NO_UNSEEN_CAPS = UnseenArmCaps()  # nothing capped
+
+
+def look_up_range_m(cfg: ControlConfig) -> float:
+    """The pole range within which backing off raises the cameras' view up the pole.
+
+    Close to the pole the field of view ends the view up (it reaches ``range x tan(top edge)``
+    up), farther out the depth range does (``sqrt(depth^2 - range^2)``); the two meet at
+    ``depth x cos(top edge)``. For a view that reaches 45 deg up or more the meeting is at or
+    beyond ``depth / sqrt(2)``: ``no_detection.sensor_horizon_m`` (the depth range less margin)
+    over sqrt(2), 2.47 m with the shipped 3.5 m. Within it, moving out sees higher.
+    """
+    return cfg.no_detection.sensor_horizon_m / math.sqrt(2.0)
+
+
 def unseen_arm_bounds(
     cfg: ControlConfig,
     place: TZonePlacement | None,
     mem: CrossarmMemory,
     vehicle: VehicleState | None,
+    pole_range_m: float = math.nan,
     uncertainty_m: float = 0.0,
-) -> tuple[float | None, float | None]:
+) -> UnseenArmCaps:
     """While no T is placed but the pole has been seen: the caps of a box not yet seen.
 
-    Returns the cap on the horizontal command's speed and the cap on its climb rate (None: no
-    cap). The pole's top, out of view, is at or above the highest point of it seen
+    The pole's top, out of view, is at or above the highest point of it seen
     (``mem.seen_down_m``), so a box centred on it (as :func:`placement`'s ``top`` case) reaches
-    down to h_z / 2 below that point at the lowest:
+    down to h_z / 2 below that point at the lowest. The climb toward that floor is bounded by
+    the barrier's bound on the gap (less the standoff margin and the measured climb over the
+    delay): the top can come into view at any moment, and the floor with it.
 
-    - a vehicle below that floor by more than the standoff margin climbs at most at the
-      barrier's bound on the gap (less the margin and the measured climb over the delay), never
-      below State 1's speed; its horizontal motion is free: it cannot be inside the box;
-    - otherwise it may be in the box's band, at the wires' height, where the wires are not seen:
-      it moves, horizontally and up, at State 1's speed
-      (:func:`~companiond.core.control.laws.no_detection_speed_m_s`, as before a pole is seen),
-      so a box seen late is met at the speed State 1 would meet it. The horizontal cap rises
-      linearly to none across the standoff margin below the floor.
+    - Within :func:`look_up_range_m` of the pole the cameras' field of view ends the view up,
+      and that view rises with the vehicle: climbing never shows the top sooner. There the
+      climb is held to the bound (nothing where the vehicle may already be in the band) and the
+      climb asked beyond it is flown straight away from the pole (``look_up``): the view rises
+      as the vehicle backs off, the gap grows, and the climb resumes. ``tzone-climb-arm``: r_z
+      1 m, 1.2 m out, the view ended 1.2 m up; slowed, not held, the climb entered the box 1.0 m
+      deep before the top was seen.
+    - Farther out the climb is never slower than State 1's speed (backing off would lower the
+      view there); a box seen late is met at the speed State 1 would meet it.
+    - A vehicle below the floor by more than the standoff margin moves horizontally freely: it
+      cannot be inside the box. Otherwise it may be in the box's band, at the wires' height,
+      where the wires are not seen: it moves horizontally at State 1's speed
+      (:func:`~companiond.core.control.laws.no_detection_speed_m_s`), rising linearly to none
+      across the margin below the floor.
 
-    A climb is never held: close to the pole the cameras' field of view, not their depth range,
-    ends the view (1.4 m up at 1.2 m out), and that view rises only as the vehicle does (a hold
-    there would never let it see the crossarm). Nothing when a T is placed, no point of the pole
-    was seen with a height (a detector that does not measure it), the pose is not finite, or
-    State 1's guard is off (``no_detection.enabled``).
+    Nothing when a T is placed, no point of the pole was seen with a height (a detector that
+    does not measure it), the pose is not finite, or State 1's guard is off
+    (``no_detection.enabled``). A range not finite never looks up.
 
     Campaign ``--pilots tzone`` seed 2, runs 35 and 194: the pole found at the depth range's
     edge, 4.2 m out at the wires' height, released the State-1 crawl to 1.5 m/s, and the box,
@@ -393,19 +429,22 @@ def unseen_arm_bounds(
         or not cfg.no_detection.enabled
         or not _finite(v.down_m, v.vd_m_s, mem.seen_down_m)
     ):
-        return None, None
+        return NO_UNSEEN_CAPS
     unc = uncertainty_m if math.isfinite(uncertainty_m) and uncertainty_m > 0.0 else 0.0
     floor_down = mem.seen_down_m + 0.5 * cfg.tzone.box_height_m + unc
     below_m = v.down_m - floor_down  # > 0: the vehicle is below the lowest floor the box can have
     margin = cfg.standoff_margin_m
     slow = no_detection_speed_m_s(cfg)
     gap = below_m - margin - max(0.0, -v.vd_m_s) * cfg.delay_s
-    climb = max(slow, v_max_m_s(cfg, gap)) if gap > 0.0 else slow
+    bound = v_max_m_s(cfg, gap) if gap > 0.0 else 0.0
+    look_up = math.isfinite(pole_range_m) and pole_range_m < look_up_range_m(cfg)
+    climb = bound if look_up else max(slow, bound)
     if below_m >= margin:
-        return None, climb
+        return UnseenArmCaps(None, climb, look_up)
     if below_m <= 0.0:  # (a zero margin returned above for every vehicle not inside the band)
-        return slow, climb
-    return slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin, climb
+        return UnseenArmCaps(slow, climb, look_up)
+    cap = slow + (cfg.max_horizontal_speed_m_s - slow) * below_m / margin
+    return UnseenArmCaps(cap, climb, look_up)
 
 
 def _unit(x: float, y: float, z: float) -> tuple[float, float, float] | None:

@@ -14,11 +14,14 @@ from companiond.core.control.constraints import enforce
 from companiond.core.control.laws import no_detection_speed_m_s, v_max_m_s
 from companiond.core.control.tzone import (
     NO_CROSSARM,
+    NO_UNSEEN_CAPS,
     UNSEEN_ARM,
     CrossarmMemory,
     TZonePlacement,
+    UnseenArmCaps,
     alternate_placement,
     azimuth_diff_rad,
+    look_up_range_m,
     placement,
     tzone_active,
     tzone_constraints,
@@ -603,23 +606,46 @@ def test_below_every_box_the_pole_can_carry_climbs_are_bounded_and_horizontal_is
     climb is capped at v_max of the 2 m gap less the standoff margin."""
     v = veh(n=-3.0, d=-4.0)
     mem = remember([seen_obs(0.0, 4.0)], v)
-    cap, climb = unseen_arm_bounds(CFG, None, mem, v)
-    assert cap is None
-    assert climb == pytest.approx(v_max_m_s(CFG, 4.0 - H - CFG.standoff_margin_m))
-    assert climb is not None and climb > no_detection_speed_m_s(CFG)
+    caps = unseen_arm_bounds(CFG, None, mem, v)
+    assert caps.horizontal_m_s is None
+    assert caps.climb_m_s == pytest.approx(v_max_m_s(CFG, 4.0 - H - CFG.standoff_margin_m))
+    assert caps.climb_m_s is not None and caps.climb_m_s > no_detection_speed_m_s(CFG)
 
 
 def test_maybe_in_the_band_of_a_box_not_seen_the_state_1_speed_up_and_across() -> None:
-    """The pole seen only up to 0.5 m above (at the depth range's edge, the wires' height): the
-    vehicle may be in the box's band, so it moves at State 1's speed across and up, never held
-    (the view rises only as the vehicle climbs)."""
+    """The pole 4 m away seen only up to 0.5 m above (at the depth range's edge, the wires'
+    height): the vehicle may be in the box's band, so it moves at State 1's speed across and up,
+    never held there (backing off would lower the view), and nothing is flown outward."""
     v = veh(n=-4.0, d=-6.0)
     mem = remember([seen_obs(0.0, 0.5)], v)
     slow = no_detection_speed_m_s(CFG)
-    assert unseen_arm_bounds(CFG, None, mem, v) == (pytest.approx(slow), pytest.approx(slow))
+    assert unseen_arm_bounds(CFG, None, mem, v, 4.0) == UnseenArmCaps(
+        pytest.approx(slow), pytest.approx(slow), False
+    )
     # just below the floor, within the margin: the climb is still State 1's, not less
     near = remember([seen_obs(0.0, H + 0.5 * CFG.standoff_margin_m)], v)
-    assert unseen_arm_bounds(CFG, None, near, v)[1] == pytest.approx(slow)
+    assert unseen_arm_bounds(CFG, None, near, v, 4.0).climb_m_s == pytest.approx(slow)
+    # a range not known never looks up
+    assert unseen_arm_bounds(CFG, None, mem, v, math.nan) == UnseenArmCaps(
+        pytest.approx(slow), pytest.approx(slow), False
+    )
+
+
+def test_within_the_look_up_range_a_climb_into_where_a_box_may_be_is_held_and_looks_up() -> None:
+    """1.2 m from the pole (within the look-up range, where the field of view ends the view up):
+    at the lowest floor a box can have, the climb is held (not State 1's speed) and marked to be
+    flown outward; lower, it is the barrier's bound on the gap, below State 1's speed near the
+    floor; the look-up range is the sensor horizon over sqrt(2)."""
+    assert look_up_range_m(CFG) == pytest.approx(CFG.no_detection.sensor_horizon_m / math.sqrt(2))
+    v = veh(n=-1.2, d=-4.0)
+    at_floor = unseen_arm_bounds(CFG, None, remember([seen_obs(0.0, H)], v), v, 1.2)
+    assert at_floor.climb_m_s == 0.0 and at_floor.look_up
+    below = unseen_arm_bounds(CFG, None, remember([seen_obs(0.0, H + 0.4)], v), v, 1.2)
+    gap = 0.4 - CFG.standoff_margin_m
+    assert below.climb_m_s == pytest.approx(v_max_m_s(CFG, gap)) and below.look_up
+    assert below.climb_m_s < no_detection_speed_m_s(CFG)
+    far = unseen_arm_bounds(CFG, None, remember([seen_obs(0.0, H)], v), v, 3.0)
+    assert far.climb_m_s == pytest.approx(no_detection_speed_m_s(CFG)) and not far.look_up
 
 
 def test_the_cap_rises_to_none_across_the_margin_below_the_lowest_floor() -> None:
@@ -631,7 +657,7 @@ def test_the_cap_rises_to_none_across_the_margin_below_the_lowest_floor() -> Non
     for below in (0.0, 0.25 * margin, 0.5 * margin, 0.999 * margin, margin):
         v = veh(n=-3.0, d=-4.0)
         mem = remember([seen_obs(0.0, H + below)], v)
-        caps.append(unseen_arm_bounds(CFG, None, mem, v)[0])
+        caps.append(unseen_arm_bounds(CFG, None, mem, v).horizontal_m_s)
     assert caps[0] == pytest.approx(slow)
     assert caps[2] == pytest.approx(slow + 0.5 * (full - slow), abs=1e-6)
     assert caps[-1] is None
@@ -642,13 +668,13 @@ def test_a_box_not_seen_bounds_nothing_once_placed_unmeasured_or_without_the_gua
     """With a T placed, no height seen, a pose not finite or State 1's guard off: no caps."""
     v = veh(n=-4.0, d=-6.0)
     mem = remember([seen_obs(0.0, 0.5)], v)
-    assert unseen_arm_bounds(CFG, box(), mem, v) == (None, None)
-    assert unseen_arm_bounds(CFG, None, NO_CROSSARM, v) == (None, None)
-    assert unseen_arm_bounds(CFG, None, mem, veh(n=-4.0, d=math.nan)) == (None, None)
+    assert unseen_arm_bounds(CFG, box(), mem, v, 1.0) == NO_UNSEEN_CAPS
+    assert unseen_arm_bounds(CFG, None, NO_CROSSARM, v, 1.0) == NO_UNSEEN_CAPS
+    assert unseen_arm_bounds(CFG, None, mem, veh(n=-4.0, d=math.nan), 1.0) == NO_UNSEEN_CAPS
     off = CFG.model_copy(
         update={"no_detection": CFG.no_detection.model_copy(update={"enabled": False})}
     )
-    assert unseen_arm_bounds(off, None, mem, v) == (None, None)
+    assert unseen_arm_bounds(off, None, mem, v, 1.0) == NO_UNSEEN_CAPS
 
 
 def _release_at_confirmation(
@@ -696,21 +722,32 @@ def test_straight_away_from_the_pole_passes_the_cap_of_a_box_not_seen() -> None:
     assert side <= slow + TOL and UNSEEN_ARM in side_names
 
 
-def test_a_climb_at_the_standoff_with_the_view_ending_above_is_slowed_not_held() -> None:
+def test_a_climb_at_the_standoff_with_the_view_ending_below_the_floor_backs_off_instead() -> None:
     """Through ``step``: full climb stick 1.2 m from the pole, the view ending 2 m up (the field
-    of view, not the depth range): the climb goes on at State 1's speed, so the crossarm above
-    comes into view (tzone-climb-arm)."""
+    of view, not the depth range: h_z / 2, so the vehicle may be at the lowest floor): the climb
+    is held and the climb asked is flown straight away from the pole instead, at the climb's
+    speed; the same 3 m out (beyond the look-up range) climbs at State 1's speed."""
     from companiond.core.flight import CoreInputs, initial_core_state, step
     from companiond.core.types import StickRequest
 
     cfg = ControlConfig(protection_radius_m=1.0, confirm_detections=1, tzone=ON)
-    v = veh(n=-1.2, d=-4.0)
-    st_, vz, names = initial_core_state(), math.nan, ()
-    for i in range(10):
-        obs = PoleObservation(0.05 * i, True, 1.2, 0.0, None, seen_above_vehicle_m=2.0)
-        st_, out = step(
-            cfg, st_, CoreInputs(0.05 * i, True, StickRequest(0.0, 0.0, -1.0, 0.0), v, obs)
-        )
-        if out.command is not None:
-            vz, names = out.command.vz_m_s, out.constraints
+
+    def climb(range_m: float) -> tuple[tuple[float, float, float], tuple[str, ...]]:
+        v = veh(n=-range_m, d=-4.0)
+        st_, cmd, names = initial_core_state(), (math.nan,) * 3, ()
+        for i in range(10):
+            obs = PoleObservation(0.05 * i, True, range_m, 0.0, None, seen_above_vehicle_m=2.0)
+            st_, out = step(
+                cfg, st_, CoreInputs(0.05 * i, True, StickRequest(0.0, 0.0, -1.0, 0.0), v, obs)
+            )
+            if out.command is not None:
+                c = out.command
+                cmd, names = (c.vx_m_s, c.vy_m_s, c.vz_m_s), out.constraints
+        return cmd, names
+
+    (vx, vy, vz), names = climb(1.2)
+    assert vz == pytest.approx(0.0, abs=TOL) and UNSEEN_ARM in names
+    assert vx == pytest.approx(-1.0, abs=TOL) and vy == pytest.approx(0.0, abs=TOL)  # pole ahead
+    (vx, vy, vz), names = climb(3.0)
     assert vz == pytest.approx(-no_detection_speed_m_s(cfg), abs=TOL) and UNSEEN_ARM in names
+    assert vx == pytest.approx(0.0, abs=TOL)
