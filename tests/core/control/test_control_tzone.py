@@ -751,3 +751,42 @@ def test_a_climb_at_the_standoff_with_the_view_ending_below_the_floor_backs_off_
     (vx, vy, vz), names = climb(3.0)
     assert vz == pytest.approx(-no_detection_speed_m_s(cfg), abs=TOL) and UNSEEN_ARM in names
     assert vx == pytest.approx(0.0, abs=TOL)
+
+
+speeds = st.floats(-3.0, 3.0, allow_nan=False)
+maybe_cap = st.one_of(st.none(), st.floats(0.0, 2.0, allow_nan=False))
+
+
+@settings(max_examples=400, deadline=None)
+@given(speeds, speeds, speeds, maybe_cap, maybe_cap, st.booleans(), st.floats(-4.0, 4.0))
+def test_the_caps_of_a_box_not_seen_never_add_a_climb_nor_an_approach(
+    vx: float,
+    vy: float,
+    vz: float,
+    cap: float | None,
+    climb: float | None,
+    look_up: bool,
+    bearing: float,
+) -> None:
+    """Property: within the caps of a box not yet seen the command climbs no faster than the
+    request nor the climb cap, approaches the pole no faster than the request, its part
+    toward the pole and sideways is within the horizontal cap (the part straight away passes),
+    and looking up only adds motion straight away from the pole, within the speed limit."""
+    from companiond.core.flight import _capped
+
+    caps = UnseenArmCaps(cap, climb, look_up)
+    (ux, uy, uz), _ = _capped(CFG, (vx, vy, vz), caps, False, bearing)
+    c, s = math.cos(bearing), math.sin(bearing)
+    assert uz >= vz - TOL  # NED: never more climb than asked
+    if climb is not None:
+        assert uz >= -climb - TOL
+    assert ux * c + uy * s <= max(0.0, vx * c + vy * s) + TOL  # no added approach
+    if cap is not None:
+        toward = ux * c + uy * s
+        rest_x, rest_y = ux - min(0.0, toward) * c, uy - min(0.0, toward) * s
+        assert math.hypot(rest_x, rest_y) <= cap + TOL
+    # sideways (across the bearing) is never added
+    assert abs(-ux * s + uy * c) <= abs(-vx * s + vy * c) + TOL
+    assert math.hypot(ux, uy) <= max(math.hypot(vx, vy), CFG.max_horizontal_speed_m_s) + TOL
+    if not look_up:  # nothing outward is added either
+        assert abs(ux * c + uy * s) <= abs(vx * c + vy * s) + TOL
