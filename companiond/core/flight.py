@@ -407,10 +407,11 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     barrier, while no T is placed, the caps of a box not yet seen (core/control/tzone.py: a
     climb it cannot give near the pole is flown outward), then the other columns and the
     T-zone bound the 3D command together (the vertical request passes unless the T-zone or
-    those caps bound it; under the paper law it always passes), then the unseen-space bound holds a retreat no camera has seen the way of, and the nose turns toward
-    it (core/control/free_space.py; every detection's sectors update that memory). In
-    Manual the command is None (the autopilot flies from the master transmitter) but the
-    tracker keeps running so Inspect starts warm.
+    those caps bound it; under the paper law it always passes), then the unseen-space bound
+    holds a retreat no camera has seen the way of, and the nose turns toward it
+    (core/control/free_space.py; every detection's sectors update that memory). In Manual the
+    command is None (the autopilot flies from the master transmitter) but the tracker keeps
+    running so Inspect starts warm.
     """
     req = sanitize_stick(cfg, inp.stick)
     time_s = inp.time_s if math.isfinite(inp.time_s) else st.time_s
@@ -527,10 +528,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     lx, ly = _within_speed(
         law.vx_m_s, law.vy_m_s, cfg.max_horizontal_speed_m_s + cfg.pushout_max_m_s
     )
-    # Protected volumes beyond the pole's cylinder bound the 3D command together: the other
-    # columns and the T-zone's wire box and crossarm (docs/control.md, "T-zone").
     # No fast motion where a box not yet seen may be (State 4's push-out is a way out and
-    # passes); then every protected volume, on what the caps leave and the way out they add.
+    # passes). Then the protected volumes beyond the pole's cylinder bound the 3D command
+    # together, the way out the caps add included: the other columns and the T-zone's wire box
+    # and crossarm (docs/control.md, "T-zone").
     place, tz_constraints, tz_cap = _tzone(lcfg, arm, pole, inp.vehicle)
     inside = state is InspectState.S4_INSIDE
     capped, arm_capped = _capped(cfg, (lx, ly, req.vz_m_s), tz_cap, inside, pole.bearing_rad)
