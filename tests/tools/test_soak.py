@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import math
 from typing import Any
@@ -27,6 +28,10 @@ def test_short_soak_figures_are_finite_and_within_bounds(monkeypatch: pytest.Mon
     # the daemon keeps its newest 100 000 timings (half an hour of flight to fill): keep 2000
     # here, so that ten minutes are past the warm-up as the second hour of the real soak is
     monkeypatch.setattr(metrics, "TIMINGS_KEPT", 2000)
+    # The soak counts this process's descriptors: close what earlier tests in this process left
+    # for the garbage collector first, or one closing mid-soak reads as a change (the suite runs
+    # in pytest-xdist workers, in no fixed order).
+    gc.collect()
     result = asyncio.run(soak.soak(SHORT_SIM_S, SHORT_SPEEDUP, samples=11, bounds=SHORT_BOUNDS))
     assert result["ok"], result["problems"]
     assert result["exit_code"] == 0
