@@ -390,11 +390,6 @@ def _capped(
     return (ux, uy, uz), (ux, uy, uz) != command
 
 
-def _with(active: tuple[str, ...], name: str, changed: bool) -> tuple[str, ...]:
-    """``active`` with ``name`` joined once when ``changed``."""
-    return (*active, name) if changed and name not in active else active
-
-
 def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState, CoreOutput]:
     """Advance the core by one control step.
 
@@ -505,7 +500,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), tz[2], False, bearing
         )
         (gx, gy, gz), active, pushing = _protected(cfg, capped, pole, columns, inp.vehicle, tz[1])
-        active = _with(active, UNSEEN_ARM, arm_capped)
+        if arm_capped:
+            active = (*active, UNSEEN_ARM)
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
@@ -538,7 +534,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     (ux, uy, uz), active, pushing = _protected(
         cfg, capped, pole, columns, inp.vehicle, tz_constraints
     )
-    active = _with(active, UNSEEN_ARM, arm_capped)
+    if arm_capped:  # (the protected volumes never name it themselves)
+        active = (*active, UNSEEN_ARM)
     # No blind motion into space never seen free; a way out passes.
     pushing = pushing or inside
     (ux, uy, uz), active = _unseen(

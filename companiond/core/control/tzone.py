@@ -375,9 +375,11 @@ def look_up_range_m(cfg: ControlConfig) -> float:
 
     Close to the pole the field of view ends the view up (it reaches ``range x tan(top edge)``
     up), farther out the depth range does (``sqrt(depth^2 - range^2)``); the two meet at
-    ``depth x cos(top edge)``. For a view that reaches 45 deg up or more the meeting is at or
-    beyond ``depth / sqrt(2)``: ``no_detection.sensor_horizon_m`` (the depth range less margin)
-    over sqrt(2), 2.47 m with the shipped 3.5 m. Within it, moving out sees higher.
+    ``depth x cos(top edge)``, where moving out stops seeing higher. This takes that meeting
+    for a 45 deg edge at the sensor horizon: ``no_detection.sensor_horizon_m`` over sqrt(2),
+    2.47 m with the shipped 3.5 m. The shipped up camera (edge 53 deg, 4 m depth) meets at
+    2.4 m; at 2.47 m its view still reaches sqrt(4^2 - 2.47^2) = 3.1 m up, more than h_z / 2
+    and the standoff margin, so a climb held there is not held for want of view.
     """
     return cfg.no_detection.sensor_horizon_m / math.sqrt(2.0)
 
