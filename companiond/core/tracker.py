@@ -17,7 +17,16 @@ a position uncertainty ``drift_m_s * (time since the last detection)`` that the 
 It is forgotten once the uncertainty exceeds ``max_uncertainty_m``, when a new pole is confirmed
 elsewhere (a detection farther than ``ASSOCIATE_RADIUS_M`` + uncertainty from it needs
 ``confirm_detections`` agreeing sightings, as a first pole does; the remembered one stays until
-then), and on leaving Inspect (the ordinary hold rules then apply at once).
+then), on leaving Inspect (the ordinary hold rules then apply at once), and once it is
+**refuted**: the cameras have looked where it should be and no detection reported it, for
+``pole_memory.refute_s`` and for as long as it had been seen (first to last sighting: a pole
+found over many seconds outlasts a detector's bad spell at the crossarm, a burst of false
+detections does not). "Looked" is State 1's premise (``no_detection``): detector results keep
+arriving (none missing for longer than ``NO_RESULT_TIMEOUT_S``) and the remembered pole, its
+uncertainty included, lies within ``sector_half_angle_deg`` of the nose and ``sensor_horizon_m``,
+where a pole is surely detected. Memory is for a pole behind the cameras; one in front of them
+that the detector keeps not finding is not there (a burst of false detections on a boulder,
+later orbited into the real pole no camera looked at).
 
 Columns (once an observation carries ``columns``; before that, and with a detector that never
 reports them, everything above is exactly as it was): every column sighting is associated by
@@ -103,6 +112,8 @@ class TrackedColumn:
     held: bool
     sightings: tuple[tuple[float, float, float], ...] = ()
     crowned: bool = False  # a crown was seen above it once: a tree, never preferred as the pole
+    # since when the cameras have looked at it without a sighting (None: not so; refutation)
+    unseen_in_view_s: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +151,13 @@ class TrackerState:
     pole_id: int | None = None
     next_id: int = 1
     estimates: tuple[ColumnEstimate, ...] = ()
+    # Refutation (module docstring): since when the cameras have looked at the remembered pole
+    # without a sighting (no columns reported; with columns each column keeps its own), and when
+    # the last detector result came.
+    unseen_in_view_s: float | None = None
+    last_result_s: float = -math.inf
+    # when the pole was first seen (no columns reported): how long it had been seen, for refuting
+    first_seen_s: float = math.nan
 
 
 def initial_tracker_state() -> TrackerState:
@@ -184,6 +202,49 @@ def uncertainty_m(cfg: ControlConfig, age_s: float) -> float:
     return cfg.pole_memory.drift_m_s * age_s
 
 
+def in_view(cfg: ControlConfig, range_m: float, bearing_rad: float, uncertainty_m: float) -> bool:
+    """Whether a column at (range, heading-frame bearing), anywhere within ``uncertainty_m`` of
+    it, lies where a camera surely detects one: within ``no_detection.sector_half_angle_deg``
+    of the nose and ``sensor_horizon_m`` (State 1's premise). Never when the vehicle may be at
+    the column (range not above the uncertainty)."""
+    if not (math.isfinite(range_m) and math.isfinite(bearing_rad) and range_m > uncertainty_m):
+        return False
+    guard = cfg.no_detection
+    if range_m + uncertainty_m > guard.sensor_horizon_m:
+        return False
+    slack_rad = math.asin(min(1.0, uncertainty_m / range_m))
+    return abs(wrap_pi(bearing_rad)) + slack_rad <= math.radians(guard.sector_half_angle_deg)
+
+
+def _unseen_since(
+    cfg: ControlConfig,
+    since_s: float | None,
+    time_s: float,
+    looking: bool | None,
+    range_m: float,
+    bearing_rad: float,
+    uncertainty_m: float,
+) -> float | None:
+    """Since when the cameras have looked at a remembered column not seen this update (None:
+    they have not). ``looking``: None no detector result this update (unchanged), False a
+    result after a gap of none (the count starts again), True a result in the stream."""
+    if looking is None:
+        return since_s
+    if not in_view(cfg, range_m, bearing_rad, uncertainty_m):
+        return None
+    return since_s if looking and since_s is not None else time_s
+
+
+def _refuted(cfg: ControlConfig, since_s: float | None, time_s: float, seen_for_s: float) -> bool:
+    """Whether the cameras have looked at it without a sighting for ``pole_memory.refute_s`` and
+    for as long as it had been seen (``seen_for_s``: first to last sighting). Asked only on a
+    result in the stream: the time between results is no look."""
+    limit = cfg.pole_memory.refute_s
+    if limit is None or since_s is None:
+        return False
+    return time_s - since_s >= max(limit, seen_for_s if math.isfinite(seen_for_s) else 0.0)
+
+
 def _confirming(
     cfg: ControlConfig,
     pending: tuple[tuple[float, float, float], ...],
@@ -222,8 +283,31 @@ def update_tracker(
     """
     veh = vehicle if vehicle_is_finite(vehicle) else None
     remember = inspect_enabled and memory_enabled(cfg) and veh is not None
+    looking: bool | None = None
+    if observation is not None:
+        looking = time_s - st.last_result_s <= NO_RESULT_TIMEOUT_S
+    new, est = _update(cfg, st, time_s, observation, veh, remember, looking, pole_radius_range_m)
+    last_result_s = time_s if observation is not None else st.last_result_s
+    if math.isfinite(time_s) and new.last_result_s != last_result_s:
+        new = replace(new, last_result_s=last_result_s)
+    return new, est
+
+
+def _update(
+    cfg: ControlConfig,
+    st: TrackerState,
+    time_s: float,
+    observation: PoleObservation | None,
+    veh: VehicleState | None,
+    remember: bool,
+    looking: bool | None,
+    pole_radius_range_m: tuple[float, float],
+) -> tuple[TrackerState, PoleEstimate | None]:
+    """:func:`update_tracker` without the bookkeeping of when the last result came."""
     if st.columns or (observation is not None and observation.columns):
-        return _update_columns(cfg, st, time_s, observation, veh, remember, pole_radius_range_m)
+        return _update_columns(
+            cfg, st, time_s, observation, veh, remember, looking, pole_radius_range_m
+        )
     if observation is not None and observation_is_fresh_detection(observation):
         seen_s = observation.time_s if math.isfinite(observation.time_s) else time_s
         seen_s = min(seen_s, time_s)
@@ -255,22 +339,28 @@ def update_tracker(
             # is then forgotten); until then this is not a sighting of the remembered pole.
             pending = _confirming(cfg, st.pending, seen_s, x, y)
             if len(pending) < cfg.confirm_detections:
-                st = TrackerState(prev, st.anchor_ne_m, st.last_seen_range_m, pending)
-                return _propagated(cfg, st, time_s, True, veh, remember)
+                st = TrackerState(
+                    prev, st.anchor_ne_m, st.last_seen_range_m, pending,
+                    unseen_in_view_s=st.unseen_in_view_s, first_seen_s=st.first_seen_s,
+                )  # fmt: skip
+                return _propagated(cfg, st, time_s, looking, veh, remember)
         est = PoleEstimate(observation.range_m, bearing, seen_s, False)
-        return TrackerState(est, anchor, observation.range_m), est
-    return _propagated(cfg, st, time_s, observation is not None, veh, remember)
+        first = st.first_seen_s if prev is not None and math.isfinite(st.first_seen_s) else seen_s
+        return TrackerState(est, anchor, observation.range_m, first_seen_s=first), est
+    return _propagated(cfg, st, time_s, looking, veh, remember)
 
 
 def _propagated(
     cfg: ControlConfig,
     st: TrackerState,
     time_s: float,
-    missed: bool,
+    looking: bool | None,
     veh: VehicleState | None,
     remember: bool,
 ) -> tuple[TrackerState, PoleEstimate | None]:
-    """The known pole carried to ``time_s`` without a fresh sighting of it (or dropped)."""
+    """The known pole carried to ``time_s`` without a fresh sighting of it (or dropped).
+    ``looking`` as :func:`_unseen_since` (not None: a detector result came and missed it)."""
+    missed = looking is not None
     prev = st.estimate
     if prev is None:
         return TrackerState(pending=st.pending), None
@@ -309,8 +399,18 @@ def _propagated(
     if not remember and held and not rng < cfg.detection_hold_range_m:
         # flown away from a held pole: it no longer matters
         return TrackerState(pending=st.pending), None
+    since = None
+    if remember:
+        since = _unseen_since(cfg, st.unseen_in_view_s, time_s, looking, rng, brg, sigma)
+        seen_for_s = last_seen - st.first_seen_s if math.isfinite(st.first_seen_s) else 0.0
+        if looking and _refuted(cfg, since, time_s, seen_for_s):
+            return TrackerState(pending=st.pending), None
     est = PoleEstimate(rng, brg, last_seen, held, sigma)
-    return TrackerState(est, st.anchor_ne_m, st.last_seen_range_m, st.pending), est
+    new = TrackerState(
+        est, st.anchor_ne_m, st.last_seen_range_m, st.pending,
+        unseen_in_view_s=since, first_seen_s=st.first_seen_s,
+    )  # fmt: skip
+    return new, est
 
 
 # -- columns ---------------------------------------------------------------------------------------
@@ -458,6 +558,7 @@ def _seen(
         bearing_rad=s.bearing_rad,
         held=False,
         sightings=sights,
+        unseen_in_view_s=None,
     )
 
 
@@ -490,12 +591,16 @@ def _carried(
     cfg: ControlConfig,
     c: TrackedColumn,
     time_s: float,
-    missed: bool,
+    looking: bool | None,
     veh: VehicleState | None,
     remember: bool,
+    is_pole: bool,
 ) -> TrackedColumn | None:
     """A column not seen this update, carried to ``time_s`` by the pole's own rules (or None:
-    forgotten). A tentative column lives only as long as it can still be confirmed."""
+    forgotten). A tentative column lives only as long as it can still be confirmed. Only the
+    pole is refuted: it is what yaw assist turns the cameras to and the orbit circles, so a
+    false one misdirects the vehicle, while another column kept falsely only costs room."""
+    missed = looking is not None
     if c.confirmed_s is None:
         return c if time_s - c.last_seen_s <= cfg.confirm_window_s else None
     last_seen = min(c.last_seen_s, time_s)
@@ -518,7 +623,15 @@ def _carried(
         rng, brg = _propagate((c.x_m, c.y_m), veh)
     if not remember and held and not rng < cfg.detection_hold_range_m:
         return None
-    return _replace(c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held)
+    since = None
+    if remember and is_pole:
+        sigma = uncertainty_m(cfg, age_s)
+        since = _unseen_since(cfg, c.unseen_in_view_s, time_s, looking, rng, brg, sigma)
+        if looking and _refuted(cfg, since, time_s, last_seen - c.first_seen_s):
+            return None
+    return _replace(
+        c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held, unseen_in_view_s=since
+    )
 
 
 def pole_fit(c: TrackedColumn, pole_radius_range_m: tuple[float, float]) -> int:
@@ -598,6 +711,7 @@ def _update_columns(
     observation: PoleObservation | None,
     veh: VehicleState | None,
     remember: bool,
+    looking: bool | None,
     pole_radius_range_m: tuple[float, float],
 ) -> tuple[TrackerState, PoleEstimate | None]:
     """The tracker once columns are reported (module docstring, "Columns")."""
@@ -620,10 +734,10 @@ def _update_columns(
                 cols.append(_new_column(cfg, next_id, s, seen_s, veh is not None, i in credit))
                 seen_ids.add(next_id)
                 next_id += 1
-    missed = observation is not None
     carried = []
     for c in cols:
-        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, missed, veh, remember)
+        is_pole = c.id == st.pole_id
+        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, looking, veh, remember, is_pole)
         if kept is not None:
             carried.append(kept)
     pole_id = choose_pole(carried, st.pole_id, pole_radius_range_m)
