@@ -21,12 +21,15 @@ then), on leaving Inspect (the ordinary hold rules then apply at once), and once
 **refuted**: the cameras have looked where it should be and no detection reported it, for
 ``pole_memory.refute_s`` and for as long as it had been seen (first to last sighting: a pole
 found over many seconds outlasts a detector's bad spell at the crossarm, a burst of false
-detections does not). "Looked" is State 1's premise (``no_detection``): detector results keep
-arriving (none missing for longer than ``NO_RESULT_TIMEOUT_S``) and the remembered pole, its
+detections does not). "Looked" is State 1's premise (``no_detection``): the remembered pole, its
 uncertainty included, lies within ``sector_half_angle_deg`` of the nose and ``sensor_horizon_m``,
-where a pole is surely detected. Memory is for a pole behind the cameras; one in front of them
-that the detector keeps not finding is not there (a burst of false detections on a boulder,
-later orbited into the real pole no camera looked at).
+where a pole is surely detected, and the result's obstacle sectors over it were measured with
+nothing nearer in front. The time between two such results counts; a result after a spell of
+none for longer than ``NO_RESULT_TIMEOUT_S``, a blank frame (sectors unmeasured) or something in
+front adds nothing, and the count starts again once the pole leaves the view. Memory is for a
+pole behind the cameras; one in front of them that the detector keeps not finding is not there
+(a burst of false detections on a boulder, later orbited into the real pole no camera looked
+at).
 
 Columns (once an observation carries ``columns``; before that, and with a detector that never
 reports them, everything above is exactly as it was): every column sighting is associated by
@@ -51,7 +54,13 @@ from typing import Any
 from companiond.config.control import ControlConfig
 from companiond.config.perception import DetectorConfig
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy, wrap_pi
-from companiond.core.types import ColumnObservation, PoleObservation, VehicleState
+from companiond.core.types import (
+    OBSTACLE_SECTOR_DEG,
+    OBSTACLE_SECTORS,
+    ColumnObservation,
+    PoleObservation,
+    VehicleState,
+)
 
 # Without any detector result, a (non-held) estimate survives at least this long: detections
 # arrive at camera rate (~30 Hz) while control steps run faster.
@@ -112,8 +121,8 @@ class TrackedColumn:
     held: bool
     sightings: tuple[tuple[float, float, float], ...] = ()
     crowned: bool = False  # a crown was seen above it once: a tree, never preferred as the pole
-    # since when the cameras have looked at it without a sighting (None: not so; refutation)
-    unseen_in_view_s: float | None = None
+    # how long the cameras have looked at it without a sighting (refutation, module docstring)
+    unseen_look_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,10 +160,10 @@ class TrackerState:
     pole_id: int | None = None
     next_id: int = 1
     estimates: tuple[ColumnEstimate, ...] = ()
-    # Refutation (module docstring): since when the cameras have looked at the remembered pole
+    # Refutation (module docstring): how long the cameras have looked at the remembered pole
     # without a sighting (no columns reported; with columns each column keeps its own), and when
     # the last detector result came.
-    unseen_in_view_s: float | None = None
+    unseen_look_s: float = 0.0
     last_result_s: float = -math.inf
     # when the pole was first seen (no columns reported): how long it had been seen, for refuting
     first_seen_s: float = math.nan
@@ -216,33 +225,62 @@ def in_view(cfg: ControlConfig, range_m: float, bearing_rad: float, uncertainty_
     return abs(wrap_pi(bearing_rad)) + slack_rad <= math.radians(guard.sector_half_angle_deg)
 
 
-def _unseen_since(
+@dataclass(frozen=True, slots=True)
+class _Look:
+    """A detector result that missed a column: the time it covers since the previous result
+    (0 after a gap of none: a blind spell is no look) and its obstacle sectors (None: none)."""
+
+    dt_s: float
+    sectors_m: tuple[float, ...] | None
+
+
+def _sees(look: _Look, range_m: float, bearing_rad: float, uncertainty_m: float) -> bool:
+    """Whether the result's depth shows where the column should be: every obstacle sector over
+    it (uncertainty included) measured, and nothing in them nearer than the column less
+    ``CONFIRM_RADIUS_M`` (in front, it would hide the column). Blank frames leave the sectors
+    unmeasured (nan), so they are no look."""
+    sec = look.sectors_m
+    if sec is None or len(sec) != OBSTACLE_SECTORS:
+        return False
+    width = math.radians(OBSTACLE_SECTOR_DEG)
+    slack = math.asin(min(1.0, uncertainty_m / range_m)) if range_m > 0.0 else math.pi
+    lo = math.floor((bearing_rad - slack) / width)
+    hi = math.floor((bearing_rad + slack) / width)
+    nearest = range_m - uncertainty_m - CONFIRM_RADIUS_M
+    for k in range(lo, hi + 1):
+        d = sec[k % OBSTACLE_SECTORS]
+        if not (d >= nearest):  # nan: not measured
+            return False
+    return True
+
+
+def _unseen_look_s(
     cfg: ControlConfig,
-    since_s: float | None,
-    time_s: float,
-    looking: bool | None,
+    acc_s: float,
+    look: _Look | None,
     range_m: float,
     bearing_rad: float,
     uncertainty_m: float,
-) -> float | None:
-    """Since when the cameras have looked at a remembered column not seen this update (None:
-    they have not). ``looking``: None no detector result this update (unchanged), False a
-    result after a gap of none (the count starts again), True a result in the stream."""
-    if looking is None:
-        return since_s
+) -> float:
+    """How long the cameras have looked at a remembered column without a sighting, after this
+    update: unchanged without a result or with one whose depth does not show the column's place
+    (:func:`_sees`), 0 once the column is out of the view (:func:`in_view`)."""
+    if look is None:
+        return acc_s
     if not in_view(cfg, range_m, bearing_rad, uncertainty_m):
-        return None
-    return since_s if looking and since_s is not None else time_s
+        return 0.0
+    if _sees(look, range_m, bearing_rad, uncertainty_m):
+        return acc_s + look.dt_s
+    return acc_s
 
 
-def _refuted(cfg: ControlConfig, since_s: float | None, time_s: float, seen_for_s: float) -> bool:
+def _refuted(cfg: ControlConfig, look_s: float, seen_for_s: float) -> bool:
     """Whether the cameras have looked at it without a sighting for ``pole_memory.refute_s`` and
-    for as long as it had been seen (``seen_for_s``: first to last sighting). Asked only on a
-    result in the stream: the time between results is no look."""
+    for as long as it had been seen (``seen_for_s``: first to last sighting)."""
     limit = cfg.pole_memory.refute_s
-    if limit is None or since_s is None:
+    if limit is None:
         return False
-    return time_s - since_s >= max(limit, seen_for_s if math.isfinite(seen_for_s) else 0.0)
+    return look_s >= max(limit, seen_for_s if math.isfinite(seen_for_s) else 0.0)
 
 
 def _confirming(
@@ -283,10 +321,11 @@ def update_tracker(
     """
     veh = vehicle if vehicle_is_finite(vehicle) else None
     remember = inspect_enabled and memory_enabled(cfg) and veh is not None
-    looking: bool | None = None
+    look: _Look | None = None
     if observation is not None:
-        looking = time_s - st.last_result_s <= NO_RESULT_TIMEOUT_S
-    new, est = _update(cfg, st, time_s, observation, veh, remember, looking, pole_radius_range_m)
+        gap_s = time_s - st.last_result_s
+        look = _Look(gap_s if 0.0 <= gap_s <= NO_RESULT_TIMEOUT_S else 0.0, observation.sectors_m)
+    new, est = _update(cfg, st, time_s, observation, veh, remember, look, pole_radius_range_m)
     last_result_s = time_s if observation is not None else st.last_result_s
     if math.isfinite(time_s) and new.last_result_s != last_result_s:
         new = replace(new, last_result_s=last_result_s)
@@ -300,13 +339,13 @@ def _update(
     observation: PoleObservation | None,
     veh: VehicleState | None,
     remember: bool,
-    looking: bool | None,
+    look: _Look | None,
     pole_radius_range_m: tuple[float, float],
 ) -> tuple[TrackerState, PoleEstimate | None]:
     """:func:`update_tracker` without the bookkeeping of when the last result came."""
     if st.columns or (observation is not None and observation.columns):
         return _update_columns(
-            cfg, st, time_s, observation, veh, remember, looking, pole_radius_range_m
+            cfg, st, time_s, observation, veh, remember, look, pole_radius_range_m
         )
     if observation is not None and observation_is_fresh_detection(observation):
         seen_s = observation.time_s if math.isfinite(observation.time_s) else time_s
@@ -341,26 +380,26 @@ def _update(
             if len(pending) < cfg.confirm_detections:
                 st = TrackerState(
                     prev, st.anchor_ne_m, st.last_seen_range_m, pending,
-                    unseen_in_view_s=st.unseen_in_view_s, first_seen_s=st.first_seen_s,
+                    unseen_look_s=st.unseen_look_s, first_seen_s=st.first_seen_s,
                 )  # fmt: skip
-                return _propagated(cfg, st, time_s, looking, veh, remember)
+                return _propagated(cfg, st, time_s, look, veh, remember)
         est = PoleEstimate(observation.range_m, bearing, seen_s, False)
         first = st.first_seen_s if prev is not None and math.isfinite(st.first_seen_s) else seen_s
         return TrackerState(est, anchor, observation.range_m, first_seen_s=first), est
-    return _propagated(cfg, st, time_s, looking, veh, remember)
+    return _propagated(cfg, st, time_s, look, veh, remember)
 
 
 def _propagated(
     cfg: ControlConfig,
     st: TrackerState,
     time_s: float,
-    looking: bool | None,
+    look: _Look | None,
     veh: VehicleState | None,
     remember: bool,
 ) -> tuple[TrackerState, PoleEstimate | None]:
     """The known pole carried to ``time_s`` without a fresh sighting of it (or dropped).
-    ``looking`` as :func:`_unseen_since` (not None: a detector result came and missed it)."""
-    missed = looking is not None
+    ``look``: the detector result that missed it (None: no result this update)."""
+    missed = look is not None
     prev = st.estimate
     if prev is None:
         return TrackerState(pending=st.pending), None
@@ -399,16 +438,16 @@ def _propagated(
     if not remember and held and not rng < cfg.detection_hold_range_m:
         # flown away from a held pole: it no longer matters
         return TrackerState(pending=st.pending), None
-    since = None
+    looked = 0.0
     if remember:
-        since = _unseen_since(cfg, st.unseen_in_view_s, time_s, looking, rng, brg, sigma)
+        looked = _unseen_look_s(cfg, st.unseen_look_s, look, rng, brg, sigma)
         seen_for_s = last_seen - st.first_seen_s if math.isfinite(st.first_seen_s) else 0.0
-        if looking and _refuted(cfg, since, time_s, seen_for_s):
+        if look is not None and _refuted(cfg, looked, seen_for_s):
             return TrackerState(pending=st.pending), None
     est = PoleEstimate(rng, brg, last_seen, held, sigma)
     new = TrackerState(
         est, st.anchor_ne_m, st.last_seen_range_m, st.pending,
-        unseen_in_view_s=since, first_seen_s=st.first_seen_s,
+        unseen_look_s=looked, first_seen_s=st.first_seen_s,
     )  # fmt: skip
     return new, est
 
@@ -558,7 +597,7 @@ def _seen(
         bearing_rad=s.bearing_rad,
         held=False,
         sightings=sights,
-        unseen_in_view_s=None,
+        unseen_look_s=0.0,
     )
 
 
@@ -591,7 +630,7 @@ def _carried(
     cfg: ControlConfig,
     c: TrackedColumn,
     time_s: float,
-    looking: bool | None,
+    look: _Look | None,
     veh: VehicleState | None,
     remember: bool,
     is_pole: bool,
@@ -600,7 +639,7 @@ def _carried(
     forgotten). A tentative column lives only as long as it can still be confirmed. Only the
     pole is refuted: it is what yaw assist turns the cameras to and the orbit circles, so a
     false one misdirects the vehicle, while another column kept falsely only costs room."""
-    missed = looking is not None
+    missed = look is not None
     if c.confirmed_s is None:
         return c if time_s - c.last_seen_s <= cfg.confirm_window_s else None
     last_seen = min(c.last_seen_s, time_s)
@@ -623,14 +662,14 @@ def _carried(
         rng, brg = _propagate((c.x_m, c.y_m), veh)
     if not remember and held and not rng < cfg.detection_hold_range_m:
         return None
-    since = None
+    looked = 0.0
     if remember and is_pole:
         sigma = uncertainty_m(cfg, age_s)
-        since = _unseen_since(cfg, c.unseen_in_view_s, time_s, looking, rng, brg, sigma)
-        if looking and _refuted(cfg, since, time_s, last_seen - c.first_seen_s):
+        looked = _unseen_look_s(cfg, c.unseen_look_s, look, rng, brg, sigma)
+        if look is not None and _refuted(cfg, looked, last_seen - c.first_seen_s):
             return None
     return _replace(
-        c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held, unseen_in_view_s=since
+        c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held, unseen_look_s=looked
     )
 
 
@@ -711,7 +750,7 @@ def _update_columns(
     observation: PoleObservation | None,
     veh: VehicleState | None,
     remember: bool,
-    looking: bool | None,
+    look: _Look | None,
     pole_radius_range_m: tuple[float, float],
 ) -> tuple[TrackerState, PoleEstimate | None]:
     """The tracker once columns are reported (module docstring, "Columns")."""
@@ -737,7 +776,7 @@ def _update_columns(
     carried = []
     for c in cols:
         is_pole = c.id == st.pole_id
-        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, looking, veh, remember, is_pole)
+        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, look, veh, remember, is_pole)
         if kept is not None:
             carried.append(kept)
     pole_id = choose_pole(carried, st.pole_id, pole_radius_range_m)

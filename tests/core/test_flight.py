@@ -433,7 +433,13 @@ def test_a_remembered_pole_the_cameras_keep_not_finding_is_refuted_then_state_1_
     limit = C.pole_memory.refute_s
     assert limit is not None
     looks = [
-        CoreInputs(0.1 + k / 30.0, True, stick, veh(), PoleObservation.none(0.1 + k / 30.0))
+        CoreInputs(
+            0.1 + k / 30.0,
+            True,
+            stick,
+            veh(),
+            _with_sectors(PoleObservation.none(0.1 + k / 30.0), math.inf),
+        )
         for k in range(round((limit + 0.5) * 30.0))
     ]
     st, outs = run(C, looks, st)

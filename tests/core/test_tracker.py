@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -15,7 +16,12 @@ from companiond.core.tracker import (
     initial_tracker_state,
     update_tracker,
 )
-from companiond.core.types import ColumnObservation, PoleObservation, VehicleState
+from companiond.core.types import (
+    OBSTACLE_SECTORS,
+    ColumnObservation,
+    PoleObservation,
+    VehicleState,
+)
 
 # confirm_detections=1: these tests are about tracking and holding; confirmation is tested below
 C = ControlConfig(
@@ -236,6 +242,12 @@ def test_no_memory_under_paper_or_when_disabled() -> None:
         assert est is None
 
 
+def _measured(obs: PoleObservation, dist_m: float = math.inf) -> PoleObservation:
+    """``obs`` with every obstacle sector measured at ``dist_m`` (inf: nothing within range;
+    nan: not measured, as a blank frame)."""
+    return dataclasses.replace(obs, sectors_m=(dist_m,) * OBSTACLE_SECTORS)
+
+
 def _looked(
     c: ControlConfig,
     st: TrackerState,
@@ -245,25 +257,31 @@ def _looked(
     obs: Callable[[float], PoleObservation] | None = None,
 ) -> tuple[TrackerState, list[tuple[float, PoleEstimate | None]]]:
     """Detector results at 30 Hz from t0 to t1 that do not report the pole (``obs(t)``: what
-    they report instead); the estimates after each."""
+    they report instead; by default an open view, every sector measured empty); the estimates
+    after each."""
     outs = []
     for k in range(round((t1 - t0) * 30.0) + 1):
         t = t0 + k / 30.0
-        st, est = update_tracker(c, st, t, obs(t) if obs else PoleObservation.none(t), v, True)
+        o = obs(t) if obs else _measured(PoleObservation.none(t))
+        st, est = update_tracker(c, st, t, o, v, True)
         outs.append((t, est))
     return st, outs
+
+
+STEP_S = 1.0 / 30.0
 
 
 def test_a_remembered_pole_the_cameras_look_at_without_finding_is_forgotten_after_refute_s() -> (
     None
 ):
-    """Seen 3 m ahead, then results at camera rate that never report it: kept until refute_s
-    (1 s) after the first such result, forgotten from then on."""
+    """Seen 3 m ahead, then results at camera rate whose depth shows its place empty: kept
+    until the results have covered refute_s (1 s) since the sighting, forgotten from then on."""
     st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
     st, outs = _looked(M, st, 0.1, 1.5, veh())
-    kept = [t for t, est in outs if est is not None]
-    assert kept and max(kept) < 0.1 + M.pole_memory.refute_s + 1e-9
-    assert min(t for t, est in outs if est is None) == pytest.approx(1.1, abs=1.0 / 30.0 + 1e-9)
+    limit = M.pole_memory.refute_s
+    assert limit is not None
+    assert all(est is not None for t, est in outs if t < limit - STEP_S)
+    assert all(est is None for t, est in outs if t > limit + STEP_S)
 
 
 def test_a_remembered_pole_outside_the_view_is_kept_however_long_the_cameras_look_away() -> None:
@@ -275,20 +293,32 @@ def test_a_remembered_pole_outside_the_view_is_kept_however_long_the_cameras_loo
         assert all(est is not None and est.held for _, est in outs)
 
 
-def test_a_sighting_or_a_gap_in_the_results_starts_the_refutation_count_again() -> None:
-    """A sighting of the pole resets the count; so does a spell with no detector result longer
-    than NO_RESULT_TIMEOUT_S (a blind camera looked at nothing)."""
+def test_blank_frames_and_something_in_front_are_no_look() -> None:
+    """Results whose sectors were not measured (a blank frame: nan) or that show something
+    nearer than the pole in front of it (1 m, pole 3 m) never refute it, for 5 s."""
+    for dist in (math.nan, 1.0):
+        st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
+        st, outs = _looked(
+            M, st, 0.1, 5.0, veh(), lambda t, d=dist: _measured(PoleObservation.none(t), d)
+        )
+        assert all(est is not None for _, est in outs)
+
+
+def test_a_sighting_starts_the_count_again_and_a_gap_in_the_results_adds_nothing() -> None:
+    """A sighting of the pole resets the look; a spell with no detector result longer than
+    NO_RESULT_TIMEOUT_S (a blind camera looked at nothing) adds nothing to it."""
     st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
     st, outs = _looked(M, st, 0.1, 0.9, veh())
     st, est = update_tracker(M, st, 0.95, seen(0.95, 3.0), veh(), True)
-    st, outs = _looked(M, st, 1.0, 1.9, veh())
+    st, outs = _looked(M, st, 1.0, 1.8, veh())  # 0.85 s of looking since the sighting
     assert all(est is not None for _, est in outs)
-    st, est = update_tracker(M, st, 2.6, None, veh(), True)  # 0.7 s without a result
+    st, est = update_tracker(M, st, 2.6, None, veh(), True)  # 0.8 s without a result
     assert est is not None
-    st, outs = _looked(M, st, 2.65, 3.6, veh())
+    st, outs = _looked(M, st, 2.65, 2.75, veh())  # the first adds nothing, then 0.07 s
     assert all(est is not None for _, est in outs)
-    st, outs = _looked(M, st, 3.7, 3.8, veh())
-    assert all(est is None for _, est in outs)
+    st, outs = _looked(M, st, 2.75 + STEP_S, 3.2, veh())
+    assert outs[-1][1] is None
+    assert all(est is not None for t, est in outs if t < 2.65 + 0.15 - STEP_S)
 
 
 def test_refute_s_null_never_refutes_and_the_paper_law_has_no_memory_to_refute() -> None:
@@ -318,9 +348,10 @@ def test_a_pole_seen_for_long_needs_as_long_a_look_to_be_refuted(columns: bool) 
         obs = _columns(t, col) if columns else seen(t, 3.0)
         st, est = update_tracker(M, st, t, obs, veh(), True)
     assert est is not None
-    st, outs = _looked(M, st, 3.1, 6.5, veh())
-    kept = [t for t, est in outs if est is not None]
-    assert max(kept) >= 3.1 + 2.9 and min(t for t, est in outs if est is None) <= 3.1 + 3.0 + 0.05
+    st, outs = _looked(M, st, 3.0 + STEP_S, 6.5, veh())
+    # seen from 0 to 3 s: refuted once the looks cover 3 s, at 6 s
+    assert all(est is not None for t, est in outs if t < 6.0 - STEP_S)
+    assert all(est is None for t, est in outs if t > 6.0 + STEP_S)
 
 
 @pytest.mark.parametrize(
@@ -353,7 +384,7 @@ def test_only_the_pole_column_is_refuted_an_obstacle_column_in_view_is_kept() ->
         st, est = update_tracker(M, st, 0.03 * k, _columns(0.03 * k, pole, trunk), veh(), True)
     first = st.pole_id
     assert est is not None and est.range_m == pytest.approx(3.0, abs=1e-9)
-    st, outs = _looked(M, st, 0.1, 1.5, veh(), lambda t: _columns(t, trunk))
+    st, outs = _looked(M, st, 0.1, 1.5, veh(), lambda t: _measured(_columns(t, trunk)))
     assert st.pole_id != first and {c.id for c in st.columns} == {st.pole_id}
     _, est = outs[-1]
     assert est is not None and est.range_m == pytest.approx(3.2, abs=1e-9)
@@ -361,7 +392,7 @@ def test_only_the_pole_column_is_refuted_an_obstacle_column_in_view_is_kept() ->
     st2 = initial_tracker_state()
     for k in range(3):
         st2, _ = update_tracker(M, st2, 0.03 * k, _columns(0.03 * k, pole, trunk), veh(), True)
-    st2, outs = _looked(M, st2, 0.1, 1.5, veh(), lambda t: _columns(t, pole))
+    st2, outs = _looked(M, st2, 0.1, 1.5, veh(), lambda t: _measured(_columns(t, pole)))
     assert len(st2.columns) == 2
 
 
