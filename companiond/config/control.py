@@ -107,9 +107,10 @@ class PoleMemoryConfig(Section):
         1.0,
         gt=0.0,
         le=30.0,
-        description="forget a remembered column the cameras look at (within "
+        description="forget a remembered pole once the cameras have looked at it (within "
         "no_detection.sector_half_angle_deg of the nose and sensor_horizon_m, uncertainty "
-        "included) yet no detection reports for this long while results arrive, s (null: never)",
+        "included, its obstacle sectors measured with nothing in front) without a detection for "
+        "this long and for as long as it had been seen, s (null: never)",
     )
 
 
