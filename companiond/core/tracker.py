@@ -145,6 +145,18 @@ class ColumnEstimate:
 
 
 @dataclass(frozen=True, slots=True)
+class Refutation:
+    """A remembered pole forgotten in this update because the cameras looked and did not find
+    it (module docstring): where it should have been (heading frame), how long the looks
+    covered and how long it had been seen (first to last sighting)."""
+
+    range_m: float
+    bearing_rad: float
+    looked_s: float
+    seen_for_s: float
+
+
+@dataclass(frozen=True, slots=True)
 class TrackerState:
     """Tracker memory: the last estimate and its NED anchor (None when no vehicle pose)."""
 
@@ -167,6 +179,8 @@ class TrackerState:
     last_result_s: float = -math.inf
     # when the pole was first seen (no columns reported): how long it had been seen, for refuting
     first_seen_s: float = math.nan
+    # the pole this update refuted (None: none); only for the update in which it happened
+    refuted: Refutation | None = None
 
 
 def initial_tracker_state() -> TrackerState:
@@ -443,7 +457,8 @@ def _propagated(
         looked = _unseen_look_s(cfg, st.unseen_look_s, look, rng, brg, sigma)
         seen_for_s = last_seen - st.first_seen_s if math.isfinite(st.first_seen_s) else 0.0
         if look is not None and _refuted(cfg, looked, seen_for_s):
-            return TrackerState(pending=st.pending), None
+            gone = Refutation(rng, brg, looked, seen_for_s)
+            return TrackerState(pending=st.pending, refuted=gone), None
     est = PoleEstimate(rng, brg, last_seen, held, sigma)
     new = TrackerState(
         est, st.anchor_ne_m, st.last_seen_range_m, st.pending,
@@ -634,11 +649,12 @@ def _carried(
     veh: VehicleState | None,
     remember: bool,
     is_pole: bool,
-) -> TrackedColumn | None:
+) -> TrackedColumn | Refutation | None:
     """A column not seen this update, carried to ``time_s`` by the pole's own rules (or None:
     forgotten). A tentative column lives only as long as it can still be confirmed. Only the
     pole is refuted: it is what yaw assist turns the cameras to and the orbit circles, so a
-    false one misdirects the vehicle, while another column kept falsely only costs room."""
+    false one misdirects the vehicle, while another column kept falsely only costs room
+    (a :class:`Refutation` then says so)."""
     missed = look is not None
     if c.confirmed_s is None:
         return c if time_s - c.last_seen_s <= cfg.confirm_window_s else None
@@ -666,8 +682,9 @@ def _carried(
     if remember and is_pole:
         sigma = uncertainty_m(cfg, age_s)
         looked = _unseen_look_s(cfg, c.unseen_look_s, look, rng, brg, sigma)
-        if look is not None and _refuted(cfg, looked, last_seen - c.first_seen_s):
-            return None
+        seen_for_s = last_seen - c.first_seen_s
+        if look is not None and _refuted(cfg, looked, seen_for_s):
+            return Refutation(rng, brg, looked, seen_for_s)
     return _replace(
         c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held, unseen_look_s=looked
     )
@@ -774,15 +791,18 @@ def _update_columns(
                 seen_ids.add(next_id)
                 next_id += 1
     carried = []
+    refuted: Refutation | None = None
     for c in cols:
         is_pole = c.id == st.pole_id
         kept = c if c.id in seen_ids else _carried(cfg, c, time_s, look, veh, remember, is_pole)
-        if kept is not None:
+        if isinstance(kept, Refutation):
+            refuted = kept
+        elif kept is not None:
             carried.append(kept)
     pole_id = choose_pole(carried, st.pole_id, pole_radius_range_m)
     carried = _bounded(cfg, carried, pole_id)
     if not carried:
-        return TrackerState(next_id=next_id), None
+        return TrackerState(next_id=next_id, refuted=refuted), None
     estimates = []
     pole: PoleEstimate | None = None
     pole_col: TrackedColumn | None = None
@@ -810,5 +830,6 @@ def _update_columns(
         pole_id=pole_id,
         next_id=next_id,
         estimates=tuple(estimates),
+        refuted=refuted,
     )
     return new, pole
