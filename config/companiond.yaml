@@ -60,8 +60,6 @@ control:
     drift_m_s: 0.02              # odometry drift: position uncertainty growth per second unseen; the law
                                  # treats the pole as r_z + uncertainty, m/s [0, 1]
     max_uncertainty_m: 1.0       # forget the pole beyond this uncertainty, m [0, 10]
-    refute_s: 1.0                # forget a remembered pole looked at yet undetected this long (and as long
-                                 # as it had been seen), s (0, 30] or null
   obstacles:                     # barrier only: every confirmed column beside the pole (a trunk, a mast)
     enabled: true                # false = only the pole is protected (as the paper), bool
     column_radius_m: 1.0         # protected beyond such a column's surface (its fitted radius and

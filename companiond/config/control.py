@@ -92,8 +92,7 @@ class PoleMemoryConfig(Section):
 
     Its position uncertainty grows at ``drift_m_s`` per second since the last detection and the
     law treats the pole as r_z + uncertainty; forgotten on leaving Inspect, on a new confirmed
-    pole elsewhere, once the uncertainty exceeds ``max_uncertainty_m``, or once the cameras
-    have looked at where it should be for ``refute_s`` without a detection of it.
+    pole elsewhere or once the uncertainty exceeds ``max_uncertainty_m``.
     """
 
     enabled: bool = Field(True, description="false: the detection_hold_s/_range_m rules alone")
@@ -102,15 +101,6 @@ class PoleMemoryConfig(Section):
     )
     max_uncertainty_m: float = Field(
         1.0, ge=0.0, le=10.0, description="forget the pole beyond this uncertainty, m"
-    )
-    refute_s: float | None = Field(
-        1.0,
-        gt=0.0,
-        le=30.0,
-        description="forget a remembered pole once the cameras have looked at it (within "
-        "no_detection.sector_half_angle_deg of the nose and sensor_horizon_m, uncertainty "
-        "included, its obstacle sectors measured with nothing in front) without a detection for "
-        "this long and for as long as it had been seen, s (null: never)",
     )
 
 

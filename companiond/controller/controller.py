@@ -513,8 +513,7 @@ class Controller:
         mode: str,
         outs: list[Output],
     ) -> None:
-        """Log records and STATUSTEXT for mode, state and failsafe changes, and for a remembered
-        pole refuted (``pole_refuted``, docs/log-format.md)."""
+        """Log records and STATUSTEXT for mode, state and failsafe changes."""
         if mode != self._mode:
             reason = self._mode_reason(fs, gate)
             outs.append(_log("mode_change", t, {"from": self._mode, "to": mode, "reason": reason}))
@@ -522,16 +521,6 @@ class Controller:
                 outs.append(_text("notice", f"INSPECT off: {reason}"))
         pole = core.pole
         state = core.state
-        gone = core.refuted
-        if gone is not None:
-            # Before the state_change it causes: the remembered pole was looked at and not found.
-            fields = {
-                "range_m": round(gone.range_m, 3),
-                "bearing_rad": round(gone.bearing_rad, 5),
-                "looked_s": round(gone.looked_s, 3),
-                "seen_for_s": round(gone.seen_for_s, 3),
-            }
-            outs.append(_log("pole_refuted", t, fields))
         if state is not self._state:
             outs.append(
                 _log(

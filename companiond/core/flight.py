@@ -58,7 +58,6 @@ from companiond.core.tracker import (
     DEFAULT_POLE_RADIUS_RANGE_M,
     ColumnEstimate,
     PoleEstimate,
-    Refutation,
     TrackerState,
     initial_tracker_state,
     observation_is_fresh_detection,
@@ -115,7 +114,6 @@ class CoreOutput:
     columns: tuple[ColumnEstimate, ...] = ()  # every confirmed column, the pole among them
     constraints: tuple[str, ...] = ()  # the protected volumes that changed the command
     tzone: TZonePlacement | None = None  # where the T-zone's box is (None: not placed / off)
-    refuted: Refutation | None = None  # the remembered pole forgotten this step as not found
 
 
 @dataclass(frozen=True, slots=True)
@@ -486,7 +484,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         state, tracker, fresh_b, fresh_t, rate, time_s, crossarm=arm, free_space=fmap
     )
     if state is InspectState.MANUAL:
-        return new_st, CoreOutput(state, None, pole, threat, 1.0, columns, refuted=tracker.refuted)
+        return new_st, CoreOutput(state, None, pole, threat, 1.0, columns)
     if state is InspectState.S1_NO_DETECTION or pole is None:
         # No pole known: the paper passes the request; the barrier never outruns the cameras
         # and turns toward a request outside their sector.
@@ -509,9 +507,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         )
         cmd = Command(gx, gy, gz, uw)
         new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap)
-        out = CoreOutput(
-            state, cmd, pole, False, guard.scale, columns, active, tz[0], tracker.refuted
-        )
+        out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0])
         return new_st, out
 
     engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
@@ -558,7 +554,5 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
     new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap)
-    out = CoreOutput(
-        state, cmd, pole, law.threat, law.scale, columns, active, place, tracker.refuted
-    )
+    out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place)
     return new_st, out

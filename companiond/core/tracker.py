@@ -17,19 +17,7 @@ a position uncertainty ``drift_m_s * (time since the last detection)`` that the 
 It is forgotten once the uncertainty exceeds ``max_uncertainty_m``, when a new pole is confirmed
 elsewhere (a detection farther than ``ASSOCIATE_RADIUS_M`` + uncertainty from it needs
 ``confirm_detections`` agreeing sightings, as a first pole does; the remembered one stays until
-then), on leaving Inspect (the ordinary hold rules then apply at once), and once it is
-**refuted**: the cameras have looked where it should be and no detection reported it, for
-``pole_memory.refute_s`` and for as long as it had been seen (first to last sighting: a pole
-found over many seconds outlasts a detector's bad spell at the crossarm, a burst of false
-detections does not). "Looked" is State 1's premise (``no_detection``): the remembered pole, its
-uncertainty included, lies within ``sector_half_angle_deg`` of the nose and ``sensor_horizon_m``,
-where a pole is surely detected, and the result's obstacle sectors over it were measured with
-nothing nearer in front. The time between two such results counts; a result after a spell of
-none for longer than ``NO_RESULT_TIMEOUT_S``, a blank frame (sectors unmeasured) or something in
-front adds nothing, and the count starts again once the pole leaves the view. Memory is for a
-pole behind the cameras; one in front of them that the detector keeps not finding is not there
-(a burst of false detections on a boulder, later orbited into the real pole no camera looked
-at).
+then), and on leaving Inspect (the ordinary hold rules then apply at once).
 
 Columns (once an observation carries ``columns``; before that, and with a detector that never
 reports them, everything above is exactly as it was): every column sighting is associated by
@@ -54,13 +42,7 @@ from typing import Any
 from companiond.config.control import ControlConfig
 from companiond.config.perception import DetectorConfig
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy, wrap_pi
-from companiond.core.types import (
-    OBSTACLE_SECTOR_DEG,
-    OBSTACLE_SECTORS,
-    ColumnObservation,
-    PoleObservation,
-    VehicleState,
-)
+from companiond.core.types import ColumnObservation, PoleObservation, VehicleState
 
 # Without any detector result, a (non-held) estimate survives at least this long: detections
 # arrive at camera rate (~30 Hz) while control steps run faster.
@@ -121,8 +103,6 @@ class TrackedColumn:
     held: bool
     sightings: tuple[tuple[float, float, float], ...] = ()
     crowned: bool = False  # a crown was seen above it once: a tree, never preferred as the pole
-    # how long the cameras have looked at it without a sighting (refutation, module docstring)
-    unseen_look_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,18 +125,6 @@ class ColumnEstimate:
 
 
 @dataclass(frozen=True, slots=True)
-class Refutation:
-    """A remembered pole forgotten in this update because the cameras looked and did not find
-    it (module docstring): where it should have been (heading frame), how long the looks
-    covered and how long it had been seen (first to last sighting)."""
-
-    range_m: float
-    bearing_rad: float
-    looked_s: float
-    seen_for_s: float
-
-
-@dataclass(frozen=True, slots=True)
 class TrackerState:
     """Tracker memory: the last estimate and its NED anchor (None when no vehicle pose)."""
 
@@ -172,15 +140,6 @@ class TrackerState:
     pole_id: int | None = None
     next_id: int = 1
     estimates: tuple[ColumnEstimate, ...] = ()
-    # Refutation (module docstring): how long the cameras have looked at the remembered pole
-    # without a sighting (no columns reported; with columns each column keeps its own), and when
-    # the last detector result came.
-    unseen_look_s: float = 0.0
-    last_result_s: float = -math.inf
-    # when the pole was first seen (no columns reported): how long it had been seen, for refuting
-    first_seen_s: float = math.nan
-    # the pole this update refuted (None: none); only for the update in which it happened
-    refuted: Refutation | None = None
 
 
 def initial_tracker_state() -> TrackerState:
@@ -225,78 +184,6 @@ def uncertainty_m(cfg: ControlConfig, age_s: float) -> float:
     return cfg.pole_memory.drift_m_s * age_s
 
 
-def in_view(cfg: ControlConfig, range_m: float, bearing_rad: float, uncertainty_m: float) -> bool:
-    """Whether a column at (range, heading-frame bearing), anywhere within ``uncertainty_m`` of
-    it, lies where a camera surely detects one: within ``no_detection.sector_half_angle_deg``
-    of the nose and ``sensor_horizon_m`` (State 1's premise). Never when the vehicle may be at
-    the column (range not above the uncertainty)."""
-    if not (math.isfinite(range_m) and math.isfinite(bearing_rad) and range_m > uncertainty_m):
-        return False
-    guard = cfg.no_detection
-    if range_m + uncertainty_m > guard.sensor_horizon_m:
-        return False
-    slack_rad = math.asin(min(1.0, uncertainty_m / range_m))
-    return abs(wrap_pi(bearing_rad)) + slack_rad <= math.radians(guard.sector_half_angle_deg)
-
-
-@dataclass(frozen=True, slots=True)
-class _Look:
-    """A detector result that missed a column: the time it covers since the previous result
-    (0 after a gap of none: a blind spell is no look) and its obstacle sectors (None: none)."""
-
-    dt_s: float
-    sectors_m: tuple[float, ...] | None
-
-
-def _sees(look: _Look, range_m: float, bearing_rad: float, uncertainty_m: float) -> bool:
-    """Whether the result's depth shows where the column should be: every obstacle sector over
-    it (uncertainty included) measured, and nothing in them nearer than the column less
-    ``CONFIRM_RADIUS_M`` (in front, it would hide the column). Blank frames leave the sectors
-    unmeasured (nan), so they are no look."""
-    sec = look.sectors_m
-    if sec is None or len(sec) != OBSTACLE_SECTORS:
-        return False
-    width = math.radians(OBSTACLE_SECTOR_DEG)
-    slack = math.asin(min(1.0, uncertainty_m / range_m)) if range_m > 0.0 else math.pi
-    lo = math.floor((bearing_rad - slack) / width)
-    hi = math.floor((bearing_rad + slack) / width)
-    nearest = range_m - uncertainty_m - CONFIRM_RADIUS_M
-    for k in range(lo, hi + 1):
-        d = sec[k % OBSTACLE_SECTORS]
-        if not (d >= nearest):  # nan: not measured
-            return False
-    return True
-
-
-def _unseen_look_s(
-    cfg: ControlConfig,
-    acc_s: float,
-    look: _Look | None,
-    range_m: float,
-    bearing_rad: float,
-    uncertainty_m: float,
-) -> float:
-    """How long the cameras have looked at a remembered column without a sighting, after this
-    update: unchanged without a result or with one whose depth does not show the column's place
-    (:func:`_sees`), 0 once the column is out of the view (:func:`in_view`)."""
-    if look is None:
-        return acc_s
-    if not in_view(cfg, range_m, bearing_rad, uncertainty_m):
-        return 0.0
-    if _sees(look, range_m, bearing_rad, uncertainty_m):
-        return acc_s + look.dt_s
-    return acc_s
-
-
-def _refuted(cfg: ControlConfig, look_s: float, seen_for_s: float) -> bool:
-    """Whether the cameras have looked at it without a sighting for ``pole_memory.refute_s`` and
-    for as long as it had been seen (``seen_for_s``: first to last sighting)."""
-    limit = cfg.pole_memory.refute_s
-    if limit is None:
-        return False
-    return look_s >= max(limit, seen_for_s if math.isfinite(seen_for_s) else 0.0)
-
-
 def _confirming(
     cfg: ControlConfig,
     pending: tuple[tuple[float, float, float], ...],
@@ -335,32 +222,8 @@ def update_tracker(
     """
     veh = vehicle if vehicle_is_finite(vehicle) else None
     remember = inspect_enabled and memory_enabled(cfg) and veh is not None
-    look: _Look | None = None
-    if observation is not None:
-        gap_s = time_s - st.last_result_s
-        look = _Look(gap_s if 0.0 <= gap_s <= NO_RESULT_TIMEOUT_S else 0.0, observation.sectors_m)
-    new, est = _update(cfg, st, time_s, observation, veh, remember, look, pole_radius_range_m)
-    last_result_s = time_s if observation is not None else st.last_result_s
-    if math.isfinite(time_s) and new.last_result_s != last_result_s:
-        new = replace(new, last_result_s=last_result_s)
-    return new, est
-
-
-def _update(
-    cfg: ControlConfig,
-    st: TrackerState,
-    time_s: float,
-    observation: PoleObservation | None,
-    veh: VehicleState | None,
-    remember: bool,
-    look: _Look | None,
-    pole_radius_range_m: tuple[float, float],
-) -> tuple[TrackerState, PoleEstimate | None]:
-    """:func:`update_tracker` without the bookkeeping of when the last result came."""
     if st.columns or (observation is not None and observation.columns):
-        return _update_columns(
-            cfg, st, time_s, observation, veh, remember, look, pole_radius_range_m
-        )
+        return _update_columns(cfg, st, time_s, observation, veh, remember, pole_radius_range_m)
     if observation is not None and observation_is_fresh_detection(observation):
         seen_s = observation.time_s if math.isfinite(observation.time_s) else time_s
         seen_s = min(seen_s, time_s)
@@ -392,28 +255,22 @@ def _update(
             # is then forgotten); until then this is not a sighting of the remembered pole.
             pending = _confirming(cfg, st.pending, seen_s, x, y)
             if len(pending) < cfg.confirm_detections:
-                st = TrackerState(
-                    prev, st.anchor_ne_m, st.last_seen_range_m, pending,
-                    unseen_look_s=st.unseen_look_s, first_seen_s=st.first_seen_s,
-                )  # fmt: skip
-                return _propagated(cfg, st, time_s, look, veh, remember)
+                st = TrackerState(prev, st.anchor_ne_m, st.last_seen_range_m, pending)
+                return _propagated(cfg, st, time_s, True, veh, remember)
         est = PoleEstimate(observation.range_m, bearing, seen_s, False)
-        first = st.first_seen_s if prev is not None and math.isfinite(st.first_seen_s) else seen_s
-        return TrackerState(est, anchor, observation.range_m, first_seen_s=first), est
-    return _propagated(cfg, st, time_s, look, veh, remember)
+        return TrackerState(est, anchor, observation.range_m), est
+    return _propagated(cfg, st, time_s, observation is not None, veh, remember)
 
 
 def _propagated(
     cfg: ControlConfig,
     st: TrackerState,
     time_s: float,
-    look: _Look | None,
+    missed: bool,
     veh: VehicleState | None,
     remember: bool,
 ) -> tuple[TrackerState, PoleEstimate | None]:
-    """The known pole carried to ``time_s`` without a fresh sighting of it (or dropped).
-    ``look``: the detector result that missed it (None: no result this update)."""
-    missed = look is not None
+    """The known pole carried to ``time_s`` without a fresh sighting of it (or dropped)."""
     prev = st.estimate
     if prev is None:
         return TrackerState(pending=st.pending), None
@@ -452,19 +309,8 @@ def _propagated(
     if not remember and held and not rng < cfg.detection_hold_range_m:
         # flown away from a held pole: it no longer matters
         return TrackerState(pending=st.pending), None
-    looked = 0.0
-    if remember:
-        looked = _unseen_look_s(cfg, st.unseen_look_s, look, rng, brg, sigma)
-        seen_for_s = last_seen - st.first_seen_s if math.isfinite(st.first_seen_s) else 0.0
-        if look is not None and _refuted(cfg, looked, seen_for_s):
-            gone = Refutation(rng, brg, looked, seen_for_s)
-            return TrackerState(pending=st.pending, refuted=gone), None
     est = PoleEstimate(rng, brg, last_seen, held, sigma)
-    new = TrackerState(
-        est, st.anchor_ne_m, st.last_seen_range_m, st.pending,
-        unseen_look_s=looked, first_seen_s=st.first_seen_s,
-    )  # fmt: skip
-    return new, est
+    return TrackerState(est, st.anchor_ne_m, st.last_seen_range_m, st.pending), est
 
 
 # -- columns ---------------------------------------------------------------------------------------
@@ -612,7 +458,6 @@ def _seen(
         bearing_rad=s.bearing_rad,
         held=False,
         sightings=sights,
-        unseen_look_s=0.0,
     )
 
 
@@ -645,17 +490,12 @@ def _carried(
     cfg: ControlConfig,
     c: TrackedColumn,
     time_s: float,
-    look: _Look | None,
+    missed: bool,
     veh: VehicleState | None,
     remember: bool,
-    is_pole: bool,
-) -> TrackedColumn | Refutation | None:
+) -> TrackedColumn | None:
     """A column not seen this update, carried to ``time_s`` by the pole's own rules (or None:
-    forgotten). A tentative column lives only as long as it can still be confirmed. Only the
-    pole is refuted: it is what yaw assist turns the cameras to and the orbit circles, so a
-    false one misdirects the vehicle, while another column kept falsely only costs room
-    (a :class:`Refutation` then says so)."""
-    missed = look is not None
+    forgotten). A tentative column lives only as long as it can still be confirmed."""
     if c.confirmed_s is None:
         return c if time_s - c.last_seen_s <= cfg.confirm_window_s else None
     last_seen = min(c.last_seen_s, time_s)
@@ -678,16 +518,7 @@ def _carried(
         rng, brg = _propagate((c.x_m, c.y_m), veh)
     if not remember and held and not rng < cfg.detection_hold_range_m:
         return None
-    looked = 0.0
-    if remember and is_pole:
-        sigma = uncertainty_m(cfg, age_s)
-        looked = _unseen_look_s(cfg, c.unseen_look_s, look, rng, brg, sigma)
-        seen_for_s = last_seen - c.first_seen_s
-        if look is not None and _refuted(cfg, looked, seen_for_s):
-            return Refutation(rng, brg, looked, seen_for_s)
-    return _replace(
-        c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held, unseen_look_s=looked
-    )
+    return _replace(c, last_seen_s=last_seen, range_m=rng, bearing_rad=brg, held=held)
 
 
 def pole_fit(c: TrackedColumn, pole_radius_range_m: tuple[float, float]) -> int:
@@ -767,7 +598,6 @@ def _update_columns(
     observation: PoleObservation | None,
     veh: VehicleState | None,
     remember: bool,
-    look: _Look | None,
     pole_radius_range_m: tuple[float, float],
 ) -> tuple[TrackerState, PoleEstimate | None]:
     """The tracker once columns are reported (module docstring, "Columns")."""
@@ -790,19 +620,16 @@ def _update_columns(
                 cols.append(_new_column(cfg, next_id, s, seen_s, veh is not None, i in credit))
                 seen_ids.add(next_id)
                 next_id += 1
+    missed = observation is not None
     carried = []
-    refuted: Refutation | None = None
     for c in cols:
-        is_pole = c.id == st.pole_id
-        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, look, veh, remember, is_pole)
-        if isinstance(kept, Refutation):
-            refuted = kept
-        elif kept is not None:
+        kept = c if c.id in seen_ids else _carried(cfg, c, time_s, missed, veh, remember)
+        if kept is not None:
             carried.append(kept)
     pole_id = choose_pole(carried, st.pole_id, pole_radius_range_m)
     carried = _bounded(cfg, carried, pole_id)
     if not carried:
-        return TrackerState(next_id=next_id, refuted=refuted), None
+        return TrackerState(next_id=next_id), None
     estimates = []
     pole: PoleEstimate | None = None
     pole_col: TrackedColumn | None = None
@@ -830,6 +657,5 @@ def _update_columns(
         pole_id=pole_id,
         next_id=next_id,
         estimates=tuple(estimates),
-        refuted=refuted,
     )
     return new, pole

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from companiond.config import Config
@@ -100,8 +99,6 @@ class Rig:
         self.cams = True
         self.yaw = 0.0
         self.obs: PoleObservation | None = None  # re-sent at every camera frame when set
-        # without obs: the detector result sent at every camera frame, given its time (None: none)
-        self.result: Callable[[float], PoleObservation] | None = None
         self.batches: list[Batch] = []
         self._extra: list[Output] = []
 
@@ -134,8 +131,6 @@ class Rig:
                     o = self.obs
                     obs = PoleObservation(t, True, o.range_m, o.bearing_rad, None, 500, 0.9)
                     outs += h(Detection(t, obs, t - 0.005))
-                elif self.result is not None:
-                    outs += h(Detection(t, self.result(t), t - 0.005))
             outs += h(Tick(t))
             assert self.c.last_decision is not None
             batches.append(Batch(tuple(outs), self.c.last_decision))

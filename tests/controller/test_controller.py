@@ -13,14 +13,13 @@ from companiond.controller import (
     CompanionHeartbeat,
     Controller,
     Detection,
-    LogRecord,
     RcInput,
     StreamRequest,
     Tick,
 )
 from companiond.controller.controller import is_radio_failsafe_text
 from companiond.controller.obstacle import OBSTACLE_BINS
-from companiond.core.types import OBSTACLE_SECTORS, InspectState, PoleObservation
+from companiond.core.types import InspectState, PoleObservation
 from tests.controller.rig import (
     DT,
     GUIDED,
@@ -312,27 +311,6 @@ def test_all_cameras_stale_keeps_the_remembered_pole_under_the_barrier() -> None
     last = batches[-1].decision
     assert last.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
     assert last.pole is not None and last.pole.held and last.pole.uncertainty_m > 0.0
-
-
-def test_a_refuted_pole_is_logged_before_the_state_change_it_causes() -> None:
-    """A pole 3.3 m ahead (r_z 3 m), then results whose depth shows its place empty (barrier,
-    pole memory): one pole_refuted record (range, looks, seen span), then the state_change to
-    State 1."""
-    r = Rig()
-    r.obs = PoleObservation(0.0, True, 3.3, 0.0)
-    batches = r.run(0.5)
-    assert batches[-1].decision.state in (InspectState.S2_DETECTED, InspectState.S3_THREAT)
-    r.obs = None
-    r.result = lambda t: PoleObservation(t, False, sectors_m=(math.inf,) * OBSTACLE_SECTORS)
-    batches = r.run(2.0)
-    (gone,) = records(batches, "pole_refuted")
-    assert gone["range_m"] == pytest.approx(3.3, abs=1e-3)
-    assert isinstance(gone["looked_s"], float) and gone["looked_s"] >= 1.0
-    assert isinstance(gone["seen_for_s"], float) and 0.0 < gone["seen_for_s"] < 1.0
-    events = [o.event for b in batches for o in b.outputs if isinstance(o, LogRecord)]
-    i = events.index("pole_refuted")
-    assert "state_change" in events[i + 1 :]
-    assert batches[-1].decision.state is InspectState.S1_NO_DETECTION
 
 
 def test_all_cameras_stale_is_a_missed_detection_with_hold() -> None:

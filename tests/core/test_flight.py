@@ -7,7 +7,6 @@ import math
 import pytest
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.laws import no_detection_speed_m_s
 from companiond.core.flight import CoreInputs, CoreOutput, CoreState, initial_core_state, step
 from companiond.core.types import InspectState as S
 from companiond.core.types import PoleObservation, StickRequest, VehicleState
@@ -417,42 +416,3 @@ def test_without_pole_memory_a_blind_spell_drops_a_far_pole_to_the_state_1_hold(
     assert outs[2].state is S.S1_NO_DETECTION and outs[2].pole is None
     assert outs[2].command is not None
     assert (outs[2].command.vx_m_s, outs[2].command.vy_m_s) == (0.0, 0.0)
-
-
-def test_a_remembered_pole_the_cameras_keep_not_finding_is_refuted_then_state_1_looks() -> None:
-    """A burst of detections 3 m ahead, then results at camera rate that never report it, with
-    full right stick: the lateral stick orbits it while remembered; once refuted (refute_s) the
-    daemon is in State 1: the nose turns toward the request and what moves stays within the
-    cameras' sector at State 1's speed (campaign seed 1, run 190: the remembered blob was
-    orbited into the real pole no camera looked at)."""
-    stick = StickRequest(0.0, 1.0, 0.0, 0.0)
-    st, outs = run(
-        C, [CoreInputs(0.03 * k, True, stick, veh(), pole(0.03 * k, 3.0)) for k in range(4)]
-    )
-    assert outs[-1].state in (S.S2_DETECTED, S.S3_THREAT) and outs[-1].pole is not None
-    limit = C.pole_memory.refute_s
-    assert limit is not None
-    looks = [
-        CoreInputs(
-            0.1 + k / 30.0,
-            True,
-            stick,
-            veh(),
-            _with_sectors(PoleObservation.none(0.1 + k / 30.0), math.inf),
-        )
-        for k in range(round((limit + 0.5) * 30.0))
-    ]
-    st, outs = run(C, looks, st)
-    before = [o for i, o in enumerate(outs) if looks[i].time_s < 0.1 + limit - 0.05]
-    after = [o for i, o in enumerate(outs) if looks[i].time_s > 0.1 + limit + 0.05]
-    assert before and all(o.pole is not None and o.command is not None for o in before)
-    assert all(o.command is not None and o.command.vy_m_s > 0.5 for o in before)  # the orbit
-    assert after
-    for o in after:
-        assert o.state is S.S1_NO_DETECTION and o.pole is None and o.command is not None
-        vx, vy = o.command.vx_m_s, o.command.vy_m_s
-        # the sideways request moves only within the cameras' sector, at State 1's speed
-        sector = math.radians(C.no_detection.sector_half_angle_deg)
-        assert math.hypot(vx, vy) < 1e-9 or abs(math.atan2(vy, vx)) <= sector + 1e-6
-        assert math.hypot(vx, vy) <= no_detection_speed_m_s(C) + 1e-9
-        assert o.command.yaw_rate_rad_s > 0.0  # turning toward the request

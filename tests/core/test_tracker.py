@@ -2,26 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Callable
 
 import pytest
 
 from companiond.config.control import ControlConfig
-from companiond.core.tracker import (
-    PoleEstimate,
-    TrackerState,
-    in_view,
-    initial_tracker_state,
-    update_tracker,
-)
-from companiond.core.types import (
-    OBSTACLE_SECTORS,
-    ColumnObservation,
-    PoleObservation,
-    VehicleState,
-)
+from companiond.core.tracker import initial_tracker_state, update_tracker
+from companiond.core.types import ColumnObservation, PoleObservation, VehicleState
 
 # confirm_detections=1: these tests are about tracking and holding; confirmation is tested below
 C = ControlConfig(
@@ -240,160 +227,6 @@ def test_no_memory_under_paper_or_when_disabled() -> None:
         assert est is not None and est.uncertainty_m == 0.0
         st, est = update_tracker(c, st, 2.01, PoleObservation.none(2.01), veh(), True)
         assert est is None
-
-
-def _measured(obs: PoleObservation, dist_m: float = math.inf) -> PoleObservation:
-    """``obs`` with every obstacle sector measured at ``dist_m`` (inf: nothing within range;
-    nan: not measured, as a blank frame)."""
-    return dataclasses.replace(obs, sectors_m=(dist_m,) * OBSTACLE_SECTORS)
-
-
-def _looked(
-    c: ControlConfig,
-    st: TrackerState,
-    t0: float,
-    t1: float,
-    v: VehicleState,
-    obs: Callable[[float], PoleObservation] | None = None,
-) -> tuple[TrackerState, list[tuple[float, PoleEstimate | None]]]:
-    """Detector results at 30 Hz from t0 to t1 that do not report the pole (``obs(t)``: what
-    they report instead; by default an open view, every sector measured empty); the estimates
-    after each."""
-    outs = []
-    for k in range(round((t1 - t0) * 30.0) + 1):
-        t = t0 + k / 30.0
-        o = obs(t) if obs else _measured(PoleObservation.none(t))
-        st, est = update_tracker(c, st, t, o, v, True)
-        outs.append((t, est))
-    return st, outs
-
-
-STEP_S = 1.0 / 30.0
-
-
-def test_a_remembered_pole_the_cameras_look_at_without_finding_is_forgotten_after_refute_s() -> (
-    None
-):
-    """Seen 3 m ahead, then results at camera rate whose depth shows its place empty: kept
-    until the results have covered refute_s (1 s) since the sighting, forgotten from then on."""
-    st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-    st, outs = _looked(M, st, 0.1, 1.5, veh())
-    limit = M.pole_memory.refute_s
-    assert limit is not None
-    assert all(est is not None for t, est in outs if t < limit - STEP_S)
-    assert all(est is None for t, est in outs if t > limit + STEP_S)
-
-
-def test_a_remembered_pole_outside_the_view_is_kept_however_long_the_cameras_look_away() -> None:
-    """Behind the sector (bearing 60 deg, the rig sees +-30) or beyond sensor_horizon_m, missed
-    results never refute it: memory is for the pole the cameras do not see."""
-    for v in (veh(yaw=math.radians(-60.0)), veh(n=-1.0)):  # bearing 60 deg / range 4 m > 3.5 m
-        st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-        st, outs = _looked(M, st, 0.1, 5.0, v)
-        assert all(est is not None and est.held for _, est in outs)
-
-
-def test_blank_frames_and_something_in_front_are_no_look() -> None:
-    """Results whose sectors were not measured (a blank frame: nan) or that show something
-    nearer than the pole in front of it (1 m, pole 3 m) never refute it, for 5 s."""
-    for dist in (math.nan, 1.0):
-        st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-        st, outs = _looked(
-            M, st, 0.1, 5.0, veh(), lambda t, d=dist: _measured(PoleObservation.none(t), d)
-        )
-        assert all(est is not None for _, est in outs)
-
-
-def test_a_sighting_starts_the_count_again_and_a_gap_in_the_results_adds_nothing() -> None:
-    """A sighting of the pole resets the look; a spell with no detector result longer than
-    NO_RESULT_TIMEOUT_S (a blind camera looked at nothing) adds nothing to it."""
-    st, _ = update_tracker(M, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-    st, outs = _looked(M, st, 0.1, 0.9, veh())
-    st, est = update_tracker(M, st, 0.95, seen(0.95, 3.0), veh(), True)
-    st, outs = _looked(M, st, 1.0, 1.8, veh())  # 0.85 s of looking since the sighting
-    assert all(est is not None for _, est in outs)
-    st, est = update_tracker(M, st, 2.6, None, veh(), True)  # 0.8 s without a result
-    assert est is not None
-    st, outs = _looked(M, st, 2.65, 2.75, veh())  # the first adds nothing, then 0.07 s
-    assert all(est is not None for _, est in outs)
-    st, outs = _looked(M, st, 2.75 + STEP_S, 3.2, veh())
-    assert outs[-1][1] is None
-    assert all(est is not None for t, est in outs if t < 2.65 + 0.15 - STEP_S)
-
-
-def test_refute_s_null_never_refutes_and_the_paper_law_has_no_memory_to_refute() -> None:
-    """pole_memory.refute_s null keeps a pole in view undetected (memory's other rules still
-    apply); the paper law's ordinary hold is unchanged (dropped after detection_hold_s)."""
-    never = M.model_copy(
-        update={"pole_memory": M.pole_memory.model_copy(update={"refute_s": None})}
-    )
-    st, _ = update_tracker(never, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-    st, outs = _looked(never, st, 0.1, 5.0, veh())
-    assert all(est is not None for _, est in outs)
-    paper = C.model_copy(update={"law": "paper"})
-    st, _ = update_tracker(paper, initial_tracker_state(), 0.0, seen(0.0, 3.0), veh(), True)
-    st, outs = _looked(paper, st, 0.1, 1.5, veh())
-    assert {est is None for t, est in outs} == {False, True}
-    assert all((est is None) == (t > paper.detection_hold_s) for t, est in outs)
-
-
-@pytest.mark.parametrize("columns", [False, True])
-def test_a_pole_seen_for_long_needs_as_long_a_look_to_be_refuted(columns: bool) -> None:
-    """Seen for 3 s, then looked at without a sighting: kept for 3 s of looking (the detector's
-    bad spell near a crossarm), forgotten after; with or without columns reported."""
-    col = ColumnObservation(3.0, 0.0, 0.12, 3.0, 0.9)
-    st = initial_tracker_state()
-    for k in range(91):
-        t = k / 30.0
-        obs = _columns(t, col) if columns else seen(t, 3.0)
-        st, est = update_tracker(M, st, t, obs, veh(), True)
-    assert est is not None
-    st, outs = _looked(M, st, 3.0 + STEP_S, 6.5, veh())
-    # seen from 0 to 3 s: refuted once the looks cover 3 s, at 6 s
-    assert all(est is not None for t, est in outs if t < 6.0 - STEP_S)
-    assert all(est is None for t, est in outs if t > 6.0 + STEP_S)
-
-
-@pytest.mark.parametrize(
-    ("range_m", "bearing_deg", "uncertainty_m", "expected"),
-    [
-        (3.0, 0.0, 0.0, True),
-        (3.0, 24.0, 0.0, True),
-        (3.0, 24.0, 0.1, False),  # the uncertainty reaches beyond the 25 deg sector
-        (3.4, 0.0, 0.2, False),  # 3.6 m may be beyond the 3.5 m horizon
-        (0.3, 0.0, 0.3, False),  # the vehicle may be at the pole
-        (math.nan, 0.0, 0.0, False),
-        (3.0, math.inf, 0.0, False),
-    ],
-)
-def test_in_view_is_state_1s_premise_with_the_uncertainty_included(
-    range_m: float, bearing_deg: float, uncertainty_m: float, expected: bool
-) -> None:
-    """Where a camera surely detects a pole: within 25 deg of the nose and 3.5 m, the whole
-    uncertainty disc included; never at the pole itself or with non-finite input."""
-    assert in_view(M, range_m, math.radians(bearing_deg), uncertainty_m) is expected
-
-
-def test_only_the_pole_column_is_refuted_an_obstacle_column_in_view_is_kept() -> None:
-    """With columns: the pole (3 m ahead) unseen in view is forgotten after refute_s; an obstacle
-    column beside it (reported in every result, so seen) is kept and becomes the pole."""
-    pole = ColumnObservation(3.0, 0.0, 0.12, 3.0, 0.9)
-    trunk = ColumnObservation(3.2, math.radians(15.0), 0.12, 3.0, 0.9)
-    st = initial_tracker_state()
-    for k in range(3):
-        st, est = update_tracker(M, st, 0.03 * k, _columns(0.03 * k, pole, trunk), veh(), True)
-    first = st.pole_id
-    assert est is not None and est.range_m == pytest.approx(3.0, abs=1e-9)
-    st, outs = _looked(M, st, 0.1, 1.5, veh(), lambda t: _measured(_columns(t, trunk)))
-    assert st.pole_id != first and {c.id for c in st.columns} == {st.pole_id}
-    _, est = outs[-1]
-    assert est is not None and est.range_m == pytest.approx(3.2, abs=1e-9)
-    # an obstacle column (not the pole) unseen in view stays
-    st2 = initial_tracker_state()
-    for k in range(3):
-        st2, _ = update_tracker(M, st2, 0.03 * k, _columns(0.03 * k, pole, trunk), veh(), True)
-    st2, outs = _looked(M, st2, 0.1, 1.5, veh(), lambda t: _measured(_columns(t, pole)))
-    assert len(st2.columns) == 2
 
 
 # --- columns: which one is the pole ---------------------------------------------------------------

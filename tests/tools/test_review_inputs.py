@@ -525,32 +525,3 @@ def test_a_bad_threat_or_scale_is_counted_once(
     rc, _out, err = _review(capsys, breach_copy, "--no-plots", "--json")
     assert rc == 0
     assert "threat x1" in err and "scale x1" in err
-
-
-def test_a_pole_refuted_record_is_listed_and_a_broken_one_reads_as_null(
-    breach_copy: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """A pole_refuted record gives the 'pole refuted' line and the JSON's poles_refuted entry;
-    a non-number field in another one reads as null; a log without any has neither."""
-    rc, out, _ = _review(capsys, breach_copy, "--no-plots")
-    assert rc == 0 and "pole refuted" not in out
-    recs = [json.loads(ln) for ln in _lines(breach_copy)]
-    t0 = float(next(r["t"] for r in recs if r["event"] == "tick"))
-    extra = [
-        {"event": "pole_refuted", "t": t0 + 1.0, "range_m": 3.285, "bearing_rad": -0.079,
-         "looked_s": 1.366, "seen_for_s": 1.333},
-        {"event": "pole_refuted", "t": t0 + 2.0, "range_m": "far", "bearing_rad": None,
-         "looked_s": 1.0, "seen_for_s": 0.0},
-    ]  # fmt: skip
-    body = b"".join(_lines(breach_copy)) + b"".join(json.dumps(e).encode() + b"\n" for e in extra)
-    breach_copy.write_bytes(body)
-    rc, out, _ = _review(capsys, breach_copy, "--no-plots")
-    assert rc == 0
-    said = f"2 (looked at, not found; first at t {t0 + 1.0:.1f} s, 3.29 m ahead)"
-    assert any(
-        ln.split()[:2] == ["pole", "refuted"] and ln.endswith(said) for ln in out.splitlines()
-    )
-    rc, out, _ = _review(capsys, breach_copy, "--no-plots", "--json")
-    gone = json.loads(out)["poles_refuted"]
-    assert [g["range_m"] for g in gone] == [3.285, None]
-    assert gone[0]["looked_s"] == pytest.approx(1.366) and gone[1]["bearing_rad"] is None

@@ -36,7 +36,6 @@ LOG_EVENTS = frozenset(
         "tick",
         "detection",
         "state_change",
-        "pole_refuted",
         "mode_change",
         "failsafe",
         "link_stats",
@@ -173,7 +172,6 @@ class FlightLog:
     tlog: Tlog | None = None
     sim: SimTruth | None = None
     warnings: list[str] = field(default_factory=list)
-    refutations: list[dict[str, Any]] = field(default_factory=list)  # pole_refuted records
 
 
 # ---------------------------------------------------------------------------------------------
@@ -519,7 +517,6 @@ def read_flight(path: str | Path, *, with_tlog: bool = True, with_sim: bool = Tr
         t_first_s=min(all_t) if all_t else 0.0,
         t_last_s=max(all_t) if all_t else 0.0,
         warnings=warnings,
-        refutations=sorted(by["pole_refuted"], key=lambda r: float(r["t"])),
     )
     stem = stem_of(log)
     if with_tlog:

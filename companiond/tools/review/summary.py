@@ -129,22 +129,6 @@ def _in_inspect_at(flight: FlightLog, t: float) -> bool:
     return bool(tk.inspect[i]) if i >= 0 else False
 
 
-def _refutation(rec: dict[str, Any]) -> dict[str, Any]:
-    """One ``pole_refuted`` record as the summary gives it (docs/log-format.md)."""
-
-    def num(key: str) -> float | None:
-        v = rec.get(key)
-        return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
-
-    return {
-        "t_s": float(rec["t"]),
-        "range_m": num("range_m"),
-        "bearing_rad": num("bearing_rad"),
-        "looked_s": num("looked_s"),
-        "seen_for_s": num("seen_for_s"),
-    }
-
-
 def _failsafes(flight: FlightLog) -> dict[str, Any]:
     """Activations per kind, how many began in Inspect (the ones that held the vehicle), and how
     long each kind was active (still active at the end: until the end)."""
@@ -445,7 +429,6 @@ def summarize(
             "gaps": len(gaps),
         },
         "failsafes": _failsafes(flight),
-        "poles_refuted": [_refutation(r) for r in flight.refutations],
         "errors": sum(errors_by_where.values()),
         "errors_by_where": errors_by_where,
         "latency_ms": {
@@ -570,16 +553,6 @@ def format_summary(s: dict[str, Any]) -> str:
             + (f": {kinds}" if kinds else ""),
         )
     )
-    gone = s["poles_refuted"]
-    if gone:
-        first = gone[0]
-        where = "" if first["range_m"] is None else f", {first['range_m']:.2f} m ahead"
-        rows.append(
-            (
-                "pole refuted",
-                f"{len(gone)} (looked at, not found; first at t {first['t_s']:.1f} s{where})",
-            )
-        )
     if s["errors"]:
         where = ", ".join(f"{k} x{v}" for k, v in s["errors_by_where"].items())
         rows.append(("contained errors", f"{s['errors']}: {where}"))
