@@ -140,7 +140,10 @@ def _guided_peer(**kwargs: Any) -> FakeAutopilot:
 
 # -- a full log disk ------------------------------------------------------------------------------
 
-SPEEDUP = 8.0  # 60 s of autopilot time in 7.5 wall seconds
+# 60 s of autopilot time in 15 wall seconds. The rate is measured in service time; at 8x the
+# daemon needed 8x real time of CPU, and with the other test process busy on 2 cores it fell to
+# 16.7-17.4 Hz of 20 Hz (a loaded test machine, not the full disk).
+SPEEDUP = 4.0
 FULL_DISK_WINDOW_S = 60.0  # service seconds flown on the full disk
 SETPOINT_RATE_TOLERANCE = 0.10  # the measured rate within 10 % of mavlink.setpoint_rate_hz
 
