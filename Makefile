@@ -46,8 +46,9 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
-# pytest-xdist: one process per core; --dist loadfile keeps each test file (its module fixtures,
-# the ArduPilot SITL flights) in one worker. TEST_WORKERS=0 runs the suite in this process.
+# pytest-xdist: two processes (the project's machines have 2 cores); --dist loadfile keeps each
+# test file (its module fixtures, the ArduPilot SITL flights) in one worker. TEST_WORKERS=0 runs
+# the suite in this process.
 TEST_WORKERS ?= 2
 pytest: setup
 	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile

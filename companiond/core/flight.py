@@ -500,7 +500,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), tz[2], False, bearing
         )
         (gx, gy, gz), active, pushing = _protected(cfg, capped, pole, columns, inp.vehicle, tz[1])
-        if arm_capped:
+        if arm_capped:  # (the protected volumes never name it themselves)
             active = (*active, UNSEEN_ARM)
         (gx, gy, gz), active = _unseen(
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
