@@ -74,6 +74,9 @@ control:
     max_age_s: 120.0             # a cell seen free longer ago is unknown again, s (0, 3600]
     drift_m_s: 0.02              # odometry drift: free distance lost per second of age, m/s [0, 1]
     clear_range_fraction: 0.9    # an empty obstacle sector is free to this fraction of max_range_m (0, 1]
+    orbit_min_detection_fraction: 0.15  # the orbit passes this bound only while the pole is found in this
+                                 # fraction of the detector's frames (0: always) [0, 1]
+    detection_time_constant_s: 2.0  # that fraction's moving average, s (0, 60]
   tzone:                         # barrier only: the paper's T-zone beyond the pole's cylinder (docs/control.md)
     enabled: true                # false = the cylinders alone, no wire box or crossarm (docs/control.md, "T-zone"), bool
     box_height_m: 4.0            # h_z: the wire box's full height, centred on the crossarm's axis, m (0, 50]

@@ -197,7 +197,11 @@ class FreeSpaceConfig(Section):
     standoff margin and the measured velocity along it over ``delay_s``: backing off along the
     way the vehicle came, or orbiting on the side it has seen, flies; backing into a pole it has
     never seen stops short of it. Cells seen longer ago than ``max_age_s`` are unknown again,
-    and the free distance shrinks by ``drift_m_s`` per second of the oldest cell's age.
+    and the free distance shrinks by ``drift_m_s`` per second of the oldest cell's age. The
+    orbit round a pole passes this bound only while the pole is being detected: once the
+    fraction of the detector's frames that find it (a moving average over
+    ``detection_time_constant_s``) is below ``orbit_min_detection_fraction`` the whole command
+    is bounded, as with no pole.
     """
 
     enabled: bool = Field(True, description="false: blind motion passes (as before, as the paper)")
@@ -223,6 +227,19 @@ class FreeSpaceConfig(Section):
         gt=0.0,
         le=1.0,
         description="an empty sector is free to this fraction of perception max_range_m",
+    )
+    orbit_min_detection_fraction: float = Field(
+        0.15,
+        ge=0.0,
+        le=1.0,
+        description="the orbit round a pole passes this bound only while the pole is detected "
+        "in at least this fraction of the detector's frames (0: always, as before)",
+    )
+    detection_time_constant_s: float = Field(
+        2.0,
+        gt=0.0,
+        le=60.0,
+        description="time constant of that detected fraction's moving average, s",
     )
 
 

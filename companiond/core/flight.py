@@ -20,10 +20,14 @@ from dataclasses import dataclass, replace
 from companiond.config.control import ControlConfig
 from companiond.core.control.constraints import Constraint, enforce, pushes_out_horizontally
 from companiond.core.control.free_space import (
+    NO_POLE_SEEN,
     UNSEEN_CONSTRAINT,
     FreeSpaceMap,
+    PoleSeen,
+    orbit_trusted,
     unseen_bound,
     update_free_space,
+    update_pole_seen,
 )
 from companiond.core.control.laws import apply_law, is_threat
 from companiond.core.control.look import ZERO_YAW_RAD_S, Latch, look_where_you_go, same_request
@@ -130,6 +134,8 @@ class CoreState:
     latch: Latch | None = None  # State 1, or a held retreat: the earth direction the nose turns to
     crossarm: CrossarmMemory = NO_CROSSARM  # where the T is, remembered with the pole
     free_space: FreeSpaceMap | None = None  # where the cameras have seen free (barrier)
+    # how often the detector finds the known pole: whether it carries the orbit (barrier)
+    pole_seen: PoleSeen = NO_POLE_SEEN
 
 
 def initial_core_state() -> CoreState:
@@ -480,8 +486,24 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     obs = inp.observation
     if obs is not None and obs.sectors_m is not None:
         fmap = update_free_space(cfg, fmap, time_s, inp.vehicle, obs.sectors_m, inp.seen_range_m)
+    # How often the detector finds the pole (a new frame from a camera that delivers counts):
+    # whether the pole carries the orbit past the unseen-space bound.
+    seen = st.pole_seen
+    if pole is None or (tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None):
+        seen = NO_POLE_SEEN
+    if pole is not None:
+        found = not pole.held and observation_is_fresh_detection(obs)
+        seen = update_pole_seen(cfg, seen, time_s, obs is not None and inp.sensing, found)
     new_st = CoreState(
-        state, tracker, fresh_b, fresh_t, rate, time_s, crossarm=arm, free_space=fmap
+        state,
+        tracker,
+        fresh_b,
+        fresh_t,
+        rate,
+        time_s,
+        crossarm=arm,
+        free_space=fmap,
+        pole_seen=seen,
     )
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(state, None, pole, threat, 1.0, columns)
@@ -506,7 +528,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
             cfg, fmap, time_s, inp.vehicle, (gx, gy, gz), active, pushing
         )
         cmd = Command(gx, gy, gz, uw)
-        new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap)
+        new_st = CoreState(
+            state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap, seen
+        )
         out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0])
         return new_st, out
 
@@ -539,7 +563,14 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # No blind motion into space never seen free; a way out passes.
     pushing = pushing or inside
     (ux, uy, uz), active = _unseen(
-        cfg, fmap, time_s, inp.vehicle, (ux, uy, uz), active, pushing, pole.bearing_rad
+        cfg,
+        fmap,
+        time_s,
+        inp.vehicle,
+        (ux, uy, uz),
+        active,
+        pushing,
+        pole.bearing_rad if orbit_trusted(cfg, seen) else None,
     )
     ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
@@ -553,6 +584,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     cmd = Command(ux, uy, uz, uw)
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
-    new_st = CoreState(state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap)
+    new_st = CoreState(
+        state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap, seen
+    )
     out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place)
     return new_st, out

@@ -357,6 +357,40 @@ def test_barrier_blind_retreat_is_held_and_turns_the_nose_round() -> None:
     assert c is not None and c.vx_m_s == pytest.approx(-2.0) and outs[1].constraints == ()
 
 
+def test_an_orbit_round_a_pole_no_longer_detected_is_bounded_by_unseen_space() -> None:
+    """Barrier, S2, a pole 3 m ahead detected for 1.5 s, then frames without it: lateral stick
+    orbits it while the detected fraction stays at ``free_space.orbit_min_detection_fraction``
+    or above (the paper's premise), and is held where no camera has seen free space once it
+    falls below (campaign seed 1, run 190: a boulder detected for 1.3 s and orbited into the
+    real pole); with that fraction 0 the orbit passes as before."""
+    side = StickRequest(0.0, 1.0, 0.0, 0.0)
+
+    def fly(cfg: ControlConfig) -> list[CoreOutput]:
+        frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
+        for k in range(30):  # detected, one frame every 0.05 s
+            t = 0.05 * (k + 1)
+            frames.append(CoreInputs(t, True, side, veh(), _with_sectors(pole(t, 3.0), 3.0)))
+        for k in range(80):  # then never, for 4 s
+            t = 1.5 + 0.05 * (k + 1)
+            obs = _with_sectors(PoleObservation.none(t), math.inf)
+            frames.append(CoreInputs(t, True, side, veh(), obs))
+        return run(cfg, frames)[1]
+
+    outs = fly(C)
+    assert all(out.state is S.S2_DETECTED and out.pole is not None for out in outs[2:])
+    early, late = outs[31 + 10], outs[-1]  # 0.5 s and 4 s after the last detection
+    assert early.command is not None and early.command.vy_m_s > 0.5
+    assert "unseen space" not in early.constraints
+    assert late.command is not None and "unseen space" in late.constraints
+    assert math.hypot(late.command.vx_m_s, late.command.vy_m_s) == pytest.approx(0.0, abs=1e-6)
+    always = C.model_copy(
+        update={"free_space": C.free_space.model_copy(update={"orbit_min_detection_fraction": 0})}
+    )
+    late = fly(always)[-1]
+    assert late.command is not None and late.command.vy_m_s > 0.5
+    assert "unseen space" not in late.constraints
+
+
 def test_a_vertical_tzone_push_does_not_free_a_blind_retreat() -> None:
     """The unseen-space bound skips a horizontal way out only: a T-zone constraint pushing
     straight up (the box's way out) leaves the blind retreat held; a column's horizontal push

@@ -28,7 +28,9 @@ The memory (``control.free_space``, docs/control.md "Unseen space"):
   ``v_max(d)``, ``d`` that free distance less ``clearance_m``, the standoff margin and what the
   measured velocity along it covers over ``delay_s``. With a pole known, that part is the motion
   straight away from it (a retreat); the tangential part (the orbit, which the paper's premise
-  leaves to the pole) and the approach (the pole's law) pass. Without one, the whole command.
+  leaves to the pole) and the approach (the pole's law) pass. Without one, or with a pole the
+  detector finds in fewer than ``orbit_min_detection_fraction`` of its frames
+  (:func:`orbit_trusted`), the whole command.
   Where a camera looks the live guards (the pole's law, the columns, the T-zone, State 1) apply
   as before; this bound never adds speed and never pushes.
 
@@ -79,6 +81,46 @@ class FreeSpaceMap:
     def size(self) -> int:
         """Cells on a side."""
         return int(self.seen_s.shape[0])
+
+
+# A frame counts for at most this long in the detected fraction: after a gap in the frames (a
+# blind spell, a slow camera) the first frame does not outweigh the history.
+MAX_FRAME_WEIGHT_S = 0.1
+
+
+@dataclass(frozen=True, slots=True)
+class PoleSeen:
+    """The fraction of the detector's frames that found the known pole, a moving average over
+    ``free_space.detection_time_constant_s`` (each frame weighted by the time since the previous
+    one, at most :data:`MAX_FRAME_WEIGHT_S`); ``time_s`` that previous frame's (nan: none)."""
+
+    fraction: float = 0.0
+    time_s: float = math.nan
+
+
+NO_POLE_SEEN = PoleSeen()
+
+
+def update_pole_seen(
+    cfg: ControlConfig, seen: PoleSeen, time_s: float, new_frame: bool, detected: bool
+) -> PoleSeen:
+    """The detected fraction after one control step: unchanged without a new frame from a
+    camera that delivers (``new_frame``; a blind spell is not a miss), else moved toward 1 when
+    ``detected`` (this frame updated the pole) or 0."""
+    if not new_frame or not math.isfinite(time_s):
+        return seen
+    dt = MAX_FRAME_WEIGHT_S if not math.isfinite(seen.time_s) else time_s - seen.time_s
+    if not dt > 0.0:
+        return seen
+    w = 1.0 - math.exp(-min(dt, MAX_FRAME_WEIGHT_S) / cfg.free_space.detection_time_constant_s)
+    target = 1.0 if detected else 0.0
+    return PoleSeen(seen.fraction + w * (target - seen.fraction), time_s)
+
+
+def orbit_trusted(cfg: ControlConfig, seen: PoleSeen) -> bool:
+    """Whether the pole is detected often enough to carry the orbit past :func:`unseen_bound`:
+    the paper's premise (the pole the only obstacle beside it) rests on seeing it."""
+    return seen.fraction >= cfg.free_space.orbit_min_detection_fraction
 
 
 def free_space_active(cfg: ControlConfig) -> bool:

@@ -10,9 +10,14 @@ from hypothesis import strategies as st
 
 from companiond.config.control import ControlConfig
 from companiond.core.control.free_space import (
+    MAX_FRAME_WEIGHT_S,
+    NO_POLE_SEEN,
+    PoleSeen,
     free_distance_m,
+    orbit_trusted,
     unseen_bound,
     update_free_space,
+    update_pole_seen,
 )
 from companiond.core.control.laws import v_max_m_s
 from companiond.core.types import OBSTACLE_SECTORS, VehicleState
@@ -174,3 +179,24 @@ def test_the_bound_never_lets_a_retreat_outrun_the_free_space_and_keeps_the_rest
     d = free - C.free_space.clearance_m - C.standoff_margin_m - along * C.delay_s
     assert away_out == pytest.approx(v_max_m_s(C, d), abs=1e-9)
     assert -1e-9 <= away_out < away_in
+
+
+def test_the_detected_fraction_follows_frames_and_skips_blind_steps_and_bad_time() -> None:
+    """The pole's detected fraction: each new frame moves it toward 1 (found) or 0 (missed)
+    with weight 1 - exp(-dt / tau), dt at most MAX_FRAME_WEIGHT_S; no new frame, a repeated or
+    non-finite time leave it; orbit_trusted compares it with the configured fraction."""
+    tau = C.free_space.detection_time_constant_s
+    seen = update_pole_seen(C, NO_POLE_SEEN, 1.0, True, True)
+    assert seen.fraction == pytest.approx(1.0 - math.exp(-MAX_FRAME_WEIGHT_S / tau), rel=1e-12)
+    after = update_pole_seen(C, seen, 1.05, True, True)
+    w = 1.0 - math.exp(-0.05 / tau)
+    assert after.fraction == pytest.approx(seen.fraction + w * (1.0 - seen.fraction), rel=1e-12)
+    # a frame after a 10 s gap weighs no more than MAX_FRAME_WEIGHT_S
+    gap = update_pole_seen(C, after, 11.05, True, False)
+    w = 1.0 - math.exp(-MAX_FRAME_WEIGHT_S / tau)
+    assert gap.fraction == pytest.approx(after.fraction * (1.0 - w), rel=1e-12)
+    assert update_pole_seen(C, after, 2.0, False, False) is after  # no frame (blind): unchanged
+    assert update_pole_seen(C, after, 1.05, True, False) is after  # the same time again
+    assert update_pole_seen(C, after, math.nan, True, False) is after
+    assert not orbit_trusted(C, NO_POLE_SEEN)
+    assert orbit_trusted(C, PoleSeen(C.free_space.orbit_min_detection_fraction, 0.0))
