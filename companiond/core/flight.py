@@ -410,7 +410,8 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     T-zone bound the 3D command together (the vertical request passes unless the T-zone or
     those caps bound it; under the paper law it always passes), then the unseen-space bound
     holds a retreat no camera has seen the way of, and the nose turns toward it
-    (core/control/free_space.py; every detection's sectors update that memory). In Manual the
+    (core/control/free_space.py; every detection's sectors update that memory; an orbit round a
+    pole found in too few of the detector's frames is held too). In Manual the
     command is None (the autopilot flies from the master transmitter) but the tracker keeps
     running so Inspect starts warm.
     """
