@@ -488,7 +488,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if obs is not None and obs.sectors_m is not None:
         fmap = update_free_space(cfg, fmap, time_s, inp.vehicle, obs.sectors_m, inp.seen_range_m)
     # How often the detector finds the pole (a new frame from a camera that delivers counts):
-    # whether the pole carries the orbit past the unseen-space bound.
+    # whether the pole carries the orbit past the unseen-space bound. A pole no longer found may
+    # be no pole (campaign seed 1, run 190: a boulder confirmed in 1.3 s, then orbited, unseen,
+    # 1.7 m into the real pole's r_z).
     seen = st.pole_seen
     if pole is None or (tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None):
         seen = NO_POLE_SEEN
