@@ -18,7 +18,6 @@ simulator there, so nothing here imports it.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 from collections.abc import AsyncIterator, Callable, Sequence
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from companiond.adapters.waits import wait_event
 from companiond.core.types import DepthFrame, VehicleState
 
 Clock = Callable[[], float]
@@ -71,8 +71,7 @@ class _PacedSource:
         loop = asyncio.get_running_loop()
         delay = next_t - loop.time()
         if delay > 0:
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._closed.wait(), delay)
+            await wait_event(self._closed, delay)
         next_t += self.period_s
         if next_t < loop.time():
             next_t = loop.time() + self.period_s  # fell behind: do not burst
@@ -183,8 +182,7 @@ class ReplayCameraSource:
                 due = t0_loop + (float(times[k]) - t0_rec) / self.speed
                 delay = due - loop.time()
                 if delay > 0:
-                    with contextlib.suppress(asyncio.TimeoutError):
-                        await asyncio.wait_for(self._closed.wait(), delay)
+                    await wait_event(self._closed, delay)
                 if self._closed.is_set():
                     return
                 yield DepthFrame(

@@ -49,6 +49,7 @@ from companiond.adapters.rs_software import (
     SoftwareDepthDevice,
     make_extrinsics,
 )
+from companiond.adapters.waits import wait_event
 from companiond.core.types import DepthFrame, VehicleState
 
 if TYPE_CHECKING:
@@ -708,8 +709,7 @@ class RecordingCameraSource:
                     if self.speed is not None:
                         delay = t0_loop + (item.time_s - t0_rec) / self.speed - loop.time()
                         if delay > 0:
-                            with contextlib.suppress(asyncio.TimeoutError):
-                                await asyncio.wait_for(self._closed.wait(), delay)
+                            await wait_event(self._closed, delay)
                     if self._closed.is_set():
                         return
                     t = item.time_s if self.clock is None else self.clock()

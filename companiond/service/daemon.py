@@ -45,6 +45,7 @@ from companiond.adapters.mavlink import MavlinkEndpoint, TlogWriter
 from companiond.adapters.mavlink.codec import ControllerLink, Emission
 from companiond.adapters.rc import RcSource
 from companiond.adapters.systemd import SdNotifier
+from companiond.adapters.waits import wait_event
 from companiond.config import Config
 from companiond.controller.events import CameraFrame, Detection, Event, Notice, RcInput, Tick
 from companiond.controller.outputs import LogRecord, Setpoint
@@ -84,6 +85,30 @@ def default_detector(cfg: Config) -> DetectorLike:
     from companiond.core.perception.detector import Detector
 
     return Detector(cfg.perception)
+
+
+def warm_detector(cfg: Config) -> float:
+    """Run a throwaway flight Detector once on empty frames of the configured size; return the
+    seconds it took.
+
+    The first detection loads the compiled kernels from numba's cache (about 0.9 s on the
+    project's 2-core machine, more under load); done before ``ready``, the first real frame
+    set is detected in milliseconds. A throwaway, so the flight detector starts with no history.
+    """
+    import time
+
+    import numpy as np
+
+    from companiond.adapters.cameras import DepthFrame
+    from companiond.core.perception.detector import Detector
+
+    t0 = time.perf_counter()  # (a duration for the log, not the control clock)
+    frames = [
+        DepthFrame(i, 0.0, np.zeros((cam.height, cam.width), dtype=np.uint16))
+        for i, cam in enumerate(cfg.perception.cameras)
+    ]
+    Detector(cfg.perception).detect(frames, 0.0, 0.0, 0.0)
+    return time.perf_counter() - t0
 
 
 class Daemon:
@@ -287,8 +312,7 @@ class Daemon:
             delay = wake - clock.uptime_s()
             if delay > 0:
                 self._wake.clear()
-                with contextlib.suppress(asyncio.TimeoutError):
-                    await asyncio.wait_for(self._wake.wait(), delay)
+                await wait_event(self._wake, delay)
             if due_up is not None and wake < due_up:
                 while clock.uptime_s() < due_up - 1e-4 and not self._stop.is_set():
                     await asyncio.sleep(0)
@@ -297,8 +321,7 @@ class Daemon:
 
     async def _stats_loop(self) -> None:
         while not self._stop.is_set():
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._stop.wait(), LINK_STATS_PERIOD_S)
+            await wait_event(self._stop, LINK_STATS_PERIOD_S)
             if self._stop.is_set():
                 return
             self._log_link_stats()
@@ -522,6 +545,20 @@ class Daemon:
             self.errors.exception("perception", exc)
             return None
 
+    async def _warm(self, detector: DetectorLike | None) -> float | None:
+        """Warm the flight Detector the daemon built (:func:`warm_detector`, in the perception
+        thread); the milliseconds it took, or None (an injected detector, none, or a failure:
+        logged, and the first detection then pays the warm-up)."""
+        if detector is None or self._detector is not None or self._executor is None:
+            return None
+        try:
+            loop = asyncio.get_running_loop()
+            seconds = await loop.run_in_executor(self._executor, warm_detector, self.cfg)
+        except Exception as exc:
+            self.errors.exception("perception", exc)
+            return None
+        return round(seconds * 1000.0, 1)
+
     async def run(self) -> int:
         """Run until stopped; returns the exit code (0 clean)."""
         loop = asyncio.get_running_loop()
@@ -539,10 +576,11 @@ class Daemon:
             source = await self._start()
             detector = self._detector_for(source)
             self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="perception")
+            warm_ms = await self._warm(detector)
             with frozen_heap():
                 self.ready.set()
                 self.notifier.ready("starting")
-                self._log("ready")
+                self._log("ready", perception_warm_ms=warm_ms)
                 await self._run_tasks(source, detector)
         except Exception as exc:
             code = 1

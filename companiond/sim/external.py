@@ -51,6 +51,7 @@ import numpy as np
 import yaml
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from companiond.adapters.waits import wait_event
 from companiond.config import Config
 from companiond.core.geometry import wrap_pi
 from companiond.core.types import VehicleState
@@ -583,13 +584,11 @@ class GcsLink:
 
     async def _next_tick(self) -> None:
         self._tick.clear()
-        try:
-            await asyncio.wait_for(self._tick.wait(), SILENCE_WALL_S)
-        except TimeoutError:
+        if not await wait_event(self._tick, SILENCE_WALL_S):
             raise AutopilotTimeout(
                 f"no telemetry from the autopilot at {self.connection} for {SILENCE_WALL_S:g} s "
                 "of wall time"
-            ) from None
+            )
 
     def _recent_texts(self, since: float | None = None) -> str:
         txt = [t for s, t in self.texts if since is None or s >= since]
@@ -702,8 +701,7 @@ class GcsLink:
                     f"no HEARTBEAT from the autopilot at {self.connection} "
                     f"(system {self.target[0]}, component {self.target[1]})"
                 )
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._tick.wait(), 0.2)
+            await wait_event(self._tick, 0.2)
             if self.time_boot_s is None:
                 self.request_streams(PREFLIGHT_RATES_HZ)
         self.request_streams(PREFLIGHT_RATES_HZ)

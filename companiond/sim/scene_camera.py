@@ -22,13 +22,13 @@ The wall-clock pacing polls the service clock every ``poll_s`` (1 ms by default)
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections import deque
 from collections.abc import AsyncIterator, Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from companiond.adapters.waits import wait_event
 from companiond.core.types import DepthFrame, PoleObservation, VehicleState
 from companiond.errors import UsageError
 
@@ -147,8 +147,7 @@ class SceneCameraSource:
         while self.clock() < t_service:
             if self._closed.is_set():
                 return False
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._closed.wait(), self.poll_s)
+            await wait_event(self._closed, self.poll_s)
         return not self._closed.is_set()
 
     async def frames(self) -> AsyncIterator[DepthFrame]:

@@ -34,6 +34,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companiond.adapters.mavlink.endpoint import MavlinkEndpoint
+from companiond.adapters.waits import wait_event
 
 MSG_ID = {
     "RC_CHANNELS": mavlink2.MAVLINK_MSG_ID_RC_CHANNELS,
@@ -340,5 +341,4 @@ class FakeAutopilot:
                     self._next_due[name] = due
                 earliest = min(earliest, due)
             self._wake.clear()
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._wake.wait(), max(0.0, earliest - loop.time()))
+            await wait_event(self._wake, max(0.0, earliest - loop.time()))

@@ -37,6 +37,7 @@ from companiond.adapters.rc.crsf import (
     crc8,
 )
 from companiond.adapters.rc.sbus import FLAG_CH17, FLAG_CH18, FLAG_FAILSAFE, FLAG_FRAME_LOST
+from companiond.adapters.waits import wait_event
 
 CENTRE_US = 1500
 CRSF_RATE_HZ = 50.0  # an ExpressLRS 50 Hz packet rate; the receiver outputs a frame per packet
@@ -240,8 +241,7 @@ class PtyReceiver:
             delay = next_t - loop.time()
             if delay < 0:
                 next_t, delay = loop.time(), 0.0  # fell behind: do not burst
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(stop.wait(), delay)
+            await wait_event(stop, delay)
 
 
 # -- joysticks -----------------------------------------------------------------------------------

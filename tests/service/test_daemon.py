@@ -223,6 +223,42 @@ def test_perception_exception_contained(tmp_path: Path) -> None:
     assert errs and errs[0]["where"] == "perception" and "exploded" in errs[0]["error"]
 
 
+def test_the_flight_detector_is_warmed_before_ready(tmp_path: Path) -> None:
+    """The detector the daemon builds itself is run once on empty frames before ``ready`` (its
+    kernels loaded): the ready record gives the warm-up's milliseconds; with an injected
+    detector nothing is warmed and the field is null."""
+    from companiond.service.daemon import warm_detector
+
+    cfg = make_config(tmp_path)
+    assert 0.0 < warm_detector(cfg) < 60.0  # (bounds: finite, a duration, no timing claim)
+
+    async def body(detector: Any, folder: Path) -> None:
+        peer = FakeAutopilot(heartbeat_hz=10.0)
+        await peer.start()
+        cfg = make_config(folder, mavlink__connection=peer.connection_for_daemon)
+        clock = ServiceClock(cfg.mavlink.clock)
+        source = blank_source(len(cfg.perception.cameras), clock)
+        daemon = Daemon(cfg, detector=detector, camera_source=source, clock=clock)
+        task = asyncio.create_task(daemon.run())
+        try:
+            await asyncio.wait_for(daemon.ready.wait(), TIMEOUT)
+        finally:
+            daemon.request_stop("test end")
+            assert await asyncio.wait_for(task, TIMEOUT) == 0
+            await peer.close()
+
+    for detector, name in ((None, "built"), (FixedDetector(), "injected")):
+        folder = tmp_path / name
+        run(body(detector, folder))
+        lines = [json.loads(x) for x in next(folder.glob("*.jsonl")).read_text().splitlines()]
+        (ready,) = [r for r in lines if r["event"] == "ready"]
+        if detector is None:
+            assert isinstance(ready["perception_warm_ms"], float)
+            assert ready["perception_warm_ms"] > 0.0
+        else:
+            assert ready["perception_warm_ms"] is None
+
+
 def test_stale_camera_passed_as_none(tmp_path: Path) -> None:
     """A camera that stops delivering is handed to the detector as None and logged stale."""
     det = FixedDetector()

@@ -49,7 +49,12 @@ def test_short_soak_figures_are_finite_and_within_bounds(monkeypatch: pytest.Mon
         first["threads"],
         first["tasks"],
     )
-    assert last["setpoints"] > 1000 and last["detections"] > 100
+    # setpoints and detections flowed to the end: both grew over the second half (how many
+    # depends on how fast this machine keeps up at the speed-up, which the soak reports and
+    # the test does not judge)
+    middle = samples[len(samples) // 2]
+    assert last["setpoints"] > middle["setpoints"] > 0
+    assert last["detections"] > middle["detections"] > 0
     assert last["log_mib"] > first["log_mib"]
     assert result["growth_per_hour"]["log_mib"] > 0
     text = soak.format_table(result)

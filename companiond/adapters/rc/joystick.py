@@ -30,6 +30,7 @@ from companiond.adapters.rc.base import (
     RcFrame,
     no_events,
 )
+from companiond.adapters.waits import wait_event
 from companiond.errors import CompaniondError
 
 AXIS_US_MIN, AXIS_US_MAX = 1000, 2000
@@ -305,8 +306,7 @@ class JoystickRcSource:
         return RcFrame(tuple(ch), self.chancount, RSSI_UNKNOWN, False, self.clock())
 
     async def _wait(self, event: asyncio.Event, timeout_s: float) -> None:
-        with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(event.wait(), timeout_s)
+        await wait_event(event, timeout_s)
 
     # -- RcSource ------------------------------------------------------------------------------
     async def _keep_open(self, retry_first: bool) -> None:

@@ -34,6 +34,7 @@ from companiond.adapters.rc.base import (
 )
 from companiond.adapters.rc.crsf import CRSF_BAUD, CrsfDecoder
 from companiond.adapters.rc.sbus import SBUS_BAUD, SbusDecoder
+from companiond.adapters.waits import wait_event
 from companiond.errors import CompaniondError
 
 SerialProtocol = Literal["crsf", "sbus"]
@@ -210,9 +211,7 @@ class SerialRcSource:
 
     async def _wait_closed(self, timeout_s: float) -> bool:
         """Wait up to ``timeout_s`` for close(); True if closed."""
-        with contextlib.suppress(asyncio.TimeoutError):
-            await asyncio.wait_for(self._closed.wait(), timeout_s)
-        return self._closed.is_set()
+        return await wait_event(self._closed, timeout_s)
 
     async def _keep_open(self) -> None:
         """Open the port, and reopen it with back-off whenever it is lost, until close()."""
