@@ -734,7 +734,9 @@ class Controller:
             if lp is None
             else [round(lp.vn_m_s, 4), round(lp.ve_m_s, 4), round(lp.vd_m_s, 4)],
             "pole_uncertainty_m": None if pole is None else round(pole.uncertainty_m, 4),
-            "pole_seen_fraction": None if pole is None else round(self._core.pole_seen.fraction, 4),
+            "pole_seen_fraction": None
+            if core.pole_seen_fraction is None
+            else round(core.pole_seen_fraction, 4),
             "yaw_rad": None if att is None else round(att.yaw_rad, 5),
             "threat": core.threat,
             "scale": round(core.scale, 4),

@@ -118,6 +118,8 @@ class CoreOutput:
     columns: tuple[ColumnEstimate, ...] = ()  # every confirmed column, the pole among them
     constraints: tuple[str, ...] = ()  # the protected volumes that changed the command
     tzone: TZonePlacement | None = None  # where the T-zone's box is (None: not placed / off)
+    # how often the detector finds the pole (None: no pole known): whether it carries the orbit
+    pole_seen_fraction: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -258,6 +260,11 @@ def _unseen(
 # A request at least this much away from the pole (the cosine of its angle to straight away) is a
 # retreat: held by unseen space, it turns the nose toward where it goes.
 RETREAT_COSINE = 0.5
+# Round a pole the detector no longer finds (too few frames to carry the orbit, none for the
+# fraction's time constant), any request held by unseen space turns the nose toward where it goes
+# unless it is this much toward the pole (the cosine of its angle to straight at it): the nose is
+# already there.
+TOWARD_COSINE = 0.5
 
 
 def _retreat_latch(
@@ -288,9 +295,20 @@ def _new_retreat_latch(
     req: StickRequest,
     vehicle: VehicleState | None,
     bearing_rad: float,
+    pole_lost: bool,
 ) -> Latch | None:
-    """A latch on a retreat the unseen-space bound held (``no_detection.turn_to_request``, the
-    request mostly away from the pole, no yaw stick of the pilot's), else None."""
+    """A latch on a request the unseen-space bound held (``no_detection.turn_to_request``, no
+    yaw stick of the pilot's), else None: a retreat (mostly away from the pole), or, round a pole
+    the detector no longer finds (``pole_lost``), any request not mostly toward it.
+
+    The second case is the orbit of a pole the detector finds in too few frames to carry it and
+    has not found for ``free_space.detection_time_constant_s`` (a pole just confirmed starts
+    untrusted, and is found in every frame: its nose stays on it): the bound holds the tangential
+    part too, and with the nose kept on the pole no camera ever looks the way the
+    stick asks, so the hold would last as long as the stick (campaign ``--pilots tzone``, the
+    wire seekers). Turned that way, the cameras see it, and the live bound lets through what they
+    see free; the remembered pole stays protected by its own law.
+    """
     speed = math.hypot(vx_m_s, vy_m_s)
     if (
         not cfg.no_detection.turn_to_request
@@ -301,7 +319,7 @@ def _new_retreat_latch(
     ):
         return None
     away = -(vx_m_s * math.cos(bearing_rad) + vy_m_s * math.sin(bearing_rad)) / speed
-    if away < RETREAT_COSINE:
+    if away < (-TOWARD_COSINE if pole_lost else RETREAT_COSINE):
         return None
     azimuth = wrap_pi(vehicle.yaw_rad + math.atan2(vy_m_s, vx_m_s))
     return Latch(azimuth, req.vx_m_s, req.vy_m_s)
@@ -439,12 +457,15 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         req = replace(req, vx_m_s=0.0, vy_m_s=0.0)
     columns = tracker.estimates
 
+    another_pole = tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None
+    # this step's observation found the pole (it updated the estimate, not a hold)
+    found = pole is not None and not pole.held and observation_is_fresh_detection(inp.observation)
     fresh_b, fresh_t, rate = st.fresh_bearing_rad, st.fresh_time_s, st.bearing_rate_rad_s
-    if tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None:
+    if another_pole:
         fresh_b, fresh_t, rate = None, None, 0.0  # another column became the pole
     if pole is None:
         fresh_b, fresh_t, rate = None, None, 0.0
-    elif observation_is_fresh_detection(inp.observation) and not pole.held:
+    elif found:
         rate = bearing_rate_rad_s(fresh_b, fresh_t, pole.bearing_rad, pole.last_seen_s, rate)
         fresh_b, fresh_t = pole.bearing_rad, pole.last_seen_s
     elif pole.held:
@@ -479,7 +500,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         inp.vehicle,
         tracker.anchor_ne_m,
         pole is not None,
-        pole is not None and not pole.held and observation_is_fresh_detection(inp.observation),
+        found,
         0.0 if pole is None else pole.uncertainty_m,
     )
     # Where the cameras have seen free space: from every detection's sectors (in Manual too).
@@ -491,12 +512,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # whether the pole carries the orbit past the unseen-space bound. A pole no longer found may
     # be no pole (campaign seed 1, run 190: a boulder confirmed in 1.3 s, then orbited, unseen,
     # 1.7 m into the real pole's r_z).
-    seen = st.pole_seen
-    if pole is None or (tracker.pole_id != st.tracker.pole_id and st.tracker.pole_id is not None):
-        seen = NO_POLE_SEEN
+    seen = NO_POLE_SEEN if pole is None or another_pole else st.pole_seen
     if pole is not None:
-        found = not pole.held and observation_is_fresh_detection(obs)
         seen = update_pole_seen(cfg, seen, time_s, obs is not None and inp.sensing, found)
+    fraction = None if pole is None else seen.fraction
     new_st = CoreState(
         state,
         tracker,
@@ -509,7 +528,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         pole_seen=seen,
     )
     if state is InspectState.MANUAL:
-        return new_st, CoreOutput(state, None, pole, threat, 1.0, columns)
+        return new_st, CoreOutput(
+            state, None, pole, threat, 1.0, columns, pole_seen_fraction=fraction
+        )
     if state is InspectState.S1_NO_DETECTION or pole is None:
         # No pole known: the paper passes the request; the barrier never outruns the cameras
         # and turns toward a request outside their sector.
@@ -534,7 +555,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         new_st = CoreState(
             state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap, seen
         )
-        out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0])
+        out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0], fraction)
         return new_st, out
 
     engaged = orbit_engaged(lcfg, state, vx, vy, pole.range_m, pole.bearing_rad)
@@ -565,6 +586,11 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         active = (*active, UNSEEN_ARM)
     # No blind motion into space never seen free; a way out passes.
     pushing = pushing or inside
+    # A pole with an oriented crossarm on its top (wires seen with it, or sightings agreeing)
+    # is a power pole, however rarely the detector finds its column (above the arm the column
+    # fit fails: campaign --pilots tzone, the wire seekers): it carries the orbit. Run 190's
+    # boulder had a crossarm height confirmed, never an orientation.
+    trusted = (arm.down_m is not None and arm.oriented) or orbit_trusted(cfg, seen)
     (ux, uy, uz), active = _unseen(
         cfg,
         fmap,
@@ -573,7 +599,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         (ux, uy, uz),
         active,
         pushing,
-        pole.bearing_rad if orbit_trusted(cfg, seen) else None,
+        pole.bearing_rad if trusted else None,
     )
     ff = orbit_feedforward_rad_s(ux, uy, pole.range_m, pole.bearing_rad)
     w_max = math.radians(cfg.max_pilot_yaw_rate_deg_s)
@@ -581,7 +607,9 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if state is InspectState.S4_INSIDE:
         retreat = None
     elif retreat is None and UNSEEN_CONSTRAINT in active:
-        retreat = _new_retreat_latch(cfg, vx, vy, req, inp.vehicle, pole.bearing_rad)
+        unfound_s = time_s - pole.last_seen_s
+        lost = not trusted and unfound_s >= cfg.free_space.detection_time_constant_s
+        retreat = _new_retreat_latch(cfg, vx, vy, req, inp.vehicle, pole.bearing_rad, lost)
     if retreat is not None and inp.vehicle is not None:
         uw = _turn_rate_rad_s(cfg, retreat.azimuth_rad - inp.vehicle.yaw_rad, req.yaw_rate_rad_s)
     cmd = Command(ux, uy, uz, uw)
@@ -590,5 +618,5 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     new_st = CoreState(
         state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap, seen
     )
-    out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place)
+    out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place, fraction)
     return new_st, out

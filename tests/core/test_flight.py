@@ -391,6 +391,80 @@ def test_an_orbit_round_a_pole_no_longer_detected_is_bounded_by_unseen_space() -
     assert "unseen space" not in late.constraints
 
 
+def test_an_orbit_round_a_pole_with_an_oriented_crossarm_is_carried_however_rarely_found() -> None:
+    """Barrier, S2, the pole detected for 1.5 s then not, its crossarm remembered oriented (a T on
+    its top: a power pole; above the arm the column fit fails): lateral stick keeps orbiting
+    where the fraction alone would hold it; a crossarm whose height is confirmed but not its
+    orientation (run 190's boulder had one) does not carry it."""
+    from dataclasses import replace
+
+    from companiond.core.control.tzone import CrossarmMemory
+
+    side = StickRequest(0.0, 1.0, 0.0, 0.0)
+    frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
+    for k in range(30):  # detected, one frame every 0.05 s
+        t = 0.05 * (k + 1)
+        frames.append(CoreInputs(t, True, side, veh(), _with_sectors(pole(t, 3.0), 3.0)))
+    st, _ = run(C, frames)
+    assert st.tracker.anchor_ne_m is not None
+    later = []
+    for k in range(80):  # then never, for 4 s
+        t = 1.5 + 0.05 * (k + 1)
+        later.append(
+            CoreInputs(t, True, side, veh(), _with_sectors(PoleObservation.none(t), math.inf))
+        )
+    # the crossarm 7 m above the vehicle (its box out of the way), along the east axis
+    arm = CrossarmMemory(anchor_ne_m=st.tracker.anchor_ne_m, down_m=-12.0, azimuth_rad=1.5708)
+    for oriented, carried in ((True, True), (False, False)):
+        _, outs = run(C, later, replace(st, crossarm=replace(arm, oriented=oriented)))
+        late = outs[-1]
+        assert late.state is S.S2_DETECTED and late.command is not None
+        assert late.pole_seen_fraction is not None and late.pole_seen_fraction < 0.15
+        assert ("unseen space" not in late.constraints) is carried
+        assert (late.command.vy_m_s > 0.5) is carried
+
+
+def test_a_held_orbit_round_a_pole_no_longer_detected_turns_the_nose_where_it_goes() -> None:
+    """Barrier, S2, the pole detected for 1.5 s then not: the lateral stick the unseen-space
+    bound holds turns the nose toward it at the yaw limit (not kept on the pole), the nose
+    round, a view ahead free, the request flies along its latched earth direction; the pilot's
+    own yaw stick wins, and while the pole carries the orbit nothing latches."""
+    side = StickRequest(0.0, 1.0, 0.0, 0.0)
+    rate_max = math.radians(C.yaw.rate_max_deg_s)
+
+    def lose_the_pole(stick: StickRequest) -> tuple[CoreState, CoreOutput]:
+        frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
+        for k in range(30):  # detected, one frame every 0.05 s
+            t = 0.05 * (k + 1)
+            frames.append(CoreInputs(t, True, stick, veh(), _with_sectors(pole(t, 3.0), 3.0)))
+        for k in range(80):  # then never, for 4 s
+            t = 1.5 + 0.05 * (k + 1)
+            obs = _with_sectors(PoleObservation.none(t), math.inf)
+            frames.append(CoreInputs(t, True, stick, veh(), obs))
+        # 0.5 s after the last detection the pole still carries the orbit: nothing latched
+        st, outs = run(C, frames[: 31 + 11])
+        assert "unseen space" not in outs[-1].constraints and st.latch is None
+        st, outs = run(C, frames[31 + 11 :], st)
+        return st, outs[-1]
+
+    st, late = lose_the_pole(side)
+    assert late.command is not None and "unseen space" in late.constraints
+    assert math.hypot(late.command.vx_m_s, late.command.vy_m_s) == pytest.approx(0.0, abs=1e-6)
+    assert late.command.yaw_rate_rad_s == pytest.approx(rate_max)  # right, toward the request
+    # the nose round to the east, a view ahead free: the latched request flies, east in earth
+    ahead = _with_sectors(PoleObservation.none(5.55), math.inf)
+    _, outs = run(C, [CoreInputs(5.55, True, side, veh(yaw=math.pi / 2), ahead)], st)
+    c = outs[0].command
+    assert c is not None and c.vx_m_s > 0.5  # forward in the heading frame: east
+    # within 15 deg of east, not the stick's body direction (south): the orbit hold's
+    # centripetal part bends it toward the remembered pole
+    assert abs(math.atan2(c.vy_m_s, c.vx_m_s)) < math.radians(15.0)
+    # a yaw stick of the pilot's own: no latch, the pilot's yaw passes
+    own = StickRequest(0.0, 1.0, 0.0, 0.2)
+    _, late = lose_the_pole(own)
+    assert late.command is not None and late.command.yaw_rate_rad_s == pytest.approx(0.2)
+
+
 def test_a_vertical_tzone_push_does_not_free_a_blind_retreat() -> None:
     """The unseen-space bound skips a horizontal way out only: a T-zone constraint pushing
     straight up (the box's way out) leaves the blind retreat held; a column's horizontal push
