@@ -357,6 +357,20 @@ def test_barrier_blind_retreat_is_held_and_turns_the_nose_round() -> None:
     assert c is not None and c.vx_m_s == pytest.approx(-2.0) and outs[1].constraints == ()
 
 
+def _found_then_lost(stick: StickRequest) -> list[CoreInputs]:
+    """A still vehicle, ``stick`` held: a pole 3 m ahead found in a frame every 0.05 s for 1.5 s
+    (frames 1-30), then frames without it for 4 s (31-110); each frame's sectors see +-40 deg."""
+    frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
+    for k in range(30):
+        t = 0.05 * (k + 1)
+        frames.append(CoreInputs(t, True, stick, veh(), _with_sectors(pole(t, 3.0), 3.0)))
+    for k in range(80):
+        t = 1.5 + 0.05 * (k + 1)
+        obs = _with_sectors(PoleObservation.none(t), math.inf)
+        frames.append(CoreInputs(t, True, stick, veh(), obs))
+    return frames
+
+
 def test_an_orbit_round_a_pole_no_longer_detected_is_bounded_by_unseen_space() -> None:
     """Barrier, S2, a pole 3 m ahead detected for 1.5 s, then frames without it: lateral stick
     orbits it while the detected fraction stays at ``free_space.orbit_min_detection_fraction``
@@ -366,15 +380,7 @@ def test_an_orbit_round_a_pole_no_longer_detected_is_bounded_by_unseen_space() -
     side = StickRequest(0.0, 1.0, 0.0, 0.0)
 
     def fly(cfg: ControlConfig) -> list[CoreOutput]:
-        frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
-        for k in range(30):  # detected, one frame every 0.05 s
-            t = 0.05 * (k + 1)
-            frames.append(CoreInputs(t, True, side, veh(), _with_sectors(pole(t, 3.0), 3.0)))
-        for k in range(80):  # then never, for 4 s
-            t = 1.5 + 0.05 * (k + 1)
-            obs = _with_sectors(PoleObservation.none(t), math.inf)
-            frames.append(CoreInputs(t, True, side, veh(), obs))
-        return run(cfg, frames)[1]
+        return run(cfg, _found_then_lost(side))[1]
 
     outs = fly(C)
     assert all(out.state is S.S2_DETECTED and out.pole is not None for out in outs[2:])
@@ -400,19 +406,10 @@ def test_an_orbit_round_a_pole_with_an_oriented_crossarm_is_carried_however_rare
 
     from companiond.core.control.tzone import CrossarmMemory
 
-    side = StickRequest(0.0, 1.0, 0.0, 0.0)
-    frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
-    for k in range(30):  # detected, one frame every 0.05 s
-        t = 0.05 * (k + 1)
-        frames.append(CoreInputs(t, True, side, veh(), _with_sectors(pole(t, 3.0), 3.0)))
-    st, _ = run(C, frames)
+    frames = _found_then_lost(StickRequest(0.0, 1.0, 0.0, 0.0))
+    st, _ = run(C, frames[:31])
     assert st.tracker.anchor_ne_m is not None
-    later = []
-    for k in range(80):  # then never, for 4 s
-        t = 1.5 + 0.05 * (k + 1)
-        later.append(
-            CoreInputs(t, True, side, veh(), _with_sectors(PoleObservation.none(t), math.inf))
-        )
+    later = frames[31:]
     # the crossarm 7 m above the vehicle (its box out of the way), along the east axis
     arm = CrossarmMemory(anchor_ne_m=st.tracker.anchor_ne_m, down_m=-12.0, azimuth_rad=1.5708)
     for oriented, carried in ((True, True), (False, False)):
@@ -433,14 +430,7 @@ def test_a_held_orbit_round_a_pole_no_longer_detected_turns_the_nose_where_it_go
     rate_max = math.radians(C.yaw.rate_max_deg_s)
 
     def lose_the_pole(stick: StickRequest) -> tuple[CoreState, CoreOutput]:
-        frames = [CoreInputs(0.0, True, StickRequest.zero(), veh(), None)]
-        for k in range(30):  # detected, one frame every 0.05 s
-            t = 0.05 * (k + 1)
-            frames.append(CoreInputs(t, True, stick, veh(), _with_sectors(pole(t, 3.0), 3.0)))
-        for k in range(80):  # then never, for 4 s
-            t = 1.5 + 0.05 * (k + 1)
-            obs = _with_sectors(PoleObservation.none(t), math.inf)
-            frames.append(CoreInputs(t, True, stick, veh(), obs))
+        frames = _found_then_lost(stick)
         # 0.5 s after the last detection the pole still carries the orbit: nothing latched
         st, outs = run(C, frames[: 31 + 11])
         assert "unseen space" not in outs[-1].constraints and st.latch is None
