@@ -115,3 +115,13 @@ def test_review_without_matplotlib_needs_no_plots(
     assert "--no-plots" in err and "companiond[tools]" in err
     assert cli.main(["review", "sample-breach", "--no-plots"]) == 0
     assert "sample-breach.jsonl" in capsys.readouterr().out
+
+
+def test_review_of_a_missing_log_says_so_before_a_missing_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without matplotlib a log that is not there is reported as missing, not as an extra."""
+    _without(monkeypatch, "matplotlib")
+    assert cli.main(["review", str(tmp_path / "nope.jsonl")]) == 2
+    err = capsys.readouterr().err
+    assert "no such file" in err and "companiond[tools]" not in err

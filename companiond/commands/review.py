@@ -76,9 +76,10 @@ def main(args: argparse.Namespace) -> int:
         if args.recording is None:
             raise UsageError("give a LOG, a --recording, or both")
         return _recording_only(args)
-    if not args.no_plots:
-        resources.require_extra("tools", "plotting (or pass --no-plots)", ("matplotlib",))
     log = resources.resolve(args.log, resources.logs_dir(), ".jsonl")  # a sample by its name
+    if not args.no_plots and (log.exists() or Path(args.log).exists()):
+        # a missing log is reported as such (by read_flight) before a missing extra
+        resources.require_extra("tools", "plotting (or pass --no-plots)", ("matplotlib",))
     try:
         flight = read_flight(log if log.exists() else args.log)
         for w in flight.warnings:
