@@ -28,7 +28,7 @@ def main(args: argparse.Namespace) -> int:
 
     from companiond import resources
     from companiond.adapters.rc import make_rc_source
-    from companiond.commands.compose import camera_source_and_detector
+    from companiond.commands.compose import camera_source_and_detector, warm_frames
     from companiond.config import load_flight_config
     from companiond.errors import CompaniondError
     from companiond.service.daemon import Daemon
@@ -47,6 +47,7 @@ def main(args: argparse.Namespace) -> int:
             rc_source_factory=make_rc_source,
             log_directory=log_dir,
             dry_run=args.dry_run,
+            warm_frames=lambda: warm_frames(cfg),
         )
         with fast_gil_handover():
             return asyncio.run(daemon.run())

@@ -87,26 +87,31 @@ def default_detector(cfg: Config) -> DetectorLike:
     return Detector(cfg.perception)
 
 
-def warm_detector(cfg: Config) -> float:
-    """Run a throwaway flight Detector once on empty frames of the configured size; return the
-    seconds it took.
+WarmFrames = Callable[[], Sequence[DepthFrame]]
 
-    The first detection loads the compiled kernels from numba's cache (about 0.9 s on the
-    project's 2-core machine, more under load); done before ``ready``, the first real frame
-    set is detected in milliseconds. A throwaway, so the flight detector starts with no history.
+
+def warm_detector(cfg: Config, frames: Sequence[DepthFrame] | None = None) -> float:
+    """Run a throwaway flight Detector once on ``frames`` (default: empty frames of the
+    configured size); return the seconds the detection took.
+
+    Each detector stage loads its compiled kernels from numba's cache the first time it runs.
+    Empty frames stop before the pole fit: on the project's 2-core machine the first real
+    detection after them still took 81-87 ms (101-113 ms with no warm-up), against 2.3 ms
+    after a warm-up on a rendered pole (``companiond.commands.compose.warm_frames``, which
+    ``companiond run`` passes). A throwaway, so the flight detector starts with no history.
     """
     import time
 
     import numpy as np
 
-    from companiond.adapters.cameras import DepthFrame
     from companiond.core.perception.detector import Detector
 
+    if frames is None:
+        frames = [
+            DepthFrame(i, 0.0, np.zeros((cam.height, cam.width), dtype=np.uint16))
+            for i, cam in enumerate(cfg.perception.cameras)
+        ]
     t0 = time.perf_counter()  # (a duration for the log, not the control clock)
-    frames = [
-        DepthFrame(i, 0.0, np.zeros((cam.height, cam.width), dtype=np.uint16))
-        for i, cam in enumerate(cfg.perception.cameras)
-    ]
     Detector(cfg.perception).detect(frames, 0.0, 0.0, 0.0)
     return time.perf_counter() - t0
 
@@ -121,6 +126,8 @@ class Daemon:
     SET_POSITION_TARGET_LOCAL_NED is written (the seq lets a receiver tell the scheduled stream
     from the extra setpoints). ``dry_run`` perceives, decides and logs but never sends a setpoint.
     ``log_opener`` creates the run log and .tlog files (tests inject a disk that fills up).
+    ``warm_frames`` makes the frames the flight detector is warmed on before ``ready``
+    (:func:`warm_detector`; default empty frames, which leave the pole fit's kernels unloaded).
     """
 
     def __init__(
@@ -139,6 +146,7 @@ class Daemon:
         force_exit: Callable[[int], None] = os._exit,
         dry_run: bool = False,
         log_opener: Opener = open_exclusive,
+        warm_frames: WarmFrames | None = None,
     ) -> None:
         self.cfg = cfg
         self.config_path = config_path
@@ -163,6 +171,7 @@ class Daemon:
         self._log_directory = log_directory or cfg.service.log.directory
         self._force_exit = force_exit
         self._log_opener = log_opener
+        self._warm_frames = warm_frames
         self._stop = asyncio.Event()
         self._stop_reason = ""
         self._signals = 0
@@ -553,11 +562,16 @@ class Daemon:
             return None
         try:
             loop = asyncio.get_running_loop()
-            seconds = await loop.run_in_executor(self._executor, warm_detector, self.cfg)
+            seconds = await loop.run_in_executor(self._executor, self._warm_once)
         except Exception as exc:
             self.errors.exception("perception", exc)
             return None
         return round(seconds * 1000.0, 1)
+
+    def _warm_once(self) -> float:
+        """The warm-up in the perception thread: its frames made there too (a render)."""
+        frames = None if self._warm_frames is None else self._warm_frames()
+        return warm_detector(self.cfg, frames)
 
     async def run(self) -> int:
         """Run until stopped; returns the exit code (0 clean)."""

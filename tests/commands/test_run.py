@@ -30,7 +30,8 @@ def write_config(tmp_path: Path, connection: str) -> Path:
 
 
 def test_run_notifies_streams_and_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
-    """READY=1 and WATCHDOG=1 reach NOTIFY_SOCKET, setpoints reach the peer, SIGTERM exits 0."""
+    """READY=1 and WATCHDOG=1 reach NOTIFY_SOCKET, setpoints reach the peer, SIGTERM exits 0;
+    the detector was warmed before ``ready``."""
     notify_path = tmp_path / "notify"
     srv = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     srv.bind(str(notify_path))
@@ -79,6 +80,8 @@ def test_run_notifies_streams_and_stops_cleanly_on_sigterm(tmp_path: Path) -> No
     lines = [json.loads(x) for x in logs[0].read_text().splitlines()]
     assert lines[0]["event"] == "run_start" and lines[-1]["event"] == "run_end"
     assert lines[-1]["reason"] == "SIGTERM"
+    (ready,) = [r for r in lines if r["event"] == "ready"]
+    assert isinstance(ready["perception_warm_ms"], float)  # warmed (on compose.warm_frames)
     assert logs[0].with_suffix(".tlog").stat().st_size > 0
 
 

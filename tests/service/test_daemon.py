@@ -259,6 +259,54 @@ def test_the_flight_detector_is_warmed_before_ready(tmp_path: Path) -> None:
             assert ready["perception_warm_ms"] is None
 
 
+def test_the_warm_up_runs_on_the_frames_given_and_a_failed_one_still_reaches_ready(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``warm_frames`` is called once before ``ready`` and its render (a pole, as ``companiond
+    run`` passes) is detected; frames that cannot be made are a logged perception error, and
+    ``ready`` follows with ``perception_warm_ms`` null."""
+    from companiond.commands.compose import warm_frames
+
+    calls: list[str] = []
+
+    async def body(folder: Path, fail: bool) -> None:
+        peer = FakeAutopilot(heartbeat_hz=10.0)
+        await peer.start()
+        cfg = make_config(folder, mavlink__connection=peer.connection_for_daemon)
+
+        def frames() -> Any:
+            calls.append("fail" if fail else "render")
+            if fail:
+                raise RuntimeError("no renderer")
+            return warm_frames(cfg)
+
+        clock = ServiceClock(cfg.mavlink.clock)
+        source = blank_source(len(cfg.perception.cameras), clock)
+        daemon = Daemon(cfg, camera_source=source, clock=clock, warm_frames=frames)
+        task = asyncio.create_task(daemon.run())
+        try:
+            await asyncio.wait_for(daemon.ready.wait(), 60.0)  # a first render may compile
+            assert calls[-1:] == ["fail" if fail else "render"]
+        finally:
+            daemon.request_stop("test end")
+            assert await asyncio.wait_for(task, TIMEOUT) == 0
+            await peer.close()
+
+    for fail in (False, True):
+        folder = tmp_path / ("fail" if fail else "render")
+        run(body(folder, fail))
+        lines = [json.loads(x) for x in next(folder.glob("*.jsonl")).read_text().splitlines()]
+        (ready,) = [r for r in lines if r["event"] == "ready"]
+        errors = [r for r in lines if r["event"] == "error" and r["where"] == "perception"]
+        if fail:
+            assert ready["perception_warm_ms"] is None
+            assert len(errors) == 1 and "no renderer" in errors[0]["error"]
+        else:
+            assert isinstance(ready["perception_warm_ms"], float) and not errors
+    assert calls == ["render", "fail"]
+    capsys.readouterr()  # the failure's one stderr line (Containment) is expected here
+
+
 def test_stale_camera_passed_as_none(tmp_path: Path) -> None:
     """A camera that stops delivering is handed to the detector as None and logged stale."""
     det = FixedDetector()
