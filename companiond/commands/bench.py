@@ -1,5 +1,5 @@
-"""``companiond bench perception|loop|soak``: perception latency/accuracy, daemon loop timing,
-resource growth over hours of simulated flight."""
+"""``companiond bench perception|loop|soak|warmup``: perception latency/accuracy, daemon loop
+timing, resource growth over hours of simulated flight, the first detection of a new process."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ from companiond.adapters import console
 from companiond.errors import UsageError
 
 HELP = (
-    "benchmarks: 'perception' (detector vs the Open3D reference), 'loop' (daemon timing) and "
-    "'soak' (hours of simulated flight: resource growth)"
+    "benchmarks: 'perception' (detector vs the Open3D reference), 'loop' (daemon timing), "
+    "'soak' (hours of simulated flight: resource growth) and 'warmup' (a new process's first "
+    "detection, cold and warmed)"
 )
 
 # The perception targets, checked and printed by `bench perception`.
@@ -124,6 +125,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     soak.add_arguments(ps)
     ps.set_defaults(_bench=soak.main)
+    from companiond.tools import bench_warmup
+
+    pw = sub.add_parser(
+        "warmup",
+        help="a new process's first detection: no warm-up, on empty frames, on a rendered pole",
+        description="Each trial a new process: render a pole 2.5 m ahead, warm (none, on "
+        "empty frames, on the rendered pole companiond run warms on), time a new detector's "
+        "first and second detection. Prints the medians and first/second per mode.",
+    )
+    bench_warmup.add_arguments(pw)
+    pw.set_defaults(_bench=bench_warmup.main)
 
 
 def main(args: argparse.Namespace) -> int:

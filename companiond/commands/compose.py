@@ -30,7 +30,6 @@ from companiond.adapters.cameras import (
     SyntheticCameraSource,
 )
 from companiond.config import Config
-from companiond.core.types import DepthFrame
 from companiond.errors import UsageError
 
 SYNTHETIC_VARIANTS = 6  # pre-rendered noisy frame sets the synthetic source cycles through
@@ -114,22 +113,6 @@ def camera_source_and_detector(cfg: Config) -> tuple[Callable[..., CameraSource]
         return source
 
     return factory, truth
-
-
-def warm_frames(cfg: Config) -> list[DepthFrame]:
-    """One frame set of the default scene's pole at :data:`SYNTHETIC_POSE`, rendered for the
-    configured cameras: what the daemon warms its detector on before ``ready``, so every stage
-    (the pole fit too) has loaded its kernels before the first real frame."""
-    from companiond.sim import render as simrender
-    from companiond.sim.scene import SYNTHETIC_POSE, Scene
-
-    renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
-    v = SYNTHETIC_POSE
-    frames = simrender.render_rig(
-        Scene(), cfg.perception, v.north_m, v.east_m, v.down_m, v.roll_rad, v.pitch_rad,
-        v.yaw_rad, 0.0, np.random.default_rng(0), simrender.DepthNoise(), renderers, 0,
-    )  # fmt: skip
-    return list(frames)
 
 
 def synthetic_source(cfg: Config, clock: Clock) -> SyntheticCameraSource:

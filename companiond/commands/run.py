@@ -28,11 +28,12 @@ def main(args: argparse.Namespace) -> int:
 
     from companiond import resources
     from companiond.adapters.rc import make_rc_source
-    from companiond.commands.compose import camera_source_and_detector, warm_frames
+    from companiond.commands.compose import camera_source_and_detector
     from companiond.config import load_flight_config
     from companiond.errors import CompaniondError
     from companiond.service.daemon import Daemon
     from companiond.service.runtime import fast_gil_handover
+    from companiond.sim.render import warm_frames
 
     # exactly what check-config validates; a ConfigError is reported by cli.main (exit 2)
     cfg = load_flight_config(args.config, resources.scene_path)
@@ -47,7 +48,7 @@ def main(args: argparse.Namespace) -> int:
             rc_source_factory=make_rc_source,
             log_directory=log_dir,
             dry_run=args.dry_run,
-            warm_frames=lambda: warm_frames(cfg),
+            warm_frames=lambda: warm_frames(cfg.perception),
         )
         with fast_gil_handover():
             return asyncio.run(daemon.run())

@@ -95,10 +95,10 @@ def warm_detector(cfg: Config, frames: Sequence[DepthFrame] | None = None) -> fl
     configured size); return the seconds the detection took.
 
     Each detector stage loads its compiled kernels from numba's cache the first time it runs.
-    Empty frames stop before the pole fit: on the project's 2-core machine the first real
-    detection after them still took 81-87 ms (101-113 ms with no warm-up), against 2.3 ms
-    after a warm-up on a rendered pole (``companiond.commands.compose.warm_frames``, which
-    ``companiond run`` passes). A throwaway, so the flight detector starts with no history.
+    Empty frames stop before the pole fit: the first real detection after them still takes
+    about 49 times as long as the second, against 1.1 times after a warm-up on a rendered pole
+    (``companiond.sim.render.warm_frames``, which ``companiond run`` passes; ``companiond bench
+    warmup``). A throwaway, so the flight detector starts with no history.
     """
     import time
 

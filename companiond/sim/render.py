@@ -491,6 +491,20 @@ def render_rig(
     return frames
 
 
+def warm_frames(cfg: PerceptionConfig) -> list[DepthFrame]:
+    """One frame set of the default scene's pole at :data:`~companiond.sim.scene.SYNTHETIC_POSE`
+    for the configured cameras: what the daemon warms its detector on before ``ready``
+    (``companiond run``), so every detector stage, the pole fit too, has loaded its kernels
+    before the first real frame."""
+    from companiond.sim.scene import SYNTHETIC_POSE
+
+    v = SYNTHETIC_POSE
+    return render_rig(
+        Scene(), cfg, v.north_m, v.east_m, v.down_m, v.roll_rad, v.pitch_rad, v.yaw_rad, 0.0,
+        np.random.default_rng(0), DepthNoise(),
+    )  # fmt: skip
+
+
 # ---------------------------------------------------------------------------------------------
 # Kernels. Ray d = (x, y, 1) from the origin: the ray parameter t is the depth z.
 

@@ -39,20 +39,3 @@ def test_camera_source_kinds(tmp_path: Path) -> None:
     scene = resources.scenes_dir() / "paper-sim.yaml"
     scene_cfg = make_config(tmp_path, service__camera_source={"kind": "scene", "path": str(scene)})
     assert isinstance(camera_source(scene_cfg, clock, lambda: None), SceneCameraSource)
-
-
-def test_the_warm_up_frames_show_a_pole_the_flight_detector_finds(tmp_path: Path) -> None:
-    """compose.warm_frames renders one frame per configured camera in which the flight
-    detector finds the pole (so the warm-up runs the pole fit's kernels, not only the first
-    stages); the range is the synthetic pose's, within 0.3 m."""
-    from companiond.commands.compose import warm_frames
-    from companiond.core.perception.detector import Detector
-    from companiond.sim.scene import SYNTHETIC_POSE, Scene
-
-    cfg = make_config(tmp_path)
-    frames = warm_frames(cfg)
-    assert [f.camera for f in frames] == list(range(len(cfg.perception.cameras)))
-    obs = Detector(cfg.perception).detect(frames, 0.0, 0.0, 0.0)
-    pole_n, pole_e = Scene().pole.base_ned_m[:2]
-    expected_m = float(np.hypot(pole_n - SYNTHETIC_POSE.north_m, pole_e - SYNTHETIC_POSE.east_m))
-    assert obs.detected and abs(obs.range_m - expected_m) <= 0.3

@@ -81,7 +81,7 @@ def test_run_notifies_streams_and_stops_cleanly_on_sigterm(tmp_path: Path) -> No
     assert lines[0]["event"] == "run_start" and lines[-1]["event"] == "run_end"
     assert lines[-1]["reason"] == "SIGTERM"
     (ready,) = [r for r in lines if r["event"] == "ready"]
-    assert isinstance(ready["perception_warm_ms"], float)  # warmed (on compose.warm_frames)
+    assert isinstance(ready["perception_warm_ms"], float)  # warmed (on sim.render.warm_frames)
     assert logs[0].with_suffix(".tlog").stat().st_size > 0
 
 

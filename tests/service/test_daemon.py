@@ -265,7 +265,7 @@ def test_the_warm_up_runs_on_the_frames_given_and_a_failed_one_still_reaches_rea
     """``warm_frames`` is called once before ``ready`` and its render (a pole, as ``companiond
     run`` passes) is detected; frames that cannot be made are a logged perception error, and
     ``ready`` follows with ``perception_warm_ms`` null."""
-    from companiond.commands.compose import warm_frames
+    from companiond.sim.render import warm_frames
 
     calls: list[str] = []
 
@@ -278,7 +278,7 @@ def test_the_warm_up_runs_on_the_frames_given_and_a_failed_one_still_reaches_rea
             calls.append("fail" if fail else "render")
             if fail:
                 raise RuntimeError("no renderer")
-            return warm_frames(cfg)
+            return warm_frames(cfg.perception)
 
         clock = ServiceClock(cfg.mavlink.clock)
         source = blank_source(len(cfg.perception.cameras), clock)

@@ -315,3 +315,20 @@ def test_fence_has_posts_rails_and_gapped_boards() -> None:
     with pytest.raises(ValueError):
         Fence((0.0, 0.0), (1.0, 0.0), height_m=0.0)
     assert fence_solids(Fence((1.0, 1.0), (1.0, 1.0))) == []
+
+
+def test_the_warm_up_frames_show_a_pole_the_flight_detector_finds() -> None:
+    """warm_frames renders one frame per configured camera in which the flight
+    detector finds the pole (so the warm-up runs the pole fit's kernels, not only the first
+    stages, as the daemon's start-up needs); the range is the synthetic pose's, within 0.3 m."""
+    from companiond.core.perception.detector import Detector
+    from companiond.sim.render import warm_frames
+    from companiond.sim.scene import SYNTHETIC_POSE, Scene
+
+    cfg = PerceptionConfig()
+    frames = warm_frames(cfg)
+    assert [f.camera for f in frames] == list(range(len(cfg.cameras)))
+    obs = Detector(cfg).detect(frames, 0.0, 0.0, 0.0)
+    pole_n, pole_e = Scene().pole.base_ned_m[:2]
+    expected_m = float(np.hypot(pole_n - SYNTHETIC_POSE.north_m, pole_e - SYNTHETIC_POSE.east_m))
+    assert obs.detected and abs(obs.range_m - expected_m) <= 0.3
