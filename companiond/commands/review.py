@@ -77,11 +77,13 @@ def main(args: argparse.Namespace) -> int:
             raise UsageError("give a LOG, a --recording, or both")
         return _recording_only(args)
     log = resources.resolve(args.log, resources.logs_dir(), ".jsonl")  # a sample by its name
-    if not args.no_plots and (log.exists() or Path(args.log).exists()):
+    if not log.exists():
+        log = Path(args.log)
+    if not args.no_plots and log.exists():
         # a missing log is reported as such (by read_flight) before a missing extra
         resources.require_extra("tools", "plotting (or pass --no-plots)", ("matplotlib",))
     try:
-        flight = read_flight(log if log.exists() else args.log)
+        flight = read_flight(log)
         for w in flight.warnings:
             console.warn("review", f"warning: {w}")
         summary = summarize(

@@ -49,11 +49,10 @@ def trial(mode: str, config: str | None) -> dict[str, float]:
     if mode not in MODES:
         raise UsageError(f"warmup: mode must be one of {', '.join(MODES)}")
     cfg = load_config(config or resources.config_path("sitl.yaml"))
-    renderers = [simrender.DepthRenderer(c) for c in cfg.perception.cameras]
     # the pole 2.5 m north of a vehicle facing north, 1.5 m up (the warm-up's pose is another)
     frames = simrender.render_rig(
         Scene(), cfg.perception, -2.5, 0.0, -1.5, 0.0, 0.0, 0.0, 0.0,
-        np.random.default_rng(11), simrender.DepthNoise(), renderers, 0,
+        np.random.default_rng(11), simrender.DepthNoise(),
     )  # fmt: skip
     warm_ms = 0.0
     if mode == "empty":
