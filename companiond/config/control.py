@@ -161,6 +161,11 @@ class TZoneConfig(Section):
     min_confidence: float = Field(
         0.5, ge=0.0, le=1.0, description="crossarm sightings below this confidence are ignored"
     )
+    wires_without_pole: bool = Field(
+        True,
+        description="place the wire box on wires seen while no box is placed from a pole "
+        "(before any pole is seen); false: only a pole places it",
+    )
 
 
 class ObstaclesConfig(Section):

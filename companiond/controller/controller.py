@@ -791,6 +791,10 @@ def _tzone_record(core: CoreOutput) -> dict[str, Any] | None:
         # the swept slab has no end: null (JSON has no infinity)
         "half_width_m": round(p.half_width_m, 3) if math.isfinite(p.half_width_m) else None,
         "half_height_m": round(p.half_height_m, 3),
+        # placed from wires alone: a point on its centre line (null: centred on the pole)
+        "centre_ne_m": None
+        if p.centre_ne_m is None
+        else [round(p.centre_ne_m[0], 3), round(p.centre_ne_m[1], 3)],
     }
 
 

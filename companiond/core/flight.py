@@ -56,6 +56,7 @@ from companiond.core.control.tzone import (
     unseen_arm_bounds,
     update_crossarm_memory,
 )
+from companiond.core.control.wires import NO_WIRES, WireMemory, update_wire_memory, wire_placement
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy, wrap_pi
 from companiond.core.tracker import (
@@ -138,6 +139,7 @@ class CoreState:
     free_space: FreeSpaceMap | None = None  # where the cameras have seen free (barrier)
     # how often the detector finds the known pole: whether it carries the orbit (barrier)
     pole_seen: PoleSeen = NO_POLE_SEEN
+    wires: WireMemory = NO_WIRES  # the wires seen, pole or no pole (barrier, T-zone)
 
 
 def initial_core_state() -> CoreState:
@@ -353,21 +355,37 @@ def _within_speed(vx_m_s: float, vy_m_s: float, limit_m_s: float) -> tuple[float
 
 
 def _tzone(
-    lcfg: ControlConfig, arm: CrossarmMemory, pole: PoleEstimate, vehicle: VehicleState | None
+    lcfg: ControlConfig,
+    arm: CrossarmMemory,
+    pole: PoleEstimate | None,
+    vehicle: VehicleState | None,
+    wires: WireMemory,
+    time_s: float,
 ) -> tuple[TZonePlacement | None, tuple[Constraint, ...], UnseenArmCaps]:
     """Where the T-zone is this step, its constraints and the caps of a box not yet seen
     (none of them under ``paper`` or with ``tzone.enabled`` false). ``lcfg`` is the law's
-    config (r_z enlarged by the pole's uncertainty, which enlarges the box too)."""
+    config (r_z enlarged by the pole's uncertainty, which enlarges the box too). With no box
+    placed from a pole (none known, or its height unknown) the wires seen place one
+    (core/control/wires.py)."""
     if not tzone_active(lcfg):
         return None, (), NO_UNSEEN_CAPS
-    place = placement(lcfg, arm, pole.uncertainty_m)
-    out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
-    other = alternate_placement(place, arm)
-    if other is not None:
-        # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
-        out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
-    # no box placed yet: the caps of one not yet seen (the pole's top out of view)
-    caps = unseen_arm_bounds(lcfg, place, arm, vehicle, pole.range_m, pole.uncertainty_m)
+    place: TZonePlacement | None = None
+    out: tuple[Constraint, ...] = ()
+    caps = NO_UNSEEN_CAPS
+    if pole is not None:
+        place = placement(lcfg, arm, pole.uncertainty_m)
+        out = tzone_constraints(lcfg, place, vehicle, pole.range_m, pole.bearing_rad)
+        other = alternate_placement(place, arm)
+        if other is not None:
+            # two crossarm orientations disagree: both boxes are protected (core/control/tzone.py)
+            out += tzone_constraints(lcfg, other, vehicle, pole.range_m, pole.bearing_rad)
+        # no box placed yet: the caps of one not yet seen (the pole's top out of view)
+        caps = unseen_arm_bounds(lcfg, place, arm, vehicle, pole.range_m, pole.uncertainty_m)
+    if place is None:
+        on_wires = wire_placement(lcfg, wires, vehicle, time_s)
+        if on_wires is not None:
+            place = on_wires.place
+            out += tzone_constraints(lcfg, place, vehicle, on_wires.range_m, on_wires.bearing_rad)
     return place, out, caps
 
 
@@ -516,6 +534,10 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if pole is not None:
         seen = update_pole_seen(cfg, seen, time_s, obs is not None and inp.sensing, found)
     fraction = None if pole is None else seen.fraction
+    # The wires seen, pole or no pole: they place the wire box until a pole does.
+    wires = st.wires
+    if tzone_active(cfg):
+        wires = update_wire_memory(cfg, wires, time_s, obs, inp.vehicle, obs is not None)
     new_st = CoreState(
         state,
         tracker,
@@ -526,6 +548,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         crossarm=arm,
         free_space=fmap,
         pole_seen=seen,
+        wires=wires,
     )
     if state is InspectState.MANUAL:
         return new_st, CoreOutput(
@@ -538,9 +561,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         guard, uw, latch = look_where_you_go(
             cfg, req.vx_m_s, req.vy_m_s, req.yaw_rate_rad_s, yaw, inp.sensing, st.latch
         )
-        tz = (
-            _tzone(lcfg, arm, pole, inp.vehicle) if pole is not None else (None, (), NO_UNSEEN_CAPS)
-        )
+        tz = _tzone(lcfg, arm, pole, inp.vehicle, wires, time_s)
         bearing = math.nan if pole is None else pole.bearing_rad
         capped, arm_capped = _capped(
             cfg, (guard.vx_m_s, guard.vy_m_s, req.vz_m_s), tz[2], False, bearing
@@ -553,7 +574,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
         )
         cmd = Command(gx, gy, gz, uw)
         new_st = CoreState(
-            state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap, seen
+            state, tracker, fresh_b, fresh_t, rate, time_s, None, latch, arm, fmap, seen, wires
         )
         out = CoreOutput(state, cmd, pole, False, guard.scale, columns, active, tz[0], fraction)
         return new_st, out
@@ -576,7 +597,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # passes). Then the protected volumes beyond the pole's cylinder bound the 3D command
     # together, the way out the caps add included: the other columns and the T-zone's wire box
     # and crossarm (docs/control.md, "T-zone").
-    place, tz_constraints, tz_cap = _tzone(lcfg, arm, pole, inp.vehicle)
+    place, tz_constraints, tz_cap = _tzone(lcfg, arm, pole, inp.vehicle, wires, time_s)
     inside = state is InspectState.S4_INSIDE
     capped, arm_capped = _capped(cfg, (lx, ly, req.vz_m_s), tz_cap, inside, pole.bearing_rad)
     (ux, uy, uz), active, pushing = _protected(
@@ -616,7 +637,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     if not all(math.isfinite(v) for v in (cmd.vx_m_s, cmd.vy_m_s, cmd.vz_m_s, cmd.yaw_rate_rad_s)):
         cmd = Command.hold()  # defensive: never emit NaN (unreachable with sanitised inputs)
     new_st = CoreState(
-        state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap, seen
+        state, tracker, fresh_b, fresh_t, rate, time_s, held, retreat, arm, fmap, seen, wires
     )
     out = CoreOutput(state, cmd, pole, law.threat, law.scale, columns, active, place, fraction)
     return new_st, out

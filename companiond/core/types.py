@@ -119,6 +119,24 @@ class CrossarmObservation:
 
 
 @dataclass(frozen=True, slots=True)
+class WireObservation:
+    """A thin, nearly horizontal straight line in the cloud (a wire), seen with or without a
+    pole, heading frame.
+
+    ``x_m``/``y_m`` the middle of the run seen (forward, right); ``above_vehicle_m`` its height
+    there above the vehicle (positive up); ``azimuth_rad`` the direction it runs, in [0, pi)
+    from the nose toward the right; ``half_length_m`` half the length seen.
+    """
+
+    x_m: float
+    y_m: float
+    above_vehicle_m: float
+    azimuth_rad: float
+    half_length_m: float
+    n_points: int = 0
+
+
+@dataclass(frozen=True, slots=True)
 class PoleObservation:
     """What the detector saw in one frame pair (or that it saw no credible pole).
 
@@ -134,7 +152,9 @@ class PoleObservation:
     bar at the pole's top when seen; ``sectors_m`` the nearest horizontal distance to anything
     above the ground per :data:`OBSTACLE_SECTORS` sector of the heading frame (sector i covers
     bearings [i, i + 1) x 5 deg clockwise from the nose; inf = nothing within range, nan = not
-    seen by any camera), or None when the detector does not measure it.
+    seen by any camera), or None when the detector does not measure it; ``wires`` the overhead
+    lines seen in this frame pair, pole or no pole (what places the T-zone's wire box before
+    any pole is known).
     """
 
     time_s: float
@@ -148,6 +168,7 @@ class PoleObservation:
     crossarm: CrossarmObservation | None = None
     sectors_m: tuple[float, ...] | None = None
     seen_above_vehicle_m: float | None = None
+    wires: tuple[WireObservation, ...] = ()
 
     @staticmethod
     def none(time_s: float, n_points: int = 0) -> PoleObservation:

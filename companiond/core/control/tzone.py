@@ -71,7 +71,7 @@ EXIT_SUFFIX = " exit"
 # The name of the bounds of a box not yet seen (:func:`unseen_arm_bounds`).
 UNSEEN_ARM = "crossarm unseen"
 
-CASES = ("crossarm", "operator", "swept")
+CASES = ("crossarm", "operator", "swept", "wires")
 """Where the T-zone's box came from this step:
 
 - ``crossarm``: perception confirmed the crossarm's height and orientation: the box there;
@@ -79,6 +79,8 @@ CASES = ("crossarm", "operator", "swept")
   orientation from ``wire_azimuth_deg``;
 - ``swept``: height known, orientation unknown: the slab (or disc of ``swept_radius_m``), height
   h_z, there;
+- ``wires``: no box placed from a pole: the box on wires seen without one
+  (:mod:`companiond.core.control.wires`, ``tzone.wires_without_pole``);
 """
 
 
@@ -132,7 +134,8 @@ class TZonePlacement:
     ``half_width_m`` d_z (widened to the arm seen, plus the pole's uncertainty; inf for the
     slab without end),
     ``half_height_m`` h_z / 2 (plus the uncertainty); ``arm_half_thickness_m`` the crossarm
-    volume's reach along the wires (r_z plus the uncertainty).
+    volume's reach along the wires (r_z plus the uncertainty; nan: no crossarm volume, the box
+    placed from wires alone).
     """
 
     case: str
@@ -141,7 +144,9 @@ class TZonePlacement:
     half_width_m: float
     half_height_m: float
     arm_half_thickness_m: float
-    height_from: str = "crossarm"  # crossarm | top | operator
+    height_from: str = "crossarm"  # crossarm | top | operator | wires
+    # a point on the box's centre line, local NED north/east (None: centred on the pole)
+    centre_ne_m: tuple[float, float] | None = None
 
 
 def tzone_active(cfg: ControlConfig) -> bool:
@@ -562,6 +567,8 @@ def tzone_constraints(
         out += _holds(name, ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))
         return tuple(out)
     out += _holds(name, ((c[0], c[1], 0.0),))
+    if not math.isfinite(place.arm_half_thickness_m):
+        return tuple(out)  # placed from wires alone: where the crossarm is along them is unknown
     # the crossarm: within r_z of its vertical plane, measured along the wires
     wire = (-c[1], c[0])
     s = qx * wire[0] + qy * wire[1]

@@ -70,6 +70,7 @@ from companiond.core.types import (
     CrossarmObservation,
     DepthFrame,
     PoleObservation,
+    WireObservation,
 )
 
 _TOP_MARGIN_RAD = math.radians(2.0)  # the top counts as seen this far inside the FOV
@@ -144,6 +145,14 @@ SECTOR_BAND_M = 2.0
 _SECTOR_SUB = 5  # coverage is checked at 1 deg (5 parts of a 5 deg sector)
 _SECTOR_MAX_ELEV = math.radians(80.0)  # image rows steeper than this have no useful azimuth
 _EDGE_ROW_STEP_PX = 16  # image rows sampled for the coverage
+# Overhead wires (structure.wire_lines), pole or no pole: within this of the line horizontally
+# and vertically (a 24 mm wire's voxels and the depth noise at the cameras' range), covering
+# this much of it, found in this many RANSAC pairs, this many kept.
+_WIRE_BAND_M = 0.08
+_WIRE_Z_BAND_M = 0.12
+_WIRE_MIN_LENGTH_M = 1.0
+_WIRE_ITERATIONS = 150
+_WIRE_MAX_LINES = 6
 # The coarse test asks for more: skipping needs a ground beyond doubt (a pole's top cap or a
 # crossarm seen from close above holds many pixels but few voxels), anything less takes the
 # full cloud and the voxel test.
@@ -556,23 +565,28 @@ class Detector:
         seeing = [v.camera.edge_rays_body for v, ok in zip(views, cloud.seeing, strict=True) if ok]
         sectors = self._sectors(pts, above, seeing, level)
         if n_used < det.min_points:
-            return detail(PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors))
+            wires = self._wires(pts, above)
+            obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors, wires=wires)
+            return detail(obs)
         # Walls and fences leave the scoring and the fits (they stay in the sectors).
         planar, planes = st.vertical_planes(pts, above, self.params.kernel)
         cols = above & ~planar
+        wires = self._wires(pts, cols)
         counts, occ = k.column_histogram(pts, cols, self.params.kernel)
         extent = k.block_extent(occ, counts)
         found, cands = self._examine(cloud, cols, counts, extent, level)
         plane_rows = tuple(tuple(float(x) for x in row) for row in planes)
         if not found:
-            obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors)
+            obs = PoleObservation(t_obs, False, n_points=n_used, sectors_m=sectors, wires=wires)
             return detail(obs, candidates=cands, planes=plane_rows)
         judged = [self._judge(pts, cloud.wts, cols, c, planes, above) for c in found]
         best = self._choose(judged)
         columns = tuple(self._column(c) for c in judged)
         if best is None:
             # Only trees, posts and stumps: columns (obstacles), no pole.
-            obs = PoleObservation(t_obs, False, n_points=n_used, columns=columns, sectors_m=sectors)
+            obs = PoleObservation(
+                t_obs, False, n_points=n_used, columns=columns, sectors_m=sectors, wires=wires
+            )
             return detail(obs, candidates=cands, planes=plane_rows)
         b = best.pole
         obs = PoleObservation(
@@ -587,6 +601,7 @@ class Detector:
             crossarm=best.crossarm,
             sectors_m=sectors,
             seen_above_vehicle_m=_seen_above(b.z_top_m),
+            wires=wires,
         )
         return detail(obs, b.radius_m, cands, plane_rows)
 
@@ -903,6 +918,28 @@ class Detector:
         # first, so equal observations compare equal (nan != nan).
         return tuple(
             math.nan if u else d for d, u in zip(dist.tolist(), unseen.tolist(), strict=True)
+        )
+
+    def _wires(
+        self, pts: NDArray[np.float64], mask: NDArray[np.bool_]
+    ) -> tuple[WireObservation, ...]:
+        """The overhead wires among the ``mask`` voxels outside every tall cell (a column's or
+        a trunk's points are not a wire's: :func:`structure.wire_lines`)."""
+        _cells, _occ, cell_of = st.tall_cells(pts, mask, self.params.kernel)
+        rows = st.wire_lines(
+            pts,
+            mask & (cell_of < 0),
+            _WIRE_BAND_M,
+            _WIRE_Z_BAND_M,
+            _WIRE_MIN_LENGTH_M,
+            _WIRE_ITERATIONS,
+            _WIRE_MAX_LINES,
+        )
+        return tuple(
+            WireObservation(
+                float(r[0]), float(r[1]), -float(r[2]), float(r[3]), float(r[4]), int(r[5])
+            )
+            for r in rows
         )
 
     def _block_centroid(self, counts: NDArray[np.int64], bx: int, by: int) -> tuple[float, float]:

@@ -720,3 +720,185 @@ def dense_near(pts, wts, mask, ox, oy, oz, min_px_m2):
             if wts[k] * (dx * dx + dy * dy + dz * dz) < min_px_m2:
                 out[k] = False
     return out
+
+
+# Overhead wires seen without a pole (:func:`wire_lines`).
+_WIRE_BIN_M = 0.1  # coverage bins along a candidate line
+_WIRE_REACH_M = 8.0  # a line's points lie within this of its first sample along it
+_WIRE_MAX_SLOPE = 0.3  # rise over run between a candidate's two samples (sag, a leaning view)
+_WIRE_SIDE_M = 0.25  # the strip beside (and above, below) a wire that must stay nearly empty
+_WIRE_MAX_SIDE_SHARE = 0.3
+_WIRE_MIN_FILL = 0.5  # share of the span between a line's ends that its points cover
+
+
+@numba.njit(cache=True, nogil=True)
+def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band):
+    """Along-line positions of the alive points within ``band`` (horizontally) and ``z_band``
+    (vertically) of the line through (x0, y0, z0) along (ux, uy) rising ``slope`` m per m, and
+    the count of the points in the strip beside it (its side strip, above and below too)."""
+    s_out = np.empty(m)
+    k_out = np.empty(m, dtype=np.int64)
+    q = 0
+    side = 0
+    for a in range(m):
+        if not alive[a]:
+            continue
+        i = idx[a]
+        dx = pts[i, 0] - x0
+        dy = pts[i, 1] - y0
+        s = dx * ux + dy * uy
+        if abs(s) > _WIRE_REACH_M:
+            continue
+        e = abs(-dx * uy + dy * ux)
+        dz = abs(pts[i, 2] - (z0 + slope * s))
+        if e <= band and dz <= z_band:
+            s_out[q] = s
+            k_out[q] = a
+            q += 1
+        elif e <= band + _WIRE_SIDE_M and dz <= z_band + _WIRE_SIDE_M:
+            side += 1
+    return s_out[:q], k_out[:q], side
+
+
+@numba.njit(cache=True, nogil=True)
+def _coverage(s, lo_s, hi_s):
+    """How many ``_WIRE_BIN_M`` bins between ``lo_s`` and ``hi_s`` hold a point of ``s``."""
+    nb = int((hi_s - lo_s) / _WIRE_BIN_M) + 1
+    occ = np.zeros(nb, dtype=np.bool_)
+    for v in s:
+        b = int((v - lo_s) / _WIRE_BIN_M)
+        if 0 <= b < nb:
+            occ[b] = True
+    c = 0
+    for b in range(nb):
+        if occ[b]:
+            c += 1
+    return c
+
+
+@numba.njit(cache=True, nogil=True)
+def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines):
+    """Overhead wires in the ``mask`` points: thin, nearly horizontal straight lines, found with
+    or without a pole in view. Returns (k, 6) rows ``x, y, z, azimuth, half_length, n``: a point
+    at the middle of the run seen (levelled body frame, z down), the line's direction in
+    [0, pi) from x toward y, half the length seen and its point count.
+
+    A deterministic RANSAC (``iterations`` pairs of points 0.3-3 m apart horizontally, rising
+    at most :data:`_WIRE_MAX_SLOPE`): inliers within ``band_m`` of the line horizontally and
+    ``z_band_m`` vertically, scored by how many 10 cm bins along it they cover; the best is
+    refined (principal direction and a straight height fit of its inliers) and kept when its
+    points cover ``min_length_m`` and half the span between its ends, and the strip beside it
+    (:data:`_WIRE_SIDE_M`, above and below too) holds fewer than :data:`_WIRE_MAX_SIDE_SHARE`
+    of its count: a crown's or a blob's surface fills that strip, a wire leaves it empty. Its
+    inliers leave the search either way and the next line is sought (up to ``2 * max_lines``
+    tries, ``max_lines`` kept).
+    """
+    n = pts.shape[0]
+    m = 0
+    for k in range(n):
+        if mask[k]:
+            m += 1
+    out = np.zeros((max_lines, 6))
+    if m < 8:
+        return out[:0]
+    idx = np.empty(m, dtype=np.int64)
+    a = 0
+    for k in range(n):
+        if mask[k]:
+            idx[a] = k
+            a += 1
+    alive = np.ones(m, dtype=np.bool_)
+    n_alive = m
+    found = 0
+    state = np.uint64(0x9E3779B97F4A7C15)
+    for _try in range(2 * max_lines):
+        if found >= max_lines or n_alive < 8:
+            break
+        best = 0
+        bi = -1
+        bj = -1
+        for _it in range(iterations):
+            state = _lcg(state)
+            i = int(state >> np.uint64(33)) % m
+            state = _lcg(state)
+            j = int(state >> np.uint64(33)) % m
+            if i == j or not alive[i] or not alive[j]:
+                continue
+            pi, pj = idx[i], idx[j]
+            dx = pts[pj, 0] - pts[pi, 0]
+            dy = pts[pj, 1] - pts[pi, 1]
+            dist = math.hypot(dx, dy)
+            if dist < 0.3 or dist > 3.0:
+                continue
+            slope = (pts[pj, 2] - pts[pi, 2]) / dist
+            if abs(slope) > _WIRE_MAX_SLOPE:
+                continue
+            s, _k, _side = _wire_inliers(
+                pts, alive, idx, m, pts[pi, 0], pts[pi, 1], pts[pi, 2], dx / dist, dy / dist,
+                slope, band_m, z_band_m,
+            )  # fmt: skip
+            if s.size < 5:
+                continue
+            cov = _coverage(s, s.min(), s.max())
+            if cov > best:
+                best, bi, bj = cov, i, j
+        if bi < 0:
+            break
+        pi, pj = idx[bi], idx[bj]
+        dx = pts[pj, 0] - pts[pi, 0]
+        dy = pts[pj, 1] - pts[pi, 1]
+        dist = math.hypot(dx, dy)
+        x0, y0, z0 = pts[pi, 0], pts[pi, 1], pts[pi, 2]
+        ux, uy = dx / dist, dy / dist
+        slope = (pts[pj, 2] - z0) / dist
+        s, ks, side = _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m)
+        # Refine: the inliers' principal direction through their centroid, and a straight
+        # height fit along it (least squares), then the inliers once more.
+        q = ks.size
+        xs = np.empty(q)
+        ys = np.empty(q)
+        ws = np.ones(q)
+        for t in range(q):
+            xs[t] = pts[idx[ks[t]], 0]
+            ys[t] = pts[idx[ks[t]], 1]
+        theta, _flat = _principal_angle(xs, ys, ws, q)
+        ux, uy = math.cos(theta), math.sin(theta)
+        x0, y0 = xs.mean(), ys.mean()
+        ss = sz = sss = ssz = 0.0
+        for t in range(q):
+            sv = (xs[t] - x0) * ux + (ys[t] - y0) * uy
+            zv = pts[idx[ks[t]], 2]
+            ss += sv
+            sz += zv
+            sss += sv * sv
+            ssz += sv * zv
+        den = q * sss - ss * ss
+        slope = (q * ssz - ss * sz) / den if den > 1e-9 else 0.0
+        z0 = (sz - slope * ss) / q
+        if abs(slope) > _WIRE_MAX_SLOPE:
+            slope = 0.0
+            z0 = sz / q
+        s, ks, side = _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m)
+        for t in range(ks.size):
+            alive[ks[t]] = False
+        n_alive -= ks.size
+        if s.size < 5:
+            continue
+        lo_s, hi_s = s.min(), s.max()
+        cov = _coverage(s, lo_s, hi_s)
+        span_bins = int((hi_s - lo_s) / _WIRE_BIN_M) + 1
+        if (
+            cov * _WIRE_BIN_M < min_length_m
+            or cov < _WIRE_MIN_FILL * span_bins
+            or side >= _WIRE_MAX_SIDE_SHARE * s.size
+        ):
+            continue
+        mid = 0.5 * (lo_s + hi_s)
+        out[found, 0] = x0 + mid * ux
+        out[found, 1] = y0 + mid * uy
+        out[found, 2] = z0 + slope * mid
+        out[found, 3] = theta
+        out[found, 4] = 0.5 * (hi_s - lo_s)
+        out[found, 5] = s.size
+        found += 1
+    return out[:found]
