@@ -92,6 +92,8 @@ control:
     agree_height_m: 0.3          # sightings agree in height within this, m (0, 5]
     agree_azimuth_deg: 10.0      # ... and in the arm's azimuth within this, deg (0, 90]
     min_confidence: 0.5          # crossarm sightings below this confidence are ignored [0, 1]
+    wires_without_pole: true     # wires seen place the wire box while no pole does (before any pole
+                                 # is seen; docs/control.md "Wires without a pole"), bool
 
 rc:                              # the secondary (pilot's inspect) transmitter
   source: mavlink                # where its channels come from: mavlink (the autopilot's RC_CHANNELS) |

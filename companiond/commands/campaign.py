@@ -66,7 +66,7 @@ TABLE_ROWS: tuple[tuple[str, str, str | Callable[[Any], str]], ...] = (
     ("tzone_breaches_over_0.1m", "T-zone breaches > 0.1 m", "{}"),
     ("tzone_deepest_m", "  deepest (m)", "{:.3f}"),
     ("tzone_flights_crossarm", "T placed: crossarm (flights)", "{}"),
-    ("tzone_flights_other", "  operator / swept / never", "{}"),
+    ("tzone_flights_other", "  operator / swept / wires / never", "{}"),
     ("detection_rate_mean", "detection rate (mean)", "{:.1%}"),
     ("intent_delivered", "intent delivered", "{:.1%}"),
     ("intent_delivered_p10", "  p10 over flights", "{:.1%}"),

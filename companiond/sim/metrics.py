@@ -711,7 +711,7 @@ def aggregate_tzone(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     out["tzone_breaches_over_0.1m"] = int(np.sum(deep > 0.1))
     out["tzone_deepest_m"] = round(float(np.max(deep)), 4)
     placed = np.zeros(len(rows), dtype=bool)
-    for case in ("crossarm", "operator", "swept"):
+    for case in ("crossarm", "operator", "swept", "wires"):
         s = np.array([_cell(r, f"tzone_case_s_{case}") for r in rows])
         has = np.isfinite(s) & (s > 0.0)
         placed |= has
@@ -720,7 +720,7 @@ def aggregate_tzone(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     # the table's combined lines
     out["contacts_by_object"] = " / ".join(str(out[f"contacts_{k}"]) for k in CONTACT_KINDS)
     out["tzone_flights_other"] = " / ".join(
-        str(out[f"tzone_flights_{k}"]) for k in ("operator", "swept", "never")
+        str(out[f"tzone_flights_{k}"]) for k in ("operator", "swept", "wires", "never")
     )
     return out
 

@@ -735,14 +735,13 @@ _WIRE_MIN_FILL = 0.5  # share of the span between a line's ends that its points 
 def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band):
     """Along-line positions of the alive points within ``band`` (horizontally) and ``z_band``
     (vertically) of the line through (x0, y0, z0) along (ux, uy) rising ``slope`` m per m, and
-    the count of the points in the strip beside it (its side strip, above and below too)."""
+    the count of the other points in the strip about it (beside, above and below): those the
+    search already took count too, so a surface cut into lines earlier still fills it."""
     s_out = np.empty(m)
     k_out = np.empty(m, dtype=np.int64)
     q = 0
     side = 0
     for a in range(m):
-        if not alive[a]:
-            continue
         i = idx[a]
         dx = pts[i, 0] - x0
         dy = pts[i, 1] - y0
@@ -751,7 +750,7 @@ def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band):
             continue
         e = abs(-dx * uy + dy * ux)
         dz = abs(pts[i, 2] - (z0 + slope * s))
-        if e <= band and dz <= z_band:
+        if e <= band and dz <= z_band and alive[a]:
             s_out[q] = s
             k_out[q] = a
             q += 1

@@ -45,6 +45,7 @@ TZONE_CASES = {
     "operator": "wire box, operator's azimuth",
     "swept": "disc, orientation unknown",
     "swept slab": "slab without end, orientation unknown",  # swept with no d_z (null width)
+    "wires": "wire box on the wires seen, no pole yet",
 }
 
 

@@ -497,3 +497,35 @@ def test_the_end_of_the_depth_range_is_not_the_pole_top(det, renderers) -> None:
     # what it did see is reported as the highest point seen: sqrt(4^2 - 3.3^2) = 2.3 m to the
     # pole's near face at the depth range, within 0.5 m (the voxel and the face's spread)
     assert obs.seen_above_vehicle_m == pytest.approx(2.3, abs=0.5)
+
+
+def test_wires_are_found_far_along_them_from_a_pole_out_of_range(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """Wires are reported without a pole: 6 m along them from the pole (beyond the cameras'
+    4 m), 1.9 m under them and 1.5 m across, nose along them: in each of ten frames at least
+    one wire runs with the nose (within 5 deg) at its height (within 0.1 m), and no pole."""
+    pole = Pole(radius_m=0.14, height_m=7.8)
+    scene = Scene(pole=pole, crossarm=Crossarm(half_length_m=1.4, yaw_deg=90.0))
+    # the crossarm runs east, the wires north; the vehicle 6 m south of the pole, nose north
+    wire_down = -pole.height_m + 0.15 - 0.05 - 0.012  # on the arm's top face
+    alt = -wire_down - 1.9
+    for seed in range(10):
+        frames = _frames(scene, renderers, north=-6.0, east=1.5, alt=alt, seed=seed)
+        obs = det.detect(frames)
+        assert not obs.detected
+        ok = [
+            w
+            for w in obs.wires
+            if abs(((w.azimuth_rad + math.pi / 2) % math.pi) - math.pi / 2) < math.radians(5.0)
+            and abs(w.above_vehicle_m - 1.9) < 0.1
+        ]
+        assert ok, obs.wires
+
+
+def test_no_wire_is_reported_in_a_bare_pole_or_a_tree(det, renderers) -> None:  # type: ignore[no-untyped-def]
+    """A pole without crossarm or wires, and a tree, in view: no wire."""
+    for scene in (
+        Scene(crossarm=None, wires=None),
+        Scene(pole=None, crossarm=None, wires=None, trees=(Tree((2.0, 0.0, 0.0)),)),
+    ):
+        obs = det.detect(_frames(scene, renderers))
+        assert obs.wires == ()

@@ -160,3 +160,49 @@ def test_dense_near_drops_lone_voxels_close_by() -> None:
     wts = np.array([1.0, 500.0, 1.0])
     out = st.dense_near(pts, wts, np.ones(3, dtype=np.bool_), 0.0, 0.0, 0.0, 10.0)
     assert out.tolist() == [False, True, True]
+
+
+# The detector's wire search (detector._WIRE_*): band, height band, length, pairs, lines.
+WIRE_ARGS = (0.08, 0.12, 1.0, 150, 6)
+
+
+def _wire(p0: tuple[float, float, float], az: float, length: float, step: float = 0.05):  # type: ignore[no-untyped-def]
+    """Voxel centroids along a horizontal wire from ``p0`` running ``az`` (rad), 1 cm noise."""
+    s = np.arange(0.0, length, step)
+    noise = RNG.normal(0.0, 0.01, (s.size, 3))
+    line = np.stack([p0[0] + s * math.cos(az), p0[1] + s * math.sin(az), np.full(s.size, p0[2])])
+    return line.T + noise
+
+
+def _lines(pts):  # type: ignore[no-untyped-def]
+    return st.wire_lines(pts, np.ones(len(pts), dtype=np.bool_), *WIRE_ARGS)
+
+
+def test_wire_lines_find_two_overhead_wires_with_their_direction_and_height() -> None:
+    """Two parallel wires 0.8 m apart, 1.9 m up, are found: direction within 2 deg, height within
+    3 cm, the point on each within 5 cm of its line."""
+    az = math.radians(160.0)
+    pts = np.vstack([_wire((3.0, 0.0, -1.9), az, 2.5), _wire((3.0, 0.8, -1.9), az, 2.5)])
+    rows = _lines(pts)
+    assert len(rows) == 2
+    for r in rows:
+        assert math.degrees(abs(((r[3] - az + math.pi / 2) % math.pi) - math.pi / 2)) < 2.0
+        assert r[2] == pytest.approx(-1.9, abs=0.03)
+        assert r[4] > 0.5
+    # where each lies across the wires (along the normal to az), from the first wire's line
+    across = sorted(-(r[0] - 3.0) * math.sin(az) + r[1] * math.cos(az) for r in rows)
+    assert across == pytest.approx(sorted([0.0, 0.8 * math.cos(az)]), abs=0.05)
+
+
+def test_wire_lines_ignore_surfaces_and_short_runs() -> None:
+    """A crown's surface (a sphere of 1 m), a wall and a 0.6 m run hold no wire."""
+    assert len(_lines(_sphere((3.0, 0.5, -2.0), 1.0))) == 0
+    assert len(_lines(_wall(3.0, -1.0, 1.0, -2.5, -1.5, step=0.05))) == 0
+    assert len(_lines(_wire((3.0, 0.0, -1.9), 0.3, 0.6))) == 0
+
+
+def test_wire_lines_with_too_few_points_find_nothing() -> None:
+    """Fewer than 8 points, or none masked: no line (and no error)."""
+    pts = _wire((3.0, 0.0, -1.9), 0.0, 0.3)
+    assert len(st.wire_lines(pts, np.zeros(len(pts), dtype=np.bool_), *WIRE_ARGS)) == 0
+    assert len(_lines(np.zeros((0, 3)))) == 0
