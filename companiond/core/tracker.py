@@ -140,6 +140,14 @@ class TrackerState:
     pole_id: int | None = None
     next_id: int = 1
     estimates: tuple[ColumnEstimate, ...] = ()
+    # When the newest finite pose came (None: never): a pose gap up to POSE_GAP_S keeps the
+    # remembered pole (update_tracker).
+    pose_s: float | None = None
+
+
+# A pose gap this long or shorter keeps the remembered pole (update_tracker); longer, the hold
+# rules apply as without a pose.
+POSE_GAP_S = 1.0
 
 
 def initial_tracker_state() -> TrackerState:
@@ -213,7 +221,8 @@ def update_tracker(
     """Advance the tracker to ``time_s`` with an optional new detector result.
 
     A non-finite observation counts as a miss, a non-finite vehicle as no pose. Without a pose
-    the estimate cannot be propagated and keeps its last range/bearing. If the clock goes
+    the estimate cannot be propagated and keeps its last range/bearing; the remembered pole
+    outlives a pose gap of up to :data:`POSE_GAP_S`. If the clock goes
     backwards past the last sighting, the sighting is re-dated to ``time_s`` (the hold then
     lasts at most ``detection_hold_s`` from the anomaly). ``inspect_enabled`` turns the
     remembered pole on (module docstring). Once an observation carries ``columns`` the tracker
@@ -221,7 +230,28 @@ def update_tracker(
     the detector's credible pole radius range (``perception.detector.min/max_radius_m``).
     """
     veh = vehicle if vehicle_is_finite(vehicle) else None
-    remember = inspect_enabled and memory_enabled(cfg) and veh is not None
+    # A pose gap (ATTITUDE or LOCAL_POSITION_NED stale for a moment: a busy link, a loaded
+    # companion) keeps the remembered pole at its last range and bearing for POSE_GAP_S.
+    # Dropping it there fell back to the hold rules and forgot a pole the detector had not
+    # found for seconds at the standoff, and State 1 then flew into it (ArduPilot SITL,
+    # paper-sim, a 0.1 s gap at 2.25 m: 0.96 m into r_z).
+    gap_s = math.inf if st.pose_s is None else time_s - st.pose_s
+    posed = veh is not None or 0.0 <= gap_s <= POSE_GAP_S
+    remember = inspect_enabled and memory_enabled(cfg) and posed
+    new_st, est = _update(cfg, st, time_s, observation, veh, remember, pole_radius_range_m)
+    return replace(new_st, pose_s=time_s if veh is not None else st.pose_s), est
+
+
+def _update(
+    cfg: ControlConfig,
+    st: TrackerState,
+    time_s: float,
+    observation: PoleObservation | None,
+    veh: VehicleState | None,
+    remember: bool,
+    pole_radius_range_m: tuple[float, float],
+) -> tuple[TrackerState, PoleEstimate | None]:
+    """:func:`update_tracker` once the pose and the memory rule are settled."""
     if st.columns or (observation is not None and observation.columns):
         return _update_columns(cfg, st, time_s, observation, veh, remember, pole_radius_range_m)
     if observation is not None and observation_is_fresh_detection(observation):

@@ -186,6 +186,32 @@ def test_remembered_pole_forgotten_beyond_the_uncertainty_bound() -> None:
     assert est is None
 
 
+@pytest.mark.parametrize("columns", [False, True])
+def test_a_short_pose_gap_keeps_the_remembered_pole_and_a_long_one_ends_the_memory(
+    columns: bool,
+) -> None:
+    """A pose gap (vehicle None) of up to POSE_GAP_S keeps a pole unseen for 3 s at its last
+    range and bearing; a longer gap falls back to the hold rules (unseen > detection_hold_s:
+    dropped). The same with the detector's columns."""
+    from companiond.core.tracker import POSE_GAP_S
+
+    def obs(t: float, hit: bool) -> PoleObservation:
+        if not columns:
+            return seen(t, 3.0) if hit else PoleObservation.none(t)
+        col = ColumnObservation(3.0, 0.0, 0.2, 3.0, 1.0)
+        return _columns(t, col) if hit else PoleObservation(t, False)
+
+    st, _ = update_tracker(M, initial_tracker_state(), 0.0, obs(0.0, True), veh(), True)
+    st, est = update_tracker(M, st, 3.0, obs(3.0, False), veh(n=0.5), True)
+    assert est is not None and est.range_m == pytest.approx(2.5, abs=1e-9)
+    gap_st, est = update_tracker(M, st, 3.0 + 0.1, obs(3.1, False), None, True)
+    assert est is not None and est.range_m == pytest.approx(2.5, abs=1e-9)
+    _, est = update_tracker(M, gap_st, 3.0 + 0.9 * POSE_GAP_S, obs(3.5, False), None, True)
+    assert est is not None
+    _, est = update_tracker(M, gap_st, 3.0 + 1.1 * POSE_GAP_S, obs(4.2, False), None, True)
+    assert est is None
+
+
 def test_remembered_pole_forgotten_on_leaving_inspect() -> None:
     """Leaving Inspect ends the memory: the ordinary hold rules apply at once (a pole unseen
     longer than detection_hold_s is dropped)."""
