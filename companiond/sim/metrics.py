@@ -720,7 +720,7 @@ def aggregate_tzone(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     # the table's combined lines
     out["contacts_by_object"] = " / ".join(str(out[f"contacts_{k}"]) for k in CONTACT_KINDS)
     out["tzone_flights_other"] = " / ".join(
-        str(out[f"tzone_flights_{k}"]) for k in ("operator", "swept", "wires", "never")
+        str(out[f"tzone_flights_{k}"]) for k in ("operator", "swept", "never")
     )
     return out
 

@@ -270,5 +270,6 @@ def test_campaign_tzone_figures_per_object_breaches_and_placements() -> None:
     assert out["contacts_by_object"] == "0 / 3 / 3"
     assert out["tzone_breaches_over_0.1m"] == 1 and out["tzone_deepest_m"] == pytest.approx(0.55)
     assert (out["tzone_flights_crossarm"], out["tzone_flights_swept"]) == (1, 1)
-    assert out["tzone_flights_never"] == 1 and out["tzone_flights_other"] == "0 / 1 / 0 / 1"
+    assert out["tzone_flights_never"] == 1 and out["tzone_flights_other"] == "0 / 1 / 1"
+    assert out["tzone_flights_wires"] == 0
     assert aggregate_tzone([{"contacts": 0}]) == {}
