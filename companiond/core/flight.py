@@ -537,7 +537,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     # The wires seen, pole or no pole: they place the wire box until a pole does.
     wires = st.wires
     if tzone_active(cfg):
-        wires = update_wire_memory(cfg, wires, time_s, obs, inp.vehicle, obs is not None)
+        wires = update_wire_memory(cfg, wires, time_s, obs, inp.vehicle)
     new_st = CoreState(
         state,
         tracker,

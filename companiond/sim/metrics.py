@@ -24,6 +24,7 @@ import numpy as np
 
 from companiond.config.control import ControlConfig
 from companiond.core import flight_metrics as fm
+from companiond.core.control.tzone import CASES
 from companiond.core.types import InspectState
 from companiond.sim.scene import Scene
 
@@ -711,7 +712,7 @@ def aggregate_tzone(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     out["tzone_breaches_over_0.1m"] = int(np.sum(deep > 0.1))
     out["tzone_deepest_m"] = round(float(np.max(deep)), 4)
     placed = np.zeros(len(rows), dtype=bool)
-    for case in ("crossarm", "operator", "swept", "wires"):
+    for case in CASES:
         s = np.array([_cell(r, f"tzone_case_s_{case}") for r in rows])
         has = np.isfinite(s) & (s > 0.0)
         placed |= has

@@ -78,10 +78,11 @@ def uncertainty_m(cfg: ControlConfig, line: WireLine, time_s: float) -> float:
     return cfg.pole_memory.drift_m_s * max(0.0, time_s - line.last_s)
 
 
-def _offset_m(line: WireLine, north_m: float, east_m: float) -> float:
-    """The point's horizontal distance from the line."""
+def _across_m(line: WireLine, north_m: float, east_m: float) -> float:
+    """Where the point lies across ``line``: its signed horizontal distance along the line's
+    normal (-sin, cos) of its azimuth."""
     dn, de = north_m - line.north_m, east_m - line.east_m
-    return abs(-dn * math.sin(line.azimuth_rad) + de * math.cos(line.azimuth_rad))
+    return -dn * math.sin(line.azimuth_rad) + de * math.cos(line.azimuth_rad)
 
 
 def update_wire_memory(
@@ -90,10 +91,10 @@ def update_wire_memory(
     time_s: float,
     observation: PoleObservation | None,
     vehicle: VehicleState | None,
-    fresh: bool,
 ) -> WireMemory:
     """Advance the memory by one step: forget what drifted too far or was never confirmed in
-    time; with a ``fresh`` observation (new this step) and a finite pose, add its wires."""
+    time; with an observation (one is passed only when new this step) and a finite pose, add
+    its wires."""
     tz = cfg.tzone
     max_unc = cfg.pole_memory.max_uncertainty_m
     keep = tuple(
@@ -107,7 +108,7 @@ def update_wire_memory(
     pose = v is not None and all(
         math.isfinite(x) for x in (v.north_m, v.east_m, v.down_m, v.yaw_rad)
     )
-    if fresh and observation is not None and pose and v is not None:
+    if observation is not None and pose and v is not None:
         agree_az = math.radians(tz.agree_azimuth_deg)
         for w in observation.wires:
             vals = (w.x_m, w.y_m, w.above_vehicle_m, w.azimuth_rad)
@@ -120,7 +121,7 @@ def update_wire_memory(
                 if (
                     azimuth_diff_rad(ln.azimuth_rad, az) <= agree_az
                     and abs(ln.down_m - d) <= tz.agree_height_m
-                    and _offset_m(ln, n, e) <= AGREE_OFFSET_M
+                    and abs(_across_m(ln, n, e)) <= AGREE_OFFSET_M
                 ):
                     lines[i] = _merged(ln, n, e, d, az, time_s)
                     break
@@ -135,7 +136,7 @@ def _merged(ln: WireLine, n: float, e: float, d: float, az: float, time_s: float
     """``ln`` moved toward an agreeing sighting (the sighting's point is projected onto the
     line's normal, so a run seen farther along does not drag the line sideways)."""
     s, c = math.sin(ln.azimuth_rad), math.cos(ln.azimuth_rad)
-    across = -(n - ln.north_m) * s + (e - ln.east_m) * c  # signed, along the normal (-s, c)
+    across = _across_m(ln, n, e)
     # the azimuth averaged on the axis (modulo pi), by the nearer turn
     diff = ((az - ln.azimuth_rad + 0.5 * math.pi) % math.pi) - 0.5 * math.pi
     return replace(
@@ -177,7 +178,7 @@ def wire_placement(
     agree_az = math.radians(cfg.tzone.agree_azimuth_deg)
     group = [ln for ln in conf if azimuth_diff_rad(ln.azimuth_rad, ref.azimuth_rad) <= agree_az]
     s, c = math.sin(ref.azimuth_rad), math.cos(ref.azimuth_rad)
-    across = [-(ln.north_m - ref.north_m) * s + (ln.east_m - ref.east_m) * c for ln in group]
+    across = [_across_m(ref, ln.north_m, ln.east_m) for ln in group]
     lo, hi = min(across), max(across)
     mid = 0.5 * (lo + hi)
     unc = max(uncertainty_m(cfg, ln, time_s) for ln in group)

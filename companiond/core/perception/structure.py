@@ -43,6 +43,17 @@ def _lcg(state):
     return (state * np.uint64(_LCG_A) + np.uint64(_LCG_C)) & np.uint64(0xFFFFFFFFFFFFFFFF)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _draw_pair(state, n, alive):
+    """The next deterministic RANSAC pair of indices below ``n``: (state, i, j, usable), usable
+    when the two differ and both are still ``alive``."""
+    state = _lcg(state)
+    i = int(state >> np.uint64(33)) % n
+    state = _lcg(state)
+    j = int(state >> np.uint64(33)) % n
+    return state, i, j, i != j and alive[i] and alive[j]
+
+
 @numba.njit(cache=True, nogil=True)
 def tall_cells(pts, mask, params):
     """The x-y cells (``column_cell_m``) occupied over at least ``column_min_slices`` height
@@ -269,11 +280,8 @@ def vertical_planes(pts, mask, params):
         best = -1
         bnx = bny = bc = 0.0
         for _it in range(iters):
-            state = _lcg(state)
-            i = int(state >> np.uint64(33)) % nt
-            state = _lcg(state)
-            j = int(state >> np.uint64(33)) % nt
-            if i == j or not alive[i] or not alive[j]:
+            state, i, j, ok = _draw_pair(state, nt, alive)
+            if not ok:
                 continue
             dx = cells[j, 0] - cells[i, 0]
             dy = cells[j, 1] - cells[i, 1]
@@ -729,16 +737,16 @@ _WIRE_MAX_SLOPE = 0.3  # rise over run between a candidate's two samples (sag, a
 _WIRE_SIDE_M = 0.25  # the strip beside (and above, below) a wire that must stay nearly empty
 _WIRE_MAX_SIDE_SHARE = 0.3
 _WIRE_MIN_FILL = 0.5  # share of the span between a line's ends that its points cover
+_WIRE_BINS = int(2.0 * _WIRE_REACH_M / _WIRE_BIN_M) + 2  # bins a line's reach can span
 
 
 @numba.njit(cache=True, nogil=True)
-def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band):
+def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band, s_out, k_out):
     """Along-line positions of the alive points within ``band`` (horizontally) and ``z_band``
-    (vertically) of the line through (x0, y0, z0) along (ux, uy) rising ``slope`` m per m, and
-    the count of the other points in the strip about it (beside, above and below): those the
-    search already took count too, so a surface cut into lines earlier still fills it."""
-    s_out = np.empty(m)
-    k_out = np.empty(m, dtype=np.int64)
+    (vertically) of the line through (x0, y0, z0) along (ux, uy) rising ``slope`` m per m (in
+    the buffers ``s_out``, ``k_out``, which this reuses), and the count of the other points in
+    the strip about it (beside, above and below): those the search already took count too, so
+    a surface cut into lines earlier still fills it."""
     q = 0
     side = 0
     for a in range(m):
@@ -756,14 +764,15 @@ def _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band, z_band):
             q += 1
         elif e <= band + _WIRE_SIDE_M and dz <= z_band + _WIRE_SIDE_M:
             side += 1
-    return s_out[:q], k_out[:q], side
+    return q, side
 
 
 @numba.njit(cache=True, nogil=True)
-def _coverage(s, lo_s, hi_s):
-    """How many ``_WIRE_BIN_M`` bins between ``lo_s`` and ``hi_s`` hold a point of ``s``."""
-    nb = int((hi_s - lo_s) / _WIRE_BIN_M) + 1
-    occ = np.zeros(nb, dtype=np.bool_)
+def _coverage(s, lo_s, hi_s, occ):
+    """How many ``_WIRE_BIN_M`` bins between ``lo_s`` and ``hi_s`` hold a point of ``s``
+    (``occ`` a reused buffer of :data:`_WIRE_BINS` flags)."""
+    nb = min(int((hi_s - lo_s) / _WIRE_BIN_M) + 1, occ.size)
+    occ[:nb] = False
     for v in s:
         b = int((v - lo_s) / _WIRE_BIN_M)
         if 0 <= b < nb:
@@ -807,6 +816,9 @@ def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines)
             idx[a] = k
             a += 1
     alive = np.ones(m, dtype=np.bool_)
+    s_buf = np.empty(m)
+    k_buf = np.empty(m, dtype=np.int64)
+    occ = np.zeros(_WIRE_BINS, dtype=np.bool_)
     n_alive = m
     found = 0
     state = np.uint64(0x9E3779B97F4A7C15)
@@ -817,11 +829,8 @@ def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines)
         bi = -1
         bj = -1
         for _it in range(iterations):
-            state = _lcg(state)
-            i = int(state >> np.uint64(33)) % m
-            state = _lcg(state)
-            j = int(state >> np.uint64(33)) % m
-            if i == j or not alive[i] or not alive[j]:
+            state, i, j, ok = _draw_pair(state, m, alive)
+            if not ok:
                 continue
             pi, pj = idx[i], idx[j]
             dx = pts[pj, 0] - pts[pi, 0]
@@ -832,13 +841,14 @@ def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines)
             slope = (pts[pj, 2] - pts[pi, 2]) / dist
             if abs(slope) > _WIRE_MAX_SLOPE:
                 continue
-            s, _k, _side = _wire_inliers(
+            q, _side = _wire_inliers(
                 pts, alive, idx, m, pts[pi, 0], pts[pi, 1], pts[pi, 2], dx / dist, dy / dist,
-                slope, band_m, z_band_m,
+                slope, band_m, z_band_m, s_buf, k_buf,
             )  # fmt: skip
-            if s.size < 5:
+            if q < 5:
                 continue
-            cov = _coverage(s, s.min(), s.max())
+            s = s_buf[:q]
+            cov = _coverage(s, s.min(), s.max(), occ)
             if cov > best:
                 best, bi, bj = cov, i, j
         if bi < 0:
@@ -850,10 +860,12 @@ def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines)
         x0, y0, z0 = pts[pi, 0], pts[pi, 1], pts[pi, 2]
         ux, uy = dx / dist, dy / dist
         slope = (pts[pj, 2] - z0) / dist
-        s, ks, side = _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m)
+        q, side = _wire_inliers(
+            pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m, s_buf, k_buf
+        )
+        ks = k_buf[:q]
         # Refine: the inliers' principal direction through their centroid, and a straight
         # height fit along it (least squares), then the inliers once more.
-        q = ks.size
         xs = np.empty(q)
         ys = np.empty(q)
         ws = np.ones(q)
@@ -877,14 +889,17 @@ def wire_lines(pts, mask, band_m, z_band_m, min_length_m, iterations, max_lines)
         if abs(slope) > _WIRE_MAX_SLOPE:
             slope = 0.0
             z0 = sz / q
-        s, ks, side = _wire_inliers(pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m)
+        q, side = _wire_inliers(
+            pts, alive, idx, m, x0, y0, z0, ux, uy, slope, band_m, z_band_m, s_buf, k_buf
+        )
+        s, ks = s_buf[:q], k_buf[:q]
         for t in range(ks.size):
             alive[ks[t]] = False
         n_alive -= ks.size
         if s.size < 5:
             continue
         lo_s, hi_s = s.min(), s.max()
-        cov = _coverage(s, lo_s, hi_s)
+        cov = _coverage(s, lo_s, hi_s, occ)
         span_bins = int((hi_s - lo_s) / _WIRE_BIN_M) + 1
         if (
             cov * _WIRE_BIN_M < min_length_m

@@ -41,7 +41,7 @@ NORTH = (WireObservation(3.0, 1.0, 1.5, 0.0, 1.0), WireObservation(3.0, 1.8, 1.5
 def remember(n: int, cfg: ControlConfig = CFG, wires=NORTH, v: VehicleState | None = None):  # type: ignore[no-untyped-def]
     mem = NO_WIRES
     for i in range(n):
-        mem = update_wire_memory(cfg, mem, 0.1 * i, seen(0.1 * i, *wires), v or veh(), True)
+        mem = update_wire_memory(cfg, mem, 0.1 * i, seen(0.1 * i, *wires), v or veh())
     return mem
 
 
@@ -90,18 +90,18 @@ def test_wires_seen_from_a_turned_vehicle_land_in_the_local_frame() -> None:
 def test_unconfirmed_wires_are_forgotten_and_confirmed_ones_drift_out() -> None:
     """A line seen once is gone after confirm_window_s; a confirmed one grows uncertain at the
     odometry drift rate (the box widens by it) and is forgotten beyond max_uncertainty_m."""
-    once = update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, *NORTH), veh(), True)
+    once = update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, *NORTH), veh())
     later = CFG.tzone.confirm_window_s + 0.1
-    assert update_wire_memory(CFG, once, later, None, veh(), False).lines == ()
+    assert update_wire_memory(CFG, once, later, None, veh()).lines == ()
     mem = remember(3)
     drift = CFG.pole_memory.drift_m_s
     t_half = 0.2 + 0.5 * CFG.pole_memory.max_uncertainty_m / drift
-    kept = update_wire_memory(CFG, mem, t_half, None, veh(), False)
+    kept = update_wire_memory(CFG, mem, t_half, None, veh())
     wb = wire_placement(CFG, kept, veh(), t_half)
     assert wb is not None
     assert wb.place.half_width_m == pytest.approx(D + drift * (t_half - 0.2), abs=1e-9)
     t_gone = 0.2 + 1.01 * CFG.pole_memory.max_uncertainty_m / drift
-    assert update_wire_memory(CFG, kept, t_gone, None, veh(), False).lines == ()
+    assert update_wire_memory(CFG, kept, t_gone, None, veh()).lines == ()
 
 
 @pytest.mark.parametrize(
@@ -114,9 +114,9 @@ def test_unconfirmed_wires_are_forgotten_and_confirmed_ones_drift_out() -> None:
 )
 def test_non_finite_wires_and_poses_teach_nothing(bad: WireObservation) -> None:
     """A wire with a non-finite value is ignored, and a non-finite pose learns no wire."""
-    assert update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, bad), veh(), True).lines == ()
+    assert update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, bad), veh()).lines == ()
     nan_pose = veh(n=math.nan)
-    assert update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, *NORTH), nan_pose, True).lines == ()
+    assert update_wire_memory(CFG, NO_WIRES, 0.0, seen(0.0, *NORTH), nan_pose).lines == ()
     assert wire_placement(CFG, remember(3), nan_pose, 0.2) is None
 
 
@@ -125,7 +125,7 @@ def test_the_memory_keeps_at_most_the_newest_lines() -> None:
     from companiond.core.control.wires import MAX_LINES
 
     mem = WireMemory(tuple(WireLine(0.0, float(i), -6.0, 0.0, 0.0, 0.0, 3) for i in range(20)))
-    mem = update_wire_memory(CFG, mem, 0.0, None, veh(), False)
+    mem = update_wire_memory(CFG, mem, 0.0, None, veh())
     assert len(mem.lines) == MAX_LINES
 
 
