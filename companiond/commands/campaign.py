@@ -106,6 +106,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--law", choices=("paper", "barrier", "both"), default="both")
     p.add_argument(
+        "--ideal",
+        action="store_true",
+        help="also fly every flight with the ideal guard (the usability score's yardstick: the "
+        "pole known exactly, the score's deliverable request commanded, no cameras; not safe, "
+        "never the daemon's), the table's column 'ideal'",
+    )
+    p.add_argument(
         "--pilots",
         default=None,
         help="pilot kinds drawn: default (the six of docs/sitl.md), tzone (wire_seeker, "
@@ -298,6 +305,7 @@ def main(args: argparse.Namespace) -> int:
         pilot_kinds,
         pilots_label,
     )
+    from companiond.sim.reference import IDEAL
     from companiond.sim.results import (
         ResultsJournal,
         csv_path_of,
@@ -350,7 +358,11 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out or (csv_path_of(args.resume) if args.resume is not None else DEFAULT_OUT))
     base = args.config or str(BASE_CONFIG)
     load_config(base)  # a broken base config: cli.main reports it (exit 2) before any flight
-    laws = laws_of(args.law)
+    laws = (*laws_of(args.law), IDEAL) if args.ideal else laws_of(args.law)
+    if args.ideal and args.autopilot is not None:
+        raise UsageError(
+            "--ideal flies the simulated vehicle, not the autopilot's: fly it without --autopilot"
+        )
     done = {row_key(r) for r in prior}
     jobs = [
         Job(seed, run, law, duration, base, args.logs, pilots=pilots)

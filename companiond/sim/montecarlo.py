@@ -462,20 +462,27 @@ def fly_job(job: Job, worker_resource: Any = None) -> dict[str, Any]:
     """
     from companiond.sim import lockstep
     from companiond.sim.metrics import flatten
+    from companiond.sim.reference import IDEAL, fly_ideal
 
     base = _CFG_CACHE.get(job.base_config)
     if base is None:
         base = load_config(job.base_config)
         _CFG_CACHE[job.base_config] = base
     scn, params = scenario_of(job)
-    cfg = scn.config(base, job.law)
-    summary, log = lockstep.fly(scn, cfg, seed=scn.seed, record=job.log_dir is not None)
+    log = None
+    if job.law == IDEAL:
+        # the usability score's yardstick (sim/reference.py), with the barrier's bound and
+        # gains; it writes no logs (it is not the daemon)
+        summary = fly_ideal(scn, scn.config(base, "barrier"))
+    else:
+        cfg = scn.config(base, job.law)
+        summary, log = lockstep.fly(scn, cfg, seed=scn.seed, record=job.log_dir is not None)
     row: dict[str, Any] = {"run": job.run, "campaign_seed": job.seed}
     row.update(flatten(summary))
     row.update(params)
     row["campaign_duration_s"] = job.duration_s
     row["campaign_pilots"] = pilots_label(job.pilots)
-    if job.log_dir is not None:
+    if job.log_dir is not None and log is not None:
         stem = Path(job.log_dir) / f"flight-{job.run:04d}-{job.law}"
         a, _ = log.write(stem)
         row["log"] = str(a)

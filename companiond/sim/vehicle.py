@@ -489,16 +489,26 @@ def horizontal_range_m(scene: Scene, pos_ned_m: tuple[float, float, float]) -> f
     2 m under a vehicle that had climbed 37 m over its top, and the campaign counted a 0.84 m
     breach of a pole that was not there (seed 1 run 54 of ``--pilots tzone``).
     """
-    if scene.pole is None:
+    centre = pole_centre_ne_m(scene, pos_ned_m)
+    if centre is None:
         return math.nan
+    return math.hypot(pos_ned_m[0] - centre[0], pos_ned_m[1] - centre[1])
+
+
+def pole_centre_ne_m(
+    scene: Scene, pos_ned_m: tuple[float, float, float]
+) -> tuple[float, float] | None:
+    """North/east of the main pole's centreline point at the vehicle's height, clamped to the
+    pole (its top above it, its base below); None without a pole."""
+    if scene.pole is None:
+        return None
     pole = scene.pole
     ax = pole.axis_ned()
     base = pole.base_ned_m
     # the centreline point at the vehicle's height (down coordinate), on the pole
     u = 0.0 if abs(ax[2]) < 1e-9 else (pos_ned_m[2] - base[2]) / ax[2]
     u = min(max(u, 0.0), pole.height_m)
-    cn, ce = base[0] + u * ax[0], base[1] + u * ax[1]
-    return math.hypot(pos_ned_m[0] - cn, pos_ned_m[1] - ce)
+    return base[0] + u * ax[0], base[1] + u * ax[1]
 
 
 class ContactMonitor:
