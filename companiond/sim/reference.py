@@ -42,7 +42,13 @@ from companiond.sim.lockstep import STEP_S, TRUTH_RATE_HZ, breach_causes
 from companiond.sim.metrics import IntentSeries, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario
-from companiond.sim.vehicle import ContactMonitor, Vehicle, Wind, pole_centre_ne_m
+from companiond.sim.vehicle import (
+    ContactMonitor,
+    Vehicle,
+    Wind,
+    horizontal_range_m,
+    pole_centre_ne_m,
+)
 
 IDEAL = "ideal"
 """The ideal guard's name in the campaign's ``law`` column and table."""
@@ -151,11 +157,8 @@ def fly_ideal(scn: Scenario, cfg: Config) -> dict[str, Any]:
         if t + 1e-9 >= next_truth:
             next_truth += truth_period
             pos = tuple(vehicle.truth.pos)
-            centre = pole_centre_ne_m(scn.scene, pos)  # type: ignore[arg-type]
             sim_t.append(t)
-            sim_r.append(
-                math.nan if centre is None else math.hypot(pos[0] - centre[0], pos[1] - centre[1])
-            )
+            sim_r.append(horizontal_range_m(scn.scene, pos))  # type: ignore[arg-type]
             sim_state.append(tick_s[-1] if tick_s else int(InspectState.MANUAL))
             sim_pos.append(pos)  # type: ignore[arg-type]
             intent.add(t, tick, vehicle.truth.pos, vehicle.truth.vel)
