@@ -31,7 +31,8 @@ def test_full_stick_stops_outside_the_zone_and_scores_like_a_summary() -> None:
     assert s["min_range_m"] >= s["protection_radius_m"]  # type: ignore[operator]
     assert s["detections"] == 0 and s["detection_rate"] is None
     assert 0.5 <= s["intent_delivered"] <= 1.0  # type: ignore[operator]
-    assert s["time_in_state_s"]["S2"] > 30.0  # type: ignore[index]
+    tis = s["time_in_state_s"]
+    assert tis["S1"] > 0.5 and tis["S2"] > 25.0  # type: ignore[index]  # found, then known
 
 
 def test_orbit_at_the_standoff_delivers_the_lateral_stick() -> None:
@@ -56,12 +57,13 @@ def test_panic_reversals_score_low_even_for_the_ideal_guard() -> None:
 
 
 def test_without_a_pole_the_whole_request_is_commanded() -> None:
-    """No pole in the scene: nothing is refused, the request is the command (intent near 1 for
-    a steady stick, less the vehicle's acceleration) and no range is reported."""
+    """No pole in the scene: State 1 all flight, the request capped at State 1's bound (as the
+    score's deliverable) and delivered, no range reported."""
     scn = load_scenario("full-stick")
     scn = dataclasses.replace(scn, scene=dataclasses.replace(scn.scene, pole=None, crossarm=None))
     s = fly_ideal(scn, scn.config(BASE, "barrier"))
     assert s["min_range_m"] is None
+    assert set(s["time_in_state_s"]) <= {"MAN", "S1"}  # type: ignore[arg-type]
     assert s["intent_delivered"] >= 0.9  # type: ignore[operator]
 
 
