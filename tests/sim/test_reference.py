@@ -7,10 +7,16 @@ import math
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from companiond import resources
 from companiond.config import load_config
+from companiond.core import flight_metrics as fm
+from companiond.core.control.laws import no_detection_speed_m_s
+from companiond.core.types import InspectState
 from companiond.sim import montecarlo as mc
+from companiond.sim import reference
 from companiond.sim.reference import IDEAL, fly_ideal
 from companiond.sim.scenario import load_scenario
 
@@ -108,3 +114,41 @@ def test_campaign_table_shows_the_ideal_column(
     assert sorted(r["law"] for r in rows) == ["barrier", IDEAL]
     text = capsys.readouterr().out
     assert "x 2 law(s)" in text and "(barrier, ideal)" in text
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(
+    vx=st.floats(-2.0, 2.0),
+    vy=st.floats(-2.0, 2.0),
+    yaw=st.floats(-math.pi, math.pi),
+    bearing=st.floats(-math.pi, math.pi),
+    range_m=st.floats(2.0, 8.0),
+    approach=st.floats(-2.0, 2.0),
+)
+def test_the_command_is_the_deliverable_request(
+    vx: float, vy: float, yaw: float, bearing: float, range_m: float, approach: float
+) -> None:
+    """With the pole known, the command's speed toward it is at most the score's bound (within
+    1e-9 m/s) and its part across that direction is the request's: what the score calls
+    deliverable, no more and no less."""
+    c = BASE.control
+    toward = (math.cos(bearing), math.sin(bearing))
+    ux, uy = reference._deliverable(
+        c, InspectState.S2_DETECTED, vx, vy, yaw, range_m, toward, approach
+    )
+    bound = float(fm.approach_bounds_m_s(c, [2], [range_m], [approach])[0])
+    radial_req = vx * toward[0] + vy * toward[1]
+    radial = ux * toward[0] + uy * toward[1]
+    assert radial == pytest.approx(min(radial_req, bound), abs=1e-9)
+    across_req = -vx * toward[1] + vy * toward[0]
+    assert -ux * toward[1] + uy * toward[0] == pytest.approx(across_req, abs=1e-9)
+
+
+def test_without_a_known_pole_the_command_is_capped_at_state_1s_bound() -> None:
+    """No pole known: the command keeps the request's direction at State 1's speed bound."""
+    c = BASE.control
+    ux, uy = reference._deliverable(
+        c, InspectState.S1_NO_DETECTION, 2.0, 0.0, 0.3, math.nan, None, 0.0
+    )
+    assert math.hypot(ux, uy) == pytest.approx(no_detection_speed_m_s(c), abs=1e-9)
+    assert uy == pytest.approx(0.0, abs=1e-9) and ux > 0.0
