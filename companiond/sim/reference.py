@@ -41,7 +41,7 @@ from companiond.core import flight_metrics as fm
 from companiond.core.control.laws import pushout_speed_m_s
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy, wrap_pi
 from companiond.core.rc import map_rc
-from companiond.core.types import InspectState
+from companiond.core.types import InspectState, StickRequest
 from companiond.sim.autopilot import AutopilotParams
 from companiond.sim.lockstep import STEP_S, TRUTH_RATE_HZ, breach_causes
 from companiond.sim.metrics import IntentSeries, summarize
@@ -70,7 +70,7 @@ def _seen(cfg: Config, range_m: float, bearing_rad: float) -> bool:
 
 
 def _tick(
-    cfg: Config, scn: Scenario, vehicle: Vehicle, stick: Any, known: bool
+    cfg: Config, scn: Scenario, vehicle: Vehicle, stick: StickRequest, known: bool
 ) -> tuple[tuple[float, float, float, float], dict[str, Any], bool]:
     """One control step of the ideal guard in Inspect: the NED velocity and yaw rate it asks the
     vehicle for, the step's tick record (the daemon's field names, read by
