@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from companiond import resources
 from companiond.adapters import console
 from companiond.core.flight_metrics import CAUSE_LABELS
 from companiond.errors import UsageError
@@ -165,6 +166,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="print the summary of the campaign in FILE (CSV or Parquet) and fly nothing",
     )
     p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE",
+        help="also draw the per-pilot intent delivered and stalled share, a bar per law, into "
+        "FILE (.png, .svg or .pdf; the tools extra)",
+    )
+    p.add_argument(
         "--target-rate",
         type=float,
         default=None,
@@ -235,13 +243,35 @@ def _one_value(rows: Sequence[Mapping[str, Any]], key: str, where: str) -> Any:
     return next(iter(vals), None)
 
 
-def _print_summary(result: Mapping[str, Any], header: str, as_json: bool) -> None:
+def _print_summary(
+    result: Mapping[str, Any], header: str, as_json: bool, plot: str | None = None
+) -> None:
+    if plot is not None:
+        from companiond.tools.campaign_plot import plot_by_pilot
+
+        drawn = plot_by_pilot(result["by_pilot"], header, Path(plot))
     if as_json:
         console.out(json.dumps(result))
         return
     console.out(header)
     console.out(format_table(result["laws"]))
     console.out(format_by_pilot(result["by_pilot"]))
+    if plot is not None:
+        console.out(f"chart: {drawn}")
+
+
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def _check_plot(plot: str | None) -> None:
+    """A chart asked for needs matplotlib and a format it writes: said before any flight."""
+    if plot is None:
+        return
+    resources.require_extra("tools", "the campaign's chart (or leave out --plot)", ("matplotlib",))
+    if Path(plot).suffix.lower() not in PLOT_SUFFIXES:
+        raise UsageError(
+            f"--plot {plot}: the file's suffix picks the format, one of {', '.join(PLOT_SUFFIXES)}"
+        )
 
 
 def _check_rate(rate: float | None) -> None:
@@ -280,6 +310,7 @@ def summarise_file(args: argparse.Namespace) -> int:
         f"campaign {args.summarise}: {runs} flights x {len(laws)} law(s), {dur} s each, "
         f"seed {seed}" + ("" if pilots == "default" else f", pilots {pilots}"),
         args.json,
+        args.plot,
     )
     return 0
 
@@ -287,6 +318,7 @@ def summarise_file(args: argparse.Namespace) -> int:
 def main(args: argparse.Namespace) -> int:
     """Fly the campaign (or what is left of it), write the CSV and Parquet, print the summary."""
     _check_rate(args.target_rate)
+    _check_plot(args.plot)
     if args.summarise is not None:
         if args.resume is not None:
             raise UsageError("--summarise and --resume do not go together")
@@ -442,6 +474,7 @@ def main(args: argparse.Namespace) -> int:
         f"{journal.parquet_path}"
         + (f" (ArduPilot SITL at {args.speedup:g}x)" if args.autopilot else ""),
         args.json,
+        args.plot,
     )
     if errors and not args.json:
         console.out(f"{errors} flight(s) failed (see above)")
