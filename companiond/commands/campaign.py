@@ -21,7 +21,7 @@ from typing import Any
 from companiond import resources
 from companiond.adapters import console
 from companiond.core.flight_metrics import CAUSE_LABELS
-from companiond.errors import UsageError
+from companiond.errors import CompaniondError, UsageError
 
 HELP = "Monte Carlo safety campaign: random scenes, pilots, wind, latency, dropouts (lockstep SITL)"
 
@@ -109,8 +109,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--ideal",
         action="store_true",
-        help="also fly every flight with the ideal guard (the usability score's yardstick: the "
-        "pole known exactly, the score's deliverable request commanded, no cameras; not safe, "
+        help="also fly every flight with the ideal guard (the usability score's yardstick: a "
+        "perfect detector, the score's deliverable request commanded, no cameras; not safe, "
         "never the daemon's), the table's column 'ideal'",
     )
     p.add_argument(
@@ -246,17 +246,23 @@ def _one_value(rows: Sequence[Mapping[str, Any]], key: str, where: str) -> Any:
 def _print_summary(
     result: Mapping[str, Any], header: str, as_json: bool, plot: str | None = None
 ) -> None:
-    if plot is not None:
-        from companiond.tools.campaign_plot import plot_by_pilot
-
-        drawn = plot_by_pilot(result["by_pilot"], header, Path(plot))
+    """The summary (table or JSON), then the chart if asked for: a chart that cannot be written
+    never costs the table of a campaign already flown."""
     if as_json:
         console.out(json.dumps(result))
+    else:
+        console.out(header)
+        console.out(format_table(result["laws"]))
+        console.out(format_by_pilot(result["by_pilot"]))
+    if plot is None:
         return
-    console.out(header)
-    console.out(format_table(result["laws"]))
-    console.out(format_by_pilot(result["by_pilot"]))
-    if plot is not None:
+    from companiond.tools.campaign_plot import plot_by_pilot
+
+    try:
+        drawn = plot_by_pilot(result["by_pilot"], header, Path(plot))
+    except (OSError, ValueError) as exc:
+        raise CompaniondError(f"--plot {plot}: the chart was not written: {exc}") from None
+    if not as_json:
         console.out(f"chart: {drawn}")
 
 
@@ -322,6 +328,8 @@ def main(args: argparse.Namespace) -> int:
     if args.summarise is not None:
         if args.resume is not None:
             raise UsageError("--summarise and --resume do not go together")
+        if args.ideal:
+            raise UsageError("--ideal flies flights and --summarise flies none: drop one")
         return summarise_file(args)
 
     from tqdm import tqdm

@@ -130,6 +130,15 @@ def sensor_noise(scn: Scenario) -> Any:
     )
 
 
+def scenario_vehicle(scn: Scenario, seed: int) -> Vehicle:
+    """The scenario's vehicle at its start, in its wind and gusts (the wind's noise drawn from
+    ``seed + 1``): the same vehicle for every flight of ``scn`` with that seed."""
+    wind = Wind(scn.wind, np.random.default_rng(seed + 1))
+    for t_g, vec, dur in scn.gusts:
+        wind.add_gust(t_g, vec, dur)
+    return Vehicle(scn.vehicle, scn.start_ned_m, scn.start_yaw_rad, wind)
+
+
 def fly(
     scn: Scenario,
     cfg: Config,
@@ -175,10 +184,7 @@ def fly(
     law = cfg.control.law
     r_z = cfg.control.protection_radius_m
     rng = np.random.default_rng(seed)
-    wind = Wind(scn.wind, np.random.default_rng(seed + 1))
-    for t_g, vec, dur in scn.gusts:
-        wind.add_gust(t_g, vec, dur)
-    vehicle = Vehicle(scn.vehicle, scn.start_ned_m, scn.start_yaw_rad, wind)
+    vehicle = scenario_vehicle(scn, seed)
     ap = ap_params or AutopilotParams()
     core = AutopilotCore(vehicle, ap)
     link = LockstepLink(cfg)
@@ -382,10 +388,7 @@ def fly(
             n_truth += 1
 
     # contacts: deepest overlap known only at their end
-    contact_recs = [
-        {"t": c.time_s, "object": c.object, "depth_m": round(c.depth_m, 4)}
-        for c in contacts.contacts
-    ]
+    contact_recs = contacts.records()
     if record:
         # rewrite contact records with their final depth
         log.sim = [r for r in log.sim if r.get("event") != "contact"]

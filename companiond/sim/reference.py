@@ -43,14 +43,13 @@ from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy, wrap_
 from companiond.core.rc import map_rc
 from companiond.core.types import InspectState, StickRequest
 from companiond.sim.autopilot import AutopilotParams
-from companiond.sim.lockstep import STEP_S, TRUTH_RATE_HZ, breach_causes
+from companiond.sim.lockstep import STEP_S, TRUTH_RATE_HZ, breach_causes, scenario_vehicle
 from companiond.sim.metrics import IntentSeries, summarize
 from companiond.sim.pilots import RcEncoder
 from companiond.sim.scenario import Scenario
 from companiond.sim.vehicle import (
     ContactMonitor,
     Vehicle,
-    Wind,
     horizontal_range_m,
     pole_centre_ne_m,
 )
@@ -157,10 +156,7 @@ def fly_ideal(scn: Scenario, cfg: Config) -> dict[str, Any]:
     mapping, its service section the control rate."""
     c = cfg.control
     r_z = c.protection_radius_m
-    wind = Wind(scn.wind, np.random.default_rng(scn.seed + 1))  # as the lockstep flight's
-    for t_g, vec, dur in scn.gusts:
-        wind.add_gust(t_g, vec, dur)
-    vehicle = Vehicle(scn.vehicle, scn.start_ned_m, scn.start_yaw_rad, wind)
+    vehicle = scenario_vehicle(scn, scn.seed)  # as the lockstep flight's (campaign: scn.seed)
     enc = RcEncoder(cfg.rc, AutopilotParams())
     pilot = scn.make_pilot(r_z)
     contacts = ContactMonitor(scn.scene, scn.vehicle.radius_m)
@@ -203,10 +199,6 @@ def fly_ideal(scn: Scenario, cfg: Config) -> dict[str, Any]:
             sim_pos.append(pos)  # type: ignore[arg-type]
             intent.add(t, tick, vehicle.truth.pos, vehicle.truth.vel)
             contacts.check(t, pos)  # type: ignore[arg-type]
-    contact_recs = [
-        {"t": k.time_s, "object": k.object, "depth_m": round(k.depth_m, 4)}
-        for k in contacts.contacts
-    ]
     return summarize(
         scenario=scn.name,
         law=IDEAL,
@@ -215,7 +207,7 @@ def fly_ideal(scn: Scenario, cfg: Config) -> dict[str, Any]:
         vehicle_radius_m=scn.vehicle.radius_m,
         sim_t=sim_t,
         range_true_m=sim_r,
-        contacts=contact_recs,
+        contacts=contacts.records(),
         tick_t=tick_t,
         tick_state=tick_s,
         det_t=[],

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numba
 import numpy as np
@@ -521,6 +522,14 @@ class ContactMonitor:
         self.radius_m = radius_m
         self._touching: dict[str, Contact] = {}
         self.contacts: list[Contact] = []
+
+    def records(self) -> list[dict[str, Any]]:
+        """Every contact so far as a summary record (``t``, ``object``, its deepest
+        ``depth_m``): a contact's depth is known only once it has ended."""
+        return [
+            {"t": c.time_s, "object": c.object, "depth_m": round(c.depth_m, 4)}
+            for c in self.contacts
+        ]
 
     def check(self, t: float, pos_ned_m: tuple[float, float, float]) -> list[Contact]:
         """New contacts started at this sample."""

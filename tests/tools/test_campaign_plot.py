@@ -60,3 +60,27 @@ def test_unknown_suffix_is_refused_before_any_flight(tmp_path: Path) -> None:
         ["campaign", "--runs", "1", "--plot", str(tmp_path / "c.jpg"), "--out", str(out)]
     )
     assert code == 2 and not out.exists()
+
+
+def test_a_chart_that_cannot_be_written_keeps_the_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The chart's file cannot be written (a folder stands there): the table is printed first,
+    then a one-line error, exit 1; no traceback."""
+    rows = tmp_path / "c.csv"
+    argv = ["campaign", "--runs", "1", "--seed", "1", "--duration", "3", "--law", "barrier",
+            "--workers", "1", "--out", str(rows)]  # fmt: skip
+    assert cli_main(argv) == 0
+    capsys.readouterr()
+    (tmp_path / "taken.png").mkdir()
+    code = cli_main(["campaign", "--summarise", str(rows), "--plot", str(tmp_path / "taken.png")])
+    out, err = capsys.readouterr()
+    assert code == 1
+    assert "intent delivered" in out
+    assert "the chart was not written" in err and "Traceback" not in err
+
+
+def test_ideal_with_summarise_is_refused(tmp_path: Path) -> None:
+    """--ideal asks for flights, --summarise flies none: a usage error (exit 2)."""
+    code = cli_main(["campaign", "--summarise", str(tmp_path / "c.csv"), "--ideal"])
+    assert code == 2
