@@ -56,7 +56,13 @@ from companiond.core.control.tzone import (
     unseen_arm_bounds,
     update_crossarm_memory,
 )
-from companiond.core.control.wires import NO_WIRES, WireMemory, update_wire_memory, wire_placement
+from companiond.core.control.wires import (
+    NO_WIRES,
+    WireMemory,
+    update_wire_memory,
+    wire_placement,
+    wires_wanted,
+)
 from companiond.core.control.yaw import bearing_rate_rad_s, orbit_feedforward_rad_s, yaw_command
 from companiond.core.geometry import ned_to_heading_xy, wrap_pi
 from companiond.core.tracker import (
@@ -536,7 +542,7 @@ def step(cfg: ControlConfig, st: CoreState, inp: CoreInputs) -> tuple[CoreState,
     fraction = None if pole is None else seen.fraction
     # The wires seen, pole or no pole: they place the wire box until a pole does.
     wires = st.wires
-    if tzone_active(cfg):
+    if wires_wanted(cfg):
         wires = update_wire_memory(cfg, wires, time_s, obs, inp.vehicle)
     new_st = CoreState(
         state,

@@ -81,10 +81,11 @@ SetpointObserver = Callable[[Setpoint, float, int], None]
 
 
 def default_detector(cfg: Config) -> DetectorLike:
-    """The flight Detector for this config."""
+    """The flight Detector for this config (the wire search only where the control uses it)."""
+    from companiond.core.control.wires import wires_wanted
     from companiond.core.perception.detector import Detector
 
-    return Detector(cfg.perception)
+    return Detector(cfg.perception, wires=wires_wanted(cfg.control))
 
 
 WarmFrames = Callable[[], Sequence[DepthFrame]]

@@ -174,9 +174,10 @@ def fly(
             return truth.at(pose).detect(frames, r, p, time_s=t)
 
     elif detect is None:
+        from companiond.core.control.wires import wires_wanted
         from companiond.core.perception.detector import Detector
 
-        det = Detector(cfg.perception)
+        det = Detector(cfg.perception, wires=wires_wanted(cfg.control))
 
         def detect(frames: Sequence[DepthFrame | None], r: float, p: float, t: float) -> Any:
             return det.detect(frames, r, p, time_s=t)

@@ -32,7 +32,12 @@ import math
 from dataclasses import dataclass, replace
 
 from companiond.config.control import ControlConfig
-from companiond.core.control.tzone import SMOOTHING, TZonePlacement, azimuth_diff_rad
+from companiond.core.control.tzone import (
+    SMOOTHING,
+    TZonePlacement,
+    azimuth_diff_rad,
+    tzone_active,
+)
 from companiond.core.geometry import heading_to_ned_xy, ned_to_heading_xy
 from companiond.core.types import PoleObservation, VehicleState
 
@@ -66,6 +71,13 @@ class WireMemory:
 
 
 NO_WIRES = WireMemory()
+
+
+def wires_wanted(cfg: ControlConfig) -> bool:
+    """Whether the wires seen are used at all: the T-zone active (barrier, ``tzone.enabled``)
+    and ``tzone.wires_without_pole``. Otherwise neither the detector's search for them nor the
+    memory of them is needed."""
+    return tzone_active(cfg) and cfg.tzone.wires_without_pole
 
 
 def _confirmed(cfg: ControlConfig, line: WireLine) -> bool:

@@ -464,8 +464,11 @@ class Detector:
     """The pole detector for one camera rig and parameter set (:class:`DetectorParams` built
     once here)."""
 
-    def __init__(self, cfg: PerceptionConfig) -> None:
+    def __init__(self, cfg: PerceptionConfig, wires: bool = True) -> None:
+        """``wires`` False leaves out the search for overhead wires (``PoleObservation.wires``
+        stays empty): the control config does not use them (``control.wires.wires_wanted``)."""
         self.cfg = cfg
+        self.wires = wires
         self.det = cfg.detector
         self.params = DetectorParams.from_config(cfg)
         self._scratch = k.VoxelScratch()
@@ -924,7 +927,10 @@ class Detector:
         self, pts: NDArray[np.float64], mask: NDArray[np.bool_]
     ) -> tuple[WireObservation, ...]:
         """The overhead wires among the ``mask`` voxels outside every tall cell (a column's or
-        a trunk's points are not a wire's: :func:`structure.wire_lines`)."""
+        a trunk's points are not a wire's: :func:`structure.wire_lines`); none when the
+        search is off (``wires``)."""
+        if not self.wires:
+            return ()
         _cells, _occ, cell_of = st.tall_cells(pts, mask, self.params.kernel)
         rows = st.wire_lines(
             pts,

@@ -15,6 +15,7 @@ from companiond.core.control.wires import (
     WireMemory,
     update_wire_memory,
     wire_placement,
+    wires_wanted,
 )
 from companiond.core.flight import CoreInputs, initial_core_state, step
 from companiond.core.types import InspectState as S
@@ -167,3 +168,23 @@ def test_state_1_beside_wires_bounds_the_crawl_across_them_and_passes_along() ->
     free = _state1_commands(ask, off)[-1]
     assert free.tzone is None and free.command is not None
     assert free.command.vy_m_s == pytest.approx(ask.vy_m_s, abs=TOL_M)
+
+
+def test_wires_are_wanted_only_where_they_place_a_box() -> None:
+    """The wire search and memory are wanted only under barrier with the T-zone on and
+    wires_without_pole on; with the key off the core keeps no memory of them."""
+    assert wires_wanted(CFG)
+    off = CFG.model_copy(update={"tzone": TZoneConfig(wires_without_pole=False)})
+    no_tz = CFG.model_copy(update={"tzone": TZoneConfig(enabled=False)})
+    paper = CFG.model_copy(update={"law": "paper"})
+    assert not any(wires_wanted(c) for c in (off, no_tz, paper))
+    st = initial_core_state()
+    for i in range(5):
+        st, _ = step(
+            off,
+            st,
+            CoreInputs(
+                0.05 * i, True, StickRequest(0.3, 0, 0, 0, True), veh(), seen(0.05 * i, *NORTH)
+            ),
+        )
+    assert st.wires == NO_WIRES

@@ -529,3 +529,13 @@ def test_no_wire_is_reported_in_a_bare_pole_or_a_tree(det, renderers) -> None:  
     ):
         obs = det.detect(_frames(scene, renderers))
         assert obs.wires == ()
+
+
+def test_the_wire_search_can_be_left_out(renderers) -> None:  # type: ignore[no-untyped-def]
+    """Detector(wires=False) reports no wires where the search finds them, and the same pole
+    (the search changes nothing else)."""
+    scene = Scene(pole=Pole(radius_m=0.14, height_m=7.8), crossarm=Crossarm(half_length_m=1.4))
+    frames = _frames(scene, renderers, north=-3.0, alt=6.0)
+    on, off = Detector(CFG).detect(frames), Detector(CFG, wires=False).detect(frames)
+    assert on.wires and off.wires == ()
+    assert (off.detected, off.range_m, off.bearing_rad) == (on.detected, on.range_m, on.bearing_rad)
